@@ -1,0 +1,78 @@
+"""``fogdc``: the command-line front end.
+
+Each subcommand lives in ``fog_drift_compensator.commands.<name>`` and exposes
+``add_parser(subparsers)`` (which registers its argparse sub-parser and sets ``func``) and a
+``run(args) -> int``. Errors cross this boundary once: a ``FogDriftError`` (or bad usage)
+becomes a one-line ``error: ...`` on stderr and a non-zero exit code, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from fog_drift_compensator import __version__
+from fog_drift_compensator.errors import FogDriftError
+
+#: Subcommands in the order ``--help`` lists them.
+COMMANDS = ('demo', 'simulate', 'allan', 'replay', 'convert', 'play', 'diagnose')
+
+EXIT_ERROR = 1
+EXIT_USAGE = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser whose usage errors print one ``error: ...`` line (exit code 2)."""
+
+    def error(self, message: str):  # noqa: D102 - argparse API
+        self.print_usage(sys.stderr)
+        sys.stderr.write(f'error: {message}\n')
+        raise SystemExit(EXIT_USAGE)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog='fogdc',
+        description=(
+            'Fiber-optic gyroscope drift compensator: simulate FOG recordings, analyse their '
+            'noise (Allan deviation), replay bags through the online compensator, convert '
+            'recordings and diagnose simulation/recording mismatches. Rates on the wire are '
+            'rad/s (REP 103); reports use the FOG convention deg/h.'
+        ),
+    )
+    parser.add_argument('--version', action='version', version=f'%(prog)s {__version__}')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND', parser_class=_Parser)
+    for name in COMMANDS:
+        module_name = f'fog_drift_compensator.commands.{name}'
+        try:
+            module = importlib.import_module(module_name)
+        except ModuleNotFoundError as err:
+            if err.name != module_name:
+                raise
+            continue  # subcommand not part of this build
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, 'func', None):
+        parser.print_help(sys.stderr)
+        return EXIT_USAGE
+    try:
+        return int(args.func(args) or 0)
+    except FogDriftError as err:
+        sys.stderr.write(f'error: {err}\n')
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        sys.stderr.write('error: interrupted\n')
+        return 130
+    except (OSError, MemoryError) as err:
+        sys.stderr.write(f'error: {err}\n')
+        return EXIT_ERROR
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Subcommands of ``fogdc``: one module each, with ``add_parser`` and ``run``."""
