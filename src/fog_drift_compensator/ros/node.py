@@ -1,0 +1,552 @@
+"""ROS 2 (Jazzy) node ``fog_drift_compensator``: online FOG drift compensation on a live graph.
+
+The node converts messages, owns the parameters and calls the core
+:class:`~fog_drift_compensator.compensator.Compensator` one sample at a time; the drift
+model, the training gate (``training_mode``), the stationary detector and the Earth-rate
+removal all live in the core, so ``fogdc replay`` on a recorded bag gives the numbers this
+node gives live (DESIGN.md: one pipeline, two drivers).
+
+Topics (names are parameters): ``imu_topic`` (sensor_msgs/Imu, sensor-data QoS) ->
+``output_topic`` (sensor_msgs/Imu, input header, corrected angular_velocity, covariance =
+input covariance + drift variance) and ``drift_topic`` (geometry_msgs/Vector3Stamped);
+optional ``temperature_topic``, ``reference_topic`` (TwistStamped or Odometry) and
+``stationary_topic`` (Bool); ``/diagnostics`` at 1 Hz. Services ``~/reset`` and
+``~/save_state`` (std_srvs/Trigger).
+
+Run: ``fog-drift-node --ros-args --params-file config/fog_drift_compensator.yaml``;
+``fog-drift-node --list-parameters`` prints the parameter table and exits.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+
+import numpy as np
+import rclpy
+import rclpy.exceptions
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TwistStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import (
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
+from rclpy.utilities import remove_ros_args
+from sensor_msgs.msg import Imu, Temperature
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
+
+from fog_drift_compensator.compensator import (
+    RUNTIME_PARAMETERS,
+    Compensator,
+    CompensatorConfig,
+)
+from fog_drift_compensator.errors import ConfigError, FogDriftError, StateFileError
+from fog_drift_compensator.ros import conversions as conv
+from fog_drift_compensator.ros import params as P
+
+NODE_NAME = 'fog_drift_compensator'
+DIAGNOSTICS_PERIOD_S = 1.0
+STALE_AFTER_S = 2.0
+WARN_THROTTLE_S = 5.0
+
+def _plain(value):
+    """rclpy parameter value -> plain Python (arrays as lists)."""
+    if isinstance(value, (list, tuple)) or hasattr(value, 'tolist'):
+        return list(value)
+    return value
+
+
+class FogDriftCompensatorNode(Node):
+    """The ROS layer around one :class:`Compensator`.
+
+    Raises
+    ------
+    ConfigError
+        When the declared parameters (defaults + overrides) do not form a valid
+        ``CompensatorConfig``; ``main`` reports it and exits non-zero.
+    """
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        self._ready = False
+        self._alg: dict = {}
+        self._declare_all()
+
+        alg, _ = P.split(self._values())
+        self._alg = alg
+        try:
+            self._cfg = CompensatorConfig.from_params(alg)
+        except ConfigError as err:
+            raise ConfigError(f'invalid parameters: {err}') from err
+        self._comp = Compensator(self._cfg)
+        self._read_node_params()
+
+        self._timebase = conv.TimeBase(self._jump_threshold_s, self._gap_factor)
+        self._events = dict.fromkeys(conv.EVENTS, 0)
+        self._events.update(non_finite_output=0, state_file_errors=0)
+        self._published = 0
+        self._received = 0
+        self._received_at_last_diag = 0
+        self._last_diag_wall = time.monotonic()
+        self._last_input_wall: float | None = None
+        self._state_status = 'disabled'
+        self._last_save_wall: float | None = None
+
+        # Per-message buffers (no allocation on the hot path beyond what the core does).
+        self._t = np.zeros(1)
+        self._gyro = np.zeros((1, 3))
+        self._accel = np.zeros((1, 3))
+        self._quat = np.zeros((1, 4))
+        self._temp = np.full(1, np.nan)
+        self._ref = np.full((1, 3), np.nan)
+        self._stat = np.zeros(1, dtype=bool)
+        self._temp_value = math.nan
+        self._temp_stamp = -math.inf
+        self._ref_value = (math.nan, math.nan, math.nan)
+        self._ref_stamp = -math.inf
+        self._stat_value = False
+        self._stat_imu_time = -math.inf
+        self._last_imu_stamp = -math.inf
+        self._out = Imu()
+        self._drift_msg = Vector3Stamped()
+        self._cov = self._out.angular_velocity_covariance  # numpy (9,), filled in place
+
+        self._load_state()
+        self._make_io()
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._diag_timer = self.create_timer(
+            DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._steady)
+        self._save_timer = None
+        self._arm_save_timer()
+        self._ready = True
+        self.get_logger().info(
+            f'compensating {self._imu_topic} -> {self._output_topic} '
+            f'(training_mode={alg.get("training_mode", "?")}, state_file='
+            f'{self._state_file or "none"})')
+
+    # ------------------------------------------------------------------ parameters
+    def _declare_all(self) -> None:
+        for name, spec in P.all_specs().items():
+            d = P.descriptor(spec)
+            value = P.default_value(spec)
+            kind = P.ros_type(spec)
+            if value is None or (isinstance(value, list) and not value):
+                # Unset, or an empty list (rclpy would infer BYTE_ARRAY from []): declare
+                # statically typed without a value; _values() maps it back.
+                self.declare_parameter(name, Parameter.Type(kind), d)
+            else:
+                self.declare_parameter(name, value, d)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+    def _values(self) -> dict:
+        out = {}
+        for name in P.all_specs():
+            p = self._parameters[name]
+            if p.type_ == Parameter.Type.NOT_SET:
+                default = P.all_specs()[name].default  # None, NaN (unset) or []
+                out[name] = [] if isinstance(default, (list, tuple)) else default
+            else:
+                out[name] = _plain(p.value)
+        return out
+
+    def _read_node_params(self) -> None:
+        v = self._values()
+        self._imu_topic = v['imu_topic']
+        self._temperature_topic = v['temperature_topic']
+        self._reference_topic = v['reference_topic']
+        self._reference_type = v['reference_type']
+        self._stationary_topic = v['stationary_topic']
+        self._output_topic = v['output_topic']
+        self._drift_topic = v['drift_topic']
+        self._output_reliability = v['output_reliability']
+        self._state_file = v['state_file']
+        self._apply_runtime_node_params(v)
+        for name in ('reference_type', 'output_reliability', 'mounting'):
+            reason = P.validate_node_value(name, v[name])
+            if reason:
+                raise ConfigError(f'invalid parameters: {reason}')
+        if not self._imu_topic or not self._output_topic:
+            raise ConfigError('invalid parameters: imu_topic and output_topic must be set')
+
+    def _apply_runtime_node_params(self, v: dict) -> None:
+        if 'save_period_s' in v:
+            self._save_period_s = float(v['save_period_s'])
+        if 'mounting' in v:
+            m = v['mounting']
+            self._mounting = None if m is None else np.asarray(m, dtype=float).reshape(1, 4)
+        if 'reference_timeout_s' in v:
+            self._reference_timeout_s = float(v['reference_timeout_s'])
+        if 'stationary_timeout_s' in v:
+            self._stationary_timeout_s = float(v['stationary_timeout_s'])
+        if 'temperature_timeout_s' in v:
+            self._temperature_timeout_s = float(v['temperature_timeout_s'])
+        if 'time_jump_threshold_s' in v:
+            self._jump_threshold_s = float(v['time_jump_threshold_s'])
+            if hasattr(self, '_timebase'):
+                self._timebase.jump_threshold_s = self._jump_threshold_s
+        if 'gap_factor' in v:
+            self._gap_factor = float(v['gap_factor'])
+            if hasattr(self, '_timebase'):
+                self._timebase.gap_factor = self._gap_factor
+
+    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Cross-field validation (rclpy already checked type, range and read_only).
+
+        Algorithm parameters are validated as a whole ``CompensatorConfig``; runtime ones
+        then go to ``Compensator.set_runtime`` (effective from the next sample). Any
+        refusal leaves every value as it was.
+        """
+        if not self._ready:
+            return SetParametersResult(successful=True)  # declaration: checked as a whole
+        changes = {p.name: (None if p.type_ == Parameter.Type.NOT_SET else _plain(p.value))
+                   for p in parameters}
+        for name, value in changes.items():
+            reason = P.validate_node_value(name, value)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+        alg, node = P.split(changes)
+        if alg:
+            not_runtime = sorted(set(alg) - RUNTIME_PARAMETERS)
+            if not_runtime:
+                return SetParametersResult(
+                    successful=False,
+                    reason=f'{", ".join(not_runtime)}: structural, set at start only')
+            merged = {**self._alg, **alg}
+            try:
+                CompensatorConfig.from_params(merged)
+                self._comp.set_runtime(**alg)
+            except ConfigError as err:
+                return SetParametersResult(successful=False, reason=str(err))
+            self._alg = merged
+            self.get_logger().info(
+                'runtime parameters applied: '
+                + ', '.join(f'{k}={v!r}' for k, v in alg.items()))
+        if node:
+            self._apply_runtime_node_params(node)
+            if 'save_period_s' in node:
+                self._arm_save_timer()
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ graph wiring
+    def _make_io(self) -> None:
+        rel = (ReliabilityPolicy.RELIABLE if self._output_reliability == 'reliable'
+               else ReliabilityPolicy.BEST_EFFORT)
+        out_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=rel)
+        self._pub = self.create_publisher(Imu, self._output_topic, out_qos)
+        self._drift_pub = (self.create_publisher(Vector3Stamped, self._drift_topic, out_qos)
+                           if self._drift_topic else None)
+        self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(Imu, self._imu_topic, self._on_imu, qos_profile_sensor_data)
+        if self._temperature_topic:
+            self.create_subscription(Temperature, self._temperature_topic,
+                                     self._on_temperature, qos_profile_sensor_data)
+        if self._reference_topic:
+            if self._reference_type == 'odometry':
+                self.create_subscription(Odometry, self._reference_topic,
+                                         self._on_odometry, qos_profile_sensor_data)
+            else:
+                self.create_subscription(TwistStamped, self._reference_topic,
+                                         self._on_twist, qos_profile_sensor_data)
+        if self._stationary_topic:
+            self.create_subscription(Bool, self._stationary_topic, self._on_stationary,
+                                     qos_profile_sensor_data)
+        self.create_service(Trigger, '~/reset', self._srv_reset)
+        self.create_service(Trigger, '~/save_state', self._srv_save_state)
+
+    # ------------------------------------------------------------------ inputs
+    def _on_temperature(self, msg: Temperature) -> None:
+        self._temp_value = msg.temperature
+        self._temp_stamp = conv.stamp_to_s(msg.header.stamp)
+
+    def _on_twist(self, msg: TwistStamped) -> None:
+        a = msg.twist.angular
+        self._ref_value = (a.x, a.y, a.z)
+        self._ref_stamp = conv.stamp_to_s(msg.header.stamp)
+
+    def _on_odometry(self, msg: Odometry) -> None:
+        a = msg.twist.twist.angular
+        self._ref_value = (a.x, a.y, a.z)
+        self._ref_stamp = conv.stamp_to_s(msg.header.stamp)
+
+    def _on_stationary(self, msg: Bool) -> None:
+        self._stat_value = bool(msg.data)
+        self._stat_imu_time = self._last_imu_stamp  # Bool has no stamp: age in IMU time
+
+    def _on_imu(self, msg: Imu) -> None:
+        """Hot path: one Imu in, at most one corrected Imu and one drift out."""
+        self._received += 1
+        self._last_input_wall = time.monotonic()
+        t_raw = conv.stamp_to_s(msg.header.stamp)
+        t_core, event = self._timebase.update(t_raw)
+        if event is not None:
+            self._on_stamp_event(event, t_raw)
+        self._last_imu_stamp = t_raw
+        self._t[0] = t_core
+        av = msg.angular_velocity
+        g = self._gyro
+        g[0, 0] = av.x
+        g[0, 1] = av.y
+        g[0, 2] = av.z
+        la = msg.linear_acceleration
+        a = self._accel
+        a[0, 0] = la.x
+        a[0, 1] = la.y
+        a[0, 2] = la.z
+        if conv.orientation_into(msg, self._quat[0]):
+            quat = self._quat
+        else:
+            quat = self._mounting
+        temp = None
+        if self._temperature_topic:
+            fresh = abs(t_raw - self._temp_stamp) <= self._temperature_timeout_s
+            self._temp[0] = self._temp_value if fresh else math.nan
+            temp = self._temp
+        ref = None
+        if self._reference_topic:
+            r = self._ref
+            if abs(t_raw - self._ref_stamp) <= self._reference_timeout_s:
+                r[0, 0], r[0, 1], r[0, 2] = self._ref_value
+            else:
+                r[0, 0] = r[0, 1] = r[0, 2] = math.nan
+            ref = r
+        stat = None
+        if self._stationary_topic:
+            self._stat[0] = self._stat_value and (
+                t_raw - self._stat_imu_time <= self._stationary_timeout_s)
+            stat = self._stat
+
+        res = self._comp.process(
+            self._t, g, accel_mps2=a, temperature_degC=temp, orientation_xyzw=quat,
+            reference_radps=ref, stationary=stat)
+        if not res.valid[0]:
+            self.get_logger().warning(
+                f'input rejected by the compensator (stamp {t_raw:.9f} s); see /diagnostics',
+                throttle_duration_sec=WARN_THROTTLE_S)
+            return
+        c = res.corrected_radps[0]
+        d = res.drift_radps[0]
+        cx, cy, cz = c[0], c[1], c[2]
+        dx, dy, dz = d[0], d[1], d[2]
+        if not (math.isfinite(cx + cy + cz) and math.isfinite(dx + dy + dz)):
+            self._events['non_finite_output'] += 1
+            self.get_logger().error(
+                'compensator returned a non-finite rate: sample not published',
+                throttle_duration_sec=WARN_THROTTLE_S)
+            return
+        out = self._out
+        out.header = msg.header
+        out.orientation = msg.orientation
+        out.orientation_covariance = msg.orientation_covariance
+        out.linear_acceleration = la
+        out.linear_acceleration_covariance = msg.linear_acceleration_covariance
+        ov = out.angular_velocity
+        ov.x = cx
+        ov.y = cy
+        ov.z = cz
+        conv.covariance_into(msg.angular_velocity_covariance, res.drift_std_radps, self._cov)
+        self._pub.publish(out)
+        if self._drift_pub is not None:
+            dm = self._drift_msg
+            dm.header = msg.header
+            v = dm.vector
+            v.x = dx
+            v.y = dy
+            v.z = dz
+            self._drift_pub.publish(dm)
+        self._published += 1
+
+    def _on_stamp_event(self, event: str, t_raw: float) -> None:
+        self._events[event] += 1
+        log = self.get_logger()
+        if event == conv.EVENT_JUMP_BACKWARDS:
+            log.warning(f'time jumped backwards to {t_raw:.3f} s (bag loop or clock reset): '
+                        'time base reset, model kept', throttle_duration_sec=WARN_THROTTLE_S)
+        elif event == conv.EVENT_GAP:
+            log.warning(f'gap in the input before {t_raw:.3f} s',
+                        throttle_duration_sec=WARN_THROTTLE_S)
+        elif event == conv.EVENT_RATE_CHANGE:
+            log.warning(f'input rate changed to {self._timebase.nominal_rate_hz:.1f} Hz',
+                        throttle_duration_sec=WARN_THROTTLE_S)
+        else:
+            log.warning(f'{event.replace("_", " ")} at {t_raw:.9f} s: sample rejected',
+                        throttle_duration_sec=WARN_THROTTLE_S)
+
+    # ------------------------------------------------------------------ services, state
+    def _srv_reset(self, request, response):
+        self._comp.reset()
+        self._timebase.reset()
+        response.success = True
+        response.message = 'model and time base reset'
+        self.get_logger().info(response.message)
+        return response
+
+    def _srv_save_state(self, request, response):
+        if not self._state_file:
+            response.success = False
+            response.message = 'state_file is not set'
+            return response
+        ok, message = self.save_state()
+        response.success = ok
+        response.message = message
+        return response
+
+    def save_state(self) -> tuple[bool, str]:
+        """Save the model to ``state_file`` (atomic in the core); (ok, message)."""
+        if not self._state_file:
+            return False, 'state_file is not set'
+        try:
+            self._comp.save_state(self._state_file)
+        except (FogDriftError, OSError) as err:
+            self._events['state_file_errors'] += 1
+            self._state_status = f'save failed: {err}'
+            self.get_logger().error(f'cannot save state to {self._state_file}: {err}',
+                                    throttle_duration_sec=WARN_THROTTLE_S)
+            return False, str(err)
+        self._last_save_wall = time.monotonic()
+        self._state_status = 'saved'
+        return True, f'state saved to {self._state_file}'
+
+    def _load_state(self) -> None:
+        path = self._state_file
+        if not path:
+            return
+        if not os.path.exists(path):
+            self._state_status = 'no saved state yet'
+            self.get_logger().info(f'no state in {path} yet: starting from scratch')
+            return
+        try:
+            self._comp.load_state(path)
+        except (StateFileError, OSError, ValueError) as err:
+            self._events['state_file_errors'] += 1
+            self._state_status = f'ignored: {err}'
+            self.get_logger().error(f'state file {path} ignored: {err}')
+            return
+        self._state_status = 'loaded'
+        self.get_logger().info(f'state loaded from {path}')
+
+    def _arm_save_timer(self) -> None:
+        if self._save_timer is not None:
+            self.destroy_timer(self._save_timer)
+            self._save_timer = None
+        if self._state_file and self._save_period_s > 0.0:
+            self._save_timer = self.create_timer(
+                self._save_period_s, self.save_state, clock=self._steady)
+
+    def close(self) -> None:
+        """Final save at shutdown (the state is the one of the last processed sample)."""
+        if self._state_file:
+            ok, message = self.save_state()
+            if ok:
+                self.get_logger().info(message)
+
+    # ------------------------------------------------------------------ diagnostics
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        period = max(now - self._last_diag_wall, 1e-9)
+        rate = (self._received - self._received_at_last_diag) / period
+        self._received_at_last_diag = self._received
+        self._last_diag_wall = now
+        st = self._comp.stats
+        state = str(st.get('state', 'unknown'))
+        status = DiagnosticStatus()
+        status.name = f'{self.get_name()}: drift compensation'
+        status.hardware_id = self._out.header.frame_id or self._imu_topic
+        stale = self._last_input_wall is None or now - self._last_input_wall > STALE_AFTER_S
+        if stale:
+            status.level = DiagnosticStatus.STALE
+            status.message = f'no input on {self._imu_topic}'
+        elif state == 'degraded' or self._events['non_finite_output']:
+            status.level = DiagnosticStatus.WARN
+            status.message = state
+        else:
+            status.level = DiagnosticStatus.OK
+            status.message = state.replace('_', ' ')
+        values = [
+            ('state', state),
+            ('samples_seen', st.get('samples_seen', 0)),
+            ('samples_trained', st.get('samples_trained', 0)),
+            ('samples_received', self._received),
+            ('samples_published', self._published),
+            ('input_rate_hz', f'{rate:.1f}'),
+            ('nominal_rate_hz', f'{self._timebase.nominal_rate_hz:.1f}'),
+            ('core_input_rate_hz', _num(st.get('input_rate_hz', math.nan))),
+        ]
+        resid = np.asarray(st.get('training_residual_radps', [math.nan] * 3), dtype=float)
+        for axis, r in zip('xyz', resid.ravel(), strict=False):
+            values.append((f'training_residual_{axis}_radps', _num(r)))
+        for reason, count in sorted(dict(st.get('rejected', {})).items()):
+            values.append((f'rejected_{reason}', count))
+        for event, count in self._events.items():
+            values.append((f'events_{event}', count))
+        values.append(('state_file', self._state_file or 'none'))
+        values.append(('state_file_status', self._state_status))
+        if self._last_save_wall is not None:
+            values.append(('last_save_age_s', f'{now - self._last_save_wall:.1f}'))
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [status]
+        self._diag_pub.publish(arr)
+
+
+def _num(x) -> str:
+    try:
+        return f'{float(x):.6g}'
+    except (TypeError, ValueError):
+        return str(x)
+
+
+def _parse_cli(argv: list[str]) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog='fog-drift-node',
+        description=(
+            'ROS 2 node fog_drift_compensator: online FOG drift compensation. ROS arguments '
+            'go after --ros-args, e.g. fog-drift-node --ros-args --params-file '
+            'config/fog_drift_compensator.yaml -r /imu/data_raw:=/my_imu/data'),
+    )
+    parser.add_argument('--list-parameters', action='store_true',
+                        help='print the parameter table (Markdown) and exit')
+    return parser.parse_args(argv)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point ``fog-drift-node`` (Jazzy shutdown pattern)."""
+    argv = list(sys.argv if args is None else ['fog-drift-node', *args])
+    cli = _parse_cli(remove_ros_args(argv)[1:])
+    if cli.list_parameters:
+        sys.stdout.write(P.parameter_table_markdown())
+        return 0
+    rclpy.init(args=argv)
+    node = None
+    rc = 0
+    try:
+        node = FogDriftCompensatorNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ConfigError, rclpy.exceptions.InvalidParameterTypeException,
+            rclpy.exceptions.InvalidParameterValueException) as err:
+        sys.stderr.write(f'error: {err}\n')
+        rc = 1
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return rc
+
+
+if __name__ == '__main__':
+    sys.exit(main())
