@@ -1,0 +1,499 @@
+"""Vectorised MCAP writer for ROS 2 bags (``ros2`` profile, ``cdr`` message encoding).
+
+The python ``mcap`` writer frames one message at a time (tens of µs each), far too slow for
+10^6 IMU samples. Here messages with a fixed ``frame_id`` have a constant CDR size, so all
+records of a batch are built at once as one structured numpy array (MCAP message record
+header followed by the CDR payload) and chunks are cut from it in bulk. Framing follows the
+MCAP specification (https://mcap.dev/spec): magic, Header, data section (Schema and Channel
+records, Chunks each followed by their MessageIndex records), DataEnd, summary section
+(Schemas, Channels, Statistics, ChunkIndexes), SummaryOffsets, Footer, magic.
+
+Schemas are ``ros2msg`` with the full message definition text taken from the rosbags
+typestore for ROS 2 Jazzy, so ``rosbags`` (AnyReader), the ``mcap`` reader (with
+``mcap-ros2-support``) and Foxglove decode the messages without the ROS install.
+
+The output is written to a temporary file in the destination directory and moved into place
+with ``os.replace`` only when the writer is closed without an exception.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import tempfile
+import zlib
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+
+from fog_drift_compensator import __version__
+from fog_drift_compensator.errors import BagWriteError
+from fog_drift_compensator.io.types import ImuArrays, ScalarArrays, Vector3Arrays
+
+try:  # pragma: no cover - depends on the environment
+    import zstandard as _zstd
+except ImportError:  # pragma: no cover
+    _zstd = None
+try:  # pragma: no cover
+    import lz4.frame as _lz4
+except ImportError:  # pragma: no cover
+    _lz4 = None
+
+__all__ = ['McapWriter', 'MAGIC', 'cdr_fixed_dtype', 'msgdef']
+
+MAGIC = b'\x89MCAP0\r\n'
+_OP_HEADER = 0x01
+_OP_FOOTER = 0x02
+_OP_SCHEMA = 0x03
+_OP_CHANNEL = 0x04
+_OP_MESSAGE = 0x05
+_OP_CHUNK = 0x06
+_OP_MESSAGE_INDEX = 0x07
+_OP_CHUNK_INDEX = 0x08
+_OP_STATISTICS = 0x0B
+_OP_SUMMARY_OFFSET = 0x0E
+_OP_DATA_END = 0x0F
+
+#: Message record header: opcode u8, length u64, channel_id u16, sequence u32,
+#: log_time u64, publish_time u64 (MCAP spec, "Message (op=0x05)").
+_MSG_HEADER_SIZE = 1 + 8 + 2 + 4 + 8 + 8
+
+IMU = 'sensor_msgs/msg/Imu'
+TEMPERATURE = 'sensor_msgs/msg/Temperature'
+VECTOR3_STAMPED = 'geometry_msgs/msg/Vector3Stamped'
+MAGNETIC_FIELD = 'sensor_msgs/msg/MagneticField'
+
+_TYPESTORE = None
+
+
+def _typestore():
+    global _TYPESTORE
+    if _TYPESTORE is None:
+        from rosbags.typesys import Stores, get_typestore
+
+        _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+    return _TYPESTORE
+
+
+def msgdef(msgtype: str) -> str:
+    """Full ``ros2msg`` definition text of ``msgtype`` (dependencies appended), Jazzy.
+
+    Raises
+    ------
+    BagWriteError
+        If the type is unknown to the rosbags Jazzy typestore.
+    """
+    store = _typestore()
+    try:
+        text, _ = store.generate_msgdef(msgtype, ros_version=2)
+    except Exception as err:  # rosbags raises its own TypesysError / KeyError
+        raise BagWriteError(f'unknown message type {msgtype!r}: {err}') from err
+    return text
+
+
+def _s(text: str) -> bytes:
+    raw = text.encode('utf-8')
+    return struct.pack('<I', len(raw)) + raw
+
+
+def _record(opcode: int, body: bytes) -> bytes:
+    return struct.pack('<BQ', opcode, len(body)) + body
+
+
+def cdr_fixed_dtype(frame_id: str, n_float64: int) -> tuple[np.dtype, int]:
+    """Packed dtype of one MCAP message record whose CDR payload is header + float64s.
+
+    Every message type written here is ``std_msgs/Header`` followed only by float64 fields,
+    so for a fixed ``frame_id`` the CDR payload has a constant size: encapsulation header
+    (4 bytes, little-endian CDR), ``stamp.sec`` int32, ``stamp.nanosec`` uint32, the string
+    (uint32 length incl. NUL, bytes, NUL), padding to 8-byte alignment relative to the end
+    of the encapsulation header, then the doubles.
+
+    Returns
+    -------
+    dtype : structured dtype with fields ``op, length, channel, sequence, log_time,
+        publish_time, encap, sec, nanosec, str_len, frame, values``.
+    payload_size : size of the CDR payload in bytes.
+    """
+    name = frame_id.encode('utf-8') + b'\x00'
+    pos = 4 + 4 + 4 + len(name)  # relative to CDR origin (after the 4-byte encapsulation)
+    pad = (-pos) % 8
+    frame_len = len(name) + pad
+    payload = 4 + pos + pad + 8 * n_float64
+    names = ['op', 'length', 'channel', 'sequence', 'log_time', 'publish_time', 'encap',
+             'sec', 'nanosec', 'str_len', 'frame', 'values']
+    formats = ['u1', '<u8', '<u2', '<u4', '<u8', '<u8', 'V4', '<i4', '<u4', '<u4',
+               f'V{frame_len}', ('<f8', (n_float64,))]
+    offsets = [0, 1, 9, 11, 15, 23, 31, 35, 39, 43, 47, 47 + frame_len]
+    dtype = np.dtype({'names': names, 'formats': formats, 'offsets': offsets,
+                      'itemsize': _MSG_HEADER_SIZE + payload})
+    return dtype, payload
+
+
+class _Pending:
+    """Per-channel buffer of message records not yet flushed into a chunk."""
+
+    __slots__ = ('parts', 'times', 'nbytes')
+
+    def __init__(self) -> None:
+        self.parts: list[np.ndarray] = []  # (n, record_size) uint8 records
+        self.times: list[np.ndarray] = []
+        self.nbytes = 0
+
+
+class McapWriter:
+    """Write ROS 2 messages to an MCAP file, vectorised; use as a context manager.
+
+    Parameters
+    ----------
+    path : destination ``.mcap`` file; replaced atomically on a clean ``close()``.
+    compression : ``'zstd'``, ``'lz4'``, ``'none'`` or ``'auto'`` (zstd, else lz4, else none).
+    chunk_size : target uncompressed chunk size in bytes (bounded memory per channel).
+    zstd_level : zstd level (1 is several times faster than the default 3 for similar size
+        on noisy float data).
+
+    Notes
+    -----
+    Each ``write_*`` method may be called repeatedly with consecutive batches (streaming);
+    memory stays bounded by ``chunk_size`` per channel plus the batch being written. Log and
+    publish times of a message are its header stamp. Sequence numbers count per channel.
+    """
+
+    def __init__(self, path: str | os.PathLike, *, compression: str = 'auto',
+                 chunk_size: int = 4 << 20, zstd_level: int = 1) -> None:
+        self.path = Path(path)
+        if compression == 'auto':
+            compression = 'zstd' if _zstd is not None else ('lz4' if _lz4 is not None else '')
+        elif compression == 'none':
+            compression = ''
+        if compression == 'zstd' and _zstd is None:
+            raise BagWriteError('zstd compression requested but zstandard is not installed')
+        if compression == 'lz4' and _lz4 is None:
+            raise BagWriteError('lz4 compression requested but lz4 is not installed')
+        if compression not in ('', 'zstd', 'lz4'):
+            raise BagWriteError(f'unknown compression {compression!r} (zstd, lz4, none, auto)')
+        self.compression = compression
+        self.chunk_size = int(chunk_size)
+        self._zstd_level = int(zstd_level)
+        self._pool = ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1)))
+        self._jobs: list = []
+        self._max_jobs = 8
+        directory = self.path.parent if str(self.path.parent) else Path('.')
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f'.{self.path.name}.', suffix='.tmp',
+                                       dir=directory)
+        except OSError as err:
+            raise BagWriteError(f'cannot write {str(self.path)!r}: {err.strerror}') from err
+        self._tmp = Path(tmp)
+        self._fh = os.fdopen(fd, 'wb')
+        self._pos = 0
+        self._closed = False
+        self._schemas: dict[str, tuple[int, bytes]] = {}  # msgtype -> (id, record)
+        self._channels: dict[str, tuple[int, str, bytes]] = {}  # topic -> (id, type, record)
+        self._pending: dict[int, _Pending] = {}
+        self._seq: dict[int, int] = {}
+        self._counts: dict[int, int] = {}
+        self._chunk_indexes: list[bytes] = []
+        self._t_start: int | None = None
+        self._t_end: int | None = None
+        self._emit(MAGIC)
+        self._emit(_record(_OP_HEADER, _s('ros2') + _s(f'fog_drift_compensator/{__version__}')))
+
+    # -- context manager ----------------------------------------------------------------
+    def __enter__(self) -> McapWriter:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+    # -- low level ----------------------------------------------------------------------
+    def _emit(self, data: bytes | memoryview) -> None:
+        try:
+            self._fh.write(data)
+        except OSError as err:
+            self.abort()
+            raise BagWriteError(f'cannot write {str(self.path)!r}: {err.strerror}') from err
+        self._pos += len(data)
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise BagWriteError(f'McapWriter for {str(self.path)!r} is already closed')
+
+    def _channel(self, topic: str, msgtype: str) -> int:
+        if topic in self._channels:
+            cid, known, _ = self._channels[topic]
+            if known != msgtype:
+                raise BagWriteError(f'topic {topic!r} already has type {known!r}, not {msgtype!r}')
+            return cid
+        if msgtype not in self._schemas:
+            sid = len(self._schemas) + 1
+            body = (struct.pack('<H', sid) + _s(msgtype) + _s('ros2msg')
+                    + _s(msgdef(msgtype)))  # data is length-prefixed bytes, same framing
+            rec = _record(_OP_SCHEMA, body)
+            self._schemas[msgtype] = (sid, rec)
+            self._emit(rec)
+        sid = self._schemas[msgtype][0]
+        cid = len(self._channels)
+        body = (struct.pack('<HH', cid, sid) + _s(topic) + _s('cdr')
+                + struct.pack('<I', 0))  # empty metadata map
+        rec = _record(_OP_CHANNEL, body)
+        self._channels[topic] = (cid, msgtype, rec)
+        self._emit(rec)
+        self._pending[cid] = _Pending()
+        self._seq[cid] = 0
+        self._counts[cid] = 0
+        return cid
+
+    def _compress(self, raw: bytes) -> tuple[int, bytes]:
+        """(CRC-32 of the uncompressed records, compressed records); thread-safe."""
+        crc = zlib.crc32(raw)
+        if self.compression == 'zstd':
+            return crc, _zstd.ZstdCompressor(level=self._zstd_level).compress(raw)
+        if self.compression == 'lz4':
+            return crc, _lz4.compress(raw)
+        return crc, raw
+
+    def _write_chunk(self, cid: int, records: bytes, rec_offsets: np.ndarray,
+                     times: np.ndarray) -> None:
+        """Queue one chunk of channel ``cid``; compression and CRC run in a worker thread."""
+        job = self._pool.submit(self._compress, records)
+        self._jobs.append((cid, len(records), rec_offsets, times, job))
+        if len(self._jobs) > self._max_jobs:
+            self._drain(self._max_jobs // 2)
+
+    def _drain(self, keep: int = 0) -> None:
+        """Write queued chunks (in submission order) until at most ``keep`` remain."""
+        while len(self._jobs) > keep:
+            cid, size, rec_offsets, times, job = self._jobs.pop(0)
+            crc, compressed = job.result()
+            self._emit_chunk(cid, size, crc, compressed, rec_offsets, times)
+
+    def _emit_chunk(self, cid: int, size: int, crc: int, compressed: bytes,
+                    rec_offsets: np.ndarray, times: np.ndarray) -> None:
+        """Chunk record, then its MessageIndex record; remember the ChunkIndex."""
+        t0, t1 = int(times.min()), int(times.max())
+        head = struct.pack('<QQQI', t0, t1, size, crc)
+        head += _s(self.compression) + struct.pack('<Q', len(compressed))
+        chunk_start = self._pos
+        self._emit(struct.pack('<BQ', _OP_CHUNK, len(head) + len(compressed)) + head)
+        self._emit(compressed)
+        chunk_length = self._pos - chunk_start
+        # MessageIndex: channel_id u16, records: u32 byte length + (timestamp, offset) pairs
+        index = np.empty((len(times), 2), dtype='<u8')
+        index[:, 0] = times
+        index[:, 1] = rec_offsets
+        body = struct.pack('<HI', cid, index.nbytes) + index.tobytes()
+        mi_start = self._pos
+        self._emit(_record(_OP_MESSAGE_INDEX, body))
+        mi_length = self._pos - mi_start
+        ci = struct.pack('<QQQQ', t0, t1, chunk_start, chunk_length)
+        ci += struct.pack('<I', 10) + struct.pack('<HQ', cid, mi_start)
+        ci += struct.pack('<Q', mi_length) + _s(self.compression)
+        ci += struct.pack('<QQ', len(compressed), size)
+        self._chunk_indexes.append(_record(_OP_CHUNK_INDEX, ci))
+        self._t_start = t0 if self._t_start is None else min(self._t_start, t0)
+        self._t_end = t1 if self._t_end is None else max(self._t_end, t1)
+
+    def _flush(self, cid: int) -> None:
+        pend = self._pending[cid]
+        if not pend.parts:
+            return
+        offsets = []
+        base = 0
+        for part in pend.parts:
+            n, rec = part.shape
+            offsets.append(base + rec * np.arange(n, dtype=np.uint64))
+            base += n * rec
+        records = b''.join(p.tobytes() for p in pend.parts)
+        self._write_chunk(cid, records, np.concatenate(offsets), np.concatenate(pend.times))
+        self._pending[cid] = _Pending()
+
+    def _add_records(self, cid: int, recs: np.ndarray, times: np.ndarray) -> None:
+        """Queue (n, record_size) uint8 records; cut full chunks in bulk."""
+        rec_size = recs.shape[1]
+        per_chunk = max(1, self.chunk_size // rec_size)
+        pend = self._pending[cid]
+        start = 0
+        n = recs.shape[0]
+        room = max(0, per_chunk - pend.nbytes // rec_size) if pend.parts else per_chunk
+        while start < n:
+            take = min(room, n - start)
+            pend.parts.append(recs[start:start + take])
+            pend.times.append(times[start:start + take])
+            pend.nbytes += take * rec_size
+            start += take
+            if pend.nbytes >= per_chunk * rec_size:
+                self._flush(cid)
+                pend = self._pending[cid]
+            room = per_chunk
+
+    def _write_fixed(self, topic: str, msgtype: str, stamp_ns: np.ndarray, frame_id: str,
+                     columns: list[np.ndarray]) -> None:
+        self._check_open()
+        stamp_ns = np.asarray(stamp_ns, dtype=np.int64).reshape(-1)
+        n = stamp_ns.shape[0]
+        blocks = []
+        for col in columns:
+            col = np.asarray(col, dtype=np.float64)
+            if col.shape[0] != n:
+                raise BagWriteError(f'{topic}: field arrays must have {n} rows like stamp_ns, '
+                                    f'got shape {col.shape}')
+            blocks.append(col.reshape(n, -1))
+        cid = self._channel(topic, msgtype)
+        if n == 0:
+            return
+        if np.any(stamp_ns < 0):
+            raise BagWriteError(f'{topic}: negative stamps cannot be written')
+        values = np.concatenate(blocks, axis=1) if len(blocks) > 1 else blocks[0]
+        dtype, payload = cdr_fixed_dtype(frame_id, values.shape[1])
+        rec = np.zeros(n, dtype=dtype)
+        rec['op'] = _OP_MESSAGE
+        rec['length'] = dtype.itemsize - 9
+        rec['channel'] = cid
+        seq0 = self._seq[cid]
+        rec['sequence'] = (seq0 + np.arange(n, dtype=np.uint64)) & 0xFFFFFFFF
+        rec['log_time'] = stamp_ns
+        rec['publish_time'] = stamp_ns
+        rec['encap'] = np.void(b'\x00\x01\x00\x00')
+        rec['sec'] = stamp_ns // 1_000_000_000
+        rec['nanosec'] = stamp_ns % 1_000_000_000
+        name = frame_id.encode('utf-8')
+        rec['str_len'] = len(name) + 1
+        frame_len = dtype.fields['frame'][0].itemsize
+        rec['frame'] = np.void(name + b'\x00' * (frame_len - len(name)))
+        rec['values'] = values
+        self._seq[cid] = seq0 + n
+        self._counts[cid] += n
+        self._add_records(cid, rec.view(np.uint8).reshape(n, dtype.itemsize), stamp_ns)
+
+    # -- public API ---------------------------------------------------------------------
+    def write_imu(self, topic: str, arrays: ImuArrays) -> None:
+        """Append ``sensor_msgs/msg/Imu`` messages (orientation, rad/s, m/s^2)."""
+        n = len(arrays)
+        z9 = np.zeros((n, 9))
+        self._write_fixed(topic, IMU, arrays.stamp_ns, arrays.frame_id, [
+            arrays.orientation,
+            z9 if arrays.orientation_covariance is None else arrays.orientation_covariance,
+            arrays.angular_velocity,
+            z9 if arrays.angular_velocity_covariance is None
+            else arrays.angular_velocity_covariance,
+            arrays.linear_acceleration,
+            z9 if arrays.linear_acceleration_covariance is None
+            else arrays.linear_acceleration_covariance,
+        ])
+
+    def write_temperature(self, topic: str, arrays: ScalarArrays) -> None:
+        """Append ``sensor_msgs/msg/Temperature`` messages (``value`` in degC)."""
+        n = len(arrays)
+        var = np.zeros(n) if arrays.variance is None else arrays.variance
+        self._write_fixed(topic, TEMPERATURE, arrays.stamp_ns, arrays.frame_id,
+                          [arrays.value, var])
+
+    def write_vector3(self, topic: str, arrays: Vector3Arrays) -> None:
+        """Append ``geometry_msgs/msg/Vector3Stamped`` messages."""
+        self._write_fixed(topic, VECTOR3_STAMPED, arrays.stamp_ns, arrays.frame_id,
+                          [arrays.xyz])
+
+    def write_magnetic_field(self, topic: str, arrays: Vector3Arrays) -> None:
+        """Append ``sensor_msgs/msg/MagneticField`` messages (tesla)."""
+        n = len(arrays)
+        cov = np.zeros((n, 9)) if arrays.covariance is None else arrays.covariance
+        self._write_fixed(topic, MAGNETIC_FIELD, arrays.stamp_ns, arrays.frame_id,
+                          [arrays.xyz, cov])
+
+    def write_raw(self, topic: str, msgtype: str, stamp_ns, payloads: list[bytes]) -> None:
+        """Append already CDR-serialised messages of any Jazzy type (one record each)."""
+        self._check_open()
+        stamp_ns = np.asarray(stamp_ns, dtype=np.int64).reshape(-1)
+        if len(payloads) != stamp_ns.shape[0]:
+            raise BagWriteError(f'{topic}: {len(payloads)} payloads for {stamp_ns.shape[0]} '
+                                'stamps')
+        cid = self._channel(topic, msgtype)
+        if not payloads:
+            return
+        if np.any(stamp_ns < 0):
+            raise BagWriteError(f'{topic}: negative stamps cannot be written')
+        start = 0
+        while start < len(payloads):  # groups of about chunk_size bytes
+            parts, offs, size, stop = [], [], 0, start
+            while stop < len(payloads) and (size < self.chunk_size or stop == start):
+                seq = (self._seq[cid] + stop) & 0xFFFFFFFF
+                data = bytes(payloads[stop])
+                t = int(stamp_ns[stop])
+                head = struct.pack('<BQHIQQ', _OP_MESSAGE, 22 + len(data), cid, seq, t, t)
+                offs.append(size)
+                parts.append(head)
+                parts.append(data)
+                size += len(head) + len(data)
+                stop += 1
+            self._flush(cid)
+            records = b''.join(parts)
+            self._write_chunk(cid, records, np.asarray(offs, dtype=np.uint64),
+                              stamp_ns[start:stop])
+            start = stop
+        self._seq[cid] += len(payloads)
+        self._counts[cid] += len(payloads)
+
+    def close(self) -> None:
+        """Flush, write the summary and footer, and move the file into place."""
+        if self._closed:
+            return
+        for cid in list(self._pending):
+            self._flush(cid)
+        self._drain()
+        self._pool.shutdown()
+        self._emit(_record(_OP_DATA_END, struct.pack('<I', 0)))
+        summary_start = self._pos
+        crc = 0
+        groups: list[tuple[int, int, int]] = []
+
+        def group(opcode: int, recs: list[bytes]) -> None:
+            nonlocal crc
+            if not recs:
+                return
+            blob = b''.join(recs)
+            groups.append((opcode, self._pos, len(blob)))
+            crc = zlib.crc32(blob, crc)
+            self._emit(blob)
+
+        group(_OP_SCHEMA, [rec for _, rec in self._schemas.values()])
+        group(_OP_CHANNEL, [rec for _, _, rec in self._channels.values()])
+        counts = b''.join(struct.pack('<HQ', cid, c) for cid, c in self._counts.items())
+        stats = struct.pack('<QHIIIIQQ', sum(self._counts.values()), len(self._schemas),
+                            len(self._channels), 0, 0, len(self._chunk_indexes),
+                            self._t_start or 0, self._t_end or 0)
+        stats += struct.pack('<I', len(counts)) + counts
+        group(_OP_STATISTICS, [_record(_OP_STATISTICS, stats)])
+        group(_OP_CHUNK_INDEX, self._chunk_indexes)
+        summary_offset_start = self._pos
+        offs = b''.join(_record(_OP_SUMMARY_OFFSET, struct.pack('<BQQ', *g)) for g in groups)
+        crc = zlib.crc32(offs, crc)
+        self._emit(offs)
+        footer_head = struct.pack('<BQQQ', _OP_FOOTER, 20, summary_start, summary_offset_start)
+        crc = zlib.crc32(footer_head, crc)
+        self._emit(footer_head + struct.pack('<I', crc) + MAGIC)
+        self._closed = True
+        try:
+            self._fh.close()
+            os.replace(self._tmp, self.path)
+        except OSError as err:
+            self._tmp.unlink(missing_ok=True)
+            raise BagWriteError(f'cannot write {str(self.path)!r}: {err.strerror}') from err
+
+    def abort(self) -> None:
+        """Discard everything: close and delete the temporary file."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._pool.shutdown(cancel_futures=True)
+            self._jobs.clear()
+            self._fh.close()
+        finally:
+            self._tmp.unlink(missing_ok=True)
