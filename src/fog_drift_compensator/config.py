@@ -1,0 +1,223 @@
+"""Compensator configuration: one table of parameters shared by the core, the ROS node
+(which declares exactly these, with their ranges) and the YAML files in ``config/``.
+
+Names are the ROS parameter names. ``runtime=True`` parameters may change while running
+(they take effect on the next sample); the others are structural (the node declares them
+read-only; changing them means building a new Compensator).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fog_drift_compensator.errors import ConfigError
+
+INPUT_CHOICES = ('time', 'temperature', 'temperature_rate', 'rate')
+TRAINING_MODES = ('auto', 'always', 'never', 'stationary', 'reference')
+AXIS_CHOICES = ('x', 'y', 'z')
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter: name, default, ROS type, description, range or choices, runtime flag."""
+
+    name: str
+    default: object
+    type: str  # 'double' | 'integer' | 'string' | 'string_array' | 'bool'
+    description: str
+    min: float | None = None
+    max: float | None = None
+    choices: tuple | None = None
+    runtime: bool = False
+
+
+_S = ParamSpec
+PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
+    _S('wavelet', 'db4', 'string', 'Discrete wavelet of the denoiser (paper: db4).'),
+    _S('decomposition_level', 3, 'integer', 'DWT levels N of the denoiser (paper: 3).', 1, 10),
+    _S('threshold_mode', 'soft', 'string', 'Detail threshold rule: soft (eq. 1) or hard.',
+       choices=('soft', 'hard')),
+    _S('window_size', 512, 'integer', 'Sliding denoising window W, samples.', 16, 1 << 20),
+    _S('window_hop', 64, 'integer', 'Hop H between denoisings, samples.', 1, 1 << 20),
+    _S('window_lag', 64, 'integer',
+       'Lag D, samples: the training target of sample k is ready D..D+H-1 samples later.',
+       1, 1 << 20),
+    _S('hidden_neurons', 30, 'integer', 'Wavelons L of the network (paper: 30).', 1, 1000),
+    _S('activation', 'mexican_hat', 'string', 'Wavelon activation (paper: mexican_hat).',
+       choices=('mexican_hat', 'gaussian')),
+    _S('layout', 'additive', 'string',
+       'Initialisation of dilations/translations: additive (one input per wavelon) or ridge.',
+       choices=('additive', 'ridge')),
+    _S('bias_unit', True, 'bool', 'Add a constant unit (a bias weight) to the wavelons.'),
+    _S('inputs', ('time', 'temperature', 'temperature_rate'), 'string_array',
+       'Network inputs: any of time, temperature, temperature_rate, rate (paper: rate, time).',
+       choices=INPUT_CHOICES),
+    _S('time_horizon_s', 3600.0, 'double',
+       'Time input range [0, horizon] mapped onto the wavelons, s.', 1e-3, 1e9),
+    _S('temperature_min_degC', -10.0, 'double', 'Low end of the temperature input range, degC.',
+       -273.15, 1000.0),
+    _S('temperature_max_degC', 60.0, 'double', 'High end of the temperature input range, degC.',
+       -273.15, 1000.0),
+    _S('temperature_rate_max_degC_per_min', 2.0, 'double',
+       'Temperature-rate input range +-max, degC/min.', 1e-6, 1e3),
+    _S('temperature_rate_tau_s', 30.0, 'double',
+       'Time constant of the causal smoothing of T before differentiating, s.', 1e-3, 1e5),
+    _S('rate_max_dph', 360000.0, 'double', 'Rate input range +-max, deg/h (100 deg/s).',
+       1e-6, 1e9),
+    _S('forgetting_factor', 0.9995, 'double', 'DRLS forgetting factor lambda (paper: 0.63).',
+       1e-6, 1.0, runtime=True),
+    _S('initial_gain', 1.0, 'double', 'DRLS initial gain U(0) of every weight.', 1e-12, 1e12),
+    _S('gain_limit', 10.0, 'double',
+       'Upper bound of every DRLS gain U (windup guard with lambda < 1).', 1e-12, 1e12,
+       runtime=True),
+    _S('drls_normalised', True, 'bool',
+       'Divide the eq. (15) step by max(1, sum U h^2) (stability guard; paper: false).',
+       runtime=True),
+    _S('axes', ('x', 'y', 'z'), 'string_array', 'Gyro axes to compensate (others pass through).',
+       choices=AXIS_CHOICES),
+    _S('training_mode', 'auto', 'string',
+       'When to train: auto (reference if fresh, else while stationary), always, never, '
+       'stationary, reference.', choices=TRAINING_MODES, runtime=True),
+    _S('stationary_window', 100, 'integer',
+       'Samples of the stationary detector window.', 2, 1 << 20),
+    _S('stationary_gyro_std_radps', 0.01, 'double',
+       'Stationary if every gyro axis std over the window is below this, rad/s.', 0.0, 10.0,
+       runtime=True),
+    _S('stationary_gyro_max_radps', 0.02, 'double',
+       'Stationary only if |mean gyro| of every axis is below this, rad/s.', 0.0, 10.0,
+       runtime=True),
+    _S('stationary_accel_std_mps2', 0.1, 'double',
+       'Stationary if the std of |accel| over the window is below this, m/s^2.', 0.0, 100.0,
+       runtime=True),
+    _S('latitude_deg', float('nan'), 'double',
+       'Latitude for Earth-rate removal from the training target, deg (NaN = unset).',
+       -90.0, 90.0, runtime=True),
+)}
+RUNTIME_PARAMETERS = frozenset(n for n, p in PARAMETER_SPECS.items() if p.runtime)
+
+
+def _tuple(v):
+    if isinstance(v, str):
+        return tuple(s.strip() for s in v.split(',') if s.strip())
+    return tuple(v)
+
+
+@dataclass(frozen=True)
+class CompensatorConfig:
+    """Validated compensator settings (see PARAMETER_SPECS for meaning and ranges)."""
+
+    wavelet: str = 'db4'
+    decomposition_level: int = 3
+    threshold_mode: str = 'soft'
+    window_size: int = 512
+    window_hop: int = 64
+    window_lag: int = 64
+    hidden_neurons: int = 30
+    activation: str = 'mexican_hat'
+    layout: str = 'additive'
+    bias_unit: bool = True
+    inputs: tuple = ('time', 'temperature', 'temperature_rate')
+    time_horizon_s: float = 3600.0
+    temperature_min_degC: float = -10.0
+    temperature_max_degC: float = 60.0
+    temperature_rate_max_degC_per_min: float = 2.0
+    temperature_rate_tau_s: float = 30.0
+    rate_max_dph: float = 360000.0
+    forgetting_factor: float = 0.9995
+    initial_gain: float = 1.0
+    gain_limit: float = 10.0
+    drls_normalised: bool = True
+    axes: tuple = ('x', 'y', 'z')
+    training_mode: str = 'auto'
+    stationary_window: int = 100
+    stationary_gyro_std_radps: float = 0.01
+    stationary_gyro_max_radps: float = 0.02
+    stationary_accel_std_mps2: float = 0.1
+    latitude_deg: float = float('nan')
+    unknown: tuple = field(default=(), compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, 'inputs', _tuple(self.inputs))
+        object.__setattr__(self, 'axes', _tuple(self.axes))
+        for name, spec in PARAMETER_SPECS.items():
+            val = getattr(self, name)
+            if spec.type == 'double':
+                try:
+                    val = float(val)
+                except (TypeError, ValueError) as err:
+                    raise ConfigError(f'{name} must be a number, got {val!r}') from err
+                if not (np.isnan(val) and name == 'latitude_deg'):
+                    if not np.isfinite(val) or val < spec.min or val > spec.max:
+                        raise ConfigError(
+                            f'{name} must be in [{spec.min}, {spec.max}], got {val!r}')
+            elif spec.type == 'integer':
+                if isinstance(val, bool) or not isinstance(val, (int, np.integer)):
+                    if isinstance(val, float) and val.is_integer():
+                        val = int(val)
+                    else:
+                        raise ConfigError(f'{name} must be an integer, got {val!r}')
+                val = int(val)
+                if val < spec.min or val > spec.max:
+                    raise ConfigError(f'{name} must be in [{int(spec.min)}, {int(spec.max)}], '
+                                      f'got {val}')
+            elif spec.type == 'bool':
+                if not isinstance(val, (bool, np.bool_)):
+                    raise ConfigError(f'{name} must be true or false, got {val!r}')
+                val = bool(val)
+            elif spec.type == 'string':
+                if not isinstance(val, str):
+                    raise ConfigError(f'{name} must be a string, got {val!r}')
+                if spec.choices and val not in spec.choices:
+                    raise ConfigError(f'{name} must be one of {spec.choices}, got {val!r}')
+            elif spec.type == 'string_array':
+                if not val:
+                    raise ConfigError(f'{name} must list at least one of {spec.choices}')
+                bad = [v for v in val if v not in spec.choices]
+                if bad or len(set(val)) != len(val):
+                    raise ConfigError(f'{name} must be distinct values of {spec.choices}, '
+                                      f'got {list(val)}')
+            object.__setattr__(self, name, val)
+        if self.temperature_max_degC <= self.temperature_min_degC:
+            raise ConfigError('temperature_max_degC must exceed temperature_min_degC, got '
+                              f'{self.temperature_min_degC}..{self.temperature_max_degC}')
+        if self.initial_gain > self.gain_limit:
+            raise ConfigError(f'initial_gain ({self.initial_gain}) must not exceed gain_limit '
+                              f'({self.gain_limit})')
+        # window geometry and wavelet are checked by the denoiser (same messages)
+        from fog_drift_compensator.denoise.streaming import StreamingDenoiser
+
+        StreamingDenoiser(self.window_size, self.window_hop, self.window_lag, 1, self.wavelet,
+                          self.decomposition_level, self.threshold_mode)
+
+    @classmethod
+    def from_params(cls, params: dict, ignore_unknown: bool = False) -> CompensatorConfig:
+        """Build from a flat dict keyed by parameter names (e.g. a ``ros__parameters`` map).
+
+        Unknown keys raise ConfigError unless ``ignore_unknown``; they are then listed in
+        ``.unknown`` for the caller to warn about.
+        """
+        known = {k: v for k, v in params.items() if k in PARAMETER_SPECS}
+        unknown = tuple(sorted(k for k in params if k not in PARAMETER_SPECS))
+        if unknown and not ignore_unknown:
+            raise ConfigError(f'unknown compensator parameter(s): {", ".join(unknown)}')
+        return cls(**known, unknown=unknown)
+
+    def to_params(self) -> dict:
+        out = {}
+        for name in PARAMETER_SPECS:
+            v = getattr(self, name)
+            out[name] = list(v) if isinstance(v, tuple) else v
+        return out
+
+    def replace(self, **changes) -> CompensatorConfig:
+        bad = [k for k in changes if k not in PARAMETER_SPECS]
+        if bad:
+            raise ConfigError(f'unknown compensator parameter(s): {", ".join(sorted(bad))}')
+        return dataclasses.replace(self, **changes)
+
+    def structural_key(self) -> dict:
+        """The parameters a saved state depends on (all non-runtime ones)."""
+        return {k: v for k, v in self.to_params().items() if k not in RUNTIME_PARAMETERS}
