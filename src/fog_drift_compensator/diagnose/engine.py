@@ -1,0 +1,682 @@
+"""Compare -> locate -> name: the mismatch diagnosis of one real/simulated pair.
+
+Per axis:
+
+1. Compare. Deterministic residual ``e = real - ref`` on the common time base, averaged
+   over short blocks (a linear model survives block averaging exactly); ADEV with
+   confidence intervals of the real and simulated errors, PSD lines, changepoints and the
+   correlation of the residual with every auxiliary channel.
+2. Name the deterministic part. Forward selection over the PHYSICS.md candidates: every
+   candidate is fitted jointly with the terms already chosen by feasible GLS with an AR(p)
+   noise model fitted on the residual (prewhitening; GMWMX idea, Cucci et al. 2023), scored
+   by its held-out predictive log-likelihood gain (2-fold cross-validation over interleaved
+   blocks: fit on even blocks, score one-step prediction errors on odd ones, and back) and
+   tested by a Wald test under the coloured-noise model. A term is accepted only if both
+   clear their thresholds. Two candidates whose whitened designs are collinear (Earth rate
+   from one orientation vs a constant bias) are reported as *not identifiable*.
+3. Lines. The residual periodogram after the deterministic fit: a line far above its
+   local background, validated by predicting the held-out blocks, is a ``sinusoidal`` term.
+4. Name the stochastic part. The Allan variance difference real - sim is fitted by
+   CI-weighted least squares with the additive terms of IEEE Std 952 Annex C (quantization,
+   ARW, bias instability, RRW) and a Gauss-Markov term; forward selection, validated on
+   the two halves of the recording (fit one half, score the other).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fog_drift_compensator.diagnose import stats
+from fog_drift_compensator.diagnose.candidates import (
+    Candidate,
+    deterministic_candidates,
+    sim_avar,
+    stochastic_candidates,
+    stochastic_shape,
+)
+from fog_drift_compensator.diagnose.pair import AXES, DiagnosisPair
+from fog_drift_compensator.errors import ConfigError
+
+
+@dataclass
+class DiagnoseOptions:
+    """Thresholds of the selection (defaults calibrated on the null pairs of the suite)."""
+
+    n_blocks: int = 20000  # target number of averaging blocks
+    n_chunks: int = 10  # interleaved held-out blocks (even: fold A, odd: fold B)
+    p_max: float = 1e-6  # Wald p-value under the AR noise model
+    gain_min: float = 15.0  # held-out log-likelihood gain (nats)
+    max_terms: int = 5  # deterministic terms per axis
+    r2_confounded: float = 0.95  # whitened designs collinear beyond this: not identifiable
+    line_ratio: float = 30.0  # periodogram peak / local background
+    line_z_min: float = 5.0  # held-out z of a line
+    stoch_gain_min: float = 20.0  # held-out chi2/2 gain of a stochastic term
+    stoch_max_terms: int = 3
+
+
+@dataclass
+class _Term:
+    cand: Candidate
+    theta: dict
+    xb: np.ndarray  # block design (nb, k)
+    mask: np.ndarray  # kept columns of the full design
+    gain: float = 0.0
+    wald: float = 0.0
+    p_value: float = 1.0
+
+
+@dataclass
+class AxisDiagnosis:
+    axis: str
+    findings: list[dict] = field(default_factory=list)
+    not_identifiable: list[dict] = field(default_factory=list)
+    compare: dict = field(default_factory=dict)
+    plots: dict = field(default_factory=dict)  # arrays for the report
+
+
+def _segments(nb: int, n_chunks: int) -> tuple[list, list]:
+    edges = np.linspace(0, nb, n_chunks + 1).astype(int)
+    segs = [(int(edges[k]), int(edges[k + 1])) for k in range(n_chunks)]
+    return segs[0::2], segs[1::2]
+
+
+def _rows(segs) -> np.ndarray:
+    return np.concatenate([np.arange(lo, hi) for lo, hi in segs])
+
+
+def _relative(segs) -> list[tuple[int, int]]:
+    out, pos = [], 0
+    for lo, hi in segs:
+        out.append((pos, pos + hi - lo))
+        pos += hi - lo
+    return out
+
+
+class _Folds:
+    """The two interleaved folds at block resolution."""
+
+    def __init__(self, nb: int, n_chunks: int):
+        a, b = _segments(nb, n_chunks)
+        self.folds = [(a, b), (b, a)]
+        self.rows = {id(s): _rows(s) for s in (a, b)}
+        self.rel = {id(s): _relative(s) for s in (a, b)}
+
+    def split(self, arr, segs):
+        return arr[self.rows[id(segs)]]
+
+
+def _fit_fixed(y, x, ar, segs_rel):
+    """Prewhitened LS with a fixed AR model; returns beta and whitened SSE."""
+    if x.shape[1] == 0:
+        yw = stats.whiten(y, ar, segs_rel)
+        return np.zeros(0), float(yw @ yw)
+    yw = stats.whiten(y, ar, segs_rel)
+    xw = stats.whiten(x, ar, segs_rel)
+    beta = np.linalg.lstsq(xw, yw, rcond=None)[0]
+    r = yw - xw @ beta
+    return beta, float(r @ r)
+
+
+def _test_sse(y, x, beta, ar, segs_rel):
+    r = y - (x @ beta if x.shape[1] else 0.0)
+    rw = stats.whiten(r, ar, segs_rel)
+    return float(rw @ rw), int(rw.shape[0])
+
+
+class _AxisSelector:
+    def __init__(self, pair: DiagnosisPair, axis: str, opts: DiagnoseOptions):
+        self.pair, self.axis, self.opts = pair, axis, opts
+        self.i = AXES.index(axis)
+        n = len(pair)
+        self.m = max(1, n // opts.n_blocks)
+        self.e_full = pair.real_dph[:, self.i] - pair.ref_dph[:, self.i]
+        self.y = stats.block_mean(self.e_full, self.m)
+        self.tb = stats.block_mean(pair.t_s, self.m)
+        self.nb = self.y.shape[0]
+        if self.nb < 4 * opts.n_chunks:
+            raise ConfigError('recording too short for held-out validation')
+        self.folds = _Folds(self.nb, opts.n_chunks)
+        self.cands = deterministic_candidates(pair, axis)
+        self._cache: dict = {}
+
+    def design(self, cand: Candidate, k: int):
+        key = (cand.key, k)
+        if key not in self._cache:
+            xf = np.asarray(cand.columns(cand.grid[k]), dtype=np.float64)
+            xb = stats.block_mean(xf, self.m)
+            scale = np.sqrt(np.mean(xb * xb, axis=0))
+            ref = max(float(scale.max()), 1e-300)
+            mask = scale > 1e-9 * ref if ref > 1e-250 else np.zeros(scale.shape, bool)
+            self._cache[key] = (xb[:, mask], mask)
+        return self._cache[key]
+
+    # ------------------------------------------------------------------ selection
+
+    def base_models(self, x0):
+        out = []
+        for train, test in self.folds.folds:
+            ytr, xtr = self.folds.split(self.y, train), self.folds.split(x0, train)
+            fit = stats.gls(ytr, xtr, iterations=2, segments=self.folds.rel[id(train)])
+            sse0, nt = _test_sse(self.folds.split(self.y, test), self.folds.split(x0, test),
+                                 fit.beta, fit.ar, self.folds.rel[id(test)])
+            out.append((fit.ar, sse0, nt))
+        full = stats.gls(self.y, x0, iterations=2)
+        return out, full
+
+    def score(self, x0, xc, base, full_ar, own_ar=False):
+        """Held-out gain (nats), Wald statistic and p-value of ``xc`` given ``x0``."""
+        gain = 0.0
+        x = np.hstack([x0, xc])
+        for (train, test), (ar, sse0, nt) in zip(self.folds.folds, base):
+            ytr, xtr = self.folds.split(self.y, train), self.folds.split(x, train)
+            rel_tr, rel_te = self.folds.rel[id(train)], self.folds.rel[id(test)]
+            if own_ar:
+                fit = stats.gls(ytr, xtr, iterations=2, segments=rel_tr)
+                beta, ar_c = fit.beta, fit.ar
+            else:
+                beta, _ = _fit_fixed(ytr, xtr, ar, rel_tr)
+                ar_c = ar
+            sse1, _ = _test_sse(self.folds.split(self.y, test), self.folds.split(x, test),
+                                beta, ar_c, rel_te)
+            gain += 0.5 * nt * np.log(sse0 / max(sse1, 1e-300))
+        if own_ar:
+            fit = stats.gls(self.y, x, iterations=2)
+        else:
+            fit = stats.gls(self.y, x, ar=full_ar)
+        idx = np.arange(x0.shape[1], x.shape[1])
+        wald, p = stats.wald_test(fit, idx)
+        return float(gain), wald, p, fit
+
+    def best_theta(self, cand, x0, full_ar):
+        best = None
+        for k in range(len(cand.grid)):
+            xc, mask = self.design(cand, k)
+            if xc.shape[1] == 0:
+                continue
+            _, sse = _fit_fixed(self.y, np.hstack([x0, xc]), full_ar, None)
+            if best is None or sse < best[0]:
+                best = (sse, k)
+        return None if best is None else best[1]
+
+    def run(self) -> tuple[list[_Term], list[_Term], list[dict]]:
+        opts = self.opts
+        selected: list[_Term] = []
+        nuisance: list[_Term] = []
+        not_ident: list[dict] = []
+        done: set[str] = set()
+        for _ in range(opts.max_terms + 3):
+            if len(selected) >= opts.max_terms:
+                break
+            x0 = self._x(selected + nuisance)
+            base, full = self.base_models(x0)
+            scored = []
+            for cand in self.cands:
+                if cand.key in done:
+                    continue
+                k = self.best_theta(cand, x0, full.ar)
+                if k is None:
+                    continue
+                xc, mask = self.design(cand, k)
+                gain, wald, p, _ = self.score(x0, xc, base, full.ar)
+                scored.append(_Term(cand, cand.grid[k], xc, mask, gain, wald, p))
+            if not scored:
+                break
+            scored.sort(key=lambda s: -s.gain)
+            # re-score the leaders with their own noise model (iterated GLS)
+            for term in scored[:3]:
+                term.gain, term.wald, term.p_value, _ = self.score(
+                    x0, term.xb, base, full.ar, own_ar=True)
+            leaders = sorted(scored[:3], key=lambda s: -s.gain)
+            best = leaders[0]
+            if best.gain < opts.gain_min or best.p_value > opts.p_max:
+                break
+            rivals = [s for s in scored if s is not best and s.gain >= opts.gain_min
+                      and s.p_value <= opts.p_max]
+            conf = self._confounded(best, rivals, x0, full.ar)
+            if conf:
+                effects = sorted({best.cand.effect, *(c.cand.effect for c in conf)})
+                not_ident.append({
+                    'axis': self.axis, 'effects': effects,
+                    'why': (f'whitened designs collinear (R^2 >= {opts.r2_confounded}): '
+                            + ', '.join(effects) + ' explain the same residual '
+                            f'(held-out gain {best.gain:.1f} nats); the recording cannot '
+                            'separate them (e.g. a single static orientation)'),
+                    'held_out_gain_nats': best.gain,
+                })
+                nuisance.append(best)
+                done.add(best.cand.key)
+                done.update(c.cand.key for c in conf)
+                continue
+            selected.append(best)
+            done.add(best.cand.key)
+            if best.cand.effect == 'warmup_transient':
+                done.update(c.key for c in self.cands if c.effect == 'warmup_transient')
+        return selected, nuisance, not_ident
+
+    def _x(self, terms):
+        if not terms:
+            return np.zeros((self.nb, 0))
+        return np.hstack([t.xb for t in terms])
+
+    def _confounded(self, best, rivals, x0, ar):
+        if not rivals:
+            return []
+        xw0 = stats.whiten(x0, ar) if x0.shape[1] else None
+
+        def part(x):
+            xw = stats.whiten(x, ar)
+            if xw0 is None:
+                return xw
+            coef = np.linalg.lstsq(xw0, xw, rcond=None)[0]
+            return xw - xw0 @ coef
+
+        pb = part(best.xb)
+        out = []
+        for r in rivals:
+            pr = part(r.xb)
+            if (stats.r2_on(pb, pr) >= self.opts.r2_confounded
+                    and stats.r2_on(pr, pb) >= self.opts.r2_confounded):
+                out.append(r)
+        return out
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _windows(tb: np.ndarray, contrib: np.ndarray, max_windows: int = 10):
+    a = np.abs(contrib)
+    if a.max() <= 0:
+        return None
+    mask = a >= 0.5 * a.max()
+    # close gaps shorter than 1 % of the record
+    gap = max(1, contrib.shape[0] // 100)
+    idx = np.flatnonzero(mask)
+    runs = []
+    start = prev = idx[0]
+    for k in idx[1:]:
+        if k - prev > gap:
+            runs.append((start, prev))
+            start = k
+        prev = k
+    runs.append((start, prev))
+    runs.sort(key=lambda r: -(r[1] - r[0]))
+    runs = sorted(runs[:max_windows])
+    return [[float(tb[lo]), float(tb[hi])] for lo, hi in runs]
+
+
+def _fold_rms(sel: _AxisSelector, terms: list[_Term]) -> float:
+    """Held-out block residual RMS (deg/h): fit on one fold, residual on the other."""
+    x = sel._x(terms)
+    sq, cnt = 0.0, 0
+    for train, test in sel.folds.folds:
+        ytr, xtr = sel.folds.split(sel.y, train), sel.folds.split(x, train)
+        fit = stats.gls(ytr, xtr, iterations=1, segments=sel.folds.rel[id(train)])
+        r = sel.folds.split(sel.y, test) - (sel.folds.split(x, test) @ fit.beta
+                                            if x.shape[1] else 0.0)
+        sq += float(r @ r)
+        cnt += r.shape[0]
+    return float(np.sqrt(sq / max(cnt, 1)))
+
+
+def _channels(pair: DiagnosisPair, i: int) -> dict[str, np.ndarray]:
+    ch: dict[str, np.ndarray] = {'time': pair.t_s}
+    w = pair.motion_rate_dph
+    if pair.temperature_degC is not None:
+        ch['temperature'] = pair.temperature_degC
+        ch['temperature_rate'] = np.gradient(pair.temperature_degC, pair.t_s)
+    ch['angular_rate'] = w[:, i]
+    ch['abs_angular_rate'] = np.abs(w[:, i])
+    ch['angular_acceleration'] = np.gradient(w[:, i], pair.t_s)
+    for j, name in enumerate(AXES):
+        if j != i:
+            ch[f'rate_{name}'] = w[:, j]
+    if pair.accel_g is not None:
+        ch['accel'] = pair.accel_g[:, i]
+    if pair.mag_gauss is not None:
+        ch['mag'] = pair.mag_gauss[:, i]
+    return ch
+
+
+def _corr(a, b):
+    a = a - a.mean()
+    b = b - b.mean()
+    d = np.sqrt(float(a @ a) * float(b @ b))
+    return float(a @ b / d) if d > 0 else 0.0
+
+
+# --------------------------------------------------------------------------- per axis
+
+
+def diagnose_axis(pair: DiagnosisPair, axis: str, opts: DiagnoseOptions) -> AxisDiagnosis:
+    """Diagnose one axis of ``pair`` (see the module docstring for the procedure)."""
+    res = AxisDiagnosis(axis)
+    sel = _AxisSelector(pair, axis, opts)
+    i = sel.i
+    fs = pair.rate_hz
+    block_s = sel.m / fs
+
+    # ---- compare / locate (descriptive)
+    chans = _channels(pair, i)
+    corr = {}
+    for name, x in chans.items():
+        if np.ptp(x) > 0:
+            corr[name] = _corr(sel.y, stats.block_mean(x, sel.m))
+    res.compare = {
+        'block_s': block_s,
+        'residual_mean_dph': float(sel.e_full.mean()),
+        'residual_std_dph': float(sel.e_full.std()),
+        'channel_correlation': dict(sorted(corr.items(), key=lambda kv: -abs(kv[1]))),
+        'changepoints_s': stats.changepoints(stats.block_mean(sel.y, max(1, sel.nb // 500)),
+                                             stats.block_mean(sel.tb, max(1, sel.nb // 500))),
+    }
+
+    # ---- deterministic selection
+    selected, nuisance, not_ident = sel.run()
+    res.not_identifiable = not_ident
+    all_terms = selected + nuisance
+    x_all = sel._x(all_terms)
+    final = stats.gls(sel.y, x_all, iterations=3)
+    rms_none = _fold_rms(sel, nuisance)
+    rms_all = _fold_rms(sel, all_terms)
+    col = 0
+    det_full = np.zeros(len(pair))
+    res.plots['block_t_s'] = sel.tb
+    res.plots['block_residual_dph'] = sel.y.copy()
+    for term in all_terms:
+        k = term.xb.shape[1]
+        beta = final.beta[col: col + k]
+        idx = np.arange(col, col + k)
+        col += k
+        xf = np.asarray(term.cand.columns(term.theta), dtype=np.float64)[:, term.mask]
+        det_full += xf @ beta
+        if term in nuisance:
+            continue
+        wald, p = stats.wald_test(final, idx)
+        full_beta = np.zeros(term.mask.shape[0])
+        full_beta[term.mask] = beta
+        params = term.cand.params(full_beta, term.theta)
+        contrib = term.xb @ beta
+        others = [t for t in all_terms if t is not term]
+        rms_before = _fold_rms(sel, others)
+        y_before = sel.y - (x_all @ final.beta - contrib)
+        y_after = sel.y - x_all @ final.beta
+        a_b = stats.oadev(y_before, 1.0 / block_s)
+        a_a = stats.oadev(y_after, 1.0 / block_s)
+        bands = stats.separated_bands(a_b, a_a)
+        res.findings.append({
+            'axis': axis,
+            'effect': term.cand.effect,
+            'parameters': params,
+            'where': {
+                'tau_s': [bands[0][0], bands[-1][1]] if bands else None,
+                'frequency_hz': None,
+                'time_s': _windows(sel.tb, contrib),
+                'channel': term.cand.channel,
+            },
+            'evidence': {
+                'statistic': 'gls_wald_chi2',
+                'value': wald,
+                'p_value': p,
+                'dof': int(k),
+                'noise_model': f'AR({final.ar.order}) on {block_s:.3g} s blocks',
+                'held_out_loglik_gain_nats': term.gain,
+            },
+            'improvement': {
+                'metric': 'held_out_block_residual_rms_dph',
+                'before': rms_before, 'after': rms_all, 'held_out': True,
+                'block_s': block_s,
+            },
+            '_strength': term.gain,
+        })
+        res.plots.setdefault('terms', []).append(
+            (term.cand.effect, term.cand.channel, contrib))
+    res.compare['held_out_block_residual_rms_dph'] = {'before': rms_none, 'after': rms_all}
+    res.compare['noise_model'] = {'ar_order': final.ar.order,
+                                  'ar_phi': final.ar.phi.tolist(),
+                                  'innovation_std_dph': float(np.sqrt(final.ar.sigma2))}
+
+    # ---- spectral lines on the full-rate residual
+    r_full = sel.e_full - det_full
+    lines = stats.periodogram_lines(r_full, fs, threshold=opts.line_ratio)
+    res.compare['lines_hz'] = [{'frequency_hz': ln.frequency_hz, 'ratio': ln.ratio,
+                                'p_value': ln.p_value} for ln in lines]
+    sin_full = np.zeros(len(pair))
+    motion = pair.motion_rate_dph
+    for ln in lines[:3]:
+        if _is_motion_line(motion, fs, ln.frequency_hz, opts.line_ratio):
+            continue
+        found = _fit_line(pair, r_full - sin_full, ln, opts, axis)
+        if found is None:
+            continue
+        finding, s = found
+        sin_full += s
+        res.findings.append(finding)
+    res.plots['det_full_dph'] = det_full + sin_full
+
+    # ---- stochastic part
+    if pair.real_error_dph is not None and pair.sim_error_dph is not None:
+        _stochastic(pair, res, i, pair.real_error_dph[:, i] - det_full - sin_full,
+                    pair.sim_error_dph[:, i], fs, opts)
+    res.findings.sort(key=lambda f: -f['_strength'])
+    return res
+
+
+def _is_motion_line(motion, fs, f, thr):
+    out = False
+    for j in range(3):
+        if np.ptp(motion[:, j]) <= 0:
+            continue
+        lines = stats.periodogram_lines(motion[:, j], fs, threshold=thr, max_lines=10)
+        if any(abs(ln.frequency_hz - f) < 3 * fs / motion.shape[0] for ln in lines):
+            out = True
+    return out
+
+
+def _fit_line(pair, r, line, opts, axis):
+    """Held-out test of a spectral line; returns (finding, full-rate sinusoid) or None."""
+    n = r.shape[0]
+    t = pair.t_s
+    f = line.frequency_hz
+    # refine the frequency on a fine grid around the peak (max projected power)
+    df = pair.rate_hz / n
+    best = None
+    for ff in f + df * np.linspace(-0.6, 0.6, 13):
+        c, s = np.cos(2 * np.pi * ff * t), np.sin(2 * np.pi * ff * t)
+        pw = (r @ c) ** 2 + (r @ s) ** 2
+        if best is None or pw > best[0]:
+            best = (pw, ff)
+    f = best[1]
+    x = np.stack([np.sin(2 * np.pi * f * t), np.cos(2 * np.pi * f * t)], 1)
+    # local noise level at f from the Hann periodogram background
+    win = np.hanning(n)
+    spec = np.abs(np.fft.rfft((r - r.mean()) * win)) ** 2
+    k0 = int(round(f / df))
+    lo, hi = max(1, k0 - 300), min(spec.shape[0], k0 + 300)
+    nb = np.concatenate([spec[lo: max(lo, k0 - 5)], spec[k0 + 6: hi]])
+    sigma2_eff = float(np.median(nb) / np.log(2.0) / np.sum(win ** 2))
+    a_segs, b_segs = _segments(n, opts.n_chunks)
+    num, var = 0.0, 0.0
+    for train, test in ((a_segs, b_segs), (b_segs, a_segs)):
+        rt, ru = _rows(train), _rows(test)
+        coef = np.linalg.lstsq(x[rt], r[rt], rcond=None)[0]
+        shat = x[ru] @ coef
+        num += 2 * float(r[ru] @ shat) - float(shat @ shat)
+        var += 4 * sigma2_eff * float(shat @ shat)
+    z = num / np.sqrt(var) if var > 0 else 0.0
+    if z < opts.line_z_min or line.p_value > 1e-3:
+        return None
+    coef = np.linalg.lstsq(x, r, rcond=None)[0]
+    amp = float(np.hypot(*coef))
+    phase = float(np.arctan2(coef[1], coef[0]))
+    s_full = x @ coef
+    before = float(np.sqrt(np.mean(r ** 2)))
+    finding = {
+        'axis': axis,
+        'effect': 'sinusoidal',
+        'parameters': {'amplitude_dph': amp, 'frequency_hz': float(f)},
+        'where': {'tau_s': None, 'frequency_hz': [float(f - 2 * df), float(f + 2 * df)],
+                  'time_s': None, 'channel': None},
+        'evidence': {'statistic': 'periodogram_peak_to_background', 'value': line.ratio,
+                     'p_value': line.p_value, 'held_out_z': float(z), 'phase_rad': phase},
+        'improvement': {'metric': 'held_out_line_z', 'before': float(z), 'after': 0.0,
+                        'held_out': True, 'residual_rms_dph_before': before,
+                        'residual_rms_dph_after': float(np.sqrt(np.mean((r - s_full) ** 2)))},
+        '_strength': 0.5 * float(z) ** 2,
+    }
+    return finding, s_full
+
+
+# --------------------------------------------------------------------------- stochastic
+
+
+def _nnls_sim_coeffs(a: stats.Adev) -> dict:
+    """Squared magnitudes of the IEEE 952 terms of the sim noise, CI-weighted NNLS."""
+    from scipy.optimize import nnls
+
+    cands = [c for c in stochastic_candidates({}, float(a.tau_s[-1]))
+             if c.effect != 'gauss_markov']
+    g = np.stack([c.shape(a.tau_s) for c in cands], 1)
+    av = a.adev ** 2
+    w = 1.0 / (2 * a.rel_err * av)
+    coef, _ = nnls(g * w[:, None], av * w)
+    return {c.effect: float(v) for c, v in zip(cands, coef)}
+
+
+def _stochastic(pair, res, i, n_r, n_s, fs, opts):
+    axis = AXES[i]
+    n = n_r.shape[0]
+    ms = stats.adev_cluster_sizes(n // 2)
+    a_r = stats.oadev(n_r, fs, ms=ms)
+    a_s = stats.oadev(n_s, fs, ms=ms)
+    halves = [stats.oadev(n_r[: n // 2], fs, ms=ms), stats.oadev(n_r[n // 2:], fs, ms=ms)]
+    bands = stats.separated_bands(a_r, a_s)
+    res.compare['adev_real'] = a_r.to_json()
+    res.compare['adev_sim'] = a_s.to_json()
+    res.compare['adev_separated_tau_s'] = bands
+    res.plots['adev_real'] = a_r
+    res.plots['adev_sim'] = a_s
+    if not bands:
+        return
+    tau = a_r.tau_s
+    k = min(tau.shape[0], a_s.tau_s.shape[0], *(h.tau_s.shape[0] for h in halves))
+    tau = tau[:k]
+    av_s = a_s.adev[:k] ** 2
+    var_s = (2 * a_s.rel_err[:k] * av_s) ** 2
+
+    def dvar(a):
+        av = a.adev[:k] ** 2
+        return av - av_s, (2 * a.rel_err[:k] * av) ** 2 + var_s
+
+    d_full, v_full = dvar(a_r)
+    d_h = [dvar(h) for h in halves]
+    sim_model = (pair.sim_model or {}).get(axis) or {}
+    sim_known = any(key in sim_model for key in (
+        'angle_random_walk', 'rate_random_walk', 'bias_instability', 'quantization',
+        'gauss_markov'))
+    sim_c = None if sim_known else _nnls_sim_coeffs(a_s)
+    cands = stochastic_candidates(sim_model, float(tau[-1]))
+    chosen: list[tuple] = []
+
+    def fit(g_list, d, v):
+        if not g_list:
+            return np.zeros(0), float(np.sum(d * d / v))
+        g = np.stack(g_list, 1)
+        w = 1.0 / np.sqrt(v)
+        c = np.linalg.lstsq(g * w[:, None], d * w, rcond=None)[0]
+        r = (d - g @ c) * w
+        return c, float(r @ r)
+
+    for _ in range(opts.stoch_max_terms):
+        g0 = [c[2] for c in chosen]
+        best = None
+        for cand in cands:
+            if any(c[0] is cand for c in chosen):
+                continue
+            for th in cand.grid:
+                g = stochastic_shape(cand, tau, th)
+                _, chi_full = fit(g0 + [g], d_full, v_full)
+                if best is None or chi_full < best[0]:
+                    best = (chi_full, cand, th, g)
+        if best is None:
+            break
+        _, cand, th, g = best
+        gain = 0.0
+        for a, b in ((0, 1), (1, 0)):
+            c_a, _ = fit(g0 + [g], *d_h[a])
+            c_a0, _ = fit(g0, *d_h[a])
+            db, vb = d_h[b]
+            r1 = db - (np.stack(g0 + [g], 1) @ c_a)
+            r0 = db - (np.stack(g0, 1) @ c_a0 if g0 else 0.0)
+            gain += 0.5 * float(np.sum(r0 * r0 / vb) - np.sum(r1 * r1 / vb))
+        if gain < opts.stoch_gain_min:
+            break
+        chosen.append((cand, th, g, gain))
+    if not chosen:
+        return
+    c_all, _ = fit([c[2] for c in chosen], d_full, v_full)
+    model_av = av_s + np.stack([c[2] for c in chosen], 1) @ c_all
+    for (cand, th, g, gain), c in zip(chosen, c_all):
+        if sim_c is not None:
+            c0 = sim_c.get(cand.effect, 0.0)
+        else:
+            c0 = cand.sim_c(th)
+        params = cand.params(c0 + float(c), th)
+        if params is None:
+            continue
+        contrib = np.abs(c * g)
+        where_mask = contrib >= 0.25 * np.abs(d_full)
+        tb = [b for b in bands if np.any(where_mask & (tau >= b[0]) & (tau <= b[1]))]
+        tb = tb or bands
+        before = float(np.sqrt(np.mean(np.log(halves[1].adev[:k] / a_s.adev[:k]) ** 2)))
+        after_av = np.maximum(model_av, 1e-300)
+        after = float(np.sqrt(np.mean(np.log(halves[1].adev[:k] / np.sqrt(after_av)) ** 2)))
+        res.findings.append({
+            'axis': axis,
+            'effect': cand.effect,
+            'parameters': params,
+            'where': {'tau_s': [tb[0][0], tb[-1][1]], 'frequency_hz': None, 'time_s': None,
+                      'channel': None},
+            'evidence': {'statistic': 'ci_weighted_avar_chi2_gain', 'value': float(gain),
+                         'p_value': float(np.exp(-gain)),
+                         'sim_term_squared': float(c0), 'fitted_delta_squared': float(c)},
+            'improvement': {'metric': 'adev_log_rms_error', 'before': before,
+                            'after': after, 'held_out': True},
+            '_strength': float(gain),
+        })
+    res.plots['adev_model'] = (tau, np.sqrt(np.maximum(model_av, 1e-300)))
+
+
+# --------------------------------------------------------------------------- top level
+
+
+def diagnose(pair: DiagnosisPair, axes: tuple[str, ...] = AXES,
+             opts: DiagnoseOptions | None = None) -> tuple[dict, dict]:
+    """Diagnose a pair; returns ``(result_json, per-axis AxisDiagnosis)``.
+
+    ``result_json`` follows the issue-6 contract (``verdict``, ``findings`` strongest
+    first, ``not_identifiable``) plus ``compare`` and ``runtime_s``.
+    """
+    opts = opts or DiagnoseOptions()
+    t0 = time.perf_counter()
+    per_axis = {}
+    for axis in axes:
+        if axis not in AXES:
+            raise ConfigError(f'unknown axis {axis!r} (use x, y, z)')
+        per_axis[axis] = diagnose_axis(pair, axis, opts)
+    findings = [f for a in per_axis.values() for f in a.findings]
+    findings.sort(key=lambda f: -f['_strength'])
+    for f in findings:
+        f['evidence']['strength_nats'] = f.pop('_strength')
+    nid = [d for a in per_axis.values() for d in a.not_identifiable]
+    out = {
+        'verdict': 'mismatch' if (findings or nid) else 'consistent',
+        'findings': findings,
+        'not_identifiable': nid,
+        'compare': {a: per_axis[a].compare for a in axes},
+        'notes': list(pair.notes),
+        'runtime_s': time.perf_counter() - t0,
+    }
+    return out, per_axis

@@ -1,0 +1,373 @@
+"""Statistics used by the mismatch diagnosis: blocks, AR noise models, GLS, ADEV, lines.
+
+Everything here works on plain numpy arrays and knows nothing about bags or effects.
+
+The deterministic terms are fitted by generalised least squares with an autoregressive
+noise model fitted on the residual (prewhitening, iterated: the GMWMX idea of Cucci et
+al., J. Geod. 97:14 (2023), with an AR(p) in place of the wavelet-variance noise fit), so
+that coloured noise does not fake significance (shared PHYSICS.md, identification notes).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import linalg, signal, special
+
+#: Largest AR order tried by :func:`fit_ar`.
+AR_MAX_ORDER = 6
+
+
+def block_mean(x: np.ndarray, m: int) -> np.ndarray:
+    """Mean of consecutive blocks of ``m`` samples along axis 0 (the tail is dropped)."""
+    x = np.asarray(x, dtype=np.float64)
+    nb = x.shape[0] // m
+    if m == 1:
+        return x[:nb].copy()
+    return x[: nb * m].reshape((nb, m) + x.shape[1:]).mean(axis=1)
+
+
+@dataclass
+class ArModel:
+    """AR(p) noise model ``n(k) = sum_i phi_i n(k-i) + u(k)``, ``var(u) = sigma2``."""
+
+    phi: np.ndarray
+    sigma2: float
+
+    @property
+    def order(self) -> int:
+        return int(self.phi.shape[0])
+
+    @property
+    def filter_b(self) -> np.ndarray:
+        """Whitening filter ``A(z) = 1 - sum_i phi_i z^-i`` (monic FIR)."""
+        return np.concatenate(([1.0], -self.phi))
+
+
+def fit_ar(x: np.ndarray, max_order: int = AR_MAX_ORDER) -> ArModel:
+    """Yule-Walker AR fit, order chosen by BIC (Yule-Walker keeps the model stationary).
+
+    Parameters
+    ----------
+    x : (n,) series (its mean is not removed: the regression model owns the mean).
+    max_order : largest order tried.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    n = x.shape[0]
+    max_order = int(min(max_order, max(0, n // 10)))
+    # biased autocovariance via FFT
+    nfft = 1 << int(np.ceil(np.log2(2 * n)))
+    fx = np.fft.rfft(x, nfft)
+    acov = np.fft.irfft(fx * np.conj(fx), nfft)[: max_order + 1] / n
+    best = ArModel(np.zeros(0), float(acov[0]) if acov[0] > 0 else 1e-300)
+    best_bic = n * np.log(max(best.sigma2, 1e-300))
+    for p in range(1, max_order + 1):
+        try:
+            phi = linalg.solve_toeplitz(acov[:p], acov[1 : p + 1])
+        except (linalg.LinAlgError, ValueError):
+            break
+        s2 = float(acov[0] - np.dot(phi, acov[1 : p + 1]))
+        if not np.isfinite(s2) or s2 <= 0:
+            break
+        bic = n * np.log(s2) + p * np.log(n)
+        if bic < best_bic:
+            best, best_bic = ArModel(phi, s2), bic
+    return best
+
+
+def whiten(x: np.ndarray, ar: ArModel, segments: list[tuple[int, int]] | None = None):
+    """Apply the AR whitening filter along axis 0, per segment, dropping the first p rows.
+
+    Parameters
+    ----------
+    x : (n,) or (n, k) array.
+    ar : noise model.
+    segments : ``[(start, stop), ...]`` contiguous index ranges filtered independently
+        (held-out blocks); ``None`` = one segment.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    if segments is None:
+        segments = [(0, x.shape[0])]
+    p = ar.order
+    out = []
+    b = ar.filter_b
+    for lo, hi in segments:
+        seg = x[lo:hi]
+        if seg.shape[0] <= p:
+            continue
+        if p == 0:
+            out.append(seg)
+        else:
+            out.append(signal.lfilter(b, [1.0], seg, axis=0)[p:])
+    if not out:
+        return x[:0]
+    return np.concatenate(out, axis=0)
+
+
+@dataclass
+class GlsFit:
+    """Result of :func:`gls`."""
+
+    beta: np.ndarray
+    cov: np.ndarray
+    sse: float
+    dof: int
+    ar: ArModel
+    residual: np.ndarray  # raw (unwhitened) residual y - X beta
+
+
+def gls(y: np.ndarray, x: np.ndarray, iterations: int = 2, ar: ArModel | None = None,
+        segments: list[tuple[int, int]] | None = None) -> GlsFit:
+    """Feasible GLS with an AR(p) noise model re-estimated on the residual.
+
+    Iterates OLS -> AR fit on the residual -> prewhitened OLS (Cochrane-Orcutt type
+    iteration; Cucci et al. 2023 for the joint deterministic + coloured-noise idea).
+    ``ar`` given: the noise model is held fixed.
+    """
+    y = np.asarray(y, dtype=np.float64)
+    x = np.asarray(x, dtype=np.float64).reshape(y.shape[0], -1)
+    k = x.shape[1]
+    if k == 0:
+        model = ar if ar is not None else fit_ar(y)
+        yw = whiten(y, model, segments)
+        return GlsFit(np.zeros(0), np.zeros((0, 0)), float(yw @ yw), yw.shape[0], model, y)
+    if ar is None:
+        beta = np.linalg.lstsq(x, y, rcond=None)[0]
+        for _ in range(iterations):
+            model = fit_ar(y - x @ beta)
+            beta = _wls(y, x, model, segments)[0]
+    else:
+        model = ar
+    beta, xtx_inv, sse, dof = _wls(y, x, model, segments)
+    s2 = sse / max(dof - k, 1)
+    return GlsFit(beta, s2 * xtx_inv, sse, dof, model, y - x @ beta)
+
+
+def _wls(y, x, model, segments):
+    yw = whiten(y, model, segments)
+    xw = whiten(x, model, segments)
+    beta, *_ = np.linalg.lstsq(xw, yw, rcond=None)
+    r = yw - xw @ beta
+    xtx_inv = np.linalg.pinv(xw.T @ xw)
+    return beta, xtx_inv, float(r @ r), int(yw.shape[0])
+
+
+def wald_test(fit: GlsFit, idx: np.ndarray) -> tuple[float, float]:
+    """Wald chi-square statistic and p-value that ``beta[idx] = 0``."""
+    idx = np.asarray(idx, dtype=int)
+    b = fit.beta[idx]
+    c = fit.cov[np.ix_(idx, idx)]
+    try:
+        stat = float(b @ np.linalg.pinv(c) @ b)
+    except np.linalg.LinAlgError:
+        return 0.0, 1.0
+    p = float(special.chdtrc(len(idx), stat))
+    return stat, p
+
+
+def r2_on(target: np.ndarray, others: np.ndarray) -> float:
+    """Uncentred R^2 of the columns ``target`` regressed on ``others`` (worst column).
+
+    1 means ``target`` lies in the span of ``others``: the two are confounded.
+    """
+    target = np.asarray(target, dtype=np.float64).reshape(target.shape[0], -1)
+    others = np.asarray(others, dtype=np.float64).reshape(target.shape[0], -1)
+    if others.shape[1] == 0:
+        return 0.0
+    worst = 0.0
+    coef = np.linalg.lstsq(others, target, rcond=None)[0]
+    res = target - others @ coef
+    for j in range(target.shape[1]):
+        tot = float(target[:, j] @ target[:, j])
+        if tot <= 0:
+            continue
+        worst = max(worst, 1.0 - float(res[:, j] @ res[:, j]) / tot)
+    return worst
+
+
+# --------------------------------------------------------------------------- Allan
+
+
+@dataclass
+class Adev:
+    """Overlapping Allan deviation with approximate confidence intervals."""
+
+    tau_s: np.ndarray
+    adev: np.ndarray
+    ci_low: np.ndarray
+    ci_high: np.ndarray
+    n: np.ndarray  # number of overlapping differences (IEEE Std 952, Annex C)
+    rel_err: np.ndarray  # 1-sigma relative error of the ADEV
+
+    def to_json(self) -> dict:
+        return {'tau_s': self.tau_s.tolist(), 'adev_dph': self.adev.tolist(),
+                'ci_low_dph': self.ci_low.tolist(), 'ci_high_dph': self.ci_high.tolist()}
+
+
+def adev_cluster_sizes(n_total: int, points_per_octave: int = 2,
+                       min_clusters: int = 3) -> np.ndarray:
+    """Cluster sizes m (samples) on a log grid up to ``n_total / (2 min_clusters)``."""
+    max_m = max(1, n_total // (2 * min_clusters))
+    return np.unique(np.round(np.logspace(
+        0, np.log10(max_m), int(np.log2(max_m) * points_per_octave) + 1)).astype(int))
+
+
+def oadev(x: np.ndarray, rate_hz: float, points_per_octave: int = 2,
+          min_clusters: int = 3, ms: np.ndarray | None = None) -> Adev:
+    """Overlapping ADEV of a rate series (IEEE Std 952-1997 Annex C, eq. C.2 overlapping).
+
+    The 1-sigma relative error is ``1 / sqrt(2 (N/n - 1))`` (shared PHYSICS.md), the
+    interval is ``adev * (1 -+ 1.96 err)`` (floored at a tenth).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    x = x - x.mean()  # ADEV is blind to the mean; this keeps the cumulative sum accurate
+    n_total = x.shape[0]
+    dt = 1.0 / rate_hz
+    if ms is None:
+        ms = adev_cluster_sizes(n_total, points_per_octave, min_clusters)
+    theta = np.concatenate(([0.0], np.cumsum(x))) * dt
+    adevs, taus, ns = [], [], []
+    for m in ms:
+        if 2 * m >= theta.shape[0]:
+            continue
+        d = theta[2 * m:] - 2 * theta[m:-m] + theta[: -2 * m]
+        tau = m * dt
+        adevs.append(np.sqrt(0.5 * np.mean(d * d)) / tau)
+        taus.append(tau)
+        ns.append(n_total // m)
+    tau_arr = np.asarray(taus)
+    ad = np.asarray(adevs)
+    nc = np.asarray(ns, dtype=np.float64)
+    rel = 1.0 / np.sqrt(2.0 * np.maximum(nc - 1.0, 1.0))
+    return Adev(tau_arr, ad, ad * np.maximum(1 - 1.96 * rel, 0.1), ad * (1 + 1.96 * rel),
+                nc, rel)
+
+
+def separated_bands(a: Adev, b: Adev) -> list[list[float]]:
+    """tau ranges where the two ADEV confidence intervals do not overlap."""
+    n = min(a.tau_s.shape[0], b.tau_s.shape[0])
+    sep = (a.ci_low[:n] > b.ci_high[:n]) | (b.ci_low[:n] > a.ci_high[:n])
+    return _runs(a.tau_s[:n], sep)
+
+
+def _runs(x: np.ndarray, mask: np.ndarray) -> list[list[float]]:
+    out = []
+    i = 0
+    while i < mask.shape[0]:
+        if mask[i]:
+            j = i
+            while j + 1 < mask.shape[0] and mask[j + 1]:
+                j += 1
+            out.append([float(x[i]), float(x[j])])
+            i = j + 1
+        else:
+            i += 1
+    return out
+
+
+# --------------------------------------------------------------------------- spectra
+
+
+@dataclass
+class Line:
+    frequency_hz: float
+    ratio: float  # periodogram peak / local background
+    p_value: float
+
+
+def periodogram_lines(x: np.ndarray, rate_hz: float, threshold: float = 30.0,
+                      max_lines: int = 5, f_min_hz: float | None = None) -> list[Line]:
+    """Spectral lines: periodogram bins far above their local median background.
+
+    A bin of coloured Gaussian noise is exponential around the local PSD, so
+    ``P(ratio > t) = exp(-t)`` per bin; ``threshold`` ~ 30 keeps the false-alarm rate
+    over ~1e6 bins near 1e-7. The frequency is refined by parabolic interpolation.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    n = x.shape[0]
+    win = signal.windows.hann(n, sym=False)
+    spec = np.abs(np.fft.rfft((x - x.mean()) * win)) ** 2
+    freqs = np.fft.rfftfreq(n, 1.0 / rate_hz)
+    bg = _local_median(spec, 101) / np.log(2.0)
+    ratio = spec / np.maximum(bg, 1e-300)
+    if f_min_hz is None:
+        f_min_hz = 20.0 / (n / rate_hz)
+    ratio[freqs < f_min_hz] = 0.0
+    ratio[-2:] = 0.0
+    lines: list[Line] = []
+    order = np.argsort(ratio)[::-1]
+    used = np.zeros(ratio.shape[0], bool)
+    for k in order[: 50 * max_lines]:
+        if ratio[k] < threshold or len(lines) >= max_lines:
+            break
+        if used[max(0, k - 5): k + 6].any():
+            continue
+        used[k] = True
+        # parabolic refinement in log power
+        if 0 < k < spec.shape[0] - 1:
+            a, b, c = np.log(spec[k - 1: k + 2] + 1e-300)
+            den = a - 2 * b + c
+            delta = 0.5 * (a - c) / den if den != 0 else 0.0
+        else:
+            delta = 0.0
+        f = float((k + np.clip(delta, -0.5, 0.5)) * rate_hz / n)
+        m_bins = ratio.shape[0]
+        lines.append(Line(f, float(ratio[k]), float(min(1.0, m_bins * np.exp(-ratio[k])))))
+    return lines
+
+
+def _local_median(x: np.ndarray, width: int) -> np.ndarray:
+    # median over a sliding window, computed on a decimated grid for speed
+    n = x.shape[0]
+    step = max(1, width // 4)
+    centres = np.arange(0, n, step)
+    half = width // 2
+    meds = np.array([np.median(x[max(0, c - half): c + half + 1]) for c in centres])
+    return np.interp(np.arange(n), centres, meds)
+
+
+def welch_psd(x: np.ndarray, rate_hz: float, nperseg: int | None = None):
+    """One-sided Welch PSD, (deg/h)^2/Hz for a rate in deg/h."""
+    x = np.asarray(x, dtype=np.float64)
+    if nperseg is None:
+        nperseg = int(min(x.shape[0], 2 ** int(np.log2(max(16, x.shape[0] // 8)))))
+    return signal.welch(x, fs=rate_hz, nperseg=nperseg)
+
+
+# --------------------------------------------------------------------------- changepoints
+
+
+def changepoints(x: np.ndarray, t_s: np.ndarray, max_points: int = 6,
+                 min_size: int = 10) -> list[float]:
+    """Binary segmentation on the mean (CUSUM), scaled by a robust noise estimate.
+
+    Returns change times (s). A split is kept if its standardised CUSUM exceeds
+    ``sqrt(2 log n) + 3`` with the noise from the median absolute first difference.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    n = x.shape[0]
+    if n < 2 * min_size:
+        return []
+    sigma = 1.4826 * np.median(np.abs(np.diff(x))) / np.sqrt(2.0)
+    if sigma <= 0:
+        return []
+    thr = np.sqrt(2 * np.log(n)) + 3.0
+    out: list[int] = []
+    stack = [(0, n)]
+    while stack and len(out) < max_points:
+        lo, hi = stack.pop()
+        seg = x[lo:hi]
+        m = seg.shape[0]
+        if m < 2 * min_size:
+            continue
+        c = np.cumsum(seg - seg.mean())[min_size - 1: m - min_size]
+        k = np.arange(min_size, m - min_size + 1)
+        stat = np.abs(c) / (sigma * np.sqrt(k * (m - k) / m))
+        j = int(np.argmax(stat))
+        if stat[j] < thr:
+            continue
+        split = lo + int(k[j])
+        out.append(split)
+        stack.extend([(lo, split), (split, hi)])
+    return sorted(float(t_s[i]) for i in out)
