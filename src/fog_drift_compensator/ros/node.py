@@ -518,6 +518,9 @@ def _parse_cli(argv: list[str]) -> argparse.Namespace:
     )
     parser.add_argument('--list-parameters', action='store_true',
                         help='print the parameter table (Markdown) and exit')
+    parser.add_argument('--print-yaml', action='store_true',
+                        help='print a parameter file with every parameter at its default '
+                        '(config/fog_drift_compensator.yaml) and exit')
     return parser.parse_args(argv)
 
 
@@ -527,6 +530,9 @@ def main(args: list[str] | None = None) -> int:
     cli = _parse_cli(remove_ros_args(argv)[1:])
     if cli.list_parameters:
         sys.stdout.write(P.parameter_table_markdown())
+        return 0
+    if cli.print_yaml:
+        sys.stdout.write(P.parameters_yaml(NODE_NAME))
         return 0
     rclpy.init(args=argv)
     node = None

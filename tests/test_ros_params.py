@@ -1,0 +1,134 @@
+"""The node's declared parameters vs ``config/fog_drift_compensator.yaml`` and the core table."""
+
+from __future__ import annotations
+
+import math
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+rclpy = pytest.importorskip('rclpy')
+
+from rcl_interfaces.msg import ParameterType  # noqa: E402
+from rclpy.context import Context  # noqa: E402
+
+from fog_drift_compensator.compensator import PARAMETER_SPECS, RUNTIME_PARAMETERS  # noqa: E402
+from fog_drift_compensator.errors import ConfigError  # noqa: E402
+from fog_drift_compensator.ros import params as P  # noqa: E402
+from fog_drift_compensator.ros.node import NODE_NAME, FogDriftCompensatorNode  # noqa: E402
+
+# rosidl_generator_py imports lark, which imports the deprecated sre_parse/sre_constants.
+pytestmark = [pytest.mark.ros,
+              pytest.mark.filterwarnings('ignore:module .sre_(parse|constants). is deprecated')]
+
+ROOT = Path(__file__).resolve().parents[1]
+YAML = ROOT / 'config' / 'fog_drift_compensator.yaml'
+#: Declared by rclpy itself, not by this node.
+RCLPY_BUILTIN = {'use_sim_time', 'start_type_description_service'}
+NODE_EXE = Path(sys.executable).with_name('fog-drift-node')
+
+
+def _yaml_params() -> dict:
+    doc = yaml.safe_load(YAML.read_text())
+    return doc[NODE_NAME]['ros__parameters']
+
+
+def _commented_keys() -> set[str]:
+    return set(re.findall(r'^\s+#\s*([a-z_][a-z0-9_]*):\s', YAML.read_text(), re.MULTILINE))
+
+
+def _make_node(ros_env, extra_args=()):
+    ctx = Context()
+    rclpy.init(args=['test', '--ros-args', '--params-file', str(YAML), *extra_args],
+               context=ctx)
+    try:
+        node = FogDriftCompensatorNode(context=ctx)
+    except BaseException:
+        rclpy.try_shutdown(context=ctx)
+        raise
+    return node, ctx
+
+
+@pytest.fixture
+def node(ros_env):
+    node, ctx = _make_node(ros_env)
+    yield node
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+
+
+def test_yaml_keys_equal_declared_parameters(node):
+    declared = set(node._parameters) - RCLPY_BUILTIN
+    in_yaml = set(_yaml_params())
+    unset = {n for n in declared if node._parameters[n].type_ == rclpy.Parameter.Type.NOT_SET}
+    assert in_yaml - declared == set(), 'yaml keys the node does not declare'
+    assert declared - in_yaml == unset, 'declared parameters missing from the yaml'
+    # parameters unset by default are documented as commented-out lines
+    assert unset <= _commented_keys()
+    assert unset == {'latitude_deg', 'mounting'}
+
+
+def test_yaml_values_are_the_defaults(node):
+    """The shipped file documents the defaults (regenerate: fog-drift-node --print-yaml)."""
+    specs = P.all_specs()
+    for name, value in _yaml_params().items():
+        default = P.default_value(specs[name])
+        got = node.get_parameter(name).value
+        if isinstance(default, float):
+            assert math.isclose(value, default, rel_tol=1e-12), name
+        elif isinstance(default, list):
+            assert list(value) == default == list(got), name
+        else:
+            assert value == default == got, name
+    assert YAML.read_text() == P.parameters_yaml(NODE_NAME)
+
+
+def test_every_core_parameter_is_declared_with_its_descriptor(node):
+    for name, spec in PARAMETER_SPECS.items():
+        (d,) = node.describe_parameters([name])
+        assert d.read_only == (name not in RUNTIME_PARAMETERS), name
+        assert d.description == spec.description.rstrip(), name
+        assert d.type == P.ROS_TYPES[spec.type], name
+        if d.type == ParameterType.PARAMETER_DOUBLE and spec.min is not None:
+            (r,) = d.floating_point_range
+            assert (r.from_value, r.to_value) == (float(spec.min), float(spec.max)), name
+        if d.type == ParameterType.PARAMETER_INTEGER and spec.min is not None:
+            (r,) = d.integer_range
+            assert (r.from_value, r.to_value) == (int(spec.min), int(spec.max)), name
+    for name in ('imu_topic', 'output_topic', 'state_file', 'reference_type'):
+        (d,) = node.describe_parameters([name])
+        assert d.read_only and d.description
+
+
+def test_yaml_values_form_a_valid_config(node):
+    alg, _ = P.split(node._values())
+    assert set(alg) == set(PARAMETER_SPECS)
+    assert node._cfg.to_params()['training_mode'] == _yaml_params()['training_mode']
+
+
+def test_cross_field_error_at_start_is_a_config_error(ros_env):
+    with pytest.raises(ConfigError, match='temperature_max_degC'):
+        _make_node(ros_env, ['-p', 'temperature_max_degC:=-20.0'])
+
+
+def test_bad_parameter_exits_with_one_line_error(ros_env, tmp_path):
+    proc = subprocess.run(
+        [str(NODE_EXE), '--ros-args', '-p', 'training_mode:=sometimes'],
+        env=ros_env, capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert proc.returncode == 1
+    assert 'error:' in proc.stderr and 'training_mode' in proc.stderr
+    assert 'Traceback' not in proc.stderr
+
+
+def test_parameter_table_lists_every_parameter():
+    table = P.parameter_table_markdown()
+    for name in P.all_specs():
+        assert f'| `{name}` |' in table
+    docs = ROOT / 'docs' / 'ros.md'
+    if docs.exists():
+        for name in P.all_specs():
+            assert f'`{name}`' in docs.read_text(), f'{name} missing from docs/ros.md'
