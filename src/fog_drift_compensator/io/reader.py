@@ -250,6 +250,55 @@ def _empty_part(key: str) -> _Part:
     )
 
 
+class _Acc:
+    """Growable arrays of one topic that chunks are decoded into (no concatenation copy)."""
+
+    def __init__(self, key: str, capacity: int) -> None:
+        self.key = key
+        self.n = 0
+        self.frame_id = ''
+        self._first: tuple[int, int] | None = None
+        self._alloc(max(int(capacity), 16))
+
+    def _alloc(self, cap: int) -> None:
+        old = getattr(self, 'stamp', None)
+        stamp = np.empty(cap, dtype=np.int64)
+        log = np.empty(cap, dtype=np.int64)
+        seq = np.empty(cap, dtype=np.int64)
+        values = {k: np.empty((cap, m)) for k, m in _F8_COUNTS[self.key].items()}
+        if old is not None and self.n:
+            n = self.n
+            stamp[:n], log[:n], seq[:n] = self.stamp[:n], self.log[:n], self.seq[:n]
+            for k in values:
+                values[k][:n] = self.values[k][:n]
+        self.stamp, self.log, self.seq, self.values = stamp, log, seq, values
+        self.cap = cap
+
+    def reserve(self, m: int) -> int:
+        """Room for ``m`` more messages; returns the start index."""
+        if self.n + m > self.cap:
+            self._alloc(max(2 * self.cap, self.n + m))
+        start = self.n
+        self.n += m
+        return start
+
+    def note_frame(self, frame_id: str, log_time: int, seq: int) -> None:
+        if self._first is None or (log_time, seq) < self._first:
+            self._first = (log_time, seq)
+            self.frame_id = frame_id
+
+    def part(self) -> _Part:
+        n = self.n
+        return _Part(
+            n,
+            self.stamp[:n],
+            self.log[:n],
+            self.seq[:n],
+            {k: v[:n] for k, v in self.values.items()},
+            self.frame_id,
+        )
+
+
 # --------------------------------------------------------------------------------------------
 # Vectorised CDR decoding
 # --------------------------------------------------------------------------------------------
@@ -331,16 +380,21 @@ def _decode_cdr(
     lens: np.ndarray,
     key: str,
     generic: Callable[[bytes], Any],
+    out: tuple[np.ndarray, dict[str, np.ndarray]] | None = None,
 ) -> tuple[np.ndarray, dict[str, np.ndarray], str]:
     """Decode N CDR payloads ``buf[offs[i]:offs[i]+lens[i]]`` of message kind ``key``.
 
-    Returns (stamp_ns (N,) int64, {field: (N, k) float64}, frame_id of the first message).
-    Payloads that fit no vectorised group are deserialised one by one with ``generic``.
+    Returns (stamp_ns (N,) int64, {field: (N, k) float64}, frame_id of the first message),
+    written into ``out`` (preallocated views) when given. Payloads that fit no vectorised
+    group are deserialised one by one with ``generic``.
     """
     n = int(offs.shape[0])
     counts = _F8_COUNTS[key]
-    stamp = np.empty(n, dtype=np.int64)
-    values = {name: np.empty((n, k)) for name, k in counts.items()}
+    if out is None:
+        stamp = np.empty(n, dtype=np.int64)
+        values = {name: np.empty((n, k)) for name, k in counts.items()}
+    else:
+        stamp, values = out
     frame_id = ''
     if n == 0:
         return stamp, values, frame_id
@@ -410,14 +464,18 @@ _TYPESTORE: Any = None
 
 def _cdr_deserializer(msgtype: str) -> Callable[[bytes], Any]:
     """Per-message CDR deserialiser (rosbags typestore; the definitions of the supported
-    types are the same in every ROS 2 distro)."""
-    global _TYPESTORE
-    if _TYPESTORE is None:
-        from rosbags.typesys import Stores, get_typestore
+    types are the same in every ROS 2 distro). The typestore (~0.3 s to build) is only
+    created when a message actually needs it."""
 
-        _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-    store = _TYPESTORE
-    return lambda raw: store.deserialize_cdr(raw, msgtype)
+    def deserialize(raw: bytes) -> Any:
+        global _TYPESTORE
+        if _TYPESTORE is None:
+            from rosbags.typesys import Stores, get_typestore
+
+            _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+        return _TYPESTORE.deserialize_cdr(raw, msgtype)
+
+    return deserialize
 
 
 # --------------------------------------------------------------------------------------------
@@ -437,6 +495,11 @@ _MSG_HDR_DTYPE = np.dtype(
     }
 )
 _MI_DTYPE = np.dtype([('log_time', '<u8'), ('offset', '<u8')])
+
+
+#: Threads that read, decompress and CRC-check MCAP chunks ahead of the decoder (0: inline).
+#: One is best on 2 cores (measured: 2 threads contend with the decoding main thread).
+_WORKERS = int(os.environ.get('FOGDC_READ_THREADS', max(1, min(2, (os.cpu_count() or 2) - 1))))
 
 
 class _Unsupported(Exception):
@@ -464,6 +527,7 @@ class _McapIndex:
     channels: dict[int, tuple[str, int, str]] = field(default_factory=dict)  # topic, schema, enc
     chunks: list[_ChunkInfo] = field(default_factory=list)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    counts: dict[int, int] = field(default_factory=dict)  # channel id -> messages (Statistics)
 
     def topics(self) -> dict[str, str]:
         out: dict[str, str] = {}
@@ -575,6 +639,13 @@ def _open_mcap_index(path: Path) -> _McapIndex:
             index.chunks.append(_ChunkInfo(t0, t1, off, length, mi, mi_length, comp, csize, usize))
         elif op == 0x0D:  # metadata index: offset, length, name
             metadata_offsets.append(c.u64())
+        elif op == 0x0B:  # statistics: message counts per channel (a capacity hint only)
+            c.raw(8 + 2 + 4 * 4 + 8 + 8)
+            blen = c.u32()
+            stop = c.pos + blen
+            while c.pos < stop:
+                cid = c.u16()
+                index.counts[cid] = c.u64()
         pos = c.end
     if not index.chunks and index.channels:
         # unchunked MCAP or summary without chunk indexes: let rosbags scan it
@@ -627,13 +698,15 @@ class _ChunkRead:
     per_channel: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]  # offs, lens, log_time
 
 
-def _read_chunk(
-    f: Any, index: _McapIndex, chunk: _ChunkInfo, wanted: Iterable[int], verify_crc: bool
-) -> _ChunkRead:
-    """Read and decompress one chunk, and locate the messages of the wanted channels."""
-    path = index.path
-    f.seek(chunk.offset)
-    blob = f.read(chunk.length + chunk.mi_length)
+def _load_chunk(
+    fd: int, path: Path, chunk: _ChunkInfo, verify_crc: bool
+) -> tuple[bytes, np.ndarray]:
+    """Read (``os.pread``, thread-safe), decompress and CRC-check one chunk.
+
+    Runs in worker threads: zstandard, lz4 and zlib release the GIL on large buffers, so
+    chunks are decompressed in parallel with the decoding of earlier ones.
+    """
+    blob = os.pread(fd, chunk.length + chunk.mi_length, chunk.offset)
     if len(blob) != chunk.length + chunk.mi_length or blob[0] != _OP_CHUNK:
         raise BagReadError(f'{path}: corrupt MCAP (no chunk record at byte {chunk.offset})')
     view = memoryview(blob)
@@ -657,6 +730,14 @@ def _read_chunk(
         ) from err
     if verify_crc and crc and zlib.crc32(records) != crc:
         raise BagReadError(f'{path}: corrupt MCAP chunk at byte {chunk.offset} (CRC mismatch)')
+    return blob, records
+
+
+def _index_chunk(
+    path: Path, chunk: _ChunkInfo, blob: bytes, records: np.ndarray, wanted: Iterable[int]
+) -> _ChunkRead:
+    """Locate the message records of the wanted channels (message indexes when present)."""
+    view = memoryview(blob)
     per: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
     wanted = list(wanted)
     if all(cid in chunk.mi_offsets for cid in wanted) and chunk.mi_offsets:
@@ -742,36 +823,89 @@ def _mcap_topic_channels(index: _McapIndex, topic: str) -> tuple[str, list[int]]
     return key, cids
 
 
+def _prefetch(
+    fn: Callable[[Any], Any], items: list[Any], depth: int, workers: int = 2
+) -> Iterator[Any]:
+    """``fn(item)`` for each item, computed ``depth`` ahead in two worker threads."""
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    if not items:
+        return
+    if workers < 1:
+        yield from map(fn, items)
+        return
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        futures: deque[Any] = deque()
+        nxt = 0
+        try:
+            while nxt < len(items) and len(futures) < depth:
+                futures.append(pool.submit(fn, items[nxt]))
+                nxt += 1
+            while futures:
+                result = futures.popleft().result()
+                if nxt < len(items):
+                    futures.append(pool.submit(fn, items[nxt]))
+                    nxt += 1
+                yield result
+        finally:
+            for fut in futures:
+                fut.cancel()
+
+
 def _mcap_parts(
-    index: _McapIndex, keys: dict[str, tuple[str, list[int]]], verify_crc: bool, seq_base: int
+    index: _McapIndex,
+    keys: dict[str, tuple[str, list[int]]],
+    verify_crc: bool,
+    seq_base: int,
+    accs: dict[str, _Acc] | None = None,
 ) -> Iterator[tuple[int, dict[str, _Part]]]:
-    """Yield (chunk position, {topic: part}) for each chunk holding a wanted channel."""
+    """Decode the chunks holding a wanted channel, in chunk start-time order.
+
+    Yields (chunk position, {topic: part}); with ``accs`` the messages are decoded into
+    those accumulators instead and the dict is empty.
+    """
     chan_topic = {cid: topic for topic, (_k, cids) in keys.items() for cid in cids}
     deser = {topic: _cdr_deserializer(_ros2_name(key)) for topic, (key, _c) in keys.items()}
-    with index.path.open('rb') as f:
-        for pos, chunk in enumerate(index.chunks):
-            wanted = [cid for cid in chan_topic if cid in chunk.mi_offsets] or (
-                list(chan_topic) if not chunk.mi_offsets else []
-            )
-            if not wanted:
-                continue
-            read = _read_chunk(f, index, chunk, wanted, verify_crc)
+    todo = []
+    for pos, chunk in enumerate(index.chunks):
+        wanted = [cid for cid in chan_topic if cid in chunk.mi_offsets] or (
+            list(chan_topic) if not chunk.mi_offsets else []
+        )
+        if wanted:
+            todo.append((pos, chunk, wanted))
+    fd = os.open(index.path, os.O_RDONLY)
+    try:
+
+        def load(item: tuple[int, _ChunkInfo, list[int]]) -> Any:
+            pos, chunk, wanted = item
+            blob, records = _load_chunk(fd, index.path, chunk, verify_crc)
+            return pos, _index_chunk(index.path, chunk, blob, records, wanted)
+
+        for pos, read in _prefetch(load, todo, depth=6, workers=_WORKERS):
             out: dict[str, _Part] = {}
             seq0 = (seq_base + pos) << 32
             for topic, (key, cids) in keys.items():
-                sub = []
-                for cid in cids:
-                    if cid not in read.per_channel:
-                        continue
-                    offs, lens, logt = read.per_channel[cid]
-                    if offs.shape[0] == 0:
-                        continue
-                    stamp, values, frame = _decode_cdr(read.records, offs, lens, key, deser[topic])
-                    sub.append(_Part(len(offs), stamp, logt, seq0 + offs, values, frame))
-                if sub:
-                    out[topic] = _Part.concat(sub, key)
-            if out:
-                yield pos, out
+                found = [read.per_channel[c] for c in cids if c in read.per_channel]
+                found = [f for f in found if f[0].shape[0]]
+                if not found:
+                    continue
+                m = sum(f[0].shape[0] for f in found)
+                acc = accs[topic] if accs is not None else _Acc(key, m)
+                for offs, lens, logt in found:
+                    k = offs.shape[0]
+                    i = acc.reserve(k)
+                    sl = slice(i, i + k)
+                    views = (acc.stamp[sl], {f: v[sl] for f, v in acc.values.items()})
+                    _s, _v, frame = _decode_cdr(read.records, offs, lens, key, deser[topic], views)
+                    acc.log[sl] = logt
+                    acc.seq[sl] = seq0 + offs
+                    acc.note_frame(frame, int(logt[0]), int(seq0 + offs[0]))
+                if accs is None:
+                    out[topic] = acc.part()
+            yield pos, out
+    finally:
+        os.close(fd)
 
 
 def _ros2_name(key: str) -> str:
@@ -1006,6 +1140,7 @@ def _iter_parts(
     fast: bool,
     verify_crc: bool,
     batch: int,
+    accs: dict[str, _Acc] | None = None,
 ) -> Iterator[tuple[int | None, dict[str, _Part]]]:
     """Yield (start time of the next chunk or None, {topic: part}) in file order.
 
@@ -1017,7 +1152,7 @@ def _iter_parts(
             keys = {t: _mcap_topic_channels(ix, t) for t in wanted if ix.channel_ids(t)}
             if not keys:
                 continue
-            for pos, parts in _mcap_parts(ix, keys, verify_crc, file_no << 20):
+            for pos, parts in _mcap_parts(ix, keys, verify_crc, file_no << 20, accs):
                 # split rosbag2 files follow each other in time: a file's end is a bound
                 nxt = ix.chunks[pos + 1].start_time if pos + 1 < len(ix.chunks) else None
                 yield nxt, parts
@@ -1110,9 +1245,19 @@ def read_bag(
         available = _topics_of(bag, indexes)
         wanted = _select(bag, available, topics)
         collected: dict[str, list[_Part]] = {t: [] for t in wanted}
-        for _bound, parts in _iter_parts(bag, indexes, wanted, fast, verify_crc, 1 << 16):
+        accs: dict[str, _Acc] | None = None
+        if fast and indexes is not None:
+            accs = {}
+            for topic, key in wanted.items():
+                hint = sum(
+                    ix.counts.get(cid, 0) for ix in indexes for cid in ix.channel_ids(topic)
+                )
+                accs[topic] = _Acc(key, hint)
+        for _bound, parts in _iter_parts(bag, indexes, wanted, fast, verify_crc, 1 << 16, accs):
             for topic, part in parts.items():
                 collected[topic].append(part)
+        if accs is not None:
+            collected = {t: [a.part()] for t, a in accs.items()}
         out = BagContents(topics=dict(available))
         for topic, key in wanted.items():
             part = _Part.concat(collected[topic], key).sorted()
