@@ -305,8 +305,9 @@ def stochastic_candidates(sim_params: dict, tau_max_s: float) -> list[Stochastic
         lambda c, th: (None if c <= 0 else {'bi_dph': float(np.sqrt(c))}),
         sim_c=lambda th, a=bi0: a * a))
     q0 = float((sp.get('quantization') or {}).get('q_urad', 0.0))
-    # parameter q_urad is the lattice step S in urad; Q = S / sqrt(12) (PHYSICS.md)
-    qfac = 3.0 * (3600.0 / _URAD_PER_DEG) ** 2 / 12.0
+    # q_urad is the quantization coefficient Q (lattice step S = Q sqrt(12), PHYSICS.md;
+    # as physics.effects): AVAR = 3 Q^2 / tau^2 with Q converted to (deg/h) s
+    qfac = 3.0 * (3600.0 / _URAD_PER_DEG) ** 2
     out.append(StochasticCandidate(
         'quantization', lambda tau: qfac / tau ** 2,
         lambda c, th: (None if c <= 0 else {'q_urad': float(np.sqrt(c))}),

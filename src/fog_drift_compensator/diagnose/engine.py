@@ -33,7 +33,6 @@ from fog_drift_compensator.diagnose import stats
 from fog_drift_compensator.diagnose.candidates import (
     Candidate,
     deterministic_candidates,
-    sim_avar,
     stochastic_candidates,
     stochastic_shape,
 )
@@ -170,7 +169,7 @@ class _AxisSelector:
         """Held-out gain (nats), Wald statistic and p-value of ``xc`` given ``x0``."""
         gain = 0.0
         x = np.hstack([x0, xc])
-        for (train, test), (ar, sse0, nt) in zip(self.folds.folds, base):
+        for (train, test), (ar, sse0, nt) in zip(self.folds.folds, base, strict=False):
             ytr, xtr = self.folds.split(self.y, train), self.folds.split(x, train)
             rel_tr, rel_te = self.folds.rel[id(train)], self.folds.rel[id(test)]
             if own_ar:
@@ -381,6 +380,12 @@ def diagnose_axis(pair: DiagnosisPair, axis: str, opts: DiagnoseOptions) -> Axis
     final = stats.gls(sel.y, x_all, iterations=3)
     rms_none = _fold_rms(sel, nuisance)
     rms_all = _fold_rms(sel, all_terms)
+    # the same terms fitted on fold A only: the model re-simulated and scored on fold B
+    train_a = sel.folds.folds[0][0]
+    fit_a = stats.gls(sel.folds.split(sel.y, train_a), sel.folds.split(x_all, train_a),
+                      iterations=2, segments=sel.folds.rel[id(train_a)])
+    res.plots['fold_b_rows'] = sel.folds.rows[id(sel.folds.folds[0][1])]
+    res.plots['block_m'] = sel.m
     col = 0
     det_full = np.zeros(len(pair))
     res.plots['block_t_s'] = sel.tb
@@ -398,6 +403,9 @@ def diagnose_axis(pair: DiagnosisPair, axis: str, opts: DiagnoseOptions) -> Axis
         full_beta = np.zeros(term.mask.shape[0])
         full_beta[term.mask] = beta
         params = term.cand.params(full_beta, term.theta)
+        beta_a = np.zeros(term.mask.shape[0])
+        beta_a[term.mask] = fit_a.beta[idx]
+        params_a = term.cand.params(beta_a, term.theta)
         contrib = term.xb @ beta
         others = [t for t in all_terms if t is not term]
         rms_before = _fold_rms(sel, others)
@@ -430,6 +438,7 @@ def diagnose_axis(pair: DiagnosisPair, axis: str, opts: DiagnoseOptions) -> Axis
                 'block_s': block_s,
             },
             '_strength': term.gain,
+            '_params_fold_a': params_a,
         })
         res.plots.setdefault('terms', []).append(
             (term.cand.effect, term.cand.channel, contrib))
@@ -516,11 +525,11 @@ def _fit_line(pair, r, line, opts, axis):
     finding = {
         'axis': axis,
         'effect': 'sinusoidal',
-        'parameters': {'amplitude_dph': amp, 'frequency_hz': float(f)},
+        'parameters': {'amplitude_dph': amp, 'frequency_hz': float(f), 'phase_rad': phase},
         'where': {'tau_s': None, 'frequency_hz': [float(f - 2 * df), float(f + 2 * df)],
                   'time_s': None, 'channel': None},
         'evidence': {'statistic': 'periodogram_peak_to_background', 'value': line.ratio,
-                     'p_value': line.p_value, 'held_out_z': float(z), 'phase_rad': phase},
+                     'p_value': line.p_value, 'held_out_z': float(z)},
         'improvement': {'metric': 'held_out_line_z', 'before': float(z), 'after': 0.0,
                         'held_out': True, 'residual_rms_dph_before': before,
                         'residual_rms_dph_after': float(np.sqrt(np.mean((r - s_full) ** 2)))},
@@ -542,7 +551,7 @@ def _nnls_sim_coeffs(a: stats.Adev) -> dict:
     av = a.adev ** 2
     w = 1.0 / (2 * a.rel_err * av)
     coef, _ = nnls(g * w[:, None], av * w)
-    return {c.effect: float(v) for c, v in zip(cands, coef)}
+    return {c.effect: float(v) for c, v in zip(cands, coef, strict=False)}
 
 
 def _stochastic(pair, res, i, n_r, n_s, fs, opts):
@@ -617,8 +626,9 @@ def _stochastic(pair, res, i, n_r, n_s, fs, opts):
     if not chosen:
         return
     c_all, _ = fit([c[2] for c in chosen], d_full, v_full)
+    c_h1, _ = fit([c[2] for c in chosen], *d_h[0])
     model_av = av_s + np.stack([c[2] for c in chosen], 1) @ c_all
-    for (cand, th, g, gain), c in zip(chosen, c_all):
+    for (cand, th, g, gain), c, ch1 in zip(chosen, c_all, c_h1, strict=False):
         if sim_c is not None:
             c0 = sim_c.get(cand.effect, 0.0)
         else:
@@ -645,6 +655,7 @@ def _stochastic(pair, res, i, n_r, n_s, fs, opts):
             'improvement': {'metric': 'adev_log_rms_error', 'before': before,
                             'after': after, 'held_out': True},
             '_strength': float(gain),
+            '_params_fold_a': cand.params(c0 + float(ch1), th) or params,
         })
     res.plots['adev_model'] = (tau, np.sqrt(np.maximum(model_av, 1e-300)))
 
@@ -666,10 +677,13 @@ def diagnose(pair: DiagnosisPair, axes: tuple[str, ...] = AXES,
         if axis not in AXES:
             raise ConfigError(f'unknown axis {axis!r} (use x, y, z)')
         per_axis[axis] = diagnose_axis(pair, axis, opts)
-    findings = [f for a in per_axis.values() for f in a.findings]
-    findings.sort(key=lambda f: -f['_strength'])
-    for f in findings:
-        f['evidence']['strength_nats'] = f.pop('_strength')
+    raw = [f for a in per_axis.values() for f in a.findings]
+    raw.sort(key=lambda f: -f['_strength'])
+    findings = []
+    for f in raw:
+        clean = {k: v for k, v in f.items() if not k.startswith('_')}
+        clean['evidence'] = dict(f['evidence'], strength_nats=f['_strength'])
+        findings.append(clean)
     nid = [d for a in per_axis.values() for d in a.not_identifiable]
     out = {
         'verdict': 'mismatch' if (findings or nid) else 'consistent',

@@ -1,0 +1,121 @@
+"""``fogdc diagnose``: locate and name what a simulation leaves out of a real recording."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from fog_drift_compensator.errors import ConfigError
+
+HELP = 'compare a real recording with its simulation and name the missing physics'
+DESCRIPTION = (
+    'Compare a real recording with a simulation of the same scenario: deterministic residual, '
+    'Allan deviation with confidence intervals, PSD lines, changepoints and the channel the '
+    'residual follows; name the missing effects of the physics catalog (PHYSICS.md ids) by '
+    'GLS with a coloured-noise model and held-out selection; write the corrected model and '
+    'show the fit before and after on held-out data. Verdict "consistent" when nothing is '
+    'missing.'
+)
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser('diagnose', help=HELP, description=DESCRIPTION)
+    p.add_argument('--real', required=True, metavar='REAL_BAG', help='the real recording')
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument('--sim', metavar='SIM_BAG', help='a simulated recording of the scenario')
+    src.add_argument('--sim-config', metavar='MODEL.yaml',
+                     help='a fogdc simulate config, simulated on the real time base')
+    p.add_argument('--axes', default='x,y,z', help='axes to diagnose (default x,y,z)')
+    p.add_argument('--json', required=True, metavar='OUT.json', help='result (JSON)')
+    p.add_argument('--report', metavar='DIR', help='write DIR/report.md with PNG plots')
+    p.add_argument('--model-out', metavar='MODEL.yaml',
+                   help='write the sim config with the found terms added')
+    p.add_argument('--imu-topic', default=None, help='sensor_msgs/Imu topic (default: auto)')
+    p.add_argument('--seed', type=int, default=0, help='seed of the simulations (default 0)')
+    p.set_defaults(func=run)
+
+
+def _axes(text: str) -> tuple[str, ...]:
+    axes = tuple(a.strip() for a in text.split(',') if a.strip())
+    if not axes or any(a not in ('x', 'y', 'z') for a in axes) or len(set(axes)) != len(axes):
+        raise ConfigError(f'--axes must be a comma list of distinct x, y, z; got {text!r}')
+    return axes
+
+
+def _json_safe(x):
+    if isinstance(x, dict):
+        return {str(k): _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        v = float(x)
+        return v if math.isfinite(v) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.ndarray):
+        return _json_safe(x.tolist())
+    return x
+
+
+def write_json(path, obj) -> None:
+    """Write JSON atomically (temp file in the same directory, then ``os.replace``)."""
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path('.')
+    if not directory.is_dir():
+        raise ConfigError(f'output directory {directory} does not exist')
+    fd, tmp = tempfile.mkstemp(prefix='.' + path.name, suffix='.tmp', dir=directory)
+    try:
+        with os.fdopen(fd, 'w') as fh:
+            json.dump(_json_safe(obj), fh, indent=1)
+            fh.write('\n')
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def run(args) -> int:
+    from fog_drift_compensator.diagnose import bags
+    from fog_drift_compensator.diagnose.engine import diagnose
+    from fog_drift_compensator.diagnose.model import resimulate, write_model_out
+
+    axes = _axes(args.axes)
+    for path in [args.real] + ([args.sim] if args.sim else [args.sim_config]):
+        if not Path(path).exists():
+            raise ConfigError(f'no such file: {path}')
+    ctx = None
+    if args.sim:
+        pair = bags.pair_from_bags(args.real, args.sim, imu_topic=args.imu_topic)
+    else:
+        pair = bags.pair_from_config(args.real, args.sim_config, imu_topic=args.imu_topic,
+                                     seed=args.seed)
+        ctx, _, _ = bags.context_from_bag(args.real, imu_topic=args.imu_topic)
+    result, per_axis = diagnose(pair, axes)
+    if args.model_out:
+        raw = [f for a in per_axis.values() for f in a.findings]
+        write_model_out(args.model_out, pair, raw)
+        result['model_out'] = str(args.model_out)
+        if ctx is not None and raw:
+            result['resimulation'] = resimulate(pair, per_axis, ctx, seed=args.seed + 1)
+    if args.report:
+        from fog_drift_compensator.diagnose.report import write_report
+
+        page = write_report(args.report, result, per_axis, pair)
+        result['report'] = str(page)
+    write_json(args.json, result)
+    n = len(result['findings'])
+    print(f'verdict: {result["verdict"]} ({n} finding{"s" if n != 1 else ""}, '
+          f'{len(result["not_identifiable"])} not identifiable) -> {args.json}')
+    for f in result['findings']:
+        par = ', '.join(f'{k}={v:.4g}' if isinstance(v, float) else f'{k}={v}'
+                        for k, v in f['parameters'].items())
+        print(f'  {f["axis"]}: {f["effect"]} ({par})')
+    for d in result['not_identifiable']:
+        print(f'  {d["axis"]}: not identifiable: {", ".join(d["effects"])}')
+    return 0

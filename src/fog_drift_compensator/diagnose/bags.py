@@ -1,0 +1,251 @@
+"""Build a :class:`DiagnosisPair` from bags (real + sim bag, or real bag + sim config).
+
+Topic choice: the IMU topic (``--imu-topic`` or the only / first ``sensor_msgs/Imu``), the
+first ``sensor_msgs/Temperature`` and ``sensor_msgs/MagneticField`` topics, and as the true
+rate a ``geometry_msgs/Vector3Stamped`` (or Twist/Odometry) topic whose name contains
+``truth``, ``true`` or ``reference``; a vector topic whose name contains ``drift`` is the
+simulated error (measured minus true rate). Wire units are SI (REP 103): rad/s, m/s^2,
+tesla; they are converted to the catalog's deg/h, g and gauss here.
+
+Time alignment: both recordings are put on one uniform grid (the real recording's median
+step) over their common interval by linear interpolation; time since power-on is taken as
+time since the first real sample.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from fog_drift_compensator.diagnose.pair import DiagnosisPair
+from fog_drift_compensator.errors import BagReadError, ConfigError
+from fog_drift_compensator.io.types import BagContents
+
+RAD_S_TO_DPH = 180.0 / np.pi * 3600.0
+G0 = 9.80665
+TESLA_TO_GAUSS = 1e4
+STOCHASTIC = ('angle_random_walk', 'bias_instability', 'rate_random_walk', 'quantization',
+              'gauss_markov')
+
+
+def _read(path) -> BagContents:
+    from fog_drift_compensator.io.reader import read_bag
+
+    return read_bag(path)
+
+
+def _pick(d: dict, words: tuple[str, ...] = (), exclude: tuple[str, ...] = ()):
+    names = sorted(d)
+    for name in names:
+        low = name.lower()
+        if words and not any(w in low for w in words):
+            continue
+        if any(w in low for w in exclude):
+            continue
+        return name
+    return None
+
+
+def _imu_topic(bag: BagContents, topic: str | None, path) -> str:
+    if topic is not None:
+        if topic not in bag.imu:
+            raise BagReadError(f'{path}: no sensor_msgs/Imu topic {topic!r} '
+                               f'(Imu topics: {sorted(bag.imu) or "none"})')
+        return topic
+    if not bag.imu:
+        raise BagReadError(f'{path}: no sensor_msgs/Imu topic')
+    for pref in ('/imu/data', '/imu', '/imu/data_raw'):
+        if pref in bag.imu:
+            return pref
+    return sorted(bag.imu)[0]
+
+
+class _Channels:
+    """Everything one bag offers, as functions of time (s since the real start)."""
+
+    def __init__(self, bag: BagContents, imu_topic: str, t0_ns: int):
+        imu = bag.imu[imu_topic]
+        self.t = (imu.stamp_ns - t0_ns).astype(np.float64) * 1e-9
+        order = np.argsort(self.t, kind='stable')
+        self.t = self.t[order]
+        keep = np.concatenate(([True], np.diff(self.t) > 0))
+        sel = order[keep]
+        self.t = self.t[keep]
+        self.rate = imu.angular_velocity[sel] * RAD_S_TO_DPH
+        self.accel = imu.linear_acceleration[sel] / G0
+        q = imu.orientation[sel]
+        self.quat = q if np.all(np.isfinite(q)) and np.any(q != 0) else None
+        self.temp = self._series(bag.temperature, t0_ns, ('temp',), scalar=True)
+        self.mag = self._series(bag.magnetic_field, t0_ns, ('mag',), scale=TESLA_TO_GAUSS)
+        self.truth = self._series(bag.vector3, t0_ns, ('truth', 'true', 'reference', 'ref'),
+                                  scale=RAD_S_TO_DPH, exclude=('drift',))
+        self.drift = self._series(bag.vector3, t0_ns, ('drift',), scale=RAD_S_TO_DPH)
+
+    def _series(self, d, t0_ns, words, scalar=False, scale=1.0, exclude=()):
+        name = _pick(d, words, exclude) or (_pick(d, (), exclude) if scalar or words == ('mag',)
+                                            else None)
+        if name is None:
+            return None
+        arr = d[name]
+        t = (arr.stamp_ns - t0_ns).astype(np.float64) * 1e-9
+        v = (arr.value if scalar else arr.xyz) * scale
+        order = np.argsort(t, kind='stable')
+        t, v = t[order], v[order]
+        keep = np.concatenate(([True], np.diff(t) > 0))
+        if keep.sum() < 2:
+            return None
+        return t[keep], v[keep]
+
+
+def _interp(t_new, series):
+    if series is None:
+        return None
+    t, v = series
+    if v.ndim == 1:
+        return np.interp(t_new, t, v)
+    return np.stack([np.interp(t_new, t, v[:, j]) for j in range(v.shape[1])], 1)
+
+
+def _interp_quat(t_new, t, q):
+    # nearest-sample quaternion (orientation changes slowly against the sample rate);
+    # sign-continuity is not needed for the rotation matrix
+    idx = np.clip(np.searchsorted(t, t_new), 0, t.shape[0] - 1)
+    return q[idx]
+
+
+def _grid(t_real, t_other):
+    lo = max(t_real[0], t_other[0])
+    hi = min(t_real[-1], t_other[-1])
+    if hi <= lo:
+        raise ConfigError('real and simulated recordings do not overlap in time')
+    dt = float(np.median(np.diff(t_real)))
+    n = int(np.floor((hi - lo) / dt)) + 1
+    return lo + dt * np.arange(n)
+
+
+def pair_from_bags(real_path, sim_path, imu_topic: str | None = None) -> DiagnosisPair:
+    """Real bag + simulated bag of the same scenario -> aligned pair."""
+    real = _read(real_path)
+    sim = _read(sim_path)
+    rt = _imu_topic(real, imu_topic, real_path)
+    st = _imu_topic(sim, imu_topic if imu_topic in sim.imu else None, sim_path)
+    t0 = int(real.imu[rt].stamp_ns.min())
+    s0 = int(sim.imu[st].stamp_ns.min())
+    rc = _Channels(real, rt, t0)
+    # the sim shares the scenario time base; if its stamps start elsewhere, align the starts
+    sc = _Channels(sim, st, s0 if abs(s0 - t0) > 60e9 else t0)
+    t = _grid(rc.t, sc.t)
+    notes = []
+    if abs(s0 - t0) > 60e9:
+        notes.append('sim stamps start > 60 s away from the real ones: aligned at the start')
+    real_rate = _interp(t, (rc.t, rc.rate))
+    sim_rate = _interp(t, (sc.t, sc.rate))
+    truth = _interp(t, sc.truth) if sc.truth is not None else _interp(t, rc.truth)
+    sim_err = None
+    if truth is not None:
+        sim_err = sim_rate - truth  # all errors, white noise and quantization included
+    elif sc.drift is not None:
+        sim_err = _interp(t, sc.drift)
+        notes.append('sim errors from its drift topic (may exclude white noise)')
+    real_err = real_rate - truth if truth is not None else None
+    if truth is None:
+        notes.append('no true-rate topic: motion regressors use the simulated rate, and the '
+                     'noise statistics (ADEV) comparison is skipped')
+    temp = _interp(t, rc.temp) if rc.temp is not None else _interp(t, sc.temp)
+    mag = _interp(t, rc.mag) if rc.mag is not None else None
+    quat_src = rc if rc.quat is not None else sc
+    quat = (_interp_quat(t, quat_src.t, quat_src.quat) if quat_src.quat is not None else None)
+    accel = _interp(t, (rc.t, rc.accel))
+    return DiagnosisPair(
+        t_s=t, real_dph=real_rate, ref_dph=sim_rate, true_rate_dph=truth,
+        real_error_dph=real_err if sim_err is not None else None,
+        sim_error_dph=sim_err if real_err is not None else None,
+        orientation_xyzw=quat, temperature_degC=temp, accel_g=accel, mag_gauss=mag,
+        ref_noise_factor=2, notes=notes)
+
+
+def context_from_bag(real_path, imu_topic: str | None = None):
+    """A :class:`SimContext` on the real recording's time base, plus its measured rate.
+
+    Returns ``(ctx, real_rate_dph, has_truth)``. Without a true-rate topic the measured rate
+    stands in for the true rate (its errors then enter the motion regressors).
+    """
+    from fog_drift_compensator.sim.context import SimContext
+
+    real = _read(real_path)
+    rt = _imu_topic(real, imu_topic, real_path)
+    t0 = int(real.imu[rt].stamp_ns.min())
+    rc = _Channels(real, rt, t0)
+    dt = float(np.median(np.diff(rc.t)))
+    t = rc.t[0] + dt * np.arange(int(np.floor((rc.t[-1] - rc.t[0]) / dt)) + 1)
+    rate = _interp(t, (rc.t, rc.rate))
+    truth = _interp(t, rc.truth)
+    temp = _interp(t, rc.temp)
+    if temp is None:
+        temp = np.full(t.shape[0], 25.0)
+    quat = _interp_quat(t, rc.t, rc.quat) if rc.quat is not None else np.tile(
+        [0.0, 0.0, 0.0, 1.0], (t.shape[0], 1))
+    ctx = SimContext(t_s=t - t[0] + 0.0, true_rate_dph=truth if truth is not None else rate,
+                     orientation_xyzw=quat, temperature_degC=temp,
+                     accel_g=_interp(t, (rc.t, rc.accel)),
+                     mag_gauss=_interp(t, rc.mag) if rc.mag is not None else None)
+    return ctx, rate, truth is not None
+
+
+def split_model(model: dict) -> tuple[dict, dict]:
+    """``{axis: {effect: params}}`` -> (deterministic part, stochastic part)."""
+    det, sto = {}, {}
+    for axis, effects in (model or {}).items():
+        det[axis] = {k: v for k, v in (effects or {}).items() if k not in STOCHASTIC}
+        sto[axis] = {k: v for k, v in (effects or {}).items() if k in STOCHASTIC}
+    return det, sto
+
+
+def pair_from_config(real_path, config_path, imu_topic: str | None = None,
+                     seed: int = 0) -> DiagnosisPair:
+    """Real bag + ``fogdc simulate`` config: simulate the model on the real context.
+
+    The deterministic residual uses the true rate plus the *deterministic* part of the sim
+    model (no noise realisation on the sim side: half the residual noise of a sim bag);
+    the ADEV comparison uses a full simulation (deterministic + stochastic) of the model.
+    """
+    try:
+        from fog_drift_compensator import sim as sim_pkg
+        load_config = sim_pkg.load_config
+        simulate_model = sim_pkg.simulate_model
+    except (ImportError, AttributeError) as err:
+        raise ConfigError(f'--sim-config needs the simulator (fog_drift_compensator.sim): '
+                          f'{err}') from err
+    config = load_config(Path(config_path))
+    model = _config_model(config)
+    ctx, real_rate, has_truth = context_from_bag(real_path, imu_topic)
+    rng = np.random.default_rng(seed)
+    det, _ = split_model(model)
+    out_det = simulate_model(det, ctx, rng)
+    out_full = simulate_model(model, ctx, rng)
+    true = np.asarray(ctx.true_rate_dph)
+    ref = np.asarray(out_det.measured_dph)
+    notes = []
+    if not has_truth:
+        notes.append('real bag has no true-rate topic: its measured rate stands in for the '
+                     'true rate; noise statistics are not compared')
+    return DiagnosisPair(
+        t_s=ctx.t_s, real_dph=real_rate, ref_dph=ref, true_rate_dph=true,
+        real_error_dph=real_rate - true if has_truth else None,
+        sim_error_dph=(np.asarray(out_full.measured_dph) - true) if has_truth else None,
+        orientation_xyzw=ctx.orientation_xyzw, temperature_degC=ctx.temperature_degC,
+        accel_g=ctx.accel_g, mag_gauss=ctx.mag_gauss, sim_model=model,
+        sim_config=config if isinstance(config, dict) else None, ref_noise_factor=1,
+        notes=notes)
+
+
+def _config_model(config) -> dict:
+    """The ``{axis: {effect: params}}`` model of a loaded sim config."""
+    if isinstance(config, dict):
+        model = config.get('model', config.get('sensor', config))
+    else:
+        model = getattr(config, 'model', None)
+    if not isinstance(model, dict):
+        raise ConfigError('sim config has no model section {axis: {effect: params}}')
+    return model

@@ -1,0 +1,134 @@
+"""Model and show: the sim model with the added terms, re-simulated and scored held out.
+
+``updated_model`` adds (or corrects) the found terms in the ``{axis: {effect: params}}``
+model; ``resimulate`` simulates the deterministic part of the model fitted on fold A only
+on the real recording's context and scores the residual on the held-out fold B blocks
+(before: the original sim model; after: the corrected one), and compares the ADEV of a
+full re-simulation with the real errors.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from fog_drift_compensator.diagnose import stats
+from fog_drift_compensator.diagnose.bags import split_model
+from fog_drift_compensator.diagnose.pair import AXES, DiagnosisPair
+from fog_drift_compensator.errors import ConfigError
+
+
+def updated_model(base: dict | None, findings: list[dict], key: str = 'parameters') -> dict:
+    """``base`` model plus the findings (their parameters are totals: sim value + fit).
+
+    ``key='_params_fold_a'`` uses the fold-A fits (for the held-out re-simulation).
+    """
+    model = copy.deepcopy(base) if base else {}
+    for f in findings:
+        params = f.get(key) or f['parameters']
+        model.setdefault(f['axis'], {})
+        if model[f['axis']] is None:
+            model[f['axis']] = {}
+        model[f['axis']][f['effect']] = {k: (float(v) if isinstance(v, (int, float, np.floating))
+                                             else v) for k, v in params.items()}
+    return model
+
+
+def _config_with_model(config: dict | None, model: dict) -> dict:
+    if config is None:
+        return {'model': model}
+    out = copy.deepcopy(config)
+    for key in ('model', 'sensor'):
+        if key in out and isinstance(out[key], dict):
+            out[key] = model
+            return out
+    out['model'] = model
+    return out
+
+
+def write_model_out(path, pair: DiagnosisPair, findings: list[dict]) -> dict:
+    """Write the corrected sim config as YAML (temp file + os.replace); returns it."""
+    import yaml
+
+    config = _config_with_model(pair.sim_config, updated_model(pair.sim_model, findings))
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path('.')
+    if not directory.is_dir():
+        raise ConfigError(f'--model-out directory {directory} does not exist')
+    header = ('# fogdc diagnose --model-out: the simulation model with the terms the '
+              'diagnosis found\n')
+    fd, tmp = tempfile.mkstemp(prefix='.' + path.name, suffix='.tmp', dir=directory)
+    try:
+        with os.fdopen(fd, 'w') as fh:
+            fh.write(header)
+            yaml.safe_dump(_plain(config), fh, sort_keys=False)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return config
+
+
+def _plain(x):
+    if isinstance(x, dict):
+        return {str(k): _plain(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return x
+
+
+def resimulate(pair: DiagnosisPair, per_axis: dict, ctx, seed: int = 1) -> dict:
+    """Before/after of a re-simulation on the held-out fold B (needs the simulator).
+
+    Parameters
+    ----------
+    pair : the pair that was diagnosed (its ``sim_model`` is "before").
+    per_axis : ``AxisDiagnosis`` per axis (findings with their fold-A parameters).
+    ctx : the :class:`SimContext` of the real recording.
+    """
+    from fog_drift_compensator.sim import simulate_model
+
+    raw = [f for a in per_axis.values() for f in a.findings]
+    before_model = pair.sim_model or {}
+    after_model = updated_model(before_model, raw, key='_params_fold_a')
+    rng = np.random.default_rng(seed)
+    out: dict = {'metric': 'held_out_block_residual_rms_dph', 'held_out': True,
+                 'fit_on': 'fold A (even blocks)', 'scored_on': 'fold B (odd blocks)',
+                 'axes': {}}
+    det_b, _ = split_model(before_model)
+    det_a, _ = split_model(after_model)
+    ref_b = np.asarray(simulate_model(det_b, ctx, rng).measured_dph)
+    ref_a = np.asarray(simulate_model(det_a, ctx, rng).measured_dph)
+    full_a = np.asarray(simulate_model(after_model, ctx, rng).measured_dph)
+    full_b = np.asarray(simulate_model(before_model, ctx, rng).measured_dph)
+    true = np.asarray(ctx.true_rate_dph)
+    for axis, diag in per_axis.items():
+        i = AXES.index(axis)
+        m = diag.plots['block_m']
+        rows = diag.plots['fold_b_rows']
+        yb = stats.block_mean(pair.real_dph[:, i] - ref_b[:, i], m)[rows]
+        ya = stats.block_mean(pair.real_dph[:, i] - ref_a[:, i], m)[rows]
+        entry = {'before': float(np.sqrt(np.mean(yb ** 2))),
+                 'after': float(np.sqrt(np.mean(ya ** 2)))}
+        if pair.real_error_dph is not None:
+            ar = stats.oadev(pair.real_error_dph[:, i], pair.rate_hz)
+            ab = stats.oadev(full_b[:, i] - true[:, i], pair.rate_hz, ms=None)
+            aa = stats.oadev(full_a[:, i] - true[:, i], pair.rate_hz, ms=None)
+            k = min(ar.tau_s.size, ab.tau_s.size, aa.tau_s.size)
+            entry['adev_log_rms_error_before'] = float(np.sqrt(np.mean(
+                np.log(ar.adev[:k] / ab.adev[:k]) ** 2)))
+            entry['adev_log_rms_error_after'] = float(np.sqrt(np.mean(
+                np.log(ar.adev[:k] / aa.adev[:k]) ** 2)))
+            diag.plots['adev_after'] = aa
+        diag.plots['resim_fold_b'] = (yb, ya)
+        out['axes'][axis] = entry
+    return out
