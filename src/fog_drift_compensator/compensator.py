@@ -343,7 +343,11 @@ class Compensator:
                 else:
                     stat = self._stationary(g, acc_sel)
             else:
-                self._stationary(g, acc_sel)
+                m = c.stationary_window  # keep the detector's history for a mode change
+                self._hist_gyro = np.concatenate([self._hist_gyro, g])[-m:]
+                if acc_sel is not None:
+                    self._hist_accn = np.concatenate(
+                        [self._hist_accn, np.linalg.norm(acc_sel, axis=1)])[-m:]
                 stat = np.zeros(n, dtype=bool)
             ref_ok = (np.zeros(n, dtype=bool) if ref is None
                       else np.all(np.isfinite(ref[sel]), axis=1))

@@ -40,12 +40,12 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
     _S('decomposition_level', 3, 'integer', 'DWT levels N of the denoiser (paper: 3).', 1, 10),
     _S('threshold_mode', 'soft', 'string', 'Detail threshold rule: soft (eq. 1) or hard.',
        choices=('soft', 'hard')),
-    _S('window_size', 512, 'integer', 'Sliding denoising window W, samples.', 16, 1 << 20),
+    _S('window_size', 256, 'integer', 'Sliding denoising window W, samples.', 16, 1 << 20),
     _S('window_hop', 64, 'integer', 'Hop H between denoisings, samples.', 1, 1 << 20),
     _S('window_lag', 64, 'integer',
        'Lag D, samples: the training target of sample k is ready D..D+H-1 samples later.',
        1, 1 << 20),
-    _S('hidden_neurons', 30, 'integer', 'Wavelons L of the network (paper: 30).', 1, 1000),
+    _S('hidden_neurons', 6, 'integer', 'Wavelons L of the network (paper: 30).', 1, 1000),
     _S('activation', 'mexican_hat', 'string', 'Wavelon activation (paper: mexican_hat).',
        choices=('mexican_hat', 'gaussian')),
     _S('layout', 'additive', 'string',
@@ -67,7 +67,7 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
        'Time constant of the causal smoothing of T before differentiating, s.', 1e-3, 1e5),
     _S('rate_max_dph', 360000.0, 'double', 'Rate input range +-max, deg/h (100 deg/s).',
        1e-6, 1e9),
-    _S('forgetting_factor', 0.9995, 'double', 'DRLS forgetting factor lambda (paper: 0.63).',
+    _S('forgetting_factor', 0.99999, 'double', 'DRLS forgetting factor lambda (paper: 0.63).',
        1e-6, 1.0, runtime=True),
     _S('initial_gain', 1.0, 'double', 'DRLS initial gain U(0) of every weight.', 1e-12, 1e12),
     _S('gain_limit', 10.0, 'double',
@@ -112,10 +112,10 @@ class CompensatorConfig:
     wavelet: str = 'db4'
     decomposition_level: int = 3
     threshold_mode: str = 'soft'
-    window_size: int = 512
+    window_size: int = 256
     window_hop: int = 64
     window_lag: int = 64
-    hidden_neurons: int = 30
+    hidden_neurons: int = 6
     activation: str = 'mexican_hat'
     layout: str = 'additive'
     bias_unit: bool = True
@@ -126,7 +126,7 @@ class CompensatorConfig:
     temperature_rate_max_degC_per_min: float = 2.0
     temperature_rate_tau_s: float = 30.0
     rate_max_dph: float = 360000.0
-    forgetting_factor: float = 0.9995
+    forgetting_factor: float = 0.99999
     initial_gain: float = 1.0
     gain_limit: float = 10.0
     drls_normalised: bool = True

@@ -28,7 +28,8 @@ THRESHOLD_MODES = ('soft', 'hard')
 def soft_threshold(x, mu):
     """Soft threshold, eq. (1): sign(x) * max(|x| - mu, 0)."""
     x = np.asarray(x, dtype=np.float64)
-    return np.sign(x) * np.maximum(np.abs(x) - mu, 0.0)
+    # x - clip(x, -mu, mu) == sign(x) max(|x| - mu, 0) exactly in IEEE arithmetic, one pass
+    return x - np.clip(x, -mu, mu)
 
 
 def hard_threshold(x, mu):

@@ -62,16 +62,21 @@ def drls_update_reference(w: np.ndarray, U: np.ndarray, h: np.ndarray, d: float,
     Returns the a-priori error e(k) (15c). A non-finite h or d leaves the state untouched and
     returns NaN.
     """
-    if not (np.isfinite(d) and np.all(np.isfinite(h))):
+    # sums taken left to right (cumsum) so the compiled twin reproduces them bit for bit
+    e = d - float(np.cumsum(w * h)[-1])  # (15c) with w(k-1)
+    if not np.isfinite(e):
         return float('nan')
-    e = d - float(w @ h)  # (15c) with w(k-1)
-    up = U / lam
+    up = U * (1.0 / lam)
     U_new = up / (1.0 + up * h * h)  # (15b)
     np.minimum(U_new, gain_limit, out=U_new)  # bound, see module docstring
-    g = 1.0
     if normalised:
-        g = 1.0 / max(1.0, float(np.sum(U_new * h * h)))
-    w += g * U_new * h * e  # (15a) with U(k)
+        s = float(np.cumsum(U_new * h * h)[-1])
+        if s > 1.0:
+            e_step = e / s  # step divided by max(1, s)
+            w += U_new * h * e_step
+            U[:] = U_new
+            return e
+    w += U_new * h * e  # (15a) with U(k)
     U[:] = U_new
     return e
 
@@ -93,28 +98,33 @@ def _drls_step(w, U, h, d, lam, gain_limit, normalised):
     L = w.shape[0]
     y = 0.0
     for i in range(L):
-        hi = h[i]
-        if not np.isfinite(hi):
-            return np.nan
-        y += w[i] * hi
-    if not np.isfinite(d):
+        y += w[i] * h[i]
+    e = d - y  # (15c); NaN/Inf anywhere in h or d makes e non-finite
+    if not np.isfinite(e):
         return np.nan
-    e = d - y  # (15c)
     inv_lam = 1.0 / lam
-    s = 0.0
-    for i in range(L):
-        hi = h[i]
-        up = U[i] * inv_lam
-        un = up / (1.0 + up * hi * hi)  # (15b)
-        if un > gain_limit:
-            un = gain_limit
-        U[i] = un
-        s += un * hi * hi
-    g = 1.0
-    if normalised and s > 1.0:
-        g = 1.0 / s
-    for i in range(L):
-        w[i] += g * U[i] * h[i] * e  # (15a)
+    if normalised:
+        s = 0.0
+        for i in range(L):
+            hi = h[i]
+            up = U[i] * inv_lam
+            un = up / (1.0 + up * hi * hi)  # (15b)
+            if un > gain_limit:
+                un = gain_limit
+            U[i] = un
+            s += un * hi * hi
+        g = e / s if s > 1.0 else e
+        for i in range(L):
+            w[i] += U[i] * h[i] * g  # (15a), step divided by max(1, s)
+    else:
+        for i in range(L):
+            hi = h[i]
+            up = U[i] * inv_lam
+            un = up / (1.0 + up * hi * hi)  # (15b)
+            if un > gain_limit:
+                un = gain_limit
+            U[i] = un
+            w[i] += un * hi * e  # (15a)
     return e
 
 
