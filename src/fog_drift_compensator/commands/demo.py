@@ -1,0 +1,194 @@
+"""``fogdc demo``: simulate a FOG recording, replay it through the compensator, summarise.
+
+Uses the project's simulator when it provides a scenario API; until then (and as the
+reference the benchmarks use) a self-contained numpy FOG model, :func:`simulate_fog`:
+
+per axis, drift (deg/h) = turn-on bias b0 + warm-up transient A (1 - exp(-t / tau_w))
++ temperature sensitivity k_T (T - 25 degC) + temperature-rate sensitivity
+k_dT dT/dt (degC/min) + bias instability (a slow first-order Gauss-Markov process);
+measured rate = true rate + drift + angle random walk (white rate noise of density
+N deg/sqrt(h), IEEE Std 952-1997 Annex C: sigma = N * 60 * sqrt(f_s) deg/h per sample),
+optionally quantised. Earth rate is not simulated (the true rate is the inertial rate).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+SCENARIOS = ('static', 'thermal_ramp', 'vehicle')
+
+DESCRIPTION = """\
+Simulate a 30 min, 100 Hz FOG recording in memory (static, heated from 20 to 45 degC,
+with a warm-up transient, temperature and temperature-rate sensitivities, bias instability
+and angle random walk), write it to a temporary MCAP, replay it through the compensator
+exactly as `fogdc replay` does and print drift RMS error (deg/h) and heading error (deg),
+raw vs corrected. No arguments needed; nothing is written outside a temp directory."""
+
+
+def simulate_fog(scenario: str = 'thermal_ramp', duration_s: float = 1800.0,
+                 rate_hz: float = 100.0, rng=None, arw_deg_rt_h: float = 0.02,
+                 bias_dph=None, resolution_dps: float = 0.0, temperature_degC=None) -> dict:
+    """Self-contained FOG recording (see module docstring).
+
+    Parameters
+    ----------
+    scenario : 'static' (near-constant temperature), 'thermal_ramp' (static, 20 -> 45 degC
+        over the first two thirds, then held) or 'vehicle' (drives with stops, warming up).
+    duration_s, rate_hz : length, s, and sample rate, Hz.
+    rng : numpy Generator (default seed 0).
+    arw_deg_rt_h : angle random walk N, deg/sqrt(h).
+    bias_dph : (3,) turn-on bias, deg/h (default drawn in +-5 deg/h).
+    resolution_dps : output quantisation step, deg/s (0 = none; ECore2000: 0.01).
+    temperature_degC : optional (N,) temperature profile replacing the scenario's.
+
+    Returns
+    -------
+    dict with ``t_s`` (N,), ``gyro_radps``, ``truth_rate_radps``, ``truth_drift_radps``,
+    ``accel_mps2`` (N, 3), ``temperature_degC`` (N,), ``stationary`` (N,) bool, ``rate_hz``.
+    """
+    import numpy as np
+
+    from fog_drift_compensator.errors import ConfigError
+    from fog_drift_compensator.frames import DPH_PER_RADPS
+
+    if scenario not in SCENARIOS:
+        raise ConfigError(f'scenario must be one of {SCENARIOS}, got {scenario!r}')
+    rng = rng if rng is not None else np.random.default_rng(0)
+    n = int(round(duration_s * rate_hz))
+    t = np.arange(n) / rate_hz
+    if temperature_degC is not None:
+        T = np.asarray(temperature_degC, dtype=np.float64).reshape(n)
+    elif scenario == 'static':
+        T = 25.0 + 0.3 * np.sin(2 * np.pi * t / 900.0)
+    elif scenario == 'thermal_ramp':
+        T = 20.0 + 25.0 * np.clip(t / (2.0 * duration_s / 3.0), 0.0, 1.0)
+    else:
+        T = 20.0 + 15.0 * (1.0 - np.exp(-t / 900.0))
+    dTdt = np.gradient(T, t) * 60.0  # degC/min
+    b0 = (np.asarray(bias_dph, dtype=np.float64) if bias_dph is not None
+          else rng.uniform(-5.0, 5.0, 3))
+    k_T = rng.uniform(-0.3, 0.3, 3)  # deg/h / degC
+    k_dT = rng.uniform(-2.0, 2.0, 3)  # deg/h / (degC/min)
+    warm = rng.uniform(-3.0, 3.0, 3)
+    tau_w = 300.0
+    # bias instability: Gauss-Markov, correlation 300 s, 0.3 deg/h rms
+    beta = 1.0 / 300.0
+    a = np.exp(-beta / rate_hz)
+    drive = rng.normal(0.0, 0.3 * np.sqrt(1.0 - a * a), (n, 3))
+    from scipy.signal import lfilter
+
+    bi = lfilter([1.0], [1.0, -a], drive, axis=0)
+    drift_dph = (b0 + warm * (1.0 - np.exp(-t / tau_w))[:, None] + k_T * (T - 25.0)[:, None]
+                 + k_dT * dTdt[:, None] + bi)
+    true = np.zeros((n, 3))
+    accel = np.tile([0.0, 0.0, 9.80665], (n, 1)) + rng.normal(0.0, 0.003, (n, 3))
+    stationary = np.ones(n, dtype=bool)
+    if scenario == 'vehicle':
+        # alternate stops (30-90 s) and drives (60-180 s) with turns and vibration
+        k = int(60 * rate_hz)
+        moving = np.zeros(n, dtype=bool)
+        while k < n:
+            m = int(rng.uniform(60, 180) * rate_hz)
+            moving[k:k + m] = True
+            k += m + int(rng.uniform(30, 90) * rate_hz)
+        w = rng.normal(0.0, 1.0, (n, 3))
+        sm = lfilter([1.0 - 0.995], [1.0, -0.995], w, axis=0) * 10.0  # smooth turns
+        true = np.where(moving[:, None], np.deg2rad(sm * np.array([0.1, 0.1, 10.0])), 0.0)
+        accel = accel + np.where(moving[:, None], rng.normal(0.0, 0.5, (n, 3)), 0.0)
+        stationary = ~moving
+    noise_dph = rng.normal(0.0, arw_deg_rt_h * 60.0 * np.sqrt(rate_hz), (n, 3))
+    meas_dph = true * DPH_PER_RADPS + drift_dph + noise_dph
+    if resolution_dps > 0:
+        q = resolution_dps * 3600.0
+        meas_dph = np.round(meas_dph / q) * q
+    return {
+        't_s': t, 'gyro_radps': meas_dph / DPH_PER_RADPS, 'truth_rate_radps': true,
+        'truth_drift_radps': drift_dph / DPH_PER_RADPS, 'accel_mps2': accel,
+        'temperature_degC': T, 'stationary': stationary, 'rate_hz': float(rate_hz),
+    }
+
+
+def write_fog_bag(path, rec: dict, t0_s: float = 1.7e9, temperature_rate_hz: float = 1.0,
+                  frame_id: str = 'imu') -> None:
+    """Write a :func:`simulate_fog` recording as MCAP: ``/imu/data_raw``,
+    ``/imu/temperature`` (at ``temperature_rate_hz``), ``/truth/angular_velocity`` and
+    ``/truth/drift`` (Vector3Stamped, rad/s)."""
+    import numpy as np
+
+    from fog_drift_compensator.io.types import ImuArrays, ScalarArrays, Vector3Arrays
+    from fog_drift_compensator.io.writer import McapWriter
+
+    t = rec['t_s']
+    st = np.round((t + t0_s) * 1e9).astype(np.int64)
+    n = st.shape[0]
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+    ocov = np.zeros((n, 9))
+    ocov[:, 0] = -1.0  # no orientation
+    k = max(1, int(round(rec['rate_hz'] / temperature_rate_hz)))
+    with McapWriter(path) as w:
+        w.write_imu('/imu/data_raw', ImuArrays(st, q, rec['gyro_radps'], rec['accel_mps2'],
+                                               ocov, None, None, frame_id))
+        w.write_temperature('/imu/temperature', ScalarArrays(
+            st[::k], rec['temperature_degC'][::k], frame_id=frame_id))
+        w.write_vector3('/truth/angular_velocity',
+                        Vector3Arrays(st, rec['truth_rate_radps'], frame_id=frame_id))
+        w.write_vector3('/truth/drift', Vector3Arrays(st, rec['truth_drift_radps'],
+                                                      frame_id=frame_id))
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser('demo', help='simulate a FOG recording and compensate it',
+                              description=DESCRIPTION,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('--scenario', choices=SCENARIOS, default='thermal_ramp',
+                   help='simulated scenario (default thermal_ramp)')
+    p.add_argument('--duration', type=float, default=1800.0, metavar='S',
+                   help='recording length, s (default 1800)')
+    p.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
+    p.add_argument('--report', metavar='DIR', help='also write the replay report here')
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    import os
+    import tempfile
+    import time
+
+    import numpy as np
+
+    from fog_drift_compensator.errors import ConfigError
+    from fog_drift_compensator.replay import (
+        build_report,
+        read_truth,
+        replay_bag,
+        summary_table,
+        write_report,
+    )
+
+    if not (10.0 <= args.duration <= 86400.0):
+        raise ConfigError(f'--duration must be in [10, 86400] s, got {args.duration}')
+    t0 = time.perf_counter()
+    rec = simulate_fog(args.scenario, args.duration, rng=np.random.default_rng(args.seed))
+    with tempfile.TemporaryDirectory(prefix='fogdc-demo-') as d:
+        bag = os.path.join(d, 'demo.mcap')
+        write_fog_bag(bag, rec)
+        res = replay_bag(bag, os.path.join(d, 'corrected.mcap'), collect=True)
+        truth = read_truth(bag, res.series['stamp_ns'], res.topics)
+        rep = build_report(res, f'simulated {args.scenario} (seed {args.seed})', truth)
+    if args.report:
+        write_report(rep, args.report)
+    print(f'fogdc demo: simulated {args.scenario} FOG, {args.duration:.0f} s at '
+          f'{rec["rate_hz"]:.0f} Hz, replayed through the compensator (defaults)')
+    print(summary_table(rep))
+    dr = rep['drift_rms_error_dph']
+    he = rep['heading_error']
+    print(f'drift RMS error (deg/h, norm over x/y/z): raw '
+          f'{float(np.linalg.norm(dr["raw"])):.3f} -> corrected '
+          f'{float(np.linalg.norm(dr["corrected"])):.3f}')
+    print(f'heading error at the end (deg): raw {he["end_raw_deg"]:.3f} -> corrected '
+          f'{he["end_corrected_deg"]:.3f}')
+    print(f'done in {time.perf_counter() - t0:.1f} s')
+    sys.stdout.flush()
+    return 0

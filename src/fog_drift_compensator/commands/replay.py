@@ -1,0 +1,103 @@
+"""``fogdc replay``: run a bag through the node's Compensator, write the corrected outputs.
+
+Heavy imports (numpy, numba, the reader) happen in :func:`run`, not at import time: ``cli``
+imports every subcommand module to build ``--help``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+DESCRIPTION = """\
+Replay the Imu messages of a bag (bare .mcap, rosbag2 directory with MCAP or sqlite3
+storage, ROS 1 .bag) through the same Compensator the ROS node runs, in header-stamp
+order, configured from the node's parameter YAML (section 'fog_drift_compensator:
+ros__parameters:' or '/**:'). Temperature comes from the temperature topic, held causally
+(last value at or before each Imu stamp; NaN after temperature_timeout_s, default 5 s).
+
+Writes OUT.mcap (atomically) with /imu/data_corrected (sensor_msgs/Imu: input header and
+stamp, corrected angular_velocity in rad/s, other fields copied, angular_velocity_covariance
++ drift variance) and /imu/drift (geometry_msgs/Vector3Stamped, rad/s), one message per
+valid input sample. Units on the wire: rad/s, m/s^2; reports: deg/h, s, deg.
+
+--report DIR writes report.json (units in every key: identification error
+RMS(y-d)/RMS(d) and RMS(y-d)/std(d) in %, training residuals, Allan deviation raw vs
+corrected; with /truth/angular_velocity or /truth/drift in the bag: drift RMS error in
+deg/h and heading error vs time) and PNG plots (identification.png as the seed paper's
+Fig. 5, allan.png, heading_error.png), and prints a summary table."""
+
+
+def add_parser(subparsers) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        'replay', help='replay a bag through the compensator (outputs, report, plots)',
+        description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument('bag', metavar='IN_BAG', help='input bag: .mcap, rosbag2 directory, .bag')
+    p.add_argument('-o', '--output', metavar='OUT.mcap',
+                   help='output MCAP file (replaced atomically); omit to only report')
+    p.add_argument('--params', metavar='YAML',
+                   help="node parameter file (e.g. config/fog_drift_compensator.yaml); "
+                        'default: the compensator defaults')
+    p.add_argument('--report', metavar='DIR', help='write report.json and PNG plots here')
+    p.add_argument('--imu-topic', default=None,
+                   help="input Imu topic (default: the file's imu_topic, else /imu/data_raw)")
+    p.add_argument('--temperature-topic', default=None,
+                   help="temperature topic, '' to disable (default: the file's "
+                        'temperature_topic, else /imu/temperature)')
+    p.add_argument('--chunk-size', type=int, default=1 << 17,
+                   help='Imu messages per compensator call (default 131072)')
+    p.add_argument('--progress', choices=('auto', 'always', 'never'), default='auto',
+                   help='progress on stderr: auto = for bags over 200000 messages or unknown '
+                        'size on a tty (a bar on a tty, periodic lines otherwise)')
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    from fog_drift_compensator.errors import ConfigError
+    from fog_drift_compensator.replay import (
+        Progress,
+        build_report,
+        load_params,
+        message_count,
+        read_truth,
+        replay_bag,
+        summary_table,
+        write_report,
+    )
+
+    if args.output is None and args.report is None:
+        raise ConfigError('nothing to do: give -o OUT.mcap and/or --report DIR')
+    if args.chunk_size < 1:
+        raise ConfigError(f'--chunk-size must be >= 1, got {args.chunk_size}')
+    if args.output is not None and not args.output.endswith('.mcap'):
+        raise ConfigError(f'output must be a .mcap file, got {args.output!r}')
+    pf = load_params(args.params)
+    if pf.unknown:
+        sys.stderr.write(f'warning: {args.params}: unknown parameter(s) ignored: '
+                         f'{", ".join(pf.unknown)}\n')
+    imu_topic = args.imu_topic if args.imu_topic is not None else pf.node_value('imu_topic')
+    progress = None
+    if args.progress != 'never':
+        total = message_count(args.bag, imu_topic)
+        tty = sys.stderr.isatty()
+        if args.progress == 'always' or (total is not None and total > 200_000) or (
+                total is None and tty):
+            progress = Progress(total)
+    res = replay_bag(args.bag, args.output, params=pf, imu_topic=args.imu_topic,
+                     temperature_topic=args.temperature_topic,
+                     collect=args.report is not None, chunk_size=args.chunk_size,
+                     progress=progress)
+    for note in res.warnings:
+        sys.stderr.write(f'warning: {note}\n')
+    if args.report is not None:
+        truth = read_truth(args.bag, res.series['stamp_ns'], res.topics)
+        rep = build_report(res, args.bag, truth)
+        rep['output_bag'] = args.output
+        write_report(rep, args.report)
+        print(summary_table(rep))
+        print(f'report: {args.report}/report.json')
+    else:
+        print(f'{res.n_valid} of {res.n_input} messages written to {args.output} '
+              f'({res.n_input / max(res.elapsed_s, 1e-9) / 1e3:.0f} k msg/s)')
+    return 0
