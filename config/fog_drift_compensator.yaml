@@ -68,9 +68,15 @@ fog_drift_compensator:
     # runtime]
     # latitude_deg: 45.0  # unset by default
     # --- node: topics, inputs, persistence ---
-    # Input sensor_msgs/Imu topic (sensor-data QoS: best effort, keep last 5). [string, read-
-    # only]
+    # Input sensor_msgs/Imu topic (best effort, volatile, keep last imu_queue_depth). [string,
+    # read-only]
     imu_topic: '/imu/data_raw'
+    # Depth of the imu_topic subscription queue (best effort, volatile: sensor-data QoS with a
+    # deeper queue; 200 = 100 ms at 2 kHz, the slack for a slow core hop). [integer, read-only]
+    imu_queue_depth: 200
+    # Most queued Imu messages passed to the core in one call when the node fell behind (1 =
+    # always one at a time). [integer, read-only]
+    max_batch: 64
     # Input sensor_msgs/Temperature topic (degC); '' disables the temperature input. [string,
     # read-only]
     temperature_topic: '/imu/temperature'

@@ -101,17 +101,21 @@ class FogDriftCompensatorNode(Node):
         self._received_at_last_diag = 0
         self._last_diag_wall = time.monotonic()
         self._last_input_wall: float | None = None
-        self._state_status = 'disabled'
+        self._load_status = 'disabled'
+        self._save_status = 'disabled' if not self._state_file else 'not saved yet'
         self._last_save_wall: float | None = None
 
-        # Per-message buffers (no allocation on the hot path beyond what the core does).
-        self._t = np.zeros(1)
-        self._gyro = np.zeros((1, 3))
-        self._accel = np.zeros((1, 3))
-        self._quat = np.zeros((1, 4))
-        self._temp = np.full(1, np.nan)
-        self._ref = np.full((1, 3), np.nan)
-        self._stat = np.zeros(1, dtype=bool)
+        # Batch buffers (no allocation on the hot path beyond what the core does).
+        m = self._max_batch
+        self._batch: list = []
+        self._largest_batch = 0
+        self._t = np.zeros(m)
+        self._gyro = np.zeros((m, 3))
+        self._accel = np.zeros((m, 3))
+        self._quat = np.zeros((m, 4))
+        self._temp = np.full(m, np.nan)
+        self._ref = np.full((m, 3), np.nan)
+        self._stat = np.zeros(m, dtype=bool)
         self._temp_value = math.nan
         self._temp_stamp = -math.inf
         self._ref_value = (math.nan, math.nan, math.nan)
@@ -172,6 +176,8 @@ class FogDriftCompensatorNode(Node):
         self._drift_topic = v['drift_topic']
         self._output_reliability = v['output_reliability']
         self._state_file = v['state_file']
+        self._imu_queue_depth = int(v['imu_queue_depth'])
+        self._max_batch = int(v['max_batch'])
         self._apply_runtime_node_params(v)
         for name in ('reference_type', 'output_reliability', 'mounting'):
             reason = P.validate_node_value(name, v[name])
@@ -248,7 +254,11 @@ class FogDriftCompensatorNode(Node):
         self._drift_pub = (self.create_publisher(Vector3Stamped, self._drift_topic, out_qos)
                            if self._drift_topic else None)
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(Imu, self._imu_topic, self._on_imu, qos_profile_sensor_data)
+        imu_qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=self._imu_queue_depth,
+            reliability=qos_profile_sensor_data.reliability,
+            durability=qos_profile_sensor_data.durability)
+        self._imu_sub = self.create_subscription(Imu, self._imu_topic, self._on_imu, imu_qos)
         if self._temperature_topic:
             self.create_subscription(Temperature, self._temperature_topic,
                                      self._on_temperature, qos_profile_sensor_data)
@@ -285,87 +295,120 @@ class FogDriftCompensatorNode(Node):
         self._stat_imu_time = self._last_imu_stamp  # Bool has no stamp: age in IMU time
 
     def _on_imu(self, msg: Imu) -> None:
-        """Hot path: one Imu in, at most one corrected Imu and one drift out."""
-        self._received += 1
+        """Hot path: this Imu plus any already queued behind it, one core call, outputs.
+
+        Adaptive batching: when the node keeps up, a batch is the one message (lowest
+        latency); when messages queued up (a slow hop of the core, a scheduling hiccup), up
+        to ``max_batch`` of them are taken from the subscription and passed to the core in
+        one ``process`` call, whose fixed per-call cost is then shared.
+        """
+        batch = self._batch
+        batch.clear()
+        batch.append(msg)
+        if self._max_batch > 1:
+            handle = self._imu_sub.handle
+            with handle:
+                while len(batch) < self._max_batch:
+                    info = handle.take_message(Imu, False)
+                    if info is None:
+                        break
+                    batch.append(info[0])
+        self._process(batch)
+
+    def _process(self, batch: list) -> None:
+        n = len(batch)
+        self._received += n
         self._last_input_wall = time.monotonic()
-        t_raw = conv.stamp_to_s(msg.header.stamp)
-        t_core, event = self._timebase.update(t_raw)
-        if event is not None:
-            self._on_stamp_event(event, t_raw)
-        self._last_imu_stamp = t_raw
-        self._t[0] = t_core
-        av = msg.angular_velocity
-        g = self._gyro
-        g[0, 0] = av.x
-        g[0, 1] = av.y
-        g[0, 2] = av.z
-        la = msg.linear_acceleration
-        a = self._accel
-        a[0, 0] = la.x
-        a[0, 1] = la.y
-        a[0, 2] = la.z
-        if conv.orientation_into(msg, self._quat[0]):
-            quat = self._quat
-        else:
-            quat = self._mounting
-        temp = None
-        if self._temperature_topic:
-            fresh = abs(t_raw - self._temp_stamp) <= self._temperature_timeout_s
-            self._temp[0] = self._temp_value if fresh else math.nan
-            temp = self._temp
-        ref = None
-        if self._reference_topic:
-            r = self._ref
-            if abs(t_raw - self._ref_stamp) <= self._reference_timeout_s:
-                r[0, 0], r[0, 1], r[0, 2] = self._ref_value
+        if n > self._largest_batch:
+            self._largest_batch = n
+        tb = self._timebase
+        t, g, a, q = self._t, self._gyro, self._accel, self._quat
+        temp = self._temp if self._temperature_topic else None
+        ref = self._ref if self._reference_topic else None
+        stat = self._stat if self._stationary_topic else None
+        mounting = self._mounting
+        any_quat = False
+        for k, msg in enumerate(batch):
+            t_raw = conv.stamp_to_s(msg.header.stamp)
+            t_core, event = tb.update(t_raw)
+            if event is not None:
+                self._on_stamp_event(event, t_raw)
+            self._last_imu_stamp = t_raw
+            t[k] = t_core
+            av = msg.angular_velocity
+            g[k, 0] = av.x
+            g[k, 1] = av.y
+            g[k, 2] = av.z
+            la = msg.linear_acceleration
+            a[k, 0] = la.x
+            a[k, 1] = la.y
+            a[k, 2] = la.z
+            if conv.orientation_into(msg, q[k]):
+                any_quat = True
+            elif mounting is not None:
+                q[k] = mounting
+                any_quat = True
             else:
-                r[0, 0] = r[0, 1] = r[0, 2] = math.nan
-            ref = r
-        stat = None
-        if self._stationary_topic:
-            self._stat[0] = self._stat_value and (
-                t_raw - self._stat_imu_time <= self._stationary_timeout_s)
-            stat = self._stat
+                q[k] = math.nan
+            if temp is not None:
+                fresh = abs(t_raw - self._temp_stamp) <= self._temperature_timeout_s
+                temp[k] = self._temp_value if fresh else math.nan
+            if ref is not None:
+                if abs(t_raw - self._ref_stamp) <= self._reference_timeout_s:
+                    ref[k, 0], ref[k, 1], ref[k, 2] = self._ref_value
+                else:
+                    ref[k, 0] = ref[k, 1] = ref[k, 2] = math.nan
+            if stat is not None:
+                stat[k] = self._stat_value and (
+                    t_raw - self._stat_imu_time <= self._stationary_timeout_s)
 
         res = self._comp.process(
-            self._t, g, accel_mps2=a, temperature_degC=temp, orientation_xyzw=quat,
-            reference_radps=ref, stationary=stat)
-        if not res.valid[0]:
-            self.get_logger().warning(
-                f'input rejected by the compensator (stamp {t_raw:.9f} s); see /diagnostics',
-                throttle_duration_sec=WARN_THROTTLE_S)
-            return
-        c = res.corrected_radps[0]
-        d = res.drift_radps[0]
-        cx, cy, cz = c[0], c[1], c[2]
-        dx, dy, dz = d[0], d[1], d[2]
-        if not (math.isfinite(cx + cy + cz) and math.isfinite(dx + dy + dz)):
-            self._events['non_finite_output'] += 1
-            self.get_logger().error(
-                'compensator returned a non-finite rate: sample not published',
-                throttle_duration_sec=WARN_THROTTLE_S)
-            return
+            t[:n], g[:n], accel_mps2=a[:n],
+            temperature_degC=None if temp is None else temp[:n],
+            orientation_xyzw=q[:n] if any_quat else None,
+            reference_radps=None if ref is None else ref[:n],
+            stationary=None if stat is None else stat[:n])
+        valid = res.valid
+        corrected = res.corrected_radps
+        drift = res.drift_radps
+        std = res.drift_std_radps
         out = self._out
-        out.header = msg.header
-        out.orientation = msg.orientation
-        out.orientation_covariance = msg.orientation_covariance
-        out.linear_acceleration = la
-        out.linear_acceleration_covariance = msg.linear_acceleration_covariance
         ov = out.angular_velocity
-        ov.x = cx
-        ov.y = cy
-        ov.z = cz
-        conv.covariance_into(msg.angular_velocity_covariance, res.drift_std_radps, self._cov)
-        self._pub.publish(out)
-        if self._drift_pub is not None:
-            dm = self._drift_msg
-            dm.header = msg.header
-            v = dm.vector
-            v.x = dx
-            v.y = dy
-            v.z = dz
-            self._drift_pub.publish(dm)
-        self._published += 1
+        dm = self._drift_msg
+        dv = dm.vector
+        for k, msg in enumerate(batch):
+            if not valid[k]:
+                self.get_logger().warning(
+                    f'input rejected by the compensator (stamp {t[k]:.9f} s); see '
+                    '/diagnostics', throttle_duration_sec=WARN_THROTTLE_S)
+                continue
+            c = corrected[k]
+            d = drift[k]
+            cx, cy, cz = c[0], c[1], c[2]
+            dx, dy, dz = d[0], d[1], d[2]
+            if not (math.isfinite(cx + cy + cz) and math.isfinite(dx + dy + dz)):
+                self._events['non_finite_output'] += 1
+                self.get_logger().error(
+                    'compensator returned a non-finite rate: sample not published',
+                    throttle_duration_sec=WARN_THROTTLE_S)
+                continue
+            out.header = msg.header
+            out.orientation = msg.orientation
+            out.orientation_covariance = msg.orientation_covariance
+            out.linear_acceleration = msg.linear_acceleration
+            out.linear_acceleration_covariance = msg.linear_acceleration_covariance
+            ov.x = cx
+            ov.y = cy
+            ov.z = cz
+            conv.covariance_into(msg.angular_velocity_covariance, std, self._cov)
+            self._pub.publish(out)
+            if self._drift_pub is not None:
+                dm.header = msg.header
+                dv.x = dx
+                dv.y = dy
+                dv.z = dz
+                self._drift_pub.publish(dm)
+            self._published += 1
 
     def _on_stamp_event(self, event: str, t_raw: float) -> None:
         self._events[event] += 1
@@ -410,12 +453,12 @@ class FogDriftCompensatorNode(Node):
             self._comp.save_state(self._state_file)
         except (FogDriftError, OSError) as err:
             self._events['state_file_errors'] += 1
-            self._state_status = f'save failed: {err}'
+            self._save_status = f'save failed: {err}'
             self.get_logger().error(f'cannot save state to {self._state_file}: {err}',
                                     throttle_duration_sec=WARN_THROTTLE_S)
             return False, str(err)
         self._last_save_wall = time.monotonic()
-        self._state_status = 'saved'
+        self._save_status = 'saved'
         return True, f'state saved to {self._state_file}'
 
     def _load_state(self) -> None:
@@ -423,17 +466,17 @@ class FogDriftCompensatorNode(Node):
         if not path:
             return
         if not os.path.exists(path):
-            self._state_status = 'no saved state yet'
+            self._load_status = 'no saved state yet'
             self.get_logger().info(f'no state in {path} yet: starting from scratch')
             return
         try:
             self._comp.load_state(path)
         except (StateFileError, OSError, ValueError) as err:
             self._events['state_file_errors'] += 1
-            self._state_status = f'ignored: {err}'
+            self._load_status = f'ignored: {err}'
             self.get_logger().error(f'state file {path} ignored: {err}')
             return
-        self._state_status = 'loaded'
+        self._load_status = 'loaded'
         self.get_logger().info(f'state loaded from {path}')
 
     def _arm_save_timer(self) -> None:
@@ -480,6 +523,7 @@ class FogDriftCompensatorNode(Node):
             ('samples_received', self._received),
             ('samples_published', self._published),
             ('input_rate_hz', f'{rate:.1f}'),
+            ('largest_batch', self._largest_batch),
             ('nominal_rate_hz', f'{self._timebase.nominal_rate_hz:.1f}'),
             ('core_input_rate_hz', _num(st.get('input_rate_hz', math.nan))),
         ]
@@ -491,7 +535,8 @@ class FogDriftCompensatorNode(Node):
         for event, count in self._events.items():
             values.append((f'events_{event}', count))
         values.append(('state_file', self._state_file or 'none'))
-        values.append(('state_file_status', self._state_status))
+        values.append(('state_file_load', self._load_status))
+        values.append(('state_file_save', self._save_status))
         if self._last_save_wall is not None:
             values.append(('last_save_age_s', f'{now - self._last_save_wall:.1f}'))
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values]

@@ -66,7 +66,16 @@ NODE_PARAMETER_SPECS: dict[str, NodeParamSpec] = {
     for s in (
         NodeParamSpec(
             'imu_topic', '/imu/data_raw', 'string',
-            'Input sensor_msgs/Imu topic (sensor-data QoS: best effort, keep last 5).'),
+            'Input sensor_msgs/Imu topic (best effort, volatile, keep last imu_queue_depth).'),
+        NodeParamSpec(
+            'imu_queue_depth', 200, 'integer',
+            'Depth of the imu_topic subscription queue (best effort, volatile: sensor-data '
+            'QoS with a deeper queue; 200 = 100 ms at 2 kHz, the slack for a slow core hop).',
+            1, 100000),
+        NodeParamSpec(
+            'max_batch', 64, 'integer',
+            'Most queued Imu messages passed to the core in one call when the node fell '
+            'behind (1 = always one at a time).', 1, 4096),
         NodeParamSpec(
             'temperature_topic', '/imu/temperature', 'string',
             "Input sensor_msgs/Temperature topic (degC); '' disables the temperature input."),

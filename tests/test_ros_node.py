@@ -1,0 +1,476 @@
+"""Live-graph tests of the ``fog_drift_compensator`` node, plus unit tests of its conversions.
+
+Each live test starts the node as a real process (entry point ``fog-drift-node``) on its own
+``ROS_DOMAIN_ID`` with discovery limited to localhost (``ros_env``), and drives it from a
+second process: this test process, which publishes a simulated FOG recording (bias + ramp +
+white noise, 400 Hz, faster than real time, with flow control so that no sample is dropped
+by the best-effort input QoS) and subscribes to the outputs.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from fog_drift_compensator.ros import conversions as conv
+
+DPH = math.pi / 180.0 / 3600.0  # 1 deg/h in rad/s
+FS_HZ = 400.0
+NODE_EXE = Path(sys.executable).with_name('fog-drift-node')
+SRE = pytest.mark.filterwarnings('ignore:module .sre_(parse|constants). is deprecated')
+
+
+# ---------------------------------------------------------------- unit tests (no graph)
+def test_timebase_classifies_steps_and_rebases_a_loop():
+    tb = conv.TimeBase(jump_threshold_s=1.0, gap_factor=5.0, confirm=5)
+    t = list(10.0 + np.arange(200) * 0.01)
+    mapped = [tb.update(x) for x in t]
+    assert all(e is None for _, e in mapped)
+    assert_allclose(tb.nominal_rate_hz, 100.0, rtol=1e-6)
+    assert tb.update(t[-1]) == (t[-1], conv.EVENT_DUPLICATE)
+    assert tb.update(t[-1] - 0.005)[1] == conv.EVENT_BACKWARDS
+    # bag loop: back to the first stamp -> mapped time continues one step after the last
+    t_core, event = tb.update(10.0)
+    assert event == conv.EVENT_JUMP_BACKWARDS
+    assert_allclose(t_core, t[-1] + 0.01, rtol=0, atol=1e-9)
+    t_core2, event = tb.update(10.01)
+    assert event is None and t_core2 > t_core
+    assert tb.update(10.21)[1] == conv.EVENT_GAP  # 20 steps > 5 nominal steps
+    events = [tb.update(10.21 + 0.02 * k)[1] for k in range(1, 8)]  # 50 Hz now
+    assert events.count(conv.EVENT_RATE_CHANGE) == 1
+    assert_allclose(tb.nominal_rate_hz, 50.0, rtol=1e-6)
+    assert tb.update(math.nan)[1] == conv.EVENT_NON_FINITE_STAMP
+
+
+def test_timebase_mapping_is_strictly_increasing_over_many_loops(rng):
+    tb = conv.TimeBase(jump_threshold_s=0.5)
+    loop = np.cumsum(rng.uniform(0.004, 0.006, 300))
+    mapped = [tb.update(float(x))[0] for _ in range(4) for x in loop]
+    assert np.all(np.diff(mapped) > 0)
+
+
+def _imu_like(q=(0.0, 0.0, 0.0, 1.0), cov0=0.0):
+    return SimpleNamespace(
+        orientation=SimpleNamespace(x=q[0], y=q[1], z=q[2], w=q[3]),
+        orientation_covariance=np.array([cov0] + [0.0] * 8))
+
+
+def test_orientation_and_covariance_conversions():
+    out = np.zeros(4)
+    assert conv.orientation_into(_imu_like((0.0, 0.0, 0.6, 0.8)), out)
+    assert_allclose(out, [0.0, 0.0, 0.6, 0.8])
+    assert not conv.orientation_into(_imu_like(cov0=-1.0), out)
+    assert not conv.orientation_into(_imu_like((0.0, 0.0, 0.0, 0.0)), out)
+    assert not conv.orientation_into(_imu_like((math.nan, 0.0, 0.0, 1.0)), out)
+    cov_in = np.diag([1e-8, 2e-8, 3e-8]).ravel()
+    cov = np.zeros(9)
+    conv.covariance_into(cov_in, np.array([1e-4, 2e-4, math.nan]), cov)
+    assert_allclose(cov.reshape(3, 3).diagonal(), [1e-8 + 1e-8, 2e-8 + 4e-8, 3e-8 + 1e6])
+    assert np.all(np.isfinite(cov))
+    no_rate = np.array([-1.0] + [0.0] * 8)
+    conv.covariance_into(no_rate, np.array([1e-4] * 3), cov)
+    assert_allclose(cov, no_rate)
+
+
+# ---------------------------------------------------------------- simulated recording
+def simulate_fog(rng, duration_s=30.0, fs_hz=FS_HZ, t0_s=1000.0):
+    """Static FOG: per-axis bias + ramp (the drift truth) + white rate noise, rad/s."""
+    n = int(duration_s * fs_hz)
+    t = t0_s + np.arange(n) / fs_hz
+    bias = np.array([60.0, -45.0, 90.0]) * DPH
+    ramp = np.array([1800.0, -1200.0, 2400.0]) * DPH / 3600.0  # (deg/h)/s -> rad/s per s
+    drift = bias + np.outer(t - t0_s, ramp)
+    noise = rng.normal(0.0, 30.0 * DPH, (n, 3))  # ~0.07 deg/rt(h) ARW at 400 Hz
+    gyro = drift + noise
+    accel = np.tile([0.0, 0.0, 9.80665], (n, 1)) + rng.normal(0.0, 2e-3, (n, 3))
+    temp = 25.0 + 0.01 * (t - t0_s)
+    return SimpleNamespace(t=t, gyro=gyro, accel=accel, drift=drift, temp=temp,
+                           noise_std=30.0 * DPH)
+
+
+# ---------------------------------------------------------------- the graph driver
+class Driver:
+    """Publisher, subscribers and service clients in this (second) process."""
+
+    def __init__(self):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import Vector3Stamped
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import qos_profile_sensor_data
+        from sensor_msgs.msg import Imu, Temperature
+        from std_msgs.msg import Bool
+
+        self.rclpy = rclpy
+        self.Imu, self.Temperature, self.Bool = Imu, Temperature, Bool
+        self.ctx = Context()
+        rclpy.init(args=[], context=self.ctx)
+        self.node = rclpy.create_node('fogdc_test_driver', context=self.ctx)
+        self.cond = threading.Condition()
+        self.out: list[tuple] = []
+        self.drift: list[tuple] = []
+        self.diag: list[dict] = []
+        self.node.create_subscription(Imu, '/imu/data_corrected', self._on_out, 10000)
+        self.node.create_subscription(Vector3Stamped, '/imu/drift', self._on_drift, 10000)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 100)
+        self.pub = self.node.create_publisher(Imu, '/imu/data_raw', qos_profile_sensor_data)
+        self.temp_pub = self.node.create_publisher(Temperature, '/imu/temperature', 10)
+        self.stat_pub = self.node.create_publisher(Bool, '/zupt', 10)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+        self.msg = Imu()
+        self.msg.header.frame_id = 'fog'
+        self.msg.orientation_covariance[0] = -1.0
+        self.msg.angular_velocity_covariance[:] = np.diag([(30.0 * DPH) ** 2] * 3).ravel()
+
+    def close(self):
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.ctx)
+        self.thread.join(timeout=2.0)
+
+    def _on_out(self, m):
+        av = m.angular_velocity
+        c = m.angular_velocity_covariance
+        with self.cond:
+            self.out.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
+                             av.x, av.y, av.z, c[0], c[4], c[8], m.header.frame_id))
+            self.cond.notify_all()
+
+    def _on_drift(self, m):
+        v = m.vector
+        with self.cond:
+            self.drift.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
+                               v.x, v.y, v.z))
+            self.cond.notify_all()
+
+    def _on_diag(self, m):
+        for st in m.status:
+            if st.name.startswith('fog_drift_compensator'):
+                d = {kv.key: kv.value for kv in st.values}
+                d['_level'] = int.from_bytes(st.level, 'little') if isinstance(
+                    st.level, bytes) else int(st.level)
+                d['_message'] = st.message
+                with self.cond:
+                    self.diag.append(d)
+                    self.cond.notify_all()
+
+    def wait_for(self, predicate, timeout_s=30.0, what='condition'):
+        deadline = time.monotonic() + timeout_s
+        with self.cond:
+            while not predicate():
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise AssertionError(f'timed out waiting for {what}')
+                self.cond.wait(min(left, 0.2))
+
+    def wait_connected(self, timeout_s=30.0):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if self.pub.get_subscription_count() > 0 and self.diag:
+                return
+            time.sleep(0.05)
+        raise AssertionError('node did not come up (no subscription / diagnostics)')
+
+    def publish(self, t_s, gyro, accel=None, quat=None):
+        m = self.msg
+        sec, nsec = conv.s_to_stamp_fields(float(t_s))
+        m.header.stamp.sec = int(sec)
+        m.header.stamp.nanosec = int(nsec)
+        m.angular_velocity.x = float(gyro[0])
+        m.angular_velocity.y = float(gyro[1])
+        m.angular_velocity.z = float(gyro[2])
+        if accel is not None:
+            m.linear_acceleration.x = float(accel[0])
+            m.linear_acceleration.y = float(accel[1])
+            m.linear_acceleration.z = float(accel[2])
+        self.pub.publish(m)
+
+    def publish_temperature(self, t_s, value):
+        m = self.Temperature()
+        sec, nsec = conv.s_to_stamp_fields(float(t_s))
+        m.header.stamp.sec, m.header.stamp.nanosec = int(sec), int(nsec)
+        m.temperature = float(value)
+        self.temp_pub.publish(m)
+
+    def stream(self, sim, start=0, stop=None, window=50, timeout_s=60.0):
+        """Publish samples [start, stop) keeping at most ``window`` unanswered in flight.
+
+        ``window`` stays well below the node's input queue (``imu_queue_depth``, 200), so the
+        best-effort input never overflows and every sample must come back.
+        """
+        stop = len(sim.t) if stop is None else stop
+        base = len(self.out)
+        deadline = time.monotonic() + timeout_s
+        for k in range(start, stop):
+            if k % 40 == 0:
+                self.publish_temperature(sim.t[k], sim.temp[k])
+            need = base + (k - start) - window
+            with self.cond:
+                while len(self.out) < need:
+                    if time.monotonic() > deadline:
+                        raise AssertionError(f'node stopped answering at sample {k}')
+                    self.cond.wait(0.5)
+            self.publish(sim.t[k], sim.gyro[k], sim.accel[k])
+        self.wait_for(lambda: len(self.out) >= base + (stop - start), 30.0, 'last outputs')
+        self.wait_for(lambda: len(self.drift) >= len(self.out), 10.0, 'last drift messages')
+
+    def latest_diag(self, predicate=lambda d: True, timeout_s=10.0):
+        n0 = len(self.diag)
+        self.wait_for(lambda: len(self.diag) > n0 and predicate(self.diag[-1]), timeout_s,
+                      'diagnostics')
+        return self.diag[-1]
+
+    def call(self, srv_type, name, request, timeout_s=10.0):
+        client = self.node.create_client(srv_type, name)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout_s):
+                raise AssertionError(f'service {name} not available')
+            future = client.call_async(request)
+            deadline = time.monotonic() + timeout_s
+            while not future.done():
+                if time.monotonic() > deadline:
+                    raise AssertionError(f'service {name} did not answer')
+                time.sleep(0.01)
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def set_params(self, **values):
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        req = SetParameters.Request()
+        req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+        res = self.call(SetParameters, '/fog_drift_compensator/set_parameters', req)
+        return res.results
+
+    def get_params(self, *names):
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+
+        req = GetParameters.Request()
+        req.names = list(names)
+        res = self.call(GetParameters, '/fog_drift_compensator/get_parameters', req)
+        return [parameter_value_to_python(v) for v in res.values]
+
+    def trigger(self, name):
+        from std_srvs.srv import Trigger
+
+        return self.call(Trigger, f'/fog_drift_compensator/{name}', Trigger.Request())
+
+
+def start_node(env, *params, log=None):
+    args = [str(NODE_EXE), '--ros-args']
+    for p in params:
+        args += ['-p', p]
+    return subprocess.Popen(args, env=env, stdout=log or subprocess.DEVNULL,
+                            stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def stop_node(proc, sig=signal.SIGINT, timeout_s=20.0):
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        try:
+            return proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+            raise
+    return proc.returncode
+
+
+@pytest.fixture
+def driver(ros_env):
+    d = Driver()
+    yield d
+    d.close()
+
+
+@pytest.fixture
+def node_log(tmp_path):
+    path = tmp_path / 'node.log'
+    with open(path, 'w') as f:
+        yield f
+    sys.stderr.write(path.read_text()[-4000:])
+
+
+def _outputs(driver):
+    with driver.cond:
+        a = np.array([o[:7] for o in driver.out], dtype=float)
+    return a
+
+
+# ---------------------------------------------------------------- live tests
+@pytest.mark.ros
+@SRE
+def test_live_stream_is_corrected_and_drift_converges(ros_env, driver, node_log, rng):
+    sim = simulate_fog(rng, duration_s=20.0)
+    proc = start_node(ros_env, 'training_mode:=always', 'save_period_s:=0.0', log=node_log)
+    try:
+        driver.wait_connected()
+        driver.stream(sim)
+        out = _outputs(driver)
+        drift = np.array([d[1:] for d in driver.drift])
+
+        # every sample corrected, in order, with its own header, finite, honest covariance
+        stamps = np.array([conv.s_to_stamp_fields(x) for x in sim.t])
+        assert_allclose(out[:, 0], stamps[:, 0] * 1e9 + stamps[:, 1], rtol=0, atol=0.5)
+        assert {o[7] for o in driver.out} == {'fog'}
+        assert np.all(np.isfinite(out)) and np.all(np.isfinite(drift))
+        assert np.all(out[:, 4:7] >= sim.noise_std**2)
+        assert_allclose(out[:, 1:4] + drift, sim.gyro, rtol=0, atol=1e-15)
+
+        # the drift estimate converges to the truth (last third, noise-averaged)
+        tail = slice(2 * len(sim.t) // 3, None)
+        err = np.abs(drift[tail] - sim.drift[tail]).mean(axis=0)
+        assert np.all(err < 0.1 * np.abs(sim.drift[tail]).mean(axis=0)), err / DPH
+        # corrected heading drifts less than the raw one (integrated z over the last third)
+        dt = 1.0 / FS_HZ
+        heading_raw = abs(np.sum(sim.gyro[tail, 2]) * dt)
+        heading_corr = abs(np.sum(out[tail, 3]) * dt)
+        assert heading_corr < 0.2 * heading_raw
+
+        d = driver.latest_diag(lambda d: int(d['samples_published']) == len(sim.t))
+        assert d['state'] in ('training', 'predicting')
+        assert int(d['samples_seen']) == len(sim.t)
+
+        # input handling: duplicate, backwards, non-finite, bag loop, gap
+        n0 = len(driver.out)
+        last = sim.t[-1]
+        driver.publish(last, sim.gyro[-1])  # duplicate stamp
+        driver.publish(last - 0.5 / FS_HZ, sim.gyro[-1])  # small step back
+        driver.publish(last + 1.0 / FS_HZ, [math.nan, 0.0, 0.0])  # non-finite
+        driver.stream(sim, 0, 200)  # bag loop: stamps restart from the first one
+        k = len(sim.t) - 1
+        resume = SimpleNamespace(  # a 2 s gap, then the recording goes on
+            t=last + 2.0 + np.arange(1, 60) / FS_HZ, gyro=np.repeat(sim.gyro[k:], 59, 0),
+            accel=np.repeat(sim.accel[k:], 59, 0), temp=np.full(59, sim.temp[k]))
+        driver.stream(resume)
+        driver.wait_for(lambda: len(driver.out) >= n0 + 259, 20.0, 'outputs after loop')
+        d = driver.latest_diag(lambda d: int(d['samples_published']) == len(sim.t) + 259)
+        assert int(d['events_duplicate_stamp']) == 1
+        assert int(d['events_backwards_stamp']) == 1
+        assert int(d['events_time_jump_backwards']) == 1
+        assert int(d['events_gap']) >= 1
+        assert sum(int(v) for k_, v in d.items() if k_.startswith('rejected_')) >= 3
+        assert np.all(np.isfinite(_outputs(driver)))
+        assert stop_node(proc) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.mark.ros
+@SRE
+def test_parameters_services_and_corrupt_state(ros_env, driver, node_log, tmp_path, rng):
+    state = tmp_path / 'state.bin'
+    state.write_bytes(b'not a compensator state\x00\xff')
+    proc = start_node(ros_env, f'state_file:={state}', 'save_period_s:=0.0',
+                      'stationary_topic:=/zupt', 'training_mode:=stationary', log=node_log)
+    try:
+        driver.wait_connected()
+        d = driver.latest_diag()
+        assert d['state_file_load'].startswith('ignored'), d['state_file_load']
+        assert int(d['events_state_file_errors']) == 1
+
+        ok = driver.set_params(forgetting_factor=0.999, training_mode='always',
+                               latitude_deg=48.1, save_period_s=30.0)
+        assert [r.successful for r in ok] == [True] * 4, [r.reason for r in ok]
+        assert driver.get_params('forgetting_factor', 'training_mode', 'latitude_deg') == [
+            0.999, 'always', 48.1]
+        refused = {
+            'training_mode': 'sometimes',  # not a choice: the on-set callback refuses
+            'forgetting_factor': 1.5,  # out of the declared range: rclpy refuses
+            'window_size': 1024,  # structural: read-only
+            'mounting': [0.0, 0.0, 0.0, 2.0],  # not a unit quaternion
+            'gain_limit': 'large',  # wrong type
+        }
+        for name, value in refused.items():
+            (r,) = driver.set_params(**{name: value})
+            assert not r.successful and r.reason, name
+        (r,) = driver.set_params(training_mode='sometimes')
+        assert 'training_mode' in r.reason
+        assert driver.get_params('training_mode', 'forgetting_factor', 'window_size') == [
+            'always', 0.999, driver.get_params('window_size')[0]]
+
+        # still running on the old values: every sample corrected
+        sim = simulate_fog(rng, duration_s=3.0)
+        driver.stream(sim)
+        assert len(driver.out) == len(sim.t)
+        drift_before = np.array(driver.drift[-1][1:])
+        assert np.all(np.abs(drift_before) > 0)
+
+        res = driver.trigger('save_state')
+        assert res.success, res.message
+        assert state.stat().st_size > 0 and state.read_bytes()[:8] != b'not a co'
+        assert not [p for p in tmp_path.iterdir() if p.name not in ('state.bin', 'node.log')]
+
+        res = driver.trigger('reset')
+        assert res.success
+        n0 = len(driver.out)
+        driver.set_params(training_mode='never')
+        later = simulate_fog(rng, duration_s=0.5, t0_s=sim.t[-1] + 1.0)
+        driver.stream(later)
+        drift_after = np.array(driver.drift[n0][1:])
+        assert np.all(np.abs(drift_after) < 0.5 * np.abs(drift_before))
+        assert stop_node(proc) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.mark.ros
+@SRE
+def test_state_survives_kill_9_and_restart(ros_env, driver, node_log, tmp_path, rng):
+    state = tmp_path / 'state.bin'
+    sim = simulate_fog(rng, duration_s=8.0)
+    params = (f'state_file:={state}', 'save_period_s:=0.5', 'training_mode:=always')
+    proc = start_node(ros_env, *params, log=node_log)
+    try:
+        driver.wait_connected()
+        driver.stream(sim)
+        trained = np.array(driver.drift[-1][1:])
+        # wait for a periodic save after the last sample, then crash hard
+        t_end = time.time()
+        driver.wait_for(lambda: state.exists() and state.stat().st_mtime > t_end + 0.1, 10.0,
+                        'a save after the last sample')
+        os.kill(proc.pid, signal.SIGKILL)
+        assert proc.wait(timeout=10) == -signal.SIGKILL
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+    n0 = len(driver.out)
+    proc = start_node(ros_env, f'state_file:={state}', 'save_period_s:=0.5',
+                      'training_mode:=never', log=node_log)
+    try:
+        driver.wait_for(lambda: driver.diag and driver.diag[-1].get(
+            'state_file_load') == 'loaded', 30.0, 'restarted node with loaded state')
+        after = simulate_fog(rng, duration_s=0.5, t0_s=sim.t[-1] + 1.0 / FS_HZ)
+        driver.stream(after)
+        resumed = np.array(driver.drift[n0][1:])
+        # the restarted node predicts with the saved model, not from scratch (zero)
+        assert_allclose(resumed, trained, rtol=0.2, atol=5 * DPH)
+        assert stop_node(proc, signal.SIGTERM) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
