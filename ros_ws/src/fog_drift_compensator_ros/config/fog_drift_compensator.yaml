@@ -1,0 +1,1 @@
+../../../../config/fog_drift_compensator.yaml
