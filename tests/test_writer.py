@@ -129,8 +129,8 @@ def test_roundtrip_rosbags_and_mcap_streaming(tmp_path, rng):
         times = [m.log_time for _, _, m in reader.iter_messages(log_time_order=True)]
         assert times == sorted(times)
     # non-indexed streaming read (data section only) sees the same messages
-    from mcap.stream_reader import StreamReader
     from mcap.records import Message
+    from mcap.stream_reader import StreamReader
 
     with open(path, 'rb') as fh:
         count = sum(isinstance(r, Message) for r in StreamReader(fh, validate_crcs=True).records)

@@ -7,7 +7,7 @@ Units follow shared PHYSICS.md: rates deg/h, temperature degC, acceleration g, f
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -37,6 +37,7 @@ class SimContext:
     temperature_degC: np.ndarray
     accel_g: np.ndarray
     mag_gauss: np.ndarray | None = None
+    _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         self.t_s = np.asarray(self.t_s, dtype=np.float64)
@@ -52,6 +53,17 @@ class SimContext:
 
     def __len__(self) -> int:
         return int(self.t_s.shape[0])
+
+    def rotation_matrices(self) -> np.ndarray:
+        """(N, 3, 3) sensor->ENU rotation matrices of ``orientation_xyzw`` (cached)."""
+        key = id(self.orientation_xyzw)
+        hit = self._cache.get('rotation')
+        if hit is None or hit[0] != key:
+            from fog_drift_compensator.physics.effects import quat_to_matrix
+
+            hit = (key, quat_to_matrix(self.orientation_xyzw))
+            self._cache['rotation'] = hit
+        return hit[1]
 
     @property
     def rate_hz(self) -> float:

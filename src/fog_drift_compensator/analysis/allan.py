@@ -1,0 +1,570 @@
+"""Overlapping Allan deviation with EDF confidence intervals, IEEE Std 952 five-term fit.
+
+- :func:`allan_deviation` — overlapping ADEV of rate samples (cumulative-sum phase, one
+  vectorised second difference per cluster size), noise identification by the lag-1
+  autocorrelation (Riley & Greenhall, 2004), equivalent degrees of freedom by Greenhall &
+  Riley's algorithm (PTTI 2003, as used by Stable32) and chi-squared intervals (NIST SP 1065
+  eq. 45).
+- :func:`fit_ieee952` — the five-term model of IEEE Std 952-1997 Annex C (eq. C.14)
+  σ²(τ) = 3Q²/τ² + N²/τ + (2 ln2/π)B² + K²τ/3 + R²τ²/2, fitted by non-negative weighted least
+  squares on the Allan *variance* with weights from the EDF (iteratively reweighted on the
+  model, so the weighting does not favour low estimates), each term reported with its 68 %
+  interval, or flagged with the reason the data cannot support it.
+- :func:`kalibr_imu_yaml` — Kalibr ``imu.yaml`` gyroscope noise density / random walk.
+
+Units: rates in deg/h (PHYSICS.md), τ in s; terms named as PHYSICS.md (``q_urad``,
+``arw_deg_rt_h``, ``bi_dph``, ``rrw_dph_rt_h``, ``ramp_dph_per_h``).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+from scipy.optimize import nnls
+from scipy.special import binom
+from scipy.stats import chi2
+
+from fog_drift_compensator.errors import ConfigError
+
+#: 1-sigma two-sided confidence (Stable32 "Confidence Factor = 0.683").
+ONE_SIGMA = math.erf(1.0 / math.sqrt(2.0))
+DPH_PER_RADPS = 180.0 / math.pi * 3600.0
+_J_MAX = 100  # Greenhall & Riley's summation limit
+_J_CAP = 20000  # our cap for the direct sums that replace their tables 2/3
+
+
+@dataclass
+class AllanResult:
+    """Overlapping Allan deviation.
+
+    Attributes
+    ----------
+    tau_s : (K,) cluster times, s.
+    adev : (K,) overlapping Allan deviation, units of the input (deg/h for rates).
+    ci_low, ci_high : (K,) confidence interval bounds (``confidence``, default 68.3 %).
+    n : (K,) number of second differences averaged (Stable32's ``#``).
+    m : (K,) cluster sizes (averaging factors), samples.
+    edf : (K,) equivalent degrees of freedom.
+    alpha : (K,) identified power-law noise exponent of the frequency (rate) PSD.
+    rate_hz : sample rate, Hz.
+    n_samples : number of rate samples.
+    """
+
+    tau_s: np.ndarray
+    adev: np.ndarray
+    ci_low: np.ndarray
+    ci_high: np.ndarray
+    n: np.ndarray
+    m: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    edf: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    alpha: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    rate_hz: float = 1.0
+    n_samples: int = 0
+    confidence: float = ONE_SIGMA
+
+
+# ---------------------------------------------------------------------------------------------
+# tau selection
+
+
+def cluster_sizes(n_phase: int, taus='octave') -> np.ndarray:
+    """Cluster sizes m for ``n_phase`` phase points (``n_phase − 1`` rate samples).
+
+    ``'octave'``: 1, 2, 4, …; ``'decade'``: 1, 2, 4, 10, 20, 40, …; ``'all'``: every m;
+    an int K: K log-spaced unique sizes; or an explicit sequence of sizes. Sizes with fewer
+    than one second difference (m > (n_phase − 1)/2) are dropped.
+    """
+    m_max = (n_phase - 1) // 2
+    if m_max < 1:
+        raise ConfigError(f'Allan deviation needs at least 3 samples, got {n_phase - 1}')
+    if isinstance(taus, str):
+        if taus == 'octave':
+            m = 2 ** np.arange(int(math.floor(math.log2(m_max))) + 1)
+        elif taus == 'decade':
+            dec = 10 ** np.arange(int(math.floor(math.log10(m_max))) + 1)
+            m = np.concatenate([dec, 2 * dec, 4 * dec])
+        elif taus == 'all':
+            m = np.arange(1, m_max + 1)
+        else:
+            try:
+                return cluster_sizes(n_phase, int(taus))
+            except ValueError:
+                raise ConfigError(f"taus must be 'octave', 'decade', 'all' or a count, "
+                                  f'got {taus!r}') from None
+    elif isinstance(taus, int | np.integer):
+        if taus < 1:
+            raise ConfigError(f'tau count must be >= 1, got {taus}')
+        m = np.unique(np.round(np.logspace(0, math.log10(m_max), int(taus))).astype(np.int64))
+    else:
+        m = np.asarray(taus, dtype=np.int64).reshape(-1)
+        if np.any(m < 1):
+            raise ConfigError('cluster sizes must be >= 1')
+    m = np.unique(np.asarray(m, dtype=np.int64))
+    return m[m <= m_max]
+
+
+# ---------------------------------------------------------------------------------------------
+# noise identification and EDF
+
+
+def _lag1_acf(x: np.ndarray) -> float:
+    d = x - x.mean()
+    den = float(np.dot(d, d))
+    return float(np.dot(d[:-1], d[1:]) / den) if den > 0 else 0.0
+
+
+def _detrend(x: np.ndarray, deg: int) -> np.ndarray:
+    """Residual of the least-squares polynomial of degree ``deg`` (normal equations on a
+    centred, scaled abscissa; the same residual as ``np.polyfit``, a few passes over x)."""
+    n = x.shape[0]
+    t = np.arange(n, dtype=np.float64)
+    t -= (n - 1) / 2.0
+    t /= max(1.0, (n - 1) / 2.0)
+    powers = [np.ones(n)] + [t ** k for k in range(1, deg + 1)]
+    gram = np.array([[float(np.dot(a, b)) for b in powers] for a in powers])
+    rhs = np.array([float(np.dot(a, x)) for a in powers])
+    coef = np.linalg.solve(gram, rhs)
+    fit = coef[0] + sum(c * p for c, p in zip(coef[1:], powers[1:], strict=True))
+    return x - fit
+
+
+def noise_id_phase(x: np.ndarray, m: int, dmax: int = 2) -> int | None:
+    """Power-law exponent α by lag-1 autocorrelation (Riley & Greenhall 2004).
+
+    Phase decimated by m, quadratic trend removed, differenced until ρ = r₁/(1 + r₁) < 0.25
+    (or d = dmax); α = −round(2ρ) − 2d + 2. Returns None with fewer than 30 points (Stable32
+    then uses the B1 ratio, not implemented: callers carry the previous α forward).
+    """
+    if (x.shape[0] + m - 1) // m < 30:
+        return None
+    return int(_noise_id_nb(np.ascontiguousarray(x, dtype=np.float64), int(m), int(dmax)))
+
+
+def noise_id_phase_numpy(x: np.ndarray, m: int, dmax: int = 2) -> int | None:
+    """Reference implementation of :func:`noise_id_phase` (plain numpy)."""
+    z = np.asarray(x[::m], dtype=np.float64)
+    if z.shape[0] < 30:
+        return None
+    z = _detrend(z, 2)
+    d = 0
+    while True:
+        r1 = _lag1_acf(z)
+        rho = r1 / (1.0 + r1)
+        if rho < 0.25 or d >= dmax:
+            return int(-np.round(2.0 * rho) - 2 * d) + 2
+        z = np.diff(z)
+        d += 1
+
+
+@njit(cache=True, nogil=True)
+def _noise_id_nb(x, m, dmax):  # pragma: no cover - compiled
+    n = (x.shape[0] + m - 1) // m
+    z = np.empty(n)
+    for i in range(n):
+        z[i] = x[i * m]
+    half = max(1.0, (n - 1) / 2.0)
+    gram = np.zeros((3, 3))
+    rhs = np.zeros(3)
+    for i in range(n):
+        t = (i - (n - 1) / 2.0) / half
+        p1, p2 = t, t * t
+        gram[0, 0] += 1.0
+        gram[0, 1] += p1
+        gram[0, 2] += p2
+        gram[1, 2] += p1 * p2
+        gram[2, 2] += p2 * p2
+        rhs[0] += z[i]
+        rhs[1] += p1 * z[i]
+        rhs[2] += p2 * z[i]
+    gram[1, 0] = gram[0, 1]
+    gram[1, 1] = gram[0, 2]
+    gram[2, 0] = gram[0, 2]
+    gram[2, 1] = gram[1, 2]
+    c = np.linalg.solve(gram, rhs)
+    for i in range(n):
+        t = (i - (n - 1) / 2.0) / half
+        z[i] -= c[0] + c[1] * t + c[2] * t * t
+    d = 0
+    while True:
+        mu = 0.0
+        for i in range(n):
+            mu += z[i]
+        mu /= n
+        num = 0.0
+        den = 0.0
+        for i in range(n):
+            den += (z[i] - mu) * (z[i] - mu)
+        for i in range(n - 1):
+            num += (z[i] - mu) * (z[i + 1] - mu)
+        r1 = num / den if den > 0 else 0.0
+        rho = r1 / (1.0 + r1)
+        if rho < 0.25 or d >= dmax:
+            return int(-np.round(2.0 * rho) - 2 * d) + 2
+        for i in range(n - 1):
+            z[i] = z[i + 1] - z[i]
+        n -= 1
+        d += 1
+
+
+def _sw(t: np.ndarray, alpha: int) -> np.ndarray:
+    t = np.abs(np.asarray(t, dtype=np.float64))
+    if alpha % 2 == 0:  # |t|^(3 - alpha), sign for alpha = 2
+        out = t ** (3 - alpha)
+        return -out if alpha == 2 else out
+    with np.errstate(divide='ignore', invalid='ignore'):
+        out = t ** (3 - alpha) * np.log(t)
+    return np.where(t == 0, 0.0, out)
+
+
+def _sx(t, f, alpha):
+    if math.isinf(f):
+        return _sw(t, alpha + 2)
+    return f * f * (2.0 * _sw(t, alpha) - _sw(t - 1.0 / f, alpha) - _sw(t + 1.0 / f, alpha))
+
+
+def _sz(t, f, alpha):  # d = 2 (Allan)
+    t = np.asarray(t, dtype=np.float64)
+    return (6.0 * _sx(t, f, alpha) - 4.0 * (_sx(t - 1.0, f, alpha) + _sx(t + 1.0, f, alpha))
+            + _sx(t - 2.0, f, alpha) + _sx(t + 2.0, f, alpha))
+
+
+def _basic_sum(j_n, m_n, s, f, alpha):
+    """Greenhall & Riley eq. 10, vectorised over j."""
+    j = np.arange(1, int(j_n), dtype=np.float64)
+    total = float(_sz(0.0, f, alpha)) ** 2
+    total += (1.0 - j_n / m_n) * float(_sz(j_n / s, f, alpha)) ** 2
+    if j.size:
+        total += float(np.sum(2.0 * (1.0 - j / m_n) * _sz(j / s, f, alpha) ** 2))
+    return total
+
+
+def edf_oadev(alpha: int, m: int, n_phase: int) -> float:
+    """EDF of the overlapping Allan variance (Greenhall & Riley 2003, d = 2, F = S = m).
+
+    Their tables (cases r > d+1 with J > 100) are replaced by the direct sum they
+    approximate, rescaled to at most 20 000 terms; white PM (α = 2) with ⌈r⌉ ≤ 2 and
+    fewer than 3 points fall back to a chi-squared of one degree of freedom.
+    """
+    d = 2
+    alpha = int(min(2, max(-2, alpha)))
+    m = int(m)
+    length = 1 + m * d  # L = m/F + m d
+    big_m = 1 + math.floor(m * (n_phase - length) / m)
+    if big_m < 1:
+        return 1.0
+    s = m
+    j_n = min(big_m, (d + 1) * s)
+    r = big_m / s
+    if alpha == 2:
+        if math.ceil(r) <= d:
+            return max(1.0, float(big_m) / 2.0)  # no closed form: conservative
+        a0 = binom(4 * d, 2 * d) / binom(2 * d, d) ** 2
+        return 1.0 / ((a0 - d / 2.0 / r) / big_m)
+    if alpha == 1:
+        f = float(m)
+        if j_n <= _J_MAX:
+            inv = _basic_sum(j_n, big_m, s, f, 1) / (float(_sz(0.0, f, 1)) ** 2 * big_m)
+        else:  # cases 3.2 / 3.3 with the sum evaluated on a coarser grid
+            s2 = min(float(s), _J_CAP / (d + 1)) if r > d + 1 else _J_MAX / r
+            m2 = r * s2 if r > d + 1 else _J_MAX
+            j2 = min(m2, (d + 1) * s2)
+            inv = _basic_sum(j2, m2, s2, s2, 1) / (float(_sz(0.0, f, 1)) ** 2 * m2)
+        return 1.0 / inv
+    # alpha <= 0
+    if j_n <= _J_MAX:
+        f = float(m) if m * (d + 1) <= _J_MAX else math.inf
+        inv = _basic_sum(j_n, big_m, s, f, alpha) / (float(_sz(0.0, f, alpha)) ** 2 * big_m)
+    elif r > d + 1:  # case 2.2: the sum of table 2, on at most _J_CAP terms
+        s2 = min(float(s), _J_CAP / (d + 1))
+        m2 = r * s2
+        j2 = (d + 1) * s2
+        inv = _basic_sum(j2, m2, s2, math.inf, alpha) / (
+            float(_sz(0.0, math.inf, alpha)) ** 2 * m2)
+    else:  # case 2.3
+        s2 = _J_MAX / r
+        inv = _basic_sum(_J_MAX, _J_MAX, s2, math.inf, alpha) / (
+            float(_sz(0.0, math.inf, alpha)) ** 2 * _J_MAX)
+    return 1.0 / inv
+
+
+def chi2_interval(dev, edf, confidence: float = ONE_SIGMA):
+    """(low, high) deviation bounds: σ²·edf/χ²_{1−p/2}, σ²·edf/χ²_{p/2} (NIST SP 1065 eq. 45)."""
+    dev = np.asarray(dev, dtype=np.float64)
+    edf = np.asarray(edf, dtype=np.float64)
+    p = (1.0 - confidence) / 2.0
+    low = dev * np.sqrt(edf / chi2.ppf(1.0 - p, edf))
+    high = dev * np.sqrt(edf / chi2.ppf(p, edf))
+    return low, high
+
+
+# ---------------------------------------------------------------------------------------------
+# ADEV
+
+
+def second_difference_sums_numpy(x: np.ndarray, ms: np.ndarray) -> np.ndarray:
+    """Reference: Σᵢ (x_{i+2m} − 2x_{i+m} + xᵢ)² for each m (one vectorised pass per m)."""
+    n = x.shape[0]
+    out = np.empty(ms.shape[0])
+    for k, m in enumerate(ms):
+        dd = x[2 * m:] - 2.0 * x[m:n - m] + x[:n - 2 * m]
+        out[k] = float(np.dot(dd, dd))
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _second_difference_sums_nb(x, ms):  # pragma: no cover - compiled
+    n = x.shape[0]
+    out = np.empty(ms.shape[0])
+    for k in range(ms.shape[0]):
+        m = ms[k]
+        acc = 0.0
+        for i in range(n - 2 * m):
+            d = x[i + 2 * m] - 2.0 * x[i + m] + x[i]
+            acc += d * d
+        out[k] = acc
+    return out
+
+
+def second_difference_sums(x: np.ndarray, ms: np.ndarray) -> np.ndarray:
+    """Σ of squared second differences per cluster size: compiled kernel (numba), one pass
+    per m without temporaries; agrees with :func:`second_difference_sums_numpy` to 1e-12."""
+    return _second_difference_sums_nb(np.ascontiguousarray(x, dtype=np.float64),
+                                      np.ascontiguousarray(ms, dtype=np.int64))
+
+
+def oadev_phase(x, rate_hz: float = 1.0, taus='octave', confidence: float = ONE_SIGMA
+                ) -> AllanResult:
+    """Overlapping ADEV of phase (integrated) data ``x``; see :func:`allan_deviation`.
+
+    σ²(mτ₀) = Σᵢ (x_{i+2m} − 2x_{i+m} + xᵢ)² / (2 m²τ₀² (N − 2m)) (IEEE Std 952 eq. C.5, the
+    overlapping estimator), i = 0 … N−2m−1 over the N phase points.
+    """
+    x = np.asarray(x, dtype=np.float64).reshape(-1)
+    if not np.all(np.isfinite(x)):
+        raise ConfigError('Allan deviation input contains non-finite values')
+    if not rate_hz > 0:
+        raise ConfigError(f'rate_hz must be > 0, got {rate_hz}')
+    tau0 = 1.0 / float(rate_hz)
+    n_phase = x.shape[0]
+    ms = cluster_sizes(n_phase, taus)
+    counts = n_phase - 2 * ms
+    sums = second_difference_sums(x, ms)
+    adev = np.sqrt(sums / (2.0 * (ms * tau0) ** 2 * counts))
+    alpha = np.empty(ms.shape[0], dtype=np.int64)
+    last = 0
+    for k, m in enumerate(ms):
+        a = noise_id_phase(x, int(m))
+        last = last if a is None else a
+        alpha[k] = last
+    edf = np.array([edf_oadev(int(a), int(m), n_phase) for a, m in zip(alpha, ms, strict=True)])
+    low, high = chi2_interval(adev, edf, confidence)
+    return AllanResult(ms * tau0, adev, low, high, counts.astype(np.int64), ms, edf, alpha,
+                       float(rate_hz), n_phase - 1, confidence)
+
+
+def allan_deviation(rate, rate_hz: float, taus='octave', confidence: float = ONE_SIGMA
+                    ) -> AllanResult:
+    """Overlapping Allan deviation of rate samples (e.g. gyro rate in deg/h).
+
+    Parameters
+    ----------
+    rate : (N,) rate samples (uniformly sampled).
+    rate_hz : sample rate, Hz.
+    taus : ``'octave'`` | ``'decade'`` | ``'all'`` | int (count of log-spaced τ) | sizes.
+    confidence : two-sided confidence of the intervals (default 68.3 %, Stable32).
+
+    Returns
+    -------
+    AllanResult
+
+    Notes
+    -----
+    The phase x = [0, cumsum(y − ȳ)]/f_s (the mean is removed first: it does not change the
+    ADEV but keeps the cumulative sum precise over 10⁷ samples); each τ is one vectorised
+    second difference of x, O(N) (IEEE Std 952-1997 Annex C, eq. C.5).
+    """
+    y = np.asarray(rate, dtype=np.float64).reshape(-1)
+    if y.shape[0] < 3:
+        raise ConfigError(f'Allan deviation needs at least 3 samples, got {y.shape[0]}')
+    if not np.all(np.isfinite(y)):
+        raise ConfigError('Allan deviation input contains non-finite values')
+    x = np.empty(y.shape[0] + 1)
+    x[0] = 0.0
+    np.cumsum(y - y.mean(), out=x[1:])
+    x /= float(rate_hz)
+    return oadev_phase(x, rate_hz, taus, confidence)
+
+
+# ---------------------------------------------------------------------------------------------
+# IEEE Std 952 five-term fit
+
+#: (PHYSICS.md name, unit, slope of ADEV, design column of AVAR in (deg/h)², τ in s)
+_TERMS = (
+    ('q_urad', 'urad', -1.0),
+    ('arw_deg_rt_h', 'deg/sqrt(h)', -0.5),
+    ('bi_dph', 'deg/h', 0.0),
+    ('rrw_dph_rt_h', '(deg/h)/sqrt(h)', 0.5),
+    ('ramp_dph_per_h', '(deg/h)/h', 1.0),
+)
+#: coefficient per PHYSICS unit converting to the AVAR design: AVAR = Σ (scale·p)² g(τ)
+_SCALE = (1e-6 * DPH_PER_RADPS, 60.0, 1.0, 1.0 / 60.0, 1.0 / 3600.0)
+TERM_NAMES = tuple(t[0] for t in _TERMS)
+
+
+def _design(tau: np.ndarray) -> np.ndarray:
+    c_b = 2.0 * math.log(2.0) / math.pi
+    return np.column_stack([3.0 / tau ** 2, 1.0 / tau, np.full_like(tau, c_b), tau / 3.0,
+                            tau ** 2 / 2.0])
+
+
+def ieee952_avar(tau_s, params: dict) -> np.ndarray:
+    """Model AVAR (deg/h)² of the five terms (missing or None terms are zero)."""
+    tau = np.asarray(tau_s, dtype=np.float64)
+    c = np.array([(s * (params.get(n) or 0.0)) ** 2 for n, s in zip(TERM_NAMES, _SCALE,
+                                                                       strict=True)])
+    return _design(tau) @ c
+
+
+@dataclass
+class Ieee952Fit:
+    """Five-term fit: per term value, interval, support flag and reason (JSON-ready)."""
+
+    terms: dict[str, dict]
+    tau_s: np.ndarray
+    model_adev: np.ndarray
+
+    def value(self, name: str) -> float | None:
+        return self.terms[name]['value']
+
+    def to_dict(self) -> dict:
+        return {'terms': self.terms,
+                'model_adev_dph': [float(v) for v in self.model_adev],
+                'method': 'IEEE Std 952-1997 eq. C.14; NNLS on AVAR weighted by EDF '
+                          '(IRLS on the model); 68.3 % intervals'}
+
+
+def fit_ieee952(result: AllanResult, min_significance: float = 2.0,
+                dominance: float = 0.5) -> Ieee952Fit:
+    """Fit σ²(τ) = 3Q²/τ² + N²/τ + (2 ln2/π)B² + K²τ/3 + R²τ²/2 (IEEE Std 952 eq. C.14).
+
+    The squared coefficients c ≥ 0 are found by non-negative least squares on the AVAR with
+    weights w = edf/(2·model²) (the variance of an AVAR estimate is 2σ⁴/edf), iterated on the
+    model (three passes; the first uses the estimates). A term is *supported* when its slope
+    region is reached — it contributes at least ``dominance`` of the model AVAR at some
+    measured τ — and it is significant, c/sd(c) ≥ ``min_significance``; otherwise its
+    ``value`` is None, with the ``reason`` and a 95 % ``upper_bound``. Intervals (68.3 %) come
+    from the weighted LS covariance of c and are mapped through the square root.
+    """
+    tau = np.asarray(result.tau_s, dtype=np.float64)
+    avar = np.asarray(result.adev, dtype=np.float64) ** 2
+    edf = np.maximum(np.asarray(result.edf, dtype=np.float64), 1.0)
+    ok = np.isfinite(avar) & (avar > 0)
+    tau, avar, edf = tau[ok], avar[ok], edf[ok]
+    if tau.shape[0] < 2:
+        raise ConfigError('the IEEE 952 fit needs at least 2 Allan-variance points')
+    design = _design(tau)
+    model = avar.copy()
+    c = np.zeros(5)
+    for _ in range(4):
+        w = np.sqrt(edf / 2.0) / np.maximum(model, 1e-300)
+        # column scaling for conditioning
+        cs = np.linalg.norm(design * w[:, None], axis=0)
+        cs[cs == 0] = 1.0
+        sol, _ = nnls(design * w[:, None] / cs, avar * w)
+        c = sol / cs
+        new = design @ c
+        if np.all(new > 0):
+            model = new
+    w2 = (edf / 2.0) / model ** 2
+    active = c > 0
+    cov = np.full((5, 5), np.nan)
+    if np.any(active):
+        a = design[:, active]
+        info = (a * w2[:, None]).T @ a
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore')
+            try:
+                cov_a = np.linalg.pinv(info)
+            except np.linalg.LinAlgError:
+                cov_a = np.full((active.sum(), active.sum()), np.nan)
+        idx = np.flatnonzero(active)
+        cov[np.ix_(idx, idx)] = cov_a
+    # an inactive term's bound: its marginal information alone
+    contrib = design * c
+    share = contrib / np.maximum(model, 1e-300)[:, None]
+    terms: dict[str, dict] = {}
+    for j, (name, unit, slope) in enumerate(_TERMS):
+        scale = _SCALE[j]
+        if active[j]:
+            sd = math.sqrt(max(cov[j, j], 0.0)) if np.isfinite(cov[j, j]) else math.inf
+        else:
+            sd = 1.0 / math.sqrt(float(np.sum(w2 * design[:, j] ** 2)))
+        cj = float(c[j])
+        reached = bool(np.any(share[:, j] >= dominance))
+        significant = cj > 0 and sd < math.inf and cj >= min_significance * sd
+        upper = math.sqrt(cj + 2.0 * sd) / scale if math.isfinite(sd) else None
+        entry = {'unit': unit, 'adev_slope': slope, 'value': None, 'ci_low': None,
+                 'ci_high': None, 'supported': False, 'reason': None,
+                 'upper_bound_95': upper,
+                 'estimate': math.sqrt(cj) / scale}
+        if cj <= 0:
+            entry['reason'] = 'fit gives zero: no evidence of this term in the measured taus'
+        elif not reached:
+            frac = float(share[:, j].max())
+            entry['reason'] = (f'slope region not reached: the term never dominates for tau in '
+                               f'[{tau[0]:.3g}, {tau[-1]:.3g}] s (max share {frac:.0%})')
+        elif not significant:
+            entry['reason'] = f'not significant: c/sd = {cj / sd:.2f} < {min_significance}'
+        else:
+            entry.update(value=math.sqrt(cj) / scale,
+                         ci_low=math.sqrt(max(cj - sd, 0.0)) / scale,
+                         ci_high=math.sqrt(cj + sd) / scale, supported=True)
+        terms[name] = entry
+    full_model = np.sqrt(np.maximum(_design(np.asarray(result.tau_s, dtype=np.float64)) @ c,
+                                    0.0))
+    return Ieee952Fit(terms, np.asarray(result.tau_s, dtype=np.float64), full_model)
+
+
+# ---------------------------------------------------------------------------------------------
+# Kalibr
+
+
+def kalibr_gyro_noise(fits: list[Ieee952Fit]) -> dict:
+    """Kalibr gyroscope noise terms (SI) from per-axis fits: the largest over the axes.
+
+    ``gyroscope_noise_density`` = N in rad/s/√Hz (N[°/√h]·(π/180)/60);
+    ``gyroscope_random_walk`` = K in rad/s²/√Hz (K[(°/h)/√h]·(π/180)/3600/60).
+    Unsupported terms use their 95 % upper bound (reported in ``notes``).
+    """
+    out: dict = {'notes': []}
+    for key, name, factor in (
+        ('gyroscope_noise_density', 'arw_deg_rt_h', math.pi / 180.0 / 60.0),
+        ('gyroscope_random_walk', 'rrw_dph_rt_h', math.pi / 180.0 / 3600.0 / 60.0),
+    ):
+        vals = []
+        for fit in fits:
+            term = fit.terms[name]
+            if term['value'] is not None:
+                vals.append(term['value'])
+            elif term['upper_bound_95'] is not None:
+                vals.append(term['upper_bound_95'])
+                out['notes'].append(f'{name} not supported by the data ({term["reason"]}); '
+                                    f'{key} uses its 95 % upper bound')
+        out[key] = max(vals) * factor if vals else None
+    return out
+
+
+def kalibr_imu_yaml(fits: list[Ieee952Fit], rate_hz: float, topic: str) -> str:
+    """Text of a Kalibr ``imu.yaml`` (gyroscope entries; accelerometer ones must be added)."""
+    noise = kalibr_gyro_noise(fits)
+    lines = ['# Kalibr IMU noise model from fogdc allan (IEEE Std 952 fit of the gyro axes).',
+             '# Accelerometer entries are not estimated by fogdc allan: add them before use.']
+    lines += [f'# note: {n}' for n in noise['notes']]
+    lines += [f'gyroscope_noise_density: {noise["gyroscope_noise_density"]:.6e}  # rad/s/sqrt(Hz)',
+              f'gyroscope_random_walk: {noise["gyroscope_random_walk"]:.6e}  # rad/s^2/sqrt(Hz)',
+              f'rostopic: {topic}', f'update_rate: {rate_hz:.6g}  # Hz', '']
+    return '\n'.join(lines)

@@ -1,0 +1,533 @@
+"""The FOG error catalog of shared PHYSICS.md: one table of effects, ids and units exact.
+
+Every effect is an :class:`Effect` with
+
+- ``id`` and ``parameters`` (name -> :class:`Parameter` with unit and bounds), exactly as in
+  PHYSICS.md;
+- ``simulate(ctx, params, rng, axis=...)`` -> (N,) contribution to the measured rate of one
+  axis, deg/h;
+- deterministic effects: ``regressor(ctx, axis, nonlinear_params)`` -> (N, k) design
+  columns and ``coefs(params)`` -> (k,) such that ``simulate == regressor @ coefs``
+  (exact for every deterministic effect except ``time_offset``, whose regressor is the
+  first-order linearisation), and ``params_from_coefs`` for the way back;
+- effects with an Allan-variance signature: ``avar(tau_s, params)`` -> theoretical Allan
+  variance, (deg/h)^2 (IEEE Std 952-1997, Annex C, eq. C.14 terms).
+
+Model of one axis (PHYSICS.md): ω̃ = (1 + s₀ + s_a·sign ω)·ω + Σ effects + white noise +
+quantization. ``quantization`` acts on the sum of everything else, so
+:func:`fog_drift_compensator.sim.model.simulate_model` applies it last.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.signal import lfilter
+
+from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.sim.context import AXES, SimContext
+
+#: Earth rotation rate, deg/h (PHYSICS.md).
+OMEGA_IE_DPH = 15.041067
+#: deg/h per rad/s.
+DPH_PER_RADPS = 180.0 / np.pi * 3600.0
+#: sqrt(2 ln 2 / pi): ADEV floor of flicker noise per unit B (IEEE Std 952 eq. C.14).
+BI_FLOOR = float(np.sqrt(2.0 * np.log(2.0) / np.pi))
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One effect parameter: unit, inclusive bounds, default (``None`` = required)."""
+
+    name: str
+    unit: str
+    low: float
+    high: float
+    default: float | str | None = None
+    description: str = ''
+    choices: tuple[str, ...] = ()
+
+    @property
+    def required(self) -> bool:
+        return self.default is None
+
+
+@dataclass(frozen=True)
+class Effect:
+    """A catalog entry (see module docstring)."""
+
+    id: str
+    parameters: dict[str, Parameter]
+    kind: str  # 'deterministic' | 'stochastic'
+    description: str
+    _simulate: Callable = field(repr=False)
+    _regressor: Callable | None = field(default=None, repr=False)
+    #: names of the linear coefficients (PHYSICS.md parameters) the regressor columns carry
+    linear: tuple[str, ...] = ()
+    _avar: Callable | None = field(default=None, repr=False)
+    regressor_exact: bool = True
+
+    # -- parameters ---------------------------------------------------------------------
+    def resolve(self, params: dict | None) -> dict:
+        """Validated parameters with defaults filled in; raises ConfigError naming the key."""
+        params = dict(params or {})
+        unknown = sorted(set(params) - set(self.parameters))
+        if unknown:
+            raise ConfigError(f'{self.id}: unknown parameter(s) {", ".join(unknown)} '
+                              f'(allowed: {", ".join(self.parameters)})')
+        out = {}
+        for name, spec in self.parameters.items():
+            if name not in params:
+                if spec.required:
+                    raise ConfigError(f'{self.id}: missing parameter {name} ({spec.unit})')
+                out[name] = spec.default
+                continue
+            value = params[name]
+            if spec.choices:
+                if value not in spec.choices:
+                    raise ConfigError(f'{self.id}.{name} must be one of {spec.choices}, '
+                                      f'got {value!r}')
+                out[name] = value
+                continue
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ConfigError(f'{self.id}.{name} must be a number ({spec.unit}), '
+                                  f'got {value!r}')
+            value = float(value)
+            if not (np.isfinite(value) and spec.low <= value <= spec.high):
+                raise ConfigError(f'{self.id}.{name} = {value} {spec.unit} is outside '
+                                  f'[{spec.low}, {spec.high}]')
+            out[name] = value
+        return out
+
+    # -- model --------------------------------------------------------------------------
+    def simulate(self, ctx: SimContext, params: dict, rng: np.random.Generator | None = None,
+                 axis: str | None = None, **kwargs) -> np.ndarray:
+        """(N,) contribution of this effect to the measured rate of ``axis``, deg/h."""
+        p = self.resolve(params)
+        if self.kind == 'stochastic' and rng is None:
+            raise ConfigError(f'{self.id}: a stochastic effect needs an np.random.Generator')
+        out = self._simulate(ctx, p, rng, axis, **kwargs)
+        return np.asarray(out, dtype=np.float64).reshape(len(ctx))
+
+    @property
+    def nonlinear(self) -> tuple[str, ...]:
+        """Parameters the regressor needs (all but the linear coefficients)."""
+        return tuple(n for n in self.parameters if n not in self.linear)
+
+    def regressor(self, ctx: SimContext, axis: str | None, params: dict | None = None
+                  ) -> np.ndarray:
+        """(N, k) design columns; the effect is ``regressor @ coefs(params)``."""
+        if self._regressor is None:
+            raise ConfigError(f'{self.id} is stochastic: it has no regressor')
+        spec = {n: self.parameters[n] for n in self.nonlinear}
+        p = {}
+        for name, s in spec.items():
+            p[name] = (params or {}).get(name, s.default)
+            if p[name] is None:
+                raise ConfigError(f'{self.id}.regressor needs {name} ({s.unit})')
+        cols = np.asarray(self._regressor(ctx, p, axis), dtype=np.float64)
+        return cols.reshape(len(ctx), -1)
+
+    def coefs(self, params: dict) -> np.ndarray:
+        """Linear coefficients multiplying :meth:`regressor`'s columns."""
+        p = self.resolve(params)
+        return np.asarray(_COEFS[self.id](p), dtype=np.float64)
+
+    def params_from_coefs(self, coefs, nonlinear: dict | None = None) -> dict:
+        """PHYSICS.md parameters from fitted coefficients (inverse of :meth:`coefs`)."""
+        out = dict(nonlinear or {})
+        out.update(_FROM_COEFS[self.id](np.asarray(coefs, dtype=np.float64).reshape(-1)))
+        return out
+
+    def avar(self, tau_s, params: dict) -> np.ndarray:
+        """Theoretical Allan variance of this effect, (deg/h)^2, at ``tau_s``."""
+        if self._avar is None:
+            raise ConfigError(f'{self.id} has no Allan-variance model')
+        tau = np.asarray(tau_s, dtype=np.float64)
+        return self._avar(tau, self.resolve(params))
+
+
+# ---------------------------------------------------------------------------------------------
+# helpers
+
+
+def axis_index(axis: str | None, effect: str) -> int:
+    if axis not in AXES:
+        raise ConfigError(f'{effect}: axis must be one of {AXES}, got {axis!r}')
+    return AXES.index(axis)
+
+
+def quat_to_matrix(q_xyzw: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotation matrices of unit quaternions [x, y, z, w] (sensor -> ENU)."""
+    q = np.asarray(q_xyzw, dtype=np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    r = np.empty(q.shape[:-1] + (3, 3))
+    r[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    r[..., 0, 1] = 2 * (x * y - z * w)
+    r[..., 0, 2] = 2 * (x * z + y * w)
+    r[..., 1, 0] = 2 * (x * y + z * w)
+    r[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    r[..., 1, 2] = 2 * (y * z - x * w)
+    r[..., 2, 0] = 2 * (x * z - y * w)
+    r[..., 2, 1] = 2 * (y * z + x * w)
+    r[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return r
+
+
+def earth_rate_sensor_dph(ctx: SimContext, latitude_deg: float) -> np.ndarray:
+    """(N, 3) Earth rate in the sensor frame: R(q)^T · Ω_ie [0, cos φ, sin φ], deg/h."""
+    phi = np.deg2rad(latitude_deg)
+    r = ctx.rotation_matrices()
+    # ENU components on sensor axes: row j of R^T is column j of R
+    return OMEGA_IE_DPH * (np.cos(phi) * r[:, 1, :] + np.sin(phi) * r[:, 2, :])
+
+
+def first_order_lag(x: np.ndarray, t_s: np.ndarray, lag_s: float) -> np.ndarray:
+    """y' = (x - y)/lag, y(0) = x(0), exact for a piecewise-constant input at the mean step."""
+    if lag_s <= 0:
+        return x
+    dt = float((t_s[-1] - t_s[0]) / (len(t_s) - 1))
+    a = 1.0 - np.exp(-dt / lag_s)
+    y, _ = lfilter([a], [1.0, -(1.0 - a)], x, zi=np.array([(1.0 - a) * x[0]]))
+    return y
+
+
+def _dt(ctx: SimContext) -> float:
+    return 1.0 / ctx.rate_hz
+
+
+def _white(rng, n):
+    return rng.standard_normal(n)
+
+
+def flicker_noise(n: int, rng: np.random.Generator) -> np.ndarray:
+    """Unit flicker (1/f) noise by Kasdin & Walter's fractional-difference filter, α = 1.
+
+    h₀ = 1, h_k = h_{k−1}(α/2 + k − 1)/k convolved (by FFT) with unit white noise. For unit
+    white input the one-sided PSD is ≈ 1/(π f) (per Hz, f in units of the sample rate
+    times fs), so scaling by B gives S(f) = B²/(π f) and the Allan floor sqrt(2 ln2/π)·B
+    (IEEE Std 952 eq. C.14 with its two-sided PSD B²/(2π f)).
+    Kasdin, Proc. IEEE 83(5):802 (1995), eq. 116.
+    """
+    k = np.arange(1, n)
+    h = np.empty(n)
+    h[0] = 1.0
+    h[1:] = np.cumprod((0.5 + k - 1.0) / k)
+    w = rng.standard_normal(n)
+    m = 1 << int(np.ceil(np.log2(2 * n)))
+    y = np.fft.irfft(np.fft.rfft(w, m) * np.fft.rfft(h, m), m)[:n]
+    return y
+
+
+# ---------------------------------------------------------------------------------------------
+# the effects: simulate / regressor / coefs / avar
+
+
+def _const_sim(ctx, p, rng, axis):
+    return np.full(len(ctx), p['bias_dph'])
+
+
+def _arw_sim(ctx, p, rng, axis):
+    # σ per sample = 60·N·√fs deg/h (PHYSICS.md)
+    return 60.0 * p['arw_deg_rt_h'] * np.sqrt(ctx.rate_hz) * _white(rng, len(ctx))
+
+
+def _arw_avar(tau, p):
+    return (60.0 * p['arw_deg_rt_h']) ** 2 / tau  # N²/τ, N in deg/h·√s
+
+
+def _bi_sim(ctx, p, rng, axis):
+    return p['bi_dph'] * flicker_noise(len(ctx), rng)
+
+
+def _bi_avar(tau, p):
+    return np.full_like(tau, 2.0 * np.log(2.0) / np.pi * p['bi_dph'] ** 2)
+
+
+def _rrw_sim(ctx, p, rng, axis):
+    k_s = p['rrw_dph_rt_h'] / 60.0  # (deg/h)/√s
+    steps = k_s * np.sqrt(_dt(ctx)) * _white(rng, len(ctx))
+    return np.cumsum(steps)
+
+
+def _rrw_avar(tau, p):
+    return (p['rrw_dph_rt_h'] / 60.0) ** 2 * tau / 3.0
+
+
+def _ramp_reg(ctx, p, axis):
+    return ctx.t_s / 3600.0
+
+
+def _ramp_avar(tau, p):
+    return (p['ramp_dph_per_h'] / 3600.0) ** 2 * tau ** 2 / 2.0
+
+
+def q_lattice_urad(q_urad: float) -> float:
+    """Angle-increment lattice step S (µrad) of quantization coefficient Q = S/√12."""
+    return q_urad * np.sqrt(12.0)
+
+
+def _quant_sim(ctx, p, rng, axis, rate_dph=None):
+    """Quantize the angle increments of ``rate_dph`` (default: the true rate of ``axis``).
+
+    The accumulated angle θ_k = θ₀ + Σ ω dt (random θ₀ ∈ [0, S)) is floored to the lattice
+    S = Q·√12; the output rate is Δ(⌊θ/S⌋·S)/dt. The returned contribution is quantized
+    minus unquantized rate.
+    """
+    if rate_dph is None:
+        rate_dph = ctx.true_rate_dph[:, axis_index(axis, 'quantization')]
+    rate_dph = np.asarray(rate_dph, dtype=np.float64)
+    s_rad = q_lattice_urad(p['q_urad']) * 1e-6
+    if s_rad == 0:
+        return np.zeros(len(ctx))
+    dt = np.diff(ctx.t_s, prepend=ctx.t_s[0] - _dt(ctx))
+    theta0 = rng.uniform(0.0, 1.0)  # in lattice steps
+    theta = theta0 + np.cumsum(rate_dph / DPH_PER_RADPS * dt) / s_rad
+    counts = np.floor(theta)
+    dcounts = np.diff(counts, prepend=np.floor(theta0))
+    return dcounts * s_rad * DPH_PER_RADPS / dt - rate_dph
+
+
+def _quant_avar(tau, p):
+    q_dph_s = p['q_urad'] * 1e-6 * DPH_PER_RADPS  # Q in deg/h·s
+    return 3.0 * q_dph_s ** 2 / tau ** 2
+
+
+def _gm_sim(ctx, p, rng, axis):
+    """ḃ = −b/T + w, exact discretisation φ = e^{−dt/T}, stationary start."""
+    n = len(ctx)
+    phi = np.exp(-_dt(ctx) / p['tau_s'])
+    w = p['sigma_dph'] * np.sqrt(1.0 - phi * phi) * _white(rng, n)
+    b0 = p['sigma_dph'] * rng.standard_normal()
+    y, _ = lfilter([1.0], [1.0, -phi], w, zi=np.array([phi * b0]))
+    return y
+
+
+def _gm_avar(tau, p):
+    """AVAR of a first-order Gauss-Markov process of variance σ², correlation time T.
+
+    σ²(τ) = (2σ²T/τ)·[1 − (T/2τ)(3 − 4e^{−τ/T} + e^{−2τ/T})]; → 2σ²τ/(3T) for τ ≪ T,
+    → 2σ²T/τ for τ ≫ T (IEEE Std 952 Annex C, correlated noise).
+    """
+    s2, t = p['sigma_dph'] ** 2, p['tau_s']
+    x = tau / t
+    return 2.0 * s2 * t / tau * (1.0 - (3.0 - 4.0 * np.exp(-x) + np.exp(-2.0 * x)) / (2.0 * x))
+
+
+def _lagged_temp(ctx, p):
+    return first_order_lag(ctx.temperature_degC, ctx.t_s, p.get('lag_s') or 0.0)
+
+
+def _temp_reg(ctx, p, axis):
+    d = _lagged_temp(ctx, p) - p['t_ref_degC']
+    return np.column_stack([d, d * d])
+
+
+def temperature_rate_degC_per_min(ctx: SimContext, lag_s: float = 0.0) -> np.ndarray:
+    """dT/dt of the (lagged) sensor temperature, degC/min."""
+    temp = first_order_lag(ctx.temperature_degC, ctx.t_s, lag_s)
+    return np.gradient(temp, ctx.t_s) * 60.0
+
+
+def _shupe_reg(ctx, p, axis):
+    return temperature_rate_degC_per_min(ctx, p['lag_s'])
+
+
+def _warmup_reg(ctx, p, axis):
+    return np.exp(-ctx.t_s / p['tau_s'])
+
+
+def _earth_reg(ctx, p, axis):
+    """Columns: north and up Earth-rate components on the axis; coefs Ω·[cos φ, sin φ]/Ω."""
+    i = axis_index(axis, 'earth_rate')
+    r = ctx.rotation_matrices()
+    return OMEGA_IE_DPH * np.column_stack([r[:, 1, i], r[:, 2, i]])
+
+
+def _rate(ctx, axis, effect):
+    return ctx.true_rate_dph[:, axis_index(axis, effect)]
+
+
+def _sf_reg(ctx, p, axis):
+    return _rate(ctx, axis, 'scale_factor') * 1e-6
+
+
+def _asym_reg(ctx, p, axis):
+    return np.abs(_rate(ctx, axis, 'scale_factor_asymmetry')) * 1e-6
+
+
+def _g_reg(ctx, p, axis):
+    return ctx.accel_g[:, axis_index(axis, 'g_sensitivity')]
+
+
+def _sin_reg(ctx, p, axis):
+    arg = 2.0 * np.pi * p['frequency_hz'] * ctx.t_s
+    return np.column_stack([np.sin(arg), np.cos(arg)])
+
+
+def _sin_avar(tau, p):
+    """A² sin⁴(πfτ)/(πfτ)² (IEEE Std 952 eq. C.14, sinusoidal term)."""
+    x = np.pi * p['frequency_hz'] * tau
+    return p['amplitude_dph'] ** 2 * np.sin(x) ** 4 / np.maximum(x, 1e-300) ** 2
+
+
+def _mag_reg(ctx, p, axis):
+    if ctx.mag_gauss is None:
+        raise ConfigError('magnetic_sensitivity needs a magnetic field in the context '
+                          '(scenario magnetometer: true)')
+    return ctx.mag_gauss[:, axis_index(axis, 'magnetic_sensitivity')]
+
+
+def _mis_reg(ctx, p, axis):
+    src = p['from_axis']
+    if src == axis:
+        raise ConfigError(f'misalignment.from_axis must differ from the axis ({axis})')
+    return ctx.true_rate_dph[:, axis_index(src, 'misalignment')] * 1e-3
+
+
+def _toff_sim(ctx, p, rng, axis):
+    """real(t) = sim(t − δ): the true rate seen δ late, minus the true rate."""
+    w = _rate(ctx, axis, 'time_offset')
+    return np.interp(ctx.t_s - p['offset_s'], ctx.t_s, w) - w
+
+
+def _toff_reg(ctx, p, axis):
+    """First-order linearisation: ω(t − δ) − ω(t) ≈ −δ·ω̇(t)."""
+    return -np.gradient(_rate(ctx, axis, 'time_offset'), ctx.t_s)
+
+
+def _linear_sim(effect_id, reg):
+    """simulate = regressor @ coefs for the exactly linear deterministic effects."""
+    def sim(ctx, p, rng, axis):
+        cols = np.asarray(reg(ctx, p, axis), dtype=np.float64).reshape(len(ctx), -1)
+        return cols @ np.asarray(_COEFS[effect_id](p), dtype=np.float64)
+    return sim
+
+
+P = Parameter
+_BIG = 1e6
+EFFECTS: dict[str, Effect] = {}
+_COEFS: dict[str, Callable] = {}
+_FROM_COEFS: dict[str, Callable] = {}
+
+
+def _add(effect_id, kind, description, params, simulate=None, regressor=None, linear=(),
+         coefs=None, from_coefs=None, avar=None, exact=True):
+    if regressor is not None:
+        _COEFS[effect_id] = coefs
+        _FROM_COEFS[effect_id] = from_coefs
+        if simulate is None:
+            simulate = _linear_sim(effect_id, regressor)
+    EFFECTS[effect_id] = Effect(effect_id, {x.name: x for x in params}, kind, description,
+                                simulate, regressor, tuple(linear), avar, exact)
+
+
+_add('constant_bias', 'deterministic', 'b: mean offset; ADEV unaffected',
+     [P('bias_dph', 'deg/h', -_BIG, _BIG)],
+     regressor=lambda ctx, p, axis: np.ones(len(ctx)), linear=('bias_dph',),
+     coefs=lambda p: [p['bias_dph']], from_coefs=lambda c: {'bias_dph': c[0]})
+_add('angle_random_walk', 'stochastic', 'white rate noise, σ per sample = 60·N·√fs deg/h',
+     [P('arw_deg_rt_h', 'deg/sqrt(h)', 0.0, 1e3)], simulate=_arw_sim, avar=_arw_avar)
+_add('bias_instability', 'stochastic', 'flicker (1/f) bias; ADEV floor ≈ 0.664·B',
+     [P('bi_dph', 'deg/h', 0.0, 1e4)], simulate=_bi_sim, avar=_bi_avar)
+_add('rate_random_walk', 'stochastic', 'integrated white noise; ADEV slope +1/2',
+     [P('rrw_dph_rt_h', '(deg/h)/sqrt(h)', 0.0, 1e4)], simulate=_rrw_sim, avar=_rrw_avar)
+_add('rate_ramp', 'deterministic', 'R·t (t in h); ADEV slope +1',
+     [P('ramp_dph_per_h', '(deg/h)/h', -_BIG, _BIG)],
+     regressor=_ramp_reg, linear=('ramp_dph_per_h',), avar=_ramp_avar,
+     coefs=lambda p: [p['ramp_dph_per_h']], from_coefs=lambda c: {'ramp_dph_per_h': c[0]})
+_add('quantization', 'stochastic', 'angle increments on a lattice S, Q = S/√12',
+     [P('q_urad', 'urad', 0.0, 1e6)], simulate=_quant_sim, avar=_quant_avar)
+_add('gauss_markov', 'stochastic', 'first-order Markov ḃ = −b/τ + w, stationary σ',
+     [P('sigma_dph', 'deg/h', 0.0, 1e4), P('tau_s', 's', 1e-6, 1e9)],
+     simulate=_gm_sim, avar=_gm_avar)
+_add('temperature_bias', 'deterministic',
+     'c₁(T−T_ref) + c₂(T−T_ref)², T through a first-order lag',
+     [P('coef_dph_per_degC', 'deg/h/degC', -_BIG, _BIG),
+      P('coef2_dph_per_degC2', 'deg/h/degC^2', -_BIG, _BIG, 0.0),
+      P('lag_s', 's', 0.0, 1e7, 0.0), P('t_ref_degC', 'degC', -273.15, 1e3, 25.0)],
+     regressor=_temp_reg, linear=('coef_dph_per_degC', 'coef2_dph_per_degC2'),
+     coefs=lambda p: [p['coef_dph_per_degC'], p['coef2_dph_per_degC2']],
+     from_coefs=lambda c: {'coef_dph_per_degC': c[0],
+                           'coef2_dph_per_degC2': c[1] if c.size > 1 else 0.0})
+_add('thermal_gradient_bias', 'deterministic', 'Shupe: k·dT/dt, dT/dt in degC/min',
+     [P('coef_dph_per_degC_per_min', 'deg/h/(degC/min)', -_BIG, _BIG),
+      P('lag_s', 's', 0.0, 1e7, 0.0)],
+     regressor=_shupe_reg, linear=('coef_dph_per_degC_per_min',),
+     coefs=lambda p: [p['coef_dph_per_degC_per_min']],
+     from_coefs=lambda c: {'coef_dph_per_degC_per_min': c[0]})
+_add('warmup_transient', 'deterministic', 'A·exp(−t/τ) from power-on',
+     [P('amplitude_dph', 'deg/h', -_BIG, _BIG), P('tau_s', 's', 1e-6, 1e9)],
+     regressor=_warmup_reg, linear=('amplitude_dph',),
+     coefs=lambda p: [p['amplitude_dph']], from_coefs=lambda c: {'amplitude_dph': c[0]})
+_add('earth_rate', 'deterministic', 'Ω_ie·[0, cos φ, sin φ] (ENU) rotated into the sensor',
+     [P('latitude_deg', 'deg', -90.0, 90.0)],
+     regressor=_earth_reg, linear=('latitude_deg',),
+     coefs=lambda p: [np.cos(np.deg2rad(p['latitude_deg'])),
+                      np.sin(np.deg2rad(p['latitude_deg']))],
+     from_coefs=lambda c: {'latitude_deg': float(np.rad2deg(np.arctan2(c[1], c[0])))})
+_add('scale_factor', 'deterministic', 's₀·ω (ω: true rate excluding Earth rate)',
+     [P('sf_ppm', 'ppm', -_BIG, _BIG)],
+     regressor=_sf_reg, linear=('sf_ppm',),
+     coefs=lambda p: [p['sf_ppm']], from_coefs=lambda c: {'sf_ppm': c[0]})
+_add('scale_factor_asymmetry', 'deterministic', 's_a·|ω|',
+     [P('asym_ppm', 'ppm', -_BIG, _BIG)],
+     regressor=_asym_reg, linear=('asym_ppm',),
+     coefs=lambda p: [p['asym_ppm']], from_coefs=lambda c: {'asym_ppm': c[0]})
+_add('g_sensitivity', 'deterministic', 'k·a along the axis (specific force, g)',
+     [P('coef_dph_per_g', 'deg/h/g', -_BIG, _BIG)],
+     regressor=_g_reg, linear=('coef_dph_per_g',),
+     coefs=lambda p: [p['coef_dph_per_g']], from_coefs=lambda c: {'coef_dph_per_g': c[0]})
+_add('sinusoidal', 'deterministic', 'A·sin(2πft + ϕ) (aliases if f > fs/2)',
+     [P('amplitude_dph', 'deg/h', -_BIG, _BIG), P('frequency_hz', 'Hz', 0.0, 1e9),
+      P('phase_rad', 'rad', -1e3, 1e3, 0.0, 'optional phase ϕ (extension, default 0)')],
+     regressor=_sin_reg, linear=('amplitude_dph', 'phase_rad'), avar=_sin_avar,
+     coefs=lambda p: [p['amplitude_dph'] * np.cos(p['phase_rad']),
+                      p['amplitude_dph'] * np.sin(p['phase_rad'])],
+     from_coefs=lambda c: {'amplitude_dph': float(np.hypot(c[0], c[1])),
+                           'phase_rad': float(np.arctan2(c[1], c[0]))})
+_add('magnetic_sensitivity', 'deterministic', 'k·B along the axis (gauss)',
+     [P('coef_dph_per_gauss', 'deg/h/gauss', -_BIG, _BIG)],
+     regressor=_mag_reg, linear=('coef_dph_per_gauss',),
+     coefs=lambda p: [p['coef_dph_per_gauss']],
+     from_coefs=lambda c: {'coef_dph_per_gauss': c[0]})
+_add('misalignment', 'deterministic', "cross-coupling of another axis' rate",
+     [P('angle_mrad', 'mrad', -1e3, 1e3),
+      P('from_axis', '', 0, 0, choices=AXES)],
+     regressor=_mis_reg, linear=('angle_mrad',),
+     coefs=lambda p: [p['angle_mrad']], from_coefs=lambda c: {'angle_mrad': c[0]})
+_add('time_offset', 'deterministic', 'real(t) = sim(t − δ); residual ≈ −δ·ω̇',
+     [P('offset_s', 's', -1e3, 1e3)], simulate=_toff_sim,
+     regressor=_toff_reg, linear=('offset_s',), exact=False,
+     coefs=lambda p: [p['offset_s']], from_coefs=lambda c: {'offset_s': c[0]})
+
+#: Effects the sensor adds that are not part of "drift" (PHYSICS.md: white noise, quantization).
+NOISE_ONLY = ('angle_random_walk', 'quantization')
+#: Effects that belong to the true inertial rate rather than to the sensor.
+TRUTH_EFFECTS = ('earth_rate',)
+#: Allan-variance terms of IEEE Std 952 (five-term model) by PHYSICS.md id.
+ALLAN_TERMS = ('quantization', 'angle_random_walk', 'bias_instability', 'rate_random_walk',
+               'rate_ramp')
+
+
+def get_effect(effect_id: str) -> Effect:
+    """Catalog entry by PHYSICS.md id; ConfigError naming the unknown id otherwise."""
+    try:
+        return EFFECTS[effect_id]
+    except KeyError:
+        raise ConfigError(f'unknown effect {effect_id!r} (known: {", ".join(EFFECTS)})'
+                          ) from None
+
+
+def model_avar(tau_s, effects: dict[str, dict]) -> np.ndarray:
+    """Sum of the theoretical Allan variances of ``effects`` ({id: params}) at ``tau_s``."""
+    tau = np.asarray(tau_s, dtype=np.float64)
+    total = np.zeros_like(tau)
+    for effect_id, params in effects.items():
+        eff = get_effect(effect_id)
+        if eff._avar is not None:
+            total = total + eff.avar(tau, params)
+    return total
