@@ -47,7 +47,14 @@ import numpy as np
 from fog_drift_compensator.errors import BagReadError, FogDriftError
 from fog_drift_compensator.io.types import BagContents, ImuArrays, ScalarArrays, Vector3Arrays
 
-__all__ = ['SUPPORTED_TYPES', 'iter_imu_chunks', 'list_topics', 'normalize_msgtype', 'read_bag']
+__all__ = [
+    'SUPPORTED_TYPES',
+    'iter_imu_chunks',
+    'list_topics',
+    'normalize_msgtype',
+    'read_bag',
+    'read_metadata',
+]
 
 # --------------------------------------------------------------------------------------------
 # Message types and their CDR layouts
@@ -1097,6 +1104,24 @@ def list_topics(path: str | os.PathLike[str]) -> dict[str, str]:
     try:
         bag = _classify(path)
         return _topics_of(bag, _mcap_indexes(bag))
+    except FogDriftError:
+        raise
+    except Exception as err:
+        raise _wrap(path, err) from err
+
+
+def read_metadata(path: str | os.PathLike[str]) -> dict[str, dict[str, str]]:
+    """MCAP Metadata records ``{name: {key: value}}`` (e.g. ``'attribution'``).
+
+    Empty for formats without metadata records (sqlite3, ROS 1) and for MCAP files whose
+    summary has no metadata index.
+    """
+    try:
+        bag = _classify(path)
+        out: dict[str, dict[str, str]] = {}
+        for ix in _mcap_indexes(bag) or []:
+            out.update(ix.metadata)
+        return out
     except FogDriftError:
         raise
     except Exception as err:

@@ -1,0 +1,146 @@
+"""``fogdc convert``: CSV or BROAD ``.mat`` recordings to an MCAP bag."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.io.convert import (
+    ACCEL_UNITS,
+    GYRO_UNITS,
+    TIME_UNITS,
+    CsvMapping,
+    convert_broad,
+    convert_csv,
+)
+
+DESCRIPTION = """\
+Convert an IMU recording to MCAP (ROS 2 CDR, readable by rosbags, the mcap library and
+Foxglove).
+
+CSV: one row per sample; columns chosen by header name (or 0-based index when there is no
+header row). Output: sensor_msgs/Imu on --imu-topic (default /imu/data_raw; angular rate in
+rad/s, acceleration in m/s^2 per REP 103; orientation from --quat-cols, else unknown:
+orientation_covariance[0] = -1 per REP 145) and, with --temp-col, sensor_msgs/Temperature
+(degC) on --temp-topic. Times come from --time-col in --time-unit, or, with --rate-hz and no
+--time-col, sample k is at k / rate s.
+
+BROAD .mat trial (Laidig et al., Data 2021, CC BY 4.0; the attribution is written into the
+MCAP metadata record 'attribution'): /imu/data_raw (Imu, orientation = optical quaternion
+[x,y,z,w]), /imu/mag (MagneticField, T), /truth/angular_velocity (Vector3Stamped, rad/s,
+body-frame rate from the optical quaternions, samples with lost tracking left out) and
+/truth/movement (Vector3Stamped, x = movement flag, one message per change).
+
+The output is written to a temporary name and moved into place only on success.
+"""
+
+
+def _cols(text: str, n: int, what: str) -> tuple[str, ...]:
+    cols = tuple(c.strip() for c in text.split(','))
+    if len(cols) != n or not all(cols):
+        raise ConfigError(f'--{what}-cols needs {n} comma-separated column names, got {text!r}')
+    return cols
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    p = subparsers.add_parser(
+        'convert',
+        help='convert a CSV or BROAD .mat recording to MCAP',
+        description=DESCRIPTION,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument('input', metavar='CSV_OR_MAT', help='input .csv/.tsv/.txt or BROAD .mat')
+    p.add_argument('-o', '--output', required=True, metavar='OUT.mcap', help='output MCAP file')
+    p.add_argument(
+        '--format',
+        choices=('auto', 'csv', 'broad'),
+        default='auto',
+        help='input format (default: from the extension; .mat = BROAD)',
+    )
+    p.add_argument('--overwrite', action='store_true', help='replace an existing output file')
+    g = p.add_argument_group('CSV column mapping')
+    g.add_argument(
+        '--time-col',
+        default=None,
+        help="time column (default 't'; omit and give --rate-hz for uniformly sampled data)",
+    )
+    g.add_argument('--time-unit', choices=tuple(TIME_UNITS), default='s', help='default s')
+    g.add_argument('--rate-hz', type=float, default=None, help='sampling rate without times')
+    g.add_argument('--gyro-cols', default='gx,gy,gz', help='x,y,z rate columns (gx,gy,gz)')
+    g.add_argument('--gyro-unit', choices=tuple(GYRO_UNITS), default='rad/s', help='rad/s')
+    g.add_argument('--accel-cols', default=None, help='x,y,z acceleration columns (none)')
+    g.add_argument('--accel-unit', choices=tuple(ACCEL_UNITS), default='m/s2', help='m/s2')
+    g.add_argument('--temp-col', default=None, help='temperature column in degC (none)')
+    g.add_argument('--quat-cols', default=None, help='quaternion columns, e.g. qw,qx,qy,qz')
+    g.add_argument(
+        '--quat-order',
+        choices=('wxyz', 'xyzw'),
+        default='wxyz',
+        help='component order of --quat-cols (default wxyz)',
+    )
+    g.add_argument('--frame-id', default='imu_link', help='header frame_id (imu_link)')
+    g.add_argument('--delimiter', default=None, help='field separator (default: sniffed)')
+    g.add_argument('--imu-topic', default='/imu/data_raw', help='default /imu/data_raw')
+    g.add_argument('--temp-topic', default='/imu/temperature', help='default /imu/temperature')
+    b = p.add_argument_group('BROAD')
+    b.add_argument(
+        '--truth-half-width',
+        type=int,
+        default=2,
+        help='half width h (samples) of the central quaternion difference for '
+        '/truth/angular_velocity (default 2)',
+    )
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    src = Path(args.input)
+    out = Path(args.output)
+    if not src.is_file():
+        raise ConfigError(f'{src}: no such file')
+    if out.suffix.lower() != '.mcap':
+        raise ConfigError(f'{out}: the output must end in .mcap')
+    if out.exists() and not args.overwrite:
+        raise ConfigError(f'{out} exists; pass --overwrite to replace it')
+    if src.resolve() == out.resolve():
+        raise ConfigError('input and output are the same file')
+    fmt = args.format
+    if fmt == 'auto':
+        suffix = src.suffix.lower()
+        if suffix == '.mat':
+            fmt = 'broad'
+        elif suffix in ('.csv', '.tsv', '.txt', '.dat'):
+            fmt = 'csv'
+        else:
+            raise ConfigError(
+                f'{src}: cannot tell the format from {suffix or "no extension"!r}; '
+                f'use --format csv or --format broad'
+            )
+    if fmt == 'broad':
+        counts = convert_broad(src, out, half_width=args.truth_half_width)
+    else:
+        time_col = args.time_col
+        if time_col is None and args.rate_hz is None:
+            time_col = 't'
+        mapping = CsvMapping(
+            gyro_cols=_cols(args.gyro_cols, 3, 'gyro'),  # type: ignore[arg-type]
+            gyro_unit=args.gyro_unit,
+            time_col=time_col or None,
+            time_unit=args.time_unit,
+            rate_hz=args.rate_hz,
+            accel_cols=_cols(args.accel_cols, 3, 'accel') if args.accel_cols else None,  # type: ignore[arg-type]
+            accel_unit=args.accel_unit,
+            temp_col=args.temp_col,
+            quat_cols=_cols(args.quat_cols, 4, 'quat') if args.quat_cols else None,  # type: ignore[arg-type]
+            quat_order=args.quat_order,
+            frame_id=args.frame_id,
+            delimiter=args.delimiter,
+        )
+        counts = convert_csv(src, out, mapping, args.imu_topic, args.temp_topic)
+    for topic, n in counts.items():
+        sys.stdout.write(f'{topic}: {n} messages\n')
+    sys.stdout.write(f'wrote {out}\n')
+    return 0
