@@ -412,7 +412,6 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
     uses_temp = any(i in cfg.inputs for i in ('temperature', 'temperature_rate'))
     temp_st = np.zeros(0, dtype=np.int64)
     temp_val = np.zeros(0)
-    have_temp = False
     if temperature_topic:
         if temperature_topic in topics:
             tb = read_bag(in_path, [temperature_topic]).temperature.get(temperature_topic)
@@ -421,7 +420,6 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                                    f'{topics[temperature_topic]}, not sensor_msgs/Temperature')
             order = np.argsort(tb.stamp_ns, kind='stable')
             temp_st, temp_val = tb.stamp_ns[order], tb.value[order]
-            have_temp = True
         elif uses_temp:
             notes.append(f'no temperature topic {temperature_topic!r} in the bag: the '
                          'temperature inputs see NaN (held at mid-range)')
