@@ -427,8 +427,15 @@ class Compensator:
                 drift[:, ax] = pred
                 if ax == self.axis_idx[0]:
                     self.samples_trained += trained
-                    if trained:
-                        self._last_train_index = self.samples_seen + n - 1
+                    if trained and ends_g.size:
+                        # last hop end of this chunk at which some gated target was used
+                        usable = ge & np.isfinite(tgt[:, ax])
+                        for k_end in ends_g[::-1]:
+                            j_hi = k_end - lag - base
+                            j_lo = max(j_hi - hop + 1, 0)
+                            if usable[j_lo:j_hi + 1].any():
+                                self._last_train_index = int(k_end)
+                                break
             # ---- history carried to the next chunk
             Hh = np.stack([np.concatenate([self._hist_H[r], Hs[r]], axis=0)[-cap:]
                            for r in range(len(Hs))])
@@ -517,7 +524,7 @@ class Compensator:
         Raises StateFileError (state untouched) for a missing, corrupt or incompatible file.
         """
         try:
-            with np.load(os.fspath(path), allow_pickle=False) as z:
+            with open(os.fspath(path), 'rb') as fh, np.load(fh, allow_pickle=False) as z:
                 version = int(z['version'])
                 cfg = str(z['config'])
                 w, U, resid = z['w'], z['U'], z['resid']

@@ -1,0 +1,284 @@
+"""The online Compensator: convergence, causality, one pipeline for arrays and samples,
+gates, Earth rate, rejection of bad samples, persistence, configuration errors."""
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+
+from fog_drift_compensator.compensator import (
+    PARAMETER_SPECS,
+    RUNTIME_PARAMETERS,
+    Compensator,
+    CompensatorConfig,
+)
+from fog_drift_compensator.errors import ConfigError, StateFileError
+from fog_drift_compensator.frames import DPH_PER_RADPS, earth_rate_sensor
+
+DPH = 1.0 / DPH_PER_RADPS  # rad/s per deg/h
+FS = 100.0
+
+
+def fog(rng, n, drift_dph, arw=0.002, axes_gain=(1.0, 0.5, -1.0)):
+    """A FOG recording: drift (n,) deg/h scaled per axis + ARW white noise (deg/rt h)."""
+    sigma = 60.0 * arw * np.sqrt(FS)  # deg/h per sample (PHYSICS.md)
+    d = drift_dph[:, None] * np.asarray(axes_gain)[None, :]
+    return (d + sigma * rng.standard_normal((n, 3))) * DPH, d * DPH
+
+
+@pytest.mark.parametrize('seed', [1, 2, 3])
+def test_converges_on_exponential_plus_ramp_to_1_percent(seed):
+    rng = np.random.default_rng(seed)
+    n = 360_000
+    t = np.arange(n) / FS
+    drift = 10.0 * np.exp(-t / 900.0) + 2.0 * t / 3600.0 + 1.0  # deg/h
+    # navigation-grade ARW 0.001 deg/rt h: the estimation noise floor over the
+    # 1/(1 - lambda) = 5000-sample memory is then ~0.5 % of the weakest axis' drift
+    gyro, truth = fog(rng, n, drift, arw=0.001)
+    cfg = CompensatorConfig(training_mode='always', inputs=('time',), hidden_neurons=4,
+                            forgetting_factor=0.9998, initial_gain=0.1)
+    res = Compensator(cfg).process(t, gyro)
+    half = slice(n // 2, None)
+    rel = np.sqrt(np.mean((res.drift_radps[half] - truth[half]) ** 2, axis=0)) / np.sqrt(
+        np.mean(truth[half] ** 2, axis=0))
+    assert np.all(rel < 0.01), rel
+    # the corrected rate has the drift removed
+    assert np.abs(np.mean(res.corrected_radps[half], axis=0)).max() < 0.02 * np.abs(
+        np.mean(truth[half], axis=0)).max()
+
+
+def test_thermal_drift_learned_from_temperature_inputs(rng):
+    n = 360_000
+    t = np.arange(n) / FS
+    temp = 25.0 + 8.0 * np.sin(2 * np.pi * t / 1800.0)
+    dtemp = np.gradient(temp, t) * 60.0
+    drift = 3.0 + 0.1 * (temp - 25.0) + 0.5 * dtemp
+    gyro, truth = fog(rng, n, drift, arw=0.005)
+    res = Compensator(CompensatorConfig(training_mode='always')).process(
+        t, gyro, temperature_degC=temp)
+    half = slice(n // 2, None)
+    err = np.sqrt(np.mean((res.drift_radps[half] - truth[half]) ** 2)) / DPH
+    raw = np.sqrt(np.mean(truth[half] ** 2)) / DPH
+    assert err < 0.2 * raw
+
+
+def _signal(rng, n=20_000):
+    t = np.arange(n) / FS
+    gyro, _ = fog(rng, n, 5.0 + 0.001 * t, arw=0.01)
+    temp = 20.0 + 0.001 * t
+    return t, gyro, temp
+
+
+def test_arrays_and_single_samples_give_identical_results(rng):
+    """The replay (arrays) and the node (one sample at a time) drive the same arithmetic."""
+    t, gyro, temp = _signal(rng, 3000)
+    cfg = CompensatorConfig(training_mode='always')
+    whole = Compensator(cfg).process(t, gyro, temperature_degC=temp)
+    comp = Compensator(cfg)
+    parts = []
+    pos = 0
+    sizes = [1, 1, 7, 64, 1, 300, 5, 1000]
+    while pos < t.size:
+        m = sizes[len(parts) % len(sizes)]
+        parts.append(comp.process(t[pos:pos + m], gyro[pos:pos + m],
+                                  temperature_degC=temp[pos:pos + m]))
+        pos += m
+    drift = np.concatenate([p.drift_radps for p in parts])
+    assert_array_equal(drift, whole.drift_radps)
+    assert_array_equal(np.concatenate([p.training for p in parts]), whole.training)
+    assert comp.samples_trained > 0
+
+
+def test_causal_perturbing_sample_k_plus_1_never_changes_output_k(rng):
+    t, gyro, temp = _signal(rng, 4000)
+    cfg = CompensatorConfig(training_mode='always')
+    base = Compensator(cfg).process(t, gyro, temperature_degC=temp).drift_radps
+    for k in (500, 1999, 3000):
+        g2 = gyro.copy()
+        g2[k + 1:] += 1e-2 * rng.standard_normal(g2[k + 1:].shape)
+        temp2 = temp.copy()
+        temp2[k + 1:] += 5.0
+        out = Compensator(cfg).process(t, g2, temperature_degC=temp2).drift_radps
+        assert_array_equal(out[:k + 1], base[:k + 1])
+        assert not np.array_equal(out[k + 1:], base[k + 1:])
+
+
+@pytest.mark.parametrize('bad', [np.nan, np.inf, -np.inf])
+def test_non_finite_samples_rejected_without_touching_state(rng, bad):
+    t, gyro, temp = _signal(rng, 3000)
+    cfg = CompensatorConfig(training_mode='always')
+    bad_idx = np.array([10, 700, 701, 2500])
+    g2 = gyro.copy()
+    g2[bad_idx, 1] = bad
+    res = Compensator(cfg).process(t, g2, temperature_degC=temp)
+    keep = np.setdiff1d(np.arange(t.size), bad_idx)
+    clean = Compensator(cfg).process(t[keep], gyro[keep], temperature_degC=temp[keep])
+    assert_array_equal(res.valid, np.isin(np.arange(t.size), keep))
+    assert_array_equal(res.drift_radps[keep], clean.drift_radps)
+    assert np.all(np.isfinite(res.drift_radps)) and np.all(np.isfinite(res.corrected_radps))
+
+
+def test_backwards_and_duplicate_stamps_rejected_and_counted(rng):
+    t, gyro, _ = _signal(rng, 1000)
+    t2 = t.copy()
+    t2[100] = t2[99]  # duplicate
+    t2[200] = t2[150]  # backwards
+    comp = Compensator(CompensatorConfig(training_mode='always'))
+    res = comp.process(t2, gyro)
+    assert not res.valid[100] and not res.valid[200] and res.valid.sum() == 998
+    assert comp.stats['rejected'] == {'non_increasing_stamp': 2}
+    res2 = comp.process(t[:5], gyro[:5])  # a whole chunk in the past
+    assert not res2.valid.any()
+    assert np.all(np.isfinite(res2.drift_radps))
+
+
+def test_never_mode_does_not_learn_and_stationary_gate_ignores_motion(rng):
+    n = 120_000
+    t = np.arange(n) / FS
+    gyro, truth = fog(rng, n, np.full(n, 20.0), arw=0.01)
+    never = Compensator(CompensatorConfig(training_mode='never')).process(t, gyro)
+    assert np.all(never.drift_radps == 0.0)
+    # motion: 10 s turns of 0.5 rad/s every 60 s; gyro measures motion + drift
+    motion = np.zeros((n, 3))
+    phase = (t % 60.0) < 10.0
+    motion[phase, 2] = 0.5
+    accel = np.tile([0.0, 0.0, 9.81], (n, 1)) + 0.01 * rng.standard_normal((n, 3))
+    comp = Compensator(CompensatorConfig(training_mode='stationary', inputs=('time',),
+                                         hidden_neurons=2))
+    res = comp.process(t, gyro + motion, accel_mps2=accel)
+    assert not res.training[phase].any()
+    assert res.training[~phase].mean() > 0.8
+    late = t > 600
+    err = np.abs(res.drift_radps[late, 2] - truth[late, 2]).max() / DPH
+    assert err < 2.0, err  # deg/h: motion (1.0e5 deg/h) never learned as drift
+    # 'always' would learn the motion
+    bad = Compensator(CompensatorConfig(training_mode='always', inputs=('time',),
+                                        hidden_neurons=2)).process(t, gyro + motion)
+    assert np.abs(bad.drift_radps[late, 2] - truth[late, 2]).max() / DPH > 100.0
+
+
+def test_reference_mode_trains_on_measured_minus_reference(rng):
+    n = 60_000
+    t = np.arange(n) / FS
+    gyro, truth = fog(rng, n, np.full(n, 15.0), arw=0.005)
+    true_rate = np.zeros((n, 3))
+    true_rate[:, 2] = 0.3 * np.sin(2 * np.pi * t / 20.0)  # continuous motion
+    ref = true_rate.copy()
+    ref[(t % 100) > 80] = np.nan  # reference drops out sometimes
+    res = Compensator(CompensatorConfig(training_mode='reference', inputs=('time',),
+                                        hidden_neurons=2)).process(
+        t, gyro + true_rate, reference_radps=ref)
+    late = t > 300
+    assert np.abs(res.drift_radps[late] - truth[late]).max() / DPH < 3.0
+    assert_allclose(res.training, np.all(np.isfinite(ref), axis=1))
+
+
+def test_earth_rate_removed_from_target_not_from_output(rng):
+    n = 60_000
+    t = np.arange(n) / FS
+    gyro, truth = fog(rng, n, np.full(n, 1.0), arw=0.002)
+    # sensor rotated 30 deg about z (heading) and tilted 10 deg about x
+    from scipy.spatial.transform import Rotation
+    q = Rotation.from_euler('zx', [30, 10], degrees=True).as_quat()  # [x, y, z, w]
+    quat = np.tile(q, (n, 1))
+    er = earth_rate_sensor(quat, 52.5)
+    cfg = CompensatorConfig(training_mode='always', inputs=('time',), hidden_neurons=2,
+                            latitude_deg=52.5)
+    res = Compensator(cfg).process(t, gyro + er, orientation_xyzw=quat)
+    late = t > 300
+    assert np.abs(res.drift_radps[late] - truth[late]).max() / DPH < 0.5
+    # corrected keeps the inertial (Earth) rate an INS integrates
+    assert_allclose(res.corrected_radps[late].mean(axis=0), er[0], atol=0.3 * DPH)
+    # without latitude the Earth rate is (wrongly, but as configured) learned as drift
+    res2 = Compensator(cfg.replace(latitude_deg=float('nan'))).process(
+        t, gyro + er, orientation_xyzw=quat)
+    assert_allclose(res2.drift_radps[late].mean(axis=0), (truth[late] + er[late]).mean(axis=0),
+                    atol=0.3 * DPH)
+
+
+def test_runtime_parameters_apply_and_structural_refused(rng):
+    comp = Compensator()
+    comp.set_runtime(forgetting_factor=0.999, training_mode='never')
+    assert comp.config.forgetting_factor == 0.999
+    with pytest.raises(ConfigError, match='structural'):
+        comp.set_runtime(hidden_neurons=3)
+    with pytest.raises(ConfigError, match='forgetting_factor'):
+        comp.set_runtime(forgetting_factor=1.5)
+    assert comp.config.forgetting_factor == 0.999  # unchanged after a refusal
+    assert 'forgetting_factor' in RUNTIME_PARAMETERS and 'wavelet' not in RUNTIME_PARAMETERS
+
+
+def test_state_roundtrip_and_corrupt_files(rng, tmp_path):
+    t, gyro, temp = _signal(rng, 5000)
+    cfg = CompensatorConfig(training_mode='always')
+    a = Compensator(cfg)
+    a.process(t, gyro, temperature_degC=temp)
+    path = tmp_path / 'state.npz'
+    a.save_state(path)
+    b = Compensator(cfg)
+    b.load_state(path)
+    assert_array_equal(a.w, b.w) and assert_array_equal(a.U, b.U)
+    assert list(tmp_path.iterdir()) == [path]  # no temp file left behind
+    (tmp_path / 'bad.npz').write_bytes(b'not a state at all')
+    c = Compensator(cfg)
+    with pytest.raises(StateFileError, match='corrupt'):
+        c.load_state(tmp_path / 'bad.npz')
+    assert np.all(c.w == 0)
+    with pytest.raises(StateFileError, match='structural'):
+        Compensator(cfg.replace(hidden_neurons=8)).load_state(path)
+    with pytest.raises(StateFileError, match='not found'):
+        c.load_state(tmp_path / 'missing.npz')
+    truncated = tmp_path / 'trunc.npz'
+    truncated.write_bytes(path.read_bytes()[:200])
+    with pytest.raises(StateFileError):
+        c.load_state(truncated)
+
+
+def test_stats_report_state_machine(rng):
+    t, gyro, _ = _signal(rng, 2000)
+    comp = Compensator(CompensatorConfig(training_mode='always'))
+    comp.process(t[:50], gyro[:50])
+    assert comp.stats['state'] == 'warming_up'
+    comp.process(t[50:], gyro[50:])
+    s = comp.stats
+    assert s['state'] == 'training' and s['samples_seen'] == 2000
+    assert s['input_rate_hz'] == pytest.approx(FS, rel=1e-6)
+    assert all(np.isfinite(s['training_residual_radps']))
+    comp.set_runtime(training_mode='never')
+    t2 = t[-1] + np.arange(1, 1001) / FS
+    comp.process(t2, gyro[:1000])
+    assert comp.stats['state'] == 'predicting'
+
+
+@pytest.mark.parametrize('kwargs,match', [
+    (dict(forgetting_factor=0.0), 'forgetting_factor'),
+    (dict(forgetting_factor=1.01), 'forgetting_factor'),
+    (dict(wavelet='db99x'), 'wavelet'),
+    (dict(decomposition_level=8), 'too deep'),
+    (dict(hidden_neurons=0), 'hidden_neurons'),
+    (dict(inputs=('time', 'pressure')), 'inputs'),
+    (dict(training_mode='sometimes'), 'training_mode'),
+    (dict(window_lag=5), 'window_lag'),
+    (dict(temperature_min_degC=50.0, temperature_max_degC=40.0), 'temperature_max_degC'),
+    (dict(initial_gain=100.0, gain_limit=10.0), 'initial_gain'),
+])
+def test_bad_configuration_names_the_parameter(kwargs, match):
+    with pytest.raises(ConfigError, match=match):
+        CompensatorConfig(**kwargs)
+
+
+def test_from_params_roundtrip_and_unknown_keys():
+    cfg = CompensatorConfig.from_params({'hidden_neurons': 12, 'axes': ['z']})
+    assert cfg.hidden_neurons == 12 and cfg.axes == ('z',)
+    assert CompensatorConfig.from_params(cfg.to_params()) == cfg
+    with pytest.raises(ConfigError, match='bogus'):
+        CompensatorConfig.from_params({'bogus': 1})
+    lenient = CompensatorConfig.from_params({'bogus': 1, 'imu_topic': 'x'}, ignore_unknown=True)
+    assert lenient.unknown == ('bogus', 'imu_topic')
+    assert set(PARAMETER_SPECS) == set(cfg.to_params())
+
+
+def test_uncompensated_axes_pass_through(rng):
+    t, gyro, _ = _signal(rng, 3000)
+    res = Compensator(CompensatorConfig(training_mode='always', axes=('z',))).process(t, gyro)
+    assert np.all(res.drift_radps[:, :2] == 0.0)
+    assert_array_equal(res.corrected_radps[:, :2], gyro[:, :2])
