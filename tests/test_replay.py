@@ -1,0 +1,273 @@
+"""fogdc replay: one pipeline with the node's sample-by-sample use, outputs, report, errors."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_array_equal
+
+from fog_drift_compensator.cli import main
+from fog_drift_compensator.commands.demo import simulate_fog, write_fog_bag
+from fog_drift_compensator.compensator import Compensator, CompensatorConfig
+from fog_drift_compensator.io.reader import read_bag
+from fog_drift_compensator.io.types import ImuArrays
+from fog_drift_compensator.io.writer import McapWriter
+from fog_drift_compensator.replay import (
+    NODE_PARAMETERS,
+    hold_last,
+    load_params,
+    replay_bag,
+    stamp_ordered,
+)
+
+SMALL = {'window_size': 96, 'window_hop': 16, 'window_lag': 32, 'stationary_window': 20}
+
+
+@pytest.fixture
+def small_bag(tmp_path, rng):
+    rec = simulate_fog('thermal_ramp', 60.0, 50.0, rng=rng)
+    path = tmp_path / 'in.mcap'
+    write_fog_bag(path, rec)
+    return path, rec
+
+
+def _params_file(tmp_path, extra=None, section='fog_drift_compensator'):
+    lines = [f'{section}:', '  ros__parameters:']
+    for k, v in {**SMALL, **(extra or {})}.items():
+        lines.append(f'    {k}: {json.dumps(v) if not isinstance(v, str) else repr(v)}')
+    p = tmp_path / 'params.yaml'
+    p.write_text('\n'.join(lines) + '\n')
+    return p
+
+
+def test_replay_equals_sample_by_sample(small_bag, tmp_path):
+    """The 'one pipeline' guarantee: chunked replay == the node's one-sample calls, exactly."""
+    path, _ = small_bag
+    pf = load_params(_params_file(tmp_path))
+    res = replay_bag(path, None, params=pf, collect=True, chunk_size=777)
+    b = read_bag(path)
+    imu = b.imu['/imu/data_raw']
+    temp = b.temperature['/imu/temperature']
+    T = hold_last(imu.stamp_ns, temp.stamp_ns, temp.value, 5.0)
+    comp = Compensator(pf.config)
+    drift = np.empty((len(imu), 3))
+    corr = np.empty((len(imu), 3))
+    for k in range(len(imu)):
+        r = comp.process(
+            imu.stamp_ns[k : k + 1] * 1e-9,
+            imu.angular_velocity[k : k + 1],
+            accel_mps2=imu.linear_acceleration[k : k + 1],
+            temperature_degC=T[k : k + 1],
+            orientation_xyzw=np.full((1, 4), np.nan),
+        )
+        drift[k], corr[k] = r.drift_radps[0], r.corrected_radps[0]
+    assert res.n_valid == len(imu)
+    assert comp.samples_trained > 0
+    assert_array_equal(res.series['drift_radps'], drift)
+    assert_array_equal(res.series['corrected_radps'], corr)
+    assert res.stats['samples_trained'] == comp.stats['samples_trained']
+
+
+def test_outputs_topics_counts_stamps(small_bag, tmp_path, capsys):
+    path, rec = small_bag
+    out = tmp_path / 'out.mcap'
+    assert (
+        main(['replay', str(path), '-o', str(out), '--params', str(_params_file(tmp_path))]) == 0
+    )
+    b = read_bag(out)
+    assert set(b.topics) == {'/imu/data_corrected', '/imu/drift'}
+    src = read_bag(path).imu['/imu/data_raw']
+    cor = b.imu['/imu/data_corrected']
+    drift = b.vector3['/imu/drift']
+    assert len(cor) == len(drift) == len(src)
+    assert_array_equal(cor.stamp_ns, src.stamp_ns)
+    assert_array_equal(drift.stamp_ns, src.stamp_ns)
+    assert_array_equal(cor.linear_acceleration, src.linear_acceleration)
+    assert_array_equal(cor.orientation, src.orientation)
+    assert cor.frame_id == src.frame_id
+    np.testing.assert_allclose(
+        cor.angular_velocity + drift.xyz, src.angular_velocity, rtol=0, atol=1e-15
+    )
+    assert not np.all(drift.xyz == 0)
+
+
+def test_invalid_samples_dropped(tmp_path, rng):
+    n = 400
+    st = (np.arange(n) * 10_000_000 + 10**18).astype(np.int64)
+    st[100] = st[99]  # duplicate stamp: rejected by the compensator
+    g = rng.normal(0, 1e-4, (n, 3))
+    g[200, 1] = np.nan  # non-finite: rejected
+    imu = ImuArrays(st, np.tile([0, 0, 0, 1.0], (n, 1)), g, np.tile([0, 0, 9.8], (n, 1)))
+    path = tmp_path / 'bad_samples.mcap'
+    with McapWriter(path) as w:
+        w.write_imu('/imu/data_raw', imu)
+    out = tmp_path / 'o.mcap'
+    res = replay_bag(path, out, params=load_params(_params_file(tmp_path)))
+    assert (res.n_input, res.n_valid) == (n, n - 2)
+    assert len(read_bag(out).imu['/imu/data_corrected']) == n - 2
+
+
+def test_stamp_order_restored(rng):
+    n = 1000
+    st = np.arange(n, dtype=np.int64) * 1000
+    perm = st.copy()
+    perm[10], perm[11] = perm[11], perm[10]  # late by one message
+    g = rng.normal(size=(n, 3))
+    chunks = [
+        ImuArrays(
+            perm[i : i + 128],
+            np.zeros((128, 4))[: len(perm[i : i + 128])],
+            g[i : i + 128],
+            g[i : i + 128],
+        )
+        for i in range(0, n, 128)
+    ]
+    got = np.concatenate([c.stamp_ns for c in stamp_ordered(chunks, 16)])
+    assert_array_equal(got, st)
+
+
+def test_hold_last_causal_and_timeout():
+    vs = np.array([10, 20, 30], dtype=np.int64) * 10**9
+    q = np.array([5, 10, 15, 23, 30, 40], dtype=np.int64) * 10**9
+    out = hold_last(q, vs, np.array([1.0, 2.0, 3.0]), timeout_s=5.0)
+    assert math.isnan(out[0])
+    assert_array_equal(out[1:5], [1.0, 1.0, 2.0, 3.0])
+    assert math.isnan(out[5])  # 10 s old > 5 s timeout
+
+
+def test_report_keys_with_units(small_bag, tmp_path, capsys):
+    path, _ = small_bag
+    rep_dir = tmp_path / 'rep'
+    assert (
+        main(
+            [
+                'replay',
+                str(path),
+                '--report',
+                str(rep_dir),
+                '--params',
+                str(_params_file(tmp_path)),
+            ]
+        )
+        == 0
+    )
+    stdout = capsys.readouterr().out
+    assert 'drift RMS error corrected (deg/h)' in stdout
+    rep = json.loads((rep_dir / 'report.json').read_text())
+    for f in ('identification.png', 'allan.png', 'heading_error.png'):
+        assert (rep_dir / f).stat().st_size > 1000
+    ie = rep['identification_error']
+    assert set(ie) >= {'ratio_rms_pct', 'offset_free_pct', 'rms_error_dph', 'target_rms_dph'}
+    assert all(0 < v < 1e4 for v in ie['ratio_rms_pct'])
+    assert set(rep['allan']) >= {'tau_s', 'raw_adev_dph', 'corrected_adev_dph'}
+    assert set(rep['drift_rms_error_dph']) >= {'raw', 'corrected'}
+    assert set(rep['heading_error']) >= {'t_s', 'raw_deg', 'corrected_deg', 'end_raw_deg'}
+    assert len(rep['training_residual_dph']) == 3
+
+    unit_suffixes = ('_dph', '_pct', '_s', '_hz', '_deg', '_degC', '_radps')
+    plain = {
+        'input_bag',
+        'imu_topic',
+        'temperature_topic',
+        'messages_in',
+        'messages_out',
+        'compensator_stats',
+        'config',
+        'notes',
+        'output_bag',
+        'identification_error',
+        'allan',
+        'drift_rms_error_dph',
+        'heading_error',
+        'training_fraction',
+        'axes',
+        'samples',
+        'of',
+        'how',
+        'raw',
+        'corrected',
+        'state',
+        'samples_seen',
+        'samples_trained',
+        'rejected',
+        'gaps',
+    }
+
+    def check(d):
+        for k, v in d.items():
+            assert k in plain or k.endswith(unit_suffixes), f'key without unit: {k}'
+            if isinstance(v, dict) and k != 'config' and k != 'rejected':
+                check(v)
+
+    check(rep)
+
+
+def test_bad_input_error_no_output(tmp_path, capsys):
+    out = tmp_path / 'o.mcap'
+    bad = tmp_path / 'bad.mcap'
+    bad.write_bytes(b'not an mcap file at all')
+    for argv in (
+        ['replay', str(tmp_path / 'missing.mcap'), '-o', str(out)],
+        ['replay', str(bad), '-o', str(out)],
+    ):
+        assert main(argv) != 0
+        err = capsys.readouterr().err
+        assert err.startswith('error: ') and 'Traceback' not in err
+        assert not out.exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith('.o.mcap')]
+
+
+def test_missing_topic_and_bad_param(small_bag, tmp_path, capsys):
+    path, _ = small_bag
+    out = tmp_path / 'o.mcap'
+    assert main(['replay', str(path), '-o', str(out), '--imu-topic', '/nope']) != 0
+    err = capsys.readouterr().err
+    assert err.startswith('error: ') and '/imu/data_raw' in err  # lists the topics
+    p = _params_file(tmp_path, {'window_size': 3})
+    assert main(['replay', str(path), '-o', str(out), '--params', str(p)]) != 0
+    assert 'window_size' in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_params_unknown_warned(small_bag, tmp_path, capsys):
+    path, _ = small_bag
+    p = _params_file(
+        tmp_path,
+        {'foo_bar': 1.0, 'state_file': '/tmp/x', 'imu_topic': '/imu/data_raw'},
+        section='/**',
+    )
+    pf = load_params(p)
+    assert pf.unknown == ('foo_bar',)
+    assert pf.config.window_size == 96
+    out = tmp_path / 'o.mcap'
+    assert main(['replay', str(path), '-o', str(out), '--params', str(p)]) == 0
+    err = capsys.readouterr().err
+    assert 'warning' in err and 'foo_bar' in err
+    assert 'state_file' not in err and 'imu_topic' not in err
+
+
+def test_repo_config_loads():
+    pf = load_params('config/fog_drift_compensator.yaml')
+    assert pf.unknown == ()
+    assert pf.config == CompensatorConfig()
+
+
+def test_node_parameter_list_matches_ros_layer():
+    params = pytest.importorskip('fog_drift_compensator.ros.params', exc_type=ImportError)
+    assert set(params.NODE_PARAMETER_SPECS) == set(NODE_PARAMETERS)
+
+
+def test_progress_plain_lines():
+    import io
+
+    from fog_drift_compensator.replay import Progress
+
+    s = io.StringIO()
+    p = Progress(1000, stream=s, min_interval_s=0.0)
+    for _ in range(4):
+        p.update(250)
+    p.close()
+    lines = s.getvalue().splitlines()
+    assert len(lines) == 5 and '\r' not in s.getvalue()
+    assert '1000/1000' in lines[-1]
