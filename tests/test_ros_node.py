@@ -63,7 +63,8 @@ def test_timebase_mapping_is_strictly_increasing_over_many_loops(rng):
 def _imu_like(q=(0.0, 0.0, 0.0, 1.0), cov0=0.0):
     return SimpleNamespace(
         orientation=SimpleNamespace(x=q[0], y=q[1], z=q[2], w=q[3]),
-        orientation_covariance=np.array([cov0] + [0.0] * 8))
+        orientation_covariance=np.array([cov0] + [0.0] * 8),
+    )
 
 
 def test_orientation_and_covariance_conversions():
@@ -95,8 +96,9 @@ def simulate_fog(rng, duration_s=30.0, fs_hz=FS_HZ, t0_s=1000.0):
     gyro = drift + noise
     accel = np.tile([0.0, 0.0, 9.80665], (n, 1)) + rng.normal(0.0, 2e-3, (n, 3))
     temp = 25.0 + 0.01 * (t - t0_s)
-    return SimpleNamespace(t=t, gyro=gyro, accel=accel, drift=drift, temp=temp,
-                           noise_std=30.0 * DPH)
+    return SimpleNamespace(
+        t=t, gyro=gyro, accel=accel, drift=drift, temp=temp, noise_std=30.0 * DPH
+    )
 
 
 # ---------------------------------------------------------------- the graph driver
@@ -147,23 +149,35 @@ class Driver:
         av = m.angular_velocity
         c = m.angular_velocity_covariance
         with self.cond:
-            self.out.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
-                             av.x, av.y, av.z, c[0], c[4], c[8], m.header.frame_id))
+            self.out.append(
+                (
+                    m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
+                    av.x,
+                    av.y,
+                    av.z,
+                    c[0],
+                    c[4],
+                    c[8],
+                    m.header.frame_id,
+                )
+            )
             self.cond.notify_all()
 
     def _on_drift(self, m):
         v = m.vector
         with self.cond:
-            self.drift.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
-                               v.x, v.y, v.z))
+            self.drift.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec, v.x, v.y, v.z))
             self.cond.notify_all()
 
     def _on_diag(self, m):
         for st in m.status:
             if st.name.startswith('fog_drift_compensator'):
                 d = {kv.key: kv.value for kv in st.values}
-                d['_level'] = int.from_bytes(st.level, 'little') if isinstance(
-                    st.level, bytes) else int(st.level)
+                d['_level'] = (
+                    int.from_bytes(st.level, 'little')
+                    if isinstance(st.level, bytes)
+                    else int(st.level)
+                )
                 d['_message'] = st.message
                 with self.cond:
                     self.diag.append(d)
@@ -231,8 +245,9 @@ class Driver:
 
     def latest_diag(self, predicate=lambda d: True, timeout_s=10.0):
         n0 = len(self.diag)
-        self.wait_for(lambda: len(self.diag) > n0 and predicate(self.diag[-1]), timeout_s,
-                      'diagnostics')
+        self.wait_for(
+            lambda: len(self.diag) > n0 and predicate(self.diag[-1]), timeout_s, 'diagnostics'
+        )
         return self.diag[-1]
 
     def call(self, srv_type, name, request, timeout_s=10.0):
@@ -278,8 +293,13 @@ def start_node(env, *params, log=None):
     args = [str(NODE_EXE), '--ros-args']
     for p in params:
         args += ['-p', p]
-    return subprocess.Popen(args, env=env, stdout=log or subprocess.DEVNULL,
-                            stderr=subprocess.STDOUT, start_new_session=True)
+    return subprocess.Popen(
+        args,
+        env=env,
+        stdout=log or subprocess.DEVNULL,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
 
 
 def stop_node(proc, sig=signal.SIGINT, timeout_s=20.0):
@@ -358,8 +378,11 @@ def test_live_stream_is_corrected_and_drift_converges(ros_env, driver, node_log,
         driver.stream(sim, 0, 200)  # bag loop: stamps restart from the first one
         k = len(sim.t) - 1
         resume = SimpleNamespace(  # a 2 s gap, then the recording goes on
-            t=last + 2.0 + np.arange(1, 60) / FS_HZ, gyro=np.repeat(sim.gyro[k:], 59, 0),
-            accel=np.repeat(sim.accel[k:], 59, 0), temp=np.full(59, sim.temp[k]))
+            t=last + 2.0 + np.arange(1, 60) / FS_HZ,
+            gyro=np.repeat(sim.gyro[k:], 59, 0),
+            accel=np.repeat(sim.accel[k:], 59, 0),
+            temp=np.full(59, sim.temp[k]),
+        )
         driver.stream(resume)
         driver.wait_for(lambda: len(driver.out) >= n0 + 259, 20.0, 'outputs after loop')
         d = driver.latest_diag(lambda d: int(d['samples_published']) == len(sim.t) + 259)
@@ -381,19 +404,29 @@ def test_live_stream_is_corrected_and_drift_converges(ros_env, driver, node_log,
 def test_parameters_services_and_corrupt_state(ros_env, driver, node_log, tmp_path, rng):
     state = tmp_path / 'state.bin'
     state.write_bytes(b'not a compensator state\x00\xff')
-    proc = start_node(ros_env, f'state_file:={state}', 'save_period_s:=0.0',
-                      'stationary_topic:=/zupt', 'training_mode:=stationary', log=node_log)
+    proc = start_node(
+        ros_env,
+        f'state_file:={state}',
+        'save_period_s:=0.0',
+        'stationary_topic:=/zupt',
+        'training_mode:=stationary',
+        log=node_log,
+    )
     try:
         driver.wait_connected()
         d = driver.latest_diag()
         assert d['state_file_load'].startswith('ignored'), d['state_file_load']
         assert int(d['events_state_file_errors']) == 1
 
-        ok = driver.set_params(forgetting_factor=0.999, training_mode='always',
-                               latitude_deg=48.1, save_period_s=30.0)
+        ok = driver.set_params(
+            forgetting_factor=0.999, training_mode='always', latitude_deg=48.1, save_period_s=30.0
+        )
         assert [r.successful for r in ok] == [True] * 4, [r.reason for r in ok]
         assert driver.get_params('forgetting_factor', 'training_mode', 'latitude_deg') == [
-            0.999, 'always', 48.1]
+            0.999,
+            'always',
+            48.1,
+        ]
         refused = {
             'training_mode': 'sometimes',  # not a choice: the on-set callback refuses
             'forgetting_factor': 1.5,  # out of the declared range: rclpy refuses
@@ -407,7 +440,10 @@ def test_parameters_services_and_corrupt_state(ros_env, driver, node_log, tmp_pa
         (r,) = driver.set_params(training_mode='sometimes')
         assert 'training_mode' in r.reason
         assert driver.get_params('training_mode', 'forgetting_factor', 'window_size') == [
-            'always', 0.999, driver.get_params('window_size')[0]]
+            'always',
+            0.999,
+            driver.get_params('window_size')[0],
+        ]
 
         # still running on the old values: every sample corrected
         sim = simulate_fog(rng, duration_s=3.0)
@@ -449,8 +485,11 @@ def test_state_survives_kill_9_and_restart(ros_env, driver, node_log, tmp_path, 
         trained = np.array(driver.drift[-1][1:])
         # wait for a periodic save after the last sample, then crash hard
         t_end = time.time()
-        driver.wait_for(lambda: state.exists() and state.stat().st_mtime > t_end + 0.1, 10.0,
-                        'a save after the last sample')
+        driver.wait_for(
+            lambda: state.exists() and state.stat().st_mtime > t_end + 0.1,
+            10.0,
+            'a save after the last sample',
+        )
         os.kill(proc.pid, signal.SIGKILL)
         assert proc.wait(timeout=10) == -signal.SIGKILL
     finally:
@@ -459,11 +498,15 @@ def test_state_survives_kill_9_and_restart(ros_env, driver, node_log, tmp_path, 
             proc.wait()
 
     n0 = len(driver.out)
-    proc = start_node(ros_env, f'state_file:={state}', 'save_period_s:=0.5',
-                      'training_mode:=never', log=node_log)
+    proc = start_node(
+        ros_env, f'state_file:={state}', 'save_period_s:=0.5', 'training_mode:=never', log=node_log
+    )
     try:
-        driver.wait_for(lambda: driver.diag and driver.diag[-1].get(
-            'state_file_load') == 'loaded', 30.0, 'restarted node with loaded state')
+        driver.wait_for(
+            lambda: driver.diag and driver.diag[-1].get('state_file_load') == 'loaded',
+            30.0,
+            'restarted node with loaded state',
+        )
         after = simulate_fog(rng, duration_s=0.5, t0_s=sim.t[-1] + 1.0 / FS_HZ)
         driver.stream(after)
         resumed = np.array(driver.drift[n0][1:])
@@ -474,3 +517,83 @@ def test_state_survives_kill_9_and_restart(ros_env, driver, node_log, tmp_path, 
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def _write_play_bag(path, sim, n_imu):
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Bool
+
+    from fog_drift_compensator.io.types import ImuArrays, ScalarArrays
+    from fog_drift_compensator.io.writer import McapWriter
+
+    stamp = np.round(sim.t[:n_imu] * 1e9).astype(np.int64)
+    imu = ImuArrays(
+        stamp_ns=stamp,
+        orientation=np.tile([0.0, 0.0, 0.0, 1.0], (n_imu, 1)),
+        angular_velocity=sim.gyro[:n_imu],
+        linear_acceleration=sim.accel[:n_imu],
+        frame_id='fog',
+    )
+    temp = ScalarArrays(stamp_ns=stamp[::40], value=sim.temp[:n_imu:40])
+    flags = [serialize_message(Bool(data=bool(k % 2))) for k in range(len(stamp[::100]))]
+    with McapWriter(path) as w:
+        w.write_imu('/imu/data_raw', imu)
+        w.write_temperature('/imu/temperature', temp)
+        w.write_raw('/zupt', 'std_msgs/msg/Bool', stamp[::100], flags)
+    return stamp
+
+
+@pytest.mark.ros
+@SRE
+def test_play_publishes_a_bag_through_the_node_with_its_timing(
+    ros_env, driver, node_log, tmp_path, rng
+):
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Bool
+
+    sim = simulate_fog(rng, duration_s=4.0)
+    n = 1200  # 3 s of bag time at 400 Hz
+    bag = tmp_path / 'fog.mcap'
+    stamp = _write_play_bag(bag, sim, n)
+    clocks, flags = [], []
+    driver.node.create_subscription(
+        Clock, '/clock', lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec), 1000
+    )
+    driver.node.create_subscription(Bool, '/zupt', lambda m: flags.append(m.data), 100)
+    proc = start_node(ros_env, 'stationary_topic:=/zupt', 'training_mode:=always', log=node_log)
+    try:
+        driver.wait_connected()
+        fogdc = Path(sys.executable).with_name('fogdc')
+        t0 = time.monotonic()
+        play = subprocess.run(
+            [str(fogdc), 'play', str(bag), '--rate', '2', '--clock', '50', '--delay', '0.5'],
+            env=ros_env,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        wall = time.monotonic() - t0
+        assert play.returncode == 0, play.stderr
+        assert f'played {n + 30 + 12} messages' in play.stderr
+        time.sleep(2.0)
+        print('DEBUG', len(driver.out), driver.diag[-1])
+        driver.wait_for(lambda: len(driver.out) >= n, 20.0, 'played samples')
+        out = _outputs(driver)
+        assert_allclose(out[:, 0], stamp, rtol=0, atol=0.5)  # every sample, in order
+        # timing: 3 s of bag at --rate 2 takes about 1.5 s (+ the 0.5 s delay, start-up)
+        assert wall >= 0.5 + (stamp[-1] - stamp[0]) * 1e-9 / 2 * 0.9
+        assert len(flags) == 12 and flags[:4] == [False, True, False, True]
+        # /clock in bag time, at most 50 Hz of bag time, non-decreasing
+        clocks_a = np.array(clocks)
+        assert len(clocks_a) >= 0.9 * 50 * 3 and np.all(np.diff(clocks_a) >= 20_000_000 - 1)
+        assert stamp[0] <= clocks_a[0] and clocks_a[-1] <= stamp[-1]
+    finally:
+        stop_node(proc)
+
+
+def test_play_refuses_bad_input(tmp_path):
+    fogdc = Path(sys.executable).with_name('fogdc')
+    for args in (['play', str(tmp_path / 'missing.mcap')], ['play', str(tmp_path), '--rate', '0']):
+        proc = subprocess.run([str(fogdc), *args], capture_output=True, text=True, timeout=60)
+        assert proc.returncode != 0
+        assert proc.stderr.startswith('error:') and 'Traceback' not in proc.stderr

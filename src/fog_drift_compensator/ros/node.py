@@ -92,6 +92,7 @@ class FogDriftCompensatorNode(Node):
             raise ConfigError(f'invalid parameters: {err}') from err
         self._comp = Compensator(self._cfg)
         self._read_node_params()
+        self._warm_up()
 
         self._timebase = conv.TimeBase(self._jump_threshold_s, self._gap_factor)
         self._events = dict.fromkeys(conv.EVENTS, 0)
@@ -139,6 +140,37 @@ class FogDriftCompensatorNode(Node):
             f'compensating {self._imu_topic} -> {self._output_topic} '
             f'(training_mode={alg.get("training_mode", "?")}, state_file='
             f'{self._state_file or "none"})')
+
+    def _warm_up(self) -> None:
+        """Run a scratch Compensator (same config) once, before subscribing.
+
+        The core's compiled kernels are built on first use (seconds); doing it here keeps
+        that pause out of the live stream. The scratch instance is thrown away: the real
+        one has seen nothing.
+        """
+        t_start = time.monotonic()
+        cfg = self._cfg
+        if hasattr(cfg, 'replace'):  # train in the warm-up whatever the configured gate
+            cfg = cfg.replace(training_mode='always')
+        scratch = Compensator(cfg)
+        n = max(2 * self._cfg.window_size, 2 * self._max_batch)
+        t = np.arange(n) * 1e-3
+        gyro = np.zeros((n, 3))
+        accel = np.tile([0.0, 0.0, 9.80665], (n, 1))
+        temp = np.full(n, 20.0)
+        quat = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+        k = 0
+        for size in (1, 2, self._max_batch):
+            for _ in range(2):
+                if k + size > n:
+                    break
+                sl = slice(k, k + size)
+                scratch.process(t[sl], gyro[sl], accel_mps2=accel[sl], temperature_degC=temp[sl],
+                                orientation_xyzw=quat[sl], reference_radps=gyro[sl],
+                                stationary=np.ones(size, dtype=bool))
+                k += size
+        scratch.process(t[k:], gyro[k:], accel_mps2=accel[k:], temperature_degC=temp[k:])
+        self.get_logger().debug(f'core warmed up in {time.monotonic() - t_start:.2f} s')
 
     # ------------------------------------------------------------------ parameters
     def _declare_all(self) -> None:

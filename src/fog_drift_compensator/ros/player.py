@@ -1,0 +1,94 @@
+"""ROS side of ``fogdc play``: publish serialised bag messages with their recorded timing."""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Iterable
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+from fog_drift_compensator.errors import BagReadError
+
+#: Reliable publishers reach reliable and best-effort subscribers alike.
+PLAY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def play(bag, *, rate: float = 1.0, loop: bool = False, clock_hz: float | None = None,
+         delay_s: float = 1.0) -> int:
+    """Publish ``bag`` (iterable of (log_ns, topic, cdr), with ``.topics``); return 0.
+
+    Pacing: message k is published at ``wall0 + (log_k - log_0) / rate``; a late message is
+    published at once (the schedule is not shifted, so playback catches up), keeping the
+    bag's order. ``/clock`` is published before a message when at least ``1 / clock_hz`` of
+    bag time has passed since the last one (so not during gaps between messages).
+    """
+    from fog_drift_compensator.commands.play import message_class
+
+    rclpy.init()
+    node = rclpy.create_node('fogdc_play')
+    log = node.get_logger()
+    counts: dict[str, int] = {}
+    try:
+        pubs = {}
+        for topic, msgtype in bag.topics.items():
+            cls = message_class(msgtype)
+            if cls is None:
+                log.warning(f'skipping {topic}: message type {msgtype} is not installed')
+                continue
+            pubs[topic] = node.create_publisher(cls, topic, PLAY_QOS)
+            counts[topic] = 0
+        if not pubs:
+            raise BagReadError('no topic of the bag has an installed message type')
+        clock_pub = node.create_publisher(Clock, '/clock', 10) if clock_hz else None
+        clock_msg = Clock()
+        clock_step_ns = int(1e9 / clock_hz) if clock_hz else 0
+        time.sleep(delay_s)
+        passes = 0
+        while True:
+            passes += 1
+            _play_once(bag, pubs, counts, rate, clock_pub, clock_msg, clock_step_ns)
+            if not loop or not rclpy.ok():
+                break
+        total = sum(counts.values())
+        sys.stderr.write(f'played {total} messages ({passes} pass(es)): '
+                         + ', '.join(f'{t} {n}' for t, n in counts.items()) + '\n')
+    except (KeyboardInterrupt, ExternalShutdownException):
+        sys.stderr.write(f'stopped after {sum(counts.values())} messages\n')
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+def _play_once(bag: Iterable, pubs: dict, counts: dict, rate: float, clock_pub, clock_msg,
+               clock_step_ns: int) -> None:
+    t0_ns = None
+    wall0 = 0.0
+    next_clock_ns = None
+    monotonic = time.monotonic
+    sleep = time.sleep
+    inv_rate = 1e-9 / rate
+    for log_ns, topic, data in bag:
+        pub = pubs.get(topic)
+        if pub is None:
+            continue
+        if t0_ns is None:
+            t0_ns = log_ns
+            wall0 = monotonic()
+        delay = wall0 + (log_ns - t0_ns) * inv_rate - monotonic()
+        if delay > 0.0:
+            sleep(delay)
+        if clock_pub is not None and (next_clock_ns is None or log_ns >= next_clock_ns):
+            clock_msg.clock.sec, clock_msg.clock.nanosec = divmod(log_ns, 1_000_000_000)
+            clock_pub.publish(clock_msg)
+            next_clock_ns = log_ns + clock_step_ns
+        pub.publish(data)
+        counts[topic] += 1
+        if not rclpy.ok():
+            return
