@@ -8,6 +8,7 @@ MCAP storage), rosbags' ROS 1 writer, and the ``mcap`` library's writer for bare
 from __future__ import annotations
 
 import shutil
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -95,9 +96,7 @@ def messages(ts, data, ros1=False, odom_child='base_link'):
     for j, st in enumerate(data['t_stamp']):
         lt = int(st) + 2_000_000
         hdr = _header(ts, st, 'imu_link', ros1)
-        out.append(
-            ('/imu/temperature', TEMP, lt, T[TEMP](hdr, data['temp'][j], data['tvar'][j]))
-        )
+        out.append(('/imu/temperature', TEMP, lt, T[TEMP](hdr, data['temp'][j], data['tvar'][j])))
         out.append(
             (
                 '/imu/mag',
@@ -333,7 +332,9 @@ def test_empty_topic_and_unsupported_topics_skipped(tmp_path, rng):
     with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
         w.add_connection('/imu/data', IMU, typestore=ts)
         c = w.add_connection('/chatter', 'std_msgs/msg/String', typestore=ts)
-        w.write(c, 1, ts.serialize_cdr(ts.types['std_msgs/msg/String']('hi'), 'std_msgs/msg/String'))
+        w.write(
+            c, 1, ts.serialize_cdr(ts.types['std_msgs/msg/String']('hi'), 'std_msgs/msg/String')
+        )
     out = read_bag(bag)
     assert out.topics['/chatter'] == 'std_msgs/msg/String'
     assert len(out.imu['/imu/data']) == 0
@@ -404,7 +405,9 @@ def test_wrong_type(tmp_path, rng, fmt):
     plugin = StoragePlugin.MCAP if fmt == 'mcap' else StoragePlugin.SQLITE3
     with Writer(bag2, version=9, storage_plugin=plugin) as w:
         c = w.add_connection('/imu/data', 'std_msgs/msg/String', typestore=ts)
-        w.write(c, 1, ts.serialize_cdr(ts.types['std_msgs/msg/String']('x'), 'std_msgs/msg/String'))
+        w.write(
+            c, 1, ts.serialize_cdr(ts.types['std_msgs/msg/String']('x'), 'std_msgs/msg/String')
+        )
     with pytest.raises(BagReadError, match="unsupported message type 'std_msgs/msg/String'"):
         read_bag(bag2, ['/imu/data'])
 
@@ -468,3 +471,77 @@ def test_streaming_bad_chunk_size(tmp_path, rng):
     bag = write_bag(tmp_path / 'bag', 'mcap', make_data(rng, n=10))
     with pytest.raises(BagReadError, match='chunk_size'):
         list(iter_imu_chunks(bag, '/imu/data', chunk_size=0))
+
+
+# ------------------------------------------------------------------------------------------
+# Fuzzing: damaged MCAP bytes only ever give BagReadError
+# ------------------------------------------------------------------------------------------
+
+_FUZZ_TRIED = {'mcap': 0, 'read_ok': 0}
+
+
+@pytest.fixture(scope='module')
+def fuzz_base(tmp_path_factory):
+    from numpy.random import default_rng
+
+    d = tmp_path_factory.mktemp('fuzz')
+    data = make_data(default_rng(7), n=60)
+    blobs = {}
+    for comp in ('', 'zstd'):
+        bag = write_bag(
+            d / f'base_{comp or "none"}', 'mcap', data, compression=comp, chunk_size=1500
+        )
+        blobs[comp] = bag.read_bytes()
+    return d, blobs
+
+
+def test_fuzz_damaged_mcap_only_bagreaderror(fuzz_base):
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    d, blobs = fuzz_base
+
+    @settings(
+        max_examples=200,
+        deadline=None,
+        derandomize=True,
+        suppress_health_check=[HealthCheck.too_slow],
+    )
+    @given(
+        comp=st.sampled_from(['', 'zstd']),
+        cut=st.one_of(st.none(), st.integers(min_value=0, max_value=1 << 16)),
+        flips=st.lists(st.tuples(st.integers(0, 1 << 16), st.integers(0, 7)), max_size=6),
+        junk=st.binary(max_size=16),
+        where=st.integers(0, 1 << 16),
+    )
+    def check(comp, cut, flips, junk, where):
+        raw = bytearray(blobs[comp])
+        for pos, bit in flips:
+            raw[pos % len(raw)] ^= 1 << bit
+        if junk:
+            w = where % len(raw)
+            raw[w : w + len(junk)] = junk
+        if cut is not None:
+            raw = raw[: cut % (len(raw) + 1)]
+        path = d / 'fuzz.mcap'
+        path.write_bytes(bytes(raw))
+        _FUZZ_TRIED['mcap'] += 1
+        for call in (
+            lambda: read_bag(path),
+            lambda: list_topics(path),
+            lambda: list(iter_imu_chunks(path, '/imu/data', chunk_size=16)),
+        ):
+            try:
+                with warnings.catch_warnings():
+                    warnings.simplefilter('ignore')  # e.g. a flipped schema name -> warning
+                    call()
+                _FUZZ_TRIED['read_ok'] += 1
+            except BagReadError:
+                pass
+
+    check()
+    print(
+        f'fuzzed MCAP inputs tried: {_FUZZ_TRIED["mcap"]} '
+        f'(reader calls that succeeded: {_FUZZ_TRIED["read_ok"]} of {3 * _FUZZ_TRIED["mcap"]})'
+    )
+    assert _FUZZ_TRIED['mcap'] >= 100

@@ -509,6 +509,10 @@ _MI_DTYPE = np.dtype([('log_time', '<u8'), ('offset', '<u8')])
 _WORKERS = int(os.environ.get('FOGDC_READ_THREADS', max(1, min(2, (os.cpu_count() or 2) - 1))))
 
 
+#: Largest uncompressed chunk accepted (a corrupt size field must not allocate terabytes).
+_MAX_CHUNK = 1 << 31
+
+
 class _Unsupported(Exception):
     """The MCAP fast path does not apply: use the rosbags path instead."""
 
@@ -641,8 +645,10 @@ def _open_mcap_index(path: Path) -> _McapIndex:
             mi_length = c.u64()
             comp = c.string()
             csize, usize = c.u64(), c.u64()
-            if off + length + mi_length > size:
+            if off + length + mi_length > size or csize > length:
                 raise BagReadError(f'{path}: corrupt MCAP chunk index (chunk beyond file end)')
+            if usize > _MAX_CHUNK or (comp == '' and usize != csize):
+                raise BagReadError(f'{path}: corrupt MCAP chunk index (implausible size)')
             index.chunks.append(_ChunkInfo(t0, t1, off, length, mi, mi_length, comp, csize, usize))
         elif op == 0x0D:  # metadata index: offset, length, name
             metadata_offsets.append(c.u64())
@@ -1277,7 +1283,9 @@ def read_bag(
                 hint = sum(
                     ix.counts.get(cid, 0) for ix in indexes for cid in ix.channel_ids(topic)
                 )
-                accs[topic] = _Acc(key, hint)
+                # a capacity hint only; a corrupt Statistics count must not allocate much
+                cap = sum(c.uncompressed_size for ix in indexes for c in ix.chunks) // 40
+                accs[topic] = _Acc(key, min(hint, cap))
         for _bound, parts in _iter_parts(bag, indexes, wanted, fast, verify_crc, 1 << 16, accs):
             for topic, part in parts.items():
                 collected[topic].append(part)
