@@ -1,0 +1,338 @@
+"""Every baseline, both peers and the compensator on simulated scenarios and on BROAD.
+
+Methods (``fog_drift_compensator.baselines``): none, startup bias (10 s), imu_tools
+steady-state estimator, last stationary window, random-walk Kalman at rest, VQF
+(``vqf.VQF.updateBatch(...)['bias']``), x-io Fusion (``imufusion.Bias``), and the
+compensator (``Compensator.process`` in chunks of 2^17 samples with the recording's
+temperature — exactly what ``fogdc replay`` feeds it; defaults, or ``--params YAML``).
+
+Recordings:
+
+- simulated, 1800 s at 100 Hz, seeds fixed (``commands.demo.simulate_fog``: static,
+  thermal_ramp 20 -> 45 degC, vehicle with stops while warming up). config/sim scenarios
+  are used instead when the simulator provides them (not yet at the time of writing).
+- BROAD trials in /work/shared/data/broad (Laidig, Caruso, Cereatti, Seel, Data 2021,
+  6(7), 72, CC BY 4.0; recorded by Kai Brands, converted by Daniel Laidig), loaded with
+  ``io.convert.read_broad``; no temperature topic.
+
+Metrics:
+
+- ``drift_rms_error_dph``: simulated: RMS over samples and axes of (b - true drift);
+  BROAD: RMS over 1 s blocks and axes of the block means of (omega - b - optical rate),
+  the optical rate from ``io.convert.quat_body_rate`` (the noise of both averages out
+  over 1 s, a drift does not; in motion this is dominated by the MEMS scale-factor,
+  misalignment and timing errors against the optical rate, the same for every method), and
+  ``drift_rms_error_rest_dph``, the same over the 1 s blocks where ``movement`` is 0.
+- heading error: simulated: the integral of the z-rate error (z vertical); BROAD:
+  gyro-only strapdown integration q(k+1) = q(k) (x) exp((omega - b) dt / 2) from the
+  optical orientation at t = 0, error q_err = q_est (x) q_true^-1 in ENU, heading error =
+  its twist about the vertical, 2 atan2(q_z, q_w), and ``orientation_error`` = its angle;
+  ``heading_error_end_deg`` (last valid optical sample), ``heading_error_rms_deg`` over
+  the movement phase (BROAD) / whole record (simulated), and a decimated curve vs time.
+
+Usage::
+
+    .venv/bin/python benchmarks/compensation.py [--params YAML] [--quick] \
+        [--markdown docs/compensation.md] [--plot docs/compensation_heading.png]
+
+JSON on stdout; the Markdown table is written to ``--markdown``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from fog_drift_compensator.baselines import BASELINES, PEERS
+from fog_drift_compensator.commands.demo import simulate_fog
+from fog_drift_compensator.compensator import Compensator
+from fog_drift_compensator.frames import DPH_PER_RADPS
+from fog_drift_compensator.replay import load_params
+
+BROAD_DIR = '/work/shared/data/broad'
+SIM = (('static', 11), ('thermal_ramp', 12), ('vehicle', 13))
+CHUNK = 1 << 17
+
+
+def compensator_bias(t_s, gyro, accel, temp, config):
+    comp = Compensator(config)
+    out = np.empty_like(gyro)
+    for i in range(0, gyro.shape[0], CHUNK):
+        s = slice(i, i + CHUNK)
+        r = comp.process(t_s[s], gyro[s], accel_mps2=accel[s],
+                         temperature_degC=None if temp is None else temp[s])
+        out[s] = r.drift_radps
+    return out, comp.stats
+
+
+@njit(cache=True)
+def _strapdown(q0, w, dt):
+    """q(k+1) = q(k) (x) exp(w(k) dt / 2), [w, x, y, z], body-frame rates."""
+    n = w.shape[0]
+    q = np.empty((n, 4))
+    a0, a1, a2, a3 = q0[0], q0[1], q0[2], q0[3]
+    for k in range(n):
+        q[k, 0], q[k, 1], q[k, 2], q[k, 3] = a0, a1, a2, a3
+        wx, wy, wz = w[k, 0] * dt, w[k, 1] * dt, w[k, 2] * dt
+        th = np.sqrt(wx * wx + wy * wy + wz * wz)
+        if th > 1e-12:
+            s = np.sin(th / 2) / th
+            c = np.cos(th / 2)
+        else:
+            s, c = 0.5, 1.0
+        bw, bx, by, bz = c, wx * s, wy * s, wz * s
+        n0 = a0 * bw - a1 * bx - a2 * by - a3 * bz
+        n1 = a0 * bx + a1 * bw + a2 * bz - a3 * by
+        n2 = a0 * by - a1 * bz + a2 * bw + a3 * bx
+        n3 = a0 * bz + a1 * by - a2 * bx + a3 * bw
+        nn = np.sqrt(n0 * n0 + n1 * n1 + n2 * n2 + n3 * n3)
+        a0, a1, a2, a3 = n0 / nn, n1 / nn, n2 / nn, n3 / nn
+    return q
+
+
+def _qerr(q_est, q_true):
+    """q_est (x) conj(q_true), [w, x, y, z]."""
+    w1, x1, y1, z1 = q_est.T
+    w2, x2, y2, z2 = q_true.T
+    x2, y2, z2 = -x2, -y2, -z2
+    return np.stack([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2], axis=1)
+
+
+def _curve(t, y, n=400):
+    k = max(1, t.shape[0] // n)
+    return {'t_s': np.round(t[::k], 3).tolist(), 'heading_error_deg': np.round(y[::k], 4).tolist()}
+
+
+def score_sim(rec, bias):
+    e = bias - rec['truth_drift_radps']
+    t = rec['t_s']
+    dt = 1.0 / rec['rate_hz']
+    ez = (rec['gyro_radps'][:, 2] - bias[:, 2]) - rec['truth_rate_radps'][:, 2]
+    head = np.rad2deg(np.cumsum(ez) * dt)
+    return {
+        'drift_rms_error_dph': float(np.sqrt(np.mean(e * e)) * DPH_PER_RADPS),
+        'heading_error_end_deg': float(head[-1]),
+        'heading_error_rms_deg': float(np.sqrt(np.mean(head * head))),
+        'curve': _curve(t, head),
+    }
+
+
+def load_broad(path):
+    import scipy.io
+
+    from fog_drift_compensator.io.convert import quat_body_rate
+
+    d = scipy.io.loadmat(path, squeeze_me=True)
+    rate = float(d['sampling_rate'])
+    q = np.asarray(d['opt_quat'], float)
+    return {
+        'name': Path(path).stem, 'rate_hz': rate,
+        'gyro': np.ascontiguousarray(d['imu_gyr'], float),
+        'accel': np.ascontiguousarray(d['imu_acc'], float),
+        'quat_wxyz': q, 'movement': np.asarray(d['movement']).astype(bool),
+        'truth_rate': quat_body_rate(q, rate, 2),
+        't_s': np.arange(q.shape[0]) / rate,
+    }
+
+
+def score_broad(tr, bias):
+    g, rate = tr['gyro'], tr['rate_hz']
+    corr = g - bias
+    # drift: 1 s block means of (corrected - optical rate)
+    m = int(round(rate))
+    err = corr - tr['truth_rate']
+    ok = np.all(np.isfinite(err), axis=1)
+    nb = err.shape[0] // m
+    blocks = err[:nb * m].reshape(nb, m, 3)
+    okb = ok[:nb * m].reshape(nb, m).all(axis=1)
+    bm = blocks[okb].mean(axis=1)
+    drift_rms = float(np.sqrt(np.mean(bm * bm)) * DPH_PER_RADPS)
+    rest = ~tr['movement'][:nb * m].reshape(nb, m).any(axis=1) & okb
+    br = blocks[rest].mean(axis=1)
+    drift_rest = float(np.sqrt(np.mean(br * br)) * DPH_PER_RADPS) if br.size else float('nan')
+    q = tr['quat_wxyz']
+    valid = np.all(np.isfinite(q), axis=1)
+    first = int(np.flatnonzero(valid)[0])
+    est = _strapdown(q[first], np.ascontiguousarray(corr[first:]), 1.0 / rate)
+    qe = _qerr(est, np.where(valid[first:, None], q[first:], [1.0, 0, 0, 0]))
+    head = np.rad2deg(2.0 * np.arctan2(qe[:, 3], qe[:, 0]))
+    head = (head + 180.0) % 360.0 - 180.0
+    ang = np.rad2deg(2.0 * np.arccos(np.clip(np.abs(qe[:, 0]), 0.0, 1.0)))
+    v = valid[first:]
+    mv = v & tr['movement'][first:]
+    last = int(np.flatnonzero(v)[-1])
+    t = tr['t_s'][first:]
+    return {
+        'drift_rms_error_dph': drift_rms,
+        'drift_rms_error_rest_dph': drift_rest,
+        'heading_error_end_deg': float(head[last]),
+        'heading_error_rms_deg': float(np.sqrt(np.mean(head[mv] ** 2))),
+        'orientation_error_end_deg': float(ang[last]),
+        'orientation_error_rms_deg': float(np.sqrt(np.mean(ang[mv] ** 2))),
+        'curve': _curve(t[v], head[v]),
+    }
+
+
+def methods(include_peers=True):
+    m = dict(BASELINES)
+    if include_peers:
+        m.update(PEERS)
+    return m
+
+
+def run(args) -> dict:
+    cfg = load_params(args.params).config
+    out: dict = {'config': cfg.to_params(), 'simulated': {}, 'broad': {}, 'timing_s': {}}
+    dur = 600.0 if args.quick else 1800.0
+    for scen, seed in SIM:
+        rec = simulate_fog(scen, dur, 100.0, rng=np.random.default_rng(seed))
+        res = {}
+        for name, fn in methods().items():
+            t0 = time.perf_counter()
+            b = fn(rec['gyro_radps'], rec['rate_hz'], rec['accel_mps2'])
+            res[name] = score_sim(rec, b)
+            out['timing_s'][f'{scen}/{name}'] = round(time.perf_counter() - t0, 3)
+        t0 = time.perf_counter()
+        b, stats = compensator_bias(rec['t_s'], rec['gyro_radps'], rec['accel_mps2'],
+                                    rec['temperature_degC'], cfg)
+        res['compensator'] = score_sim(rec, b)
+        res['compensator']['stats'] = stats
+        out['timing_s'][f'{scen}/compensator'] = round(time.perf_counter() - t0, 3)
+        out['simulated'][scen] = res
+    files = sorted(glob.glob(os.path.join(args.broad, '*.mat')))
+    if args.quick:
+        files = files[:2]
+    for f in files:
+        tr = load_broad(f)
+        res = {}
+        for name, fn in methods().items():
+            b = fn(tr['gyro'], tr['rate_hz'], tr['accel'])
+            res[name] = score_broad(tr, b)
+        b, stats = compensator_bias(tr['t_s'], tr['gyro'], tr['accel'], None, cfg)
+        res['compensator'] = score_broad(tr, b)
+        res['compensator']['stats'] = stats
+        out['broad'][tr['name']] = res
+    return out
+
+
+def markdown(out: dict, cmd: str) -> str:
+    names = list(next(iter(out['simulated'].values())).keys())
+    lines = ['# Drift compensation: baselines, peers and the compensator', '',
+             f'Produced by `{cmd}` (seeded, deterministic). Lower is better everywhere.',
+             'Simulated recordings: 1800 s at 100 Hz from the self-contained FOG model of '
+             '`fogdc demo` (`commands/demo.py::simulate_fog`). BROAD: Laidig, Caruso, '
+             'Cereatti, Seel, "BROAD — A Benchmark for Robust Inertial Orientation '
+             'Estimation", Data 2021, 6(7), 72, CC BY 4.0 (recorded by Kai Brands, converted '
+             'by Daniel Laidig); MEMS IMU at 285.7 Hz, optical truth.', '',
+             'Metric definitions: see the docstring of `benchmarks/compensation.py`.', '']
+
+    def table(title, group, keys):
+        lines.append(f'## {title}')
+        lines.append('')
+        recs = list(out[group])
+        for key, label in keys:
+            lines.append(f'### {label}')
+            lines.append('')
+            lines.append('| method | ' + ' | '.join(recs) + ' |')
+            lines.append('|---|' + '---|' * len(recs))
+            for nm in names:
+                vals = []
+                for r in recs:
+                    v = out[group][r][nm][key]
+                    best = min(abs(out[group][r][m][key]) for m in names)
+                    s = f'{v:.3g}'
+                    vals.append(f'**{s}**' if abs(v) == best else s)
+                lines.append(f'| {nm} | ' + ' | '.join(vals) + ' |')
+            lines.append('')
+
+    table('Simulated FOG', 'simulated', [
+        ('drift_rms_error_dph', 'Drift RMS error (deg/h)'),
+        ('heading_error_end_deg', 'Heading error at the end (deg)'),
+        ('heading_error_rms_deg', 'Heading error RMS over time (deg)')])
+    if out['broad']:
+        table('BROAD (real MEMS IMU, optical truth)', 'broad', [
+            ('drift_rms_error_dph', 'Rate error RMS (deg/h), 1 s means vs optical rate, whole '
+             'trial (dominated by scale-factor/misalignment/timing errors in motion, not by '
+             'bias)'),
+            ('drift_rms_error_rest_dph', 'Drift RMS error at rest (deg/h), 1 s means over the '
+             'rest phases (in-sample for estimators that learn at rest)'),
+            ('heading_error_end_deg', 'Heading error at the end (deg), gyro-only strapdown'),
+            ('heading_error_rms_deg', 'Heading error RMS over the movement phase (deg)'),
+            ('orientation_error_rms_deg', 'Orientation error RMS, movement phase (deg)')])
+    return '\n'.join(lines) + '\n'
+
+
+def verdict(out: dict) -> list[str]:
+    """Plain statements: where the compensator does not beat both peers on BROAD."""
+    notes = []
+    for trial, res in out['broad'].items():
+        for key in ('drift_rms_error_dph', 'heading_error_rms_deg'):
+            c = abs(res['compensator'][key])
+            for peer in PEERS:
+                p = abs(res[peer][key])
+                if c >= p:
+                    notes.append(f'{trial}: {key} compensator {c:.3g} >= {peer} {p:.3g}')
+    return notes
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap.add_argument('--params', default=None, help='node parameter YAML for the compensator')
+    ap.add_argument('--broad', default=BROAD_DIR, help='directory of BROAD .mat trials')
+    ap.add_argument('--quick', action='store_true', help='600 s simulations, 2 BROAD trials')
+    ap.add_argument('--markdown', default=None, help='write the Markdown table here')
+    ap.add_argument('--plot', default=None, help='PNG of BROAD heading error vs time')
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    out = run(args)
+    out['compensator_not_better_than_peers_on_broad'] = verdict(out)
+    out['elapsed_s'] = round(time.perf_counter() - t0, 1)
+    cmd = 'python benchmarks/compensation.py' + ''.join(
+        f' {a}' for a in (argv if argv is not None else sys.argv[1:]))
+    if args.markdown:
+        md = markdown(out, cmd)
+        notes = out['compensator_not_better_than_peers_on_broad']
+        md += '\n## Where the compensator does not beat both peers on BROAD\n\n'
+        md += ('\n'.join(f'- {n}' for n in notes) if notes else '- nowhere') + '\n'
+        Path(args.markdown).write_text(md, encoding='utf-8')
+    if args.plot and out['broad']:
+        import matplotlib
+
+        matplotlib.use('Agg')
+        import matplotlib.pyplot as plt
+
+        trials = list(out['broad'])
+        fig, axs = plt.subplots(len(trials), 1, figsize=(8, 2.4 * len(trials)), squeeze=False)
+        for ax, tr in zip(axs[:, 0], trials, strict=True):
+            for nm, r in out['broad'][tr].items():
+                ax.plot(r['curve']['t_s'], r['curve']['heading_error_deg'], lw=0.9, label=nm)
+            ax.set_title(tr, fontsize=9)
+            ax.set_ylabel('heading error (deg)')
+            ax.grid(alpha=0.3)
+        axs[-1, 0].set_xlabel('time (s)')
+        axs[0, 0].legend(fontsize=7, ncol=4)
+        fig.tight_layout()
+        fig.savefig(args.plot, dpi=100)
+    slim = json.loads(json.dumps(out))
+    for group in ('simulated', 'broad'):
+        for res in slim[group].values():
+            for r in res.values():
+                r.pop('curve', None)
+    json.dump(slim, sys.stdout, indent=2)
+    sys.stdout.write('\n')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
