@@ -388,10 +388,24 @@ def _mis_reg(ctx, p, axis):
     return ctx.true_rate_dph[:, axis_index(src, 'misalignment')] * 1e-3
 
 
+def hermite_interp(x_new: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Cubic Hermite interpolation with ``np.gradient`` slopes (held constant outside)."""
+    slope = np.gradient(y, x)
+    j = np.clip(np.searchsorted(x, x_new, side='right') - 1, 0, x.shape[0] - 2)
+    h = x[j + 1] - x[j]
+    s = np.clip((x_new - x[j]) / h, 0.0, 1.0)
+    s2, s3 = s * s, s * s * s
+    return ((2 * s3 - 3 * s2 + 1) * y[j] + (s3 - 2 * s2 + s) * h * slope[j]
+            + (-2 * s3 + 3 * s2) * y[j + 1] + (s3 - s2) * h * slope[j + 1])
+
+
 def _toff_sim(ctx, p, rng, axis):
-    """real(t) = sim(t − δ): the true rate seen δ late, minus the true rate."""
+    """real(t) = sim(t − δ): the true rate seen δ late (cubic Hermite between samples),
+    minus the true rate."""
     w = _rate(ctx, axis, 'time_offset')
-    return np.interp(ctx.t_s - p['offset_s'], ctx.t_s, w) - w
+    if p['offset_s'] == 0:
+        return np.zeros_like(w)
+    return hermite_interp(ctx.t_s - p['offset_s'], ctx.t_s, w) - w
 
 
 def _toff_reg(ctx, p, axis):

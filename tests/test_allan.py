@@ -1,0 +1,250 @@
+"""Allan deviation against Stable32 reference values (allantools sdist) and allantools."""
+
+import gzip
+import math
+from pathlib import Path
+
+import allantools
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+
+from fog_drift_compensator.analysis.allan import (
+    AllanResult,
+    allan_deviation,
+    cluster_sizes,
+    edf_oadev,
+    fit_ieee952,
+    ieee952_avar,
+    kalibr_gyro_noise,
+    kalibr_imu_yaml,
+    noise_id_phase,
+    noise_id_phase_numpy,
+    oadev_phase,
+    second_difference_sums,
+    second_difference_sums_numpy,
+)
+from fog_drift_compensator.errors import ConfigError
+
+REF = Path(__file__).parent / 'data' / 'allantools_ref'
+
+
+def _table(name):
+    rows = [[float(v) for v in line.split()] for line in (REF / name).read_text().splitlines()
+            if line.strip() and not line.startswith('#')]
+    return np.array(rows)
+
+
+def _series(name):
+    opener = gzip.open if name.endswith('.gz') else open
+    with opener(REF / name, 'rt') as fh:
+        return np.array([float(v) for v in fh if v.strip() and not v.startswith('#')])
+
+
+def _check_stable32(res: AllanResult, table, n_phase, ci_rtol=1e-3):
+    # columns: AF, tau, #, alpha, min sigma, sigma, max sigma (5 significant digits)
+    assert_array_equal(res.m, table[:, 0].astype(int))
+    assert_array_equal(res.n, table[:, 2].astype(int))
+    assert_allclose(res.adev, table[:, 5], rtol=6e-5)
+    # noise identification (lag-1 ACF) needs >= 30 decimated points; Stable32 then
+    # switches to the B1 ratio, which is not implemented here
+    ok = (n_phase + res.m - 1) // res.m >= 30
+    assert ok.sum() >= len(ok) - 3
+    assert_array_equal(res.alpha[ok], table[ok, 3].astype(int))
+    assert_allclose(res.ci_low[ok], table[ok, 4], rtol=ci_rtol)
+    assert_allclose(res.ci_high[ok], table[ok, 6], rtol=ci_rtol)
+
+
+def test_stable32_phase_dat_octave():
+    x = _series('PHASE.DAT')
+    table = _table('phase_dat_oadev_octave.txt')
+    res = oadev_phase(x, 1.0, table[:, 0].astype(int))
+    _check_stable32(res, table, len(x))
+
+
+def test_stable32_phase_dat_many_taus():
+    x = _series('PHASE.DAT')
+    table = _table('phase_dat_oadev.txt')
+    res = oadev_phase(x, 1.0, 'all')
+    idx = table[:, 0].astype(int) - 1
+    assert_allclose(res.adev[idx], table[:, 5], rtol=6e-5)
+    assert_array_equal(res.n[idx], table[:, 2].astype(int))
+
+
+def test_stable32_pink_frequency():
+    y = _series('pink_frequency.txt')
+    table = _table('pink_s32_oadev_octave.txt')
+    res = allan_deviation(y, 1.0, table[:, 0].astype(int))
+    _check_stable32(res, table, len(y) + 1)
+
+
+def test_stable32_ocxo_fractional_frequency():
+    f = _series('ocxo_frequency.txt.gz')
+    y = (f - f.mean()) / f.mean()
+    table = _table('ocxo_s32_oadev_octave.txt')
+    res = allan_deviation(y, 1.0, table[:, 0].astype(int))
+    # Stable32 read the same counter data through its own text conversion: 5e-4 agreement
+    assert_allclose(res.adev, table[:, 5], rtol=1.5e-3)
+    ok = (len(y) + res.m) // res.m >= 30
+    assert_array_equal(res.alpha[ok], table[ok, 3].astype(int))
+    assert_allclose(res.ci_low[ok], table[ok, 4], rtol=2e-3)
+    assert_allclose(res.ci_high[ok], table[ok, 6], rtol=2e-3)
+
+
+@pytest.mark.parametrize('taus', ['octave', 'decade', 'all'])
+def test_matches_allantools_oadev(rng, taus):
+    n = 3000 if taus == 'all' else 50_000
+    y = rng.standard_normal(n) + 0.01 * np.cumsum(rng.standard_normal(n)) + 5.0
+    res = allan_deviation(y, 20.0, taus)
+    t_ref, d_ref, _, n_ref = allantools.oadev(y, rate=20.0, data_type='freq', taus=res.tau_s)
+    k = len(t_ref)  # allantools drops the last size with a single term
+    assert k >= len(res.tau_s) - 1
+    assert_allclose(t_ref, res.tau_s[:k], rtol=1e-12)
+    assert_allclose(res.adev[:k], d_ref, rtol=1e-9)
+    assert_array_equal(res.n[:k], n_ref)
+
+
+def test_kernel_matches_numpy_reference(rng):
+    x = np.cumsum(rng.standard_normal(5000))
+    ms = cluster_sizes(len(x), 'all')
+    assert_allclose(second_difference_sums(x, ms), second_difference_sums_numpy(x, ms),
+                    rtol=1e-12)
+    for m in (1, 2, 7, 50):
+        for z in (x, np.cumsum(x), rng.standard_normal(5000)):
+            assert noise_id_phase(z, m) == noise_id_phase_numpy(z, m)
+
+
+@pytest.mark.parametrize('alpha', [-2, -1, 0])
+def test_edf_matches_allantools_greenhall(alpha):
+    for n_phase in (101, 1001, 100_001):
+        for m in (1, 2, 5, 10, 33, 34, 100, 1000, 20000):
+            if 2 * m >= n_phase - 1:
+                continue
+            ref = allantools.edf_greenhall(alpha=alpha, d=2, m=m, N=n_phase, overlapping=True,
+                                           modified=False)
+            # our direct sums replace Greenhall's table 2 (J > 100): 0.2 % agreement
+            assert_allclose(edf_oadev(alpha, m, n_phase), ref, rtol=2e-3)
+
+
+def test_tau_selection():
+    assert_array_equal(cluster_sizes(1001, 'octave'), [1, 2, 4, 8, 16, 32, 64, 128, 256])
+    assert_array_equal(cluster_sizes(1001, 'decade'), [1, 2, 4, 10, 20, 40, 100, 200, 400])
+    assert len(cluster_sizes(1001, 'all')) == 500
+    m = cluster_sizes(100_001, 12)
+    assert len(m) == 12 and m[0] == 1 and m[-1] <= 50_000
+    assert_array_equal(cluster_sizes(101, '5'), cluster_sizes(101, 5))
+    with pytest.raises(ConfigError):
+        cluster_sizes(1001, 'weekly')
+    with pytest.raises(ConfigError):
+        allan_deviation([1.0, 2.0], 1.0)
+    with pytest.raises(ConfigError):
+        allan_deviation([1.0, np.nan, 2.0, 3.0], 1.0)
+
+
+def test_slopes_white_and_random_walk(rng):
+    w = rng.standard_normal(2 ** 16)
+    res = allan_deviation(w, 1.0)
+    sel = res.tau_s <= 1000
+    assert abs(np.polyfit(np.log(res.tau_s[sel]), np.log(res.adev[sel]), 1)[0] + 0.5) < 0.05
+    assert np.all(res.alpha[sel] == 0)  # white FM identified
+    r = np.cumsum(rng.standard_normal(2 ** 16))
+    res = allan_deviation(r, 1.0)
+    sel = res.tau_s <= 1000
+    assert abs(np.polyfit(np.log(res.tau_s[sel]), np.log(res.adev[sel]), 1)[0] - 0.5) < 0.1
+    assert np.all(res.alpha[sel] == -2)  # random-walk FM
+
+
+def _sim(rng, n, rate_hz, q_urad=0.0, arw=0.0, bi=0.0, rrw=0.0, ramp=0.0):
+    from fog_drift_compensator.sim.context import SimContext
+    from fog_drift_compensator.sim.model import simulate_model
+
+    t = np.arange(n) / rate_hz
+    ctx = SimContext(t, np.zeros((n, 3)), np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)), np.full(n, 25.0),
+                     np.tile([0.0, 0.0, 1.0], (n, 1)))
+    model = {'x': {}}
+    if arw:
+        model['x']['angle_random_walk'] = {'arw_deg_rt_h': arw}
+    if bi:
+        model['x']['bias_instability'] = {'bi_dph': bi}
+    if rrw:
+        model['x']['rate_random_walk'] = {'rrw_dph_rt_h': rrw}
+    if ramp:
+        model['x']['rate_ramp'] = {'ramp_dph_per_h': ramp}
+    if q_urad:
+        model['x']['quantization'] = {'q_urad': q_urad}
+    return simulate_model(model, ctx, rng).measured_dph[:, 0]
+
+
+def test_ieee952_fit_white_noise_only(rng):
+    y = _sim(rng, 200_000, 100.0, arw=0.1)
+    fit = fit_ieee952(allan_deviation(y, 100.0))
+    arw = fit.terms['arw_deg_rt_h']
+    assert arw['supported']
+    assert arw['ci_low'] <= 0.1 <= arw['ci_high'] or abs(arw['value'] / 0.1 - 1) < 0.02
+    assert_allclose(arw['value'], 0.1, rtol=0.03)
+    for name in ('q_urad', 'bi_dph', 'rrw_dph_rt_h', 'ramp_dph_per_h'):
+        term = fit.terms[name]
+        assert term['value'] is None and not term['supported']
+        assert term['reason']
+
+
+def test_ieee952_fit_three_terms(rng):
+    rate_hz = 10.0
+    y = _sim(rng, 2 ** 20, rate_hz, arw=0.005, bi=0.05, rrw=0.05)
+    res = allan_deviation(y, rate_hz)
+    fit = fit_ieee952(res)
+    t = fit.terms
+    assert t['arw_deg_rt_h']['supported']
+    assert_allclose(t['arw_deg_rt_h']['value'], 0.005, rtol=0.05)
+    assert t['bi_dph']['supported']
+    assert_allclose(t['bi_dph']['value'], 0.05, rtol=0.3)
+    # RRW region is reached only at the last few taus of a 29 h record: either a fair
+    # estimate or an honest flag, never a wild number
+    rrw = t['rrw_dph_rt_h']
+    if rrw['supported']:
+        assert_allclose(rrw['value'], 0.05, rtol=0.6)
+    else:
+        assert rrw['reason'] and rrw['upper_bound_95'] > 0.025
+    assert t['q_urad']['value'] is None
+    # the model curve follows the measured ADEV within the intervals at most taus
+    inside = (res.ci_low * 0.97 <= fit.model_adev) & (fit.model_adev <= res.ci_high * 1.03)
+    assert inside.mean() > 0.7
+
+
+def test_ieee952_fit_quantization_and_ramp(rng):
+    rate_hz = 100.0
+    y = _sim(rng, 400_000, rate_hz, q_urad=0.5, arw=0.02, ramp=20.0)
+    fit = fit_ieee952(allan_deviation(y, rate_hz))
+    assert fit.terms['q_urad']['supported']
+    assert_allclose(fit.terms['q_urad']['value'], 0.5, rtol=0.1)
+    assert fit.terms['ramp_dph_per_h']['supported']
+    assert_allclose(fit.terms['ramp_dph_per_h']['value'], 20.0, rtol=0.2)
+    # model AVAR formula consistent with the physics catalog
+    from fog_drift_compensator.physics import model_avar
+
+    tau = np.logspace(-2, 3, 20)
+    p = {'q_urad': 0.5, 'arw_deg_rt_h': 0.02, 'bi_dph': 0.1, 'rrw_dph_rt_h': 0.3,
+         'ramp_dph_per_h': 20.0}
+    cat = model_avar(tau, {'quantization': {'q_urad': 0.5},
+                           'angle_random_walk': {'arw_deg_rt_h': 0.02},
+                           'bias_instability': {'bi_dph': 0.1},
+                           'rate_random_walk': {'rrw_dph_rt_h': 0.3},
+                           'rate_ramp': {'ramp_dph_per_h': 20.0}})
+    assert_allclose(ieee952_avar(tau, p), cat, rtol=1e-12)
+
+
+def test_kalibr_units():
+    fit = type('F', (), {})()
+    fit.terms = {'arw_deg_rt_h': {'value': 0.1, 'upper_bound_95': 0.2, 'reason': None},
+                 'rrw_dph_rt_h': {'value': None, 'upper_bound_95': 2.0, 'reason': 'short'}}
+    noise = kalibr_gyro_noise([fit])
+    assert_allclose(noise['gyroscope_noise_density'], 0.1 * math.pi / 180 / 60, rtol=1e-12)
+    assert_allclose(noise['gyroscope_random_walk'], 2.0 * math.pi / 180 / 3600 / 60,
+                    rtol=1e-12)
+    assert noise['notes']
+    text = kalibr_imu_yaml([fit], 400.0, '/imu/data_raw')
+    import yaml
+
+    doc = yaml.safe_load(text)
+    assert_allclose(doc['gyroscope_noise_density'], 0.1 * math.pi / 180 / 60, rtol=1e-6)
+    assert doc['rostopic'] == '/imu/data_raw' and doc['update_rate'] == 400
