@@ -545,3 +545,88 @@ def test_fuzz_damaged_mcap_only_bagreaderror(fuzz_base):
         f'(reader calls that succeeded: {_FUZZ_TRIED["read_ok"]} of {3 * _FUZZ_TRIED["mcap"]})'
     )
     assert _FUZZ_TRIED['mcap'] >= 100
+
+
+# ------------------------------------------------------------------------------------------
+# The fast path is really taken, and agrees with io.writer.McapWriter output
+# ------------------------------------------------------------------------------------------
+
+
+class _NoGeneric:
+    def deserialize_cdr(self, *_a, **_k):
+        raise AssertionError('per-message deserialiser used on constant-size messages')
+
+
+@pytest.mark.parametrize('fmt', ['mcap', 'rosbag2-mcap'])
+def test_mcap_fast_path_uses_no_generic_reader(tmp_path, rng, monkeypatch, fmt):
+    data = make_data(rng, n=200)
+    bag = write_bag(tmp_path / 'bag', fmt, data)
+
+    def no_rosbags(*_a, **_k):
+        raise AssertionError('rosbags reader used on the MCAP fast path')
+
+    monkeypatch.setattr(reader, '_any_reader', no_rosbags)
+    monkeypatch.setattr(reader, '_TYPESTORE', _NoGeneric())
+    check_contents(read_bag(bag), data)
+    assert sum(len(p) for p in iter_imu_chunks(bag, '/imu/data')) == 200
+
+
+def test_sqlite3_vectorised_without_per_message_deserialiser(tmp_path, rng, monkeypatch):
+    data = make_data(rng, n=150)
+    bag = write_bag(tmp_path / 'bag', 'sqlite3', data)
+    monkeypatch.setattr(reader, '_TYPESTORE', _NoGeneric())
+    check_contents(read_bag(bag), data)
+
+
+def test_roundtrip_with_project_writer(tmp_path, rng):
+    """McapWriter (one channel per chunk, overlapping chunk time ranges) -> reader."""
+    from fog_drift_compensator.io.types import ImuArrays, ScalarArrays, Vector3Arrays
+    from fog_drift_compensator.io.writer import McapWriter
+
+    n = 5000
+    stamp = 10**18 + np.arange(n, dtype=np.int64) * 2_500_000
+    imu = ImuArrays(
+        stamp,
+        rng.normal(size=(n, 4)),
+        rng.normal(size=(n, 3)),
+        rng.normal(size=(n, 3)),
+        angular_velocity_covariance=rng.normal(size=(n, 9)),
+        frame_id='fog_link',
+    )
+    temp = ScalarArrays(stamp[::10] + 1, 30 + rng.normal(size=n // 10), frame_id='fog_link')
+    vec = Vector3Arrays(stamp + 2, rng.normal(size=(n, 3)), frame_id='fog_link')
+    mag = Vector3Arrays(stamp + 3, rng.normal(size=(n, 3)), rng.normal(size=(n, 9)))
+    bag = tmp_path / 'w.mcap'
+    with McapWriter(bag, chunk_size=1 << 16) as w:
+        for i in range(0, n, 1000):  # streaming batches
+            w.write_imu(
+                '/imu',
+                ImuArrays(
+                    imu.stamp_ns[i : i + 1000],
+                    imu.orientation[i : i + 1000],
+                    imu.angular_velocity[i : i + 1000],
+                    imu.linear_acceleration[i : i + 1000],
+                    angular_velocity_covariance=imu.angular_velocity_covariance[i : i + 1000],
+                    frame_id='fog_link',
+                ),
+            )
+        w.write_temperature('/temp', temp)
+        w.write_vector3('/truth', vec)
+        w.write_magnetic_field('/mag', mag)
+    c = read_bag(bag)
+    got = c.imu['/imu']
+    assert_array_equal(got.stamp_ns, stamp)
+    assert_array_equal(got.log_time_ns, stamp)
+    assert_array_equal(got.orientation, imu.orientation)
+    assert_array_equal(got.angular_velocity, imu.angular_velocity)
+    assert_array_equal(got.angular_velocity_covariance, imu.angular_velocity_covariance)
+    assert_array_equal(got.orientation_covariance, 0.0)
+    assert got.frame_id == 'fog_link'
+    assert_array_equal(c.temperature['/temp'].value, temp.value)
+    assert_array_equal(c.vector3['/truth'].xyz, vec.xyz)
+    assert_array_equal(c.magnetic_field['/mag'].covariance, mag.covariance)
+    pieces = list(iter_imu_chunks(bag, '/imu', chunk_size=777))
+    assert_array_equal(np.concatenate([p.angular_velocity for p in pieces]), imu.angular_velocity)
+    assert_array_equal(np.concatenate([p.stamp_ns for p in pieces]), stamp)
+    slow = read_bag(bag, ['/imu'], fast=False).imu['/imu']
+    assert_array_equal(slow.angular_velocity, got.angular_velocity)
