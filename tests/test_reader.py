@@ -630,3 +630,33 @@ def test_roundtrip_with_project_writer(tmp_path, rng):
     assert_array_equal(np.concatenate([p.stamp_ns for p in pieces]), stamp)
     slow = read_bag(bag, ['/imu'], fast=False).imu['/imu']
     assert_array_equal(slow.angular_velocity, got.angular_velocity)
+
+
+def test_unchunked_and_summaryless_mcap_fall_back_to_rosbags(tmp_path, rng):
+    """Legal MCAP layouts the fast path does not index are still read (through rosbags)."""
+    from mcap.writer import IndexType
+    from mcap.writer import Writer as McapW
+
+    data = make_data(rng, n=80)
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    msgs = messages(ts, data)
+    for name, kwargs in (
+        ('unchunked', {'use_chunking': False}),
+        ('noindex', {'index_types': IndexType.NONE}),
+        ('no_message_index', {'index_types': IndexType.CHUNK, 'chunk_size': 2000}),
+    ):
+        bag = tmp_path / f'{name}.mcap'
+        with bag.open('wb') as f:
+            w = McapW(f, **kwargs)
+            w.start(profile='ros2', library='test')
+            chans = {}
+            for topic, typ, lt, msg in msgs:
+                if topic not in chans:
+                    text = ts.generate_msgdef(typ, ros_version=2)[0]
+                    sid = w.register_schema(typ, 'ros2msg', text.encode())
+                    chans[topic] = w.register_channel(topic, 'cdr', sid)
+                w.add_message(chans[topic], lt, ts.serialize_cdr(msg, typ), lt)
+            w.finish()
+        check_contents(read_bag(bag), data)
+        pieces = list(iter_imu_chunks(bag, '/imu/data', chunk_size=33))
+        assert_array_equal(np.concatenate([p.angular_velocity for p in pieces]), data['gyro'])
