@@ -302,7 +302,7 @@ def test_streaming_concatenates_to_full_read(tmp_path, rng, fmt):
     bag = write_bag(tmp_path / 'bag', fmt, data, store=store)
     full = read_bag(bag, ['/imu/data']).imu['/imu/data']
     pieces = list(iter_imu_chunks(bag, '/imu/data', chunk_size=97))
-    assert all(0 < len(p) <= 97 for p in pieces)
+    assert [len(p) for p in pieces] == [97] * (1000 // 97) + [1000 % 97]
     assert sum(len(p) for p in pieces) == len(full)
     for name in (
         'stamp_ns',
@@ -660,3 +660,25 @@ def test_unchunked_and_summaryless_mcap_fall_back_to_rosbags(tmp_path, rng):
         check_contents(read_bag(bag), data)
         pieces = list(iter_imu_chunks(bag, '/imu/data', chunk_size=33))
         assert_array_equal(np.concatenate([p.angular_velocity for p in pieces]), data['gyro'])
+
+
+def test_streaming_tail_after_other_channels_chunk(tmp_path, rng):
+    """The Imu topic's last chunk is followed (in start-time order) by another channel's
+    chunk that starts inside it: the held-back tail must still be emitted."""
+    from fog_drift_compensator.io.types import ImuArrays, Vector3Arrays
+    from fog_drift_compensator.io.writer import McapWriter
+
+    n = 1000
+    stamp = np.arange(n, dtype=np.int64) * 1_000_000 + 10**9
+    gyro = rng.normal(size=(n, 3))
+    imu = ImuArrays(stamp, np.tile([0.0, 0, 0, 1], (n, 1)), gyro, np.zeros((n, 3)))
+    bag = tmp_path / 'tail.mcap'
+    with McapWriter(bag, chunk_size=1 << 15) as w:
+        w.write_imu('/imu', imu)
+        w.write_vector3('/late', Vector3Arrays(stamp[950:] + 1, np.ones((50, 3))))
+    ix = reader._open_mcap_index(bag)
+    starts = [c.start_time for c in ix.chunks]
+    assert len(starts) > 2 and starts[-1] == stamp[950] + 1  # the layout this test needs
+    for size in (64, 10_000):
+        pieces = list(iter_imu_chunks(bag, '/imu', chunk_size=size))
+        assert_array_equal(np.concatenate([p.angular_velocity for p in pieces]), gyro)

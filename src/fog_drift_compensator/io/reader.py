@@ -1310,7 +1310,8 @@ def iter_imu_chunks(
     fast: bool = True,
     verify_crc: bool = True,
 ) -> Iterator[ImuArrays]:
-    """Stream an Imu topic in pieces of at most ``chunk_size`` messages, in log-time order.
+    """Stream an Imu topic in pieces of ``chunk_size`` messages (the last one shorter), in
+    log-time order.
 
     Memory stays bounded by one MCAP chunk plus the messages whose log time overlaps the
     next chunk's range (MCAP chunks are visited in start-time order; a message is emitted
@@ -1336,10 +1337,24 @@ def iter_imu_chunks(
                 f'{bag.path}: topic {topic!r} is {available[topic]}, not sensor_msgs/msg/Imu'
             )
         mcap_fast = fast and indexes is not None
-        pending: list[_Part] = []
+        pending: list[_Part] = []  # decoded, not yet known to be in final order
+        out: list[_Part] = []  # in final order, waiting to fill a piece of chunk_size
+        out_n = 0
         frame_id: str | None = None
+
+        def pieces(final: bool) -> Iterator[ImuArrays]:
+            nonlocal out, out_n
+            while out_n >= chunk_size or (final and out_n):
+                merged = _Part.concat(out, 'imu')
+                k = min(chunk_size, merged.n)
+                piece = merged.take(slice(0, k))
+                rest = merged.take(slice(k, None))
+                out, out_n = ([rest] if rest.n else []), rest.n
+                piece.frame_id = frame_id or ''
+                yield _assemble('imu', piece)  # type: ignore[misc]
+
         for bound, parts in _iter_parts(bag, indexes, wanted, fast, verify_crc, chunk_size):
-            if topic in parts:
+            if topic in parts and parts[topic].n:
                 pending.append(parts[topic])
             if not pending:
                 continue
@@ -1353,12 +1368,19 @@ def iter_imu_chunks(
                     cut = int(np.searchsorted(merged.log_time_ns, bound, side='left'))
                     ready = merged.take(slice(0, cut))
                     pending = [merged.take(slice(cut, None))] if cut < merged.n else []
-            if frame_id is None and ready.n:
-                frame_id = ready.frame_id
-            for i in range(0, ready.n, chunk_size):
-                piece = ready.take(slice(i, i + chunk_size))
-                piece.frame_id = frame_id or ''
-                yield _assemble('imu', piece)  # type: ignore[misc]
+            if ready.n:
+                if frame_id is None:
+                    frame_id = ready.frame_id
+                out.append(ready)
+                out_n += ready.n
+                yield from pieces(final=False)
+        if pending:  # the topic's last chunk was followed by chunks of other channels
+            rest = _Part.concat(pending, 'imu').sorted()
+            if frame_id is None:
+                frame_id = rest.frame_id
+            out.append(rest)
+            out_n += rest.n
+        yield from pieces(final=True)
     except FogDriftError:
         raise
     except Exception as err:
