@@ -196,13 +196,15 @@ def vehicle(t, p, rng, mag_enu):
     driving = tau >= 0
     u = np.clip(tau / drive, 0.0, 1.0)
     win = np.where(driving, np.sin(np.pi * u) ** 2, 0.0)
-    # speed: raised-cosine ramps of accel_s at both ends of the drive
+    dwin = np.where(driving, np.pi / drive * np.sin(2 * np.pi * u), 0.0)
+    # speed: raised-cosine ramps of accel_s at both ends of the drive (analytic derivative)
     acc_s = p['accel_s']
     up = np.clip(tau / acc_s, 0.0, 1.0)
     down = np.clip((drive - tau) / acc_s, 0.0, 1.0)
-    ramp = 0.5 * (1 - np.cos(np.pi * np.minimum(up, down)))
-    speed = np.where(driving, p['cruise_mps'] * ramp, 0.0)
-    dspeed = np.gradient(speed, t)
+    x = np.minimum(up, down)
+    dx = np.where(x >= 1.0, 0.0, np.where(up <= down, 1.0 / acc_s, -1.0 / acc_s))
+    speed = np.where(driving, p['cruise_mps'] * 0.5 * (1 - np.cos(np.pi * x)), 0.0)
+    dspeed = np.where(driving, p['cruise_mps'] * 0.5 * np.pi * np.sin(np.pi * x) * dx, 0.0)
     phases = rng.uniform(0, 2 * np.pi, size=(ncyc, 4))
     f1 = 1.0 / p['turn_period_s']
     f2 = 1.7 * f1
@@ -210,12 +212,15 @@ def vehicle(t, p, rng, mag_enu):
         0.6 * np.sin(2 * np.pi * f1 * tau + phases[k, 0])
         + 0.4 * np.sin(2 * np.pi * f2 * tau + phases[k, 1]))
     yaw = np.deg2rad(p['yaw_deg']) + np.deg2rad(_cumtrapz(dyaw_dps, t))
-    vib = np.deg2rad(p['vibration_deg']) * win
-    fv = p['vibration_hz']
-    pitch = vib * np.sin(2 * np.pi * fv * tau + phases[k, 2])
-    roll = vib * np.sin(2 * np.pi * 1.3 * fv * tau + phases[k, 3])
-    dpitch = np.gradient(pitch, t)
-    droll = np.gradient(roll, t)
+    amp = np.deg2rad(p['vibration_deg'])
+    w_p = 2 * np.pi * p['vibration_hz']
+    w_r = 1.3 * w_p
+    arg_p = w_p * tau + phases[k, 2]
+    arg_r = w_r * tau + phases[k, 3]
+    pitch = amp * win * np.sin(arg_p)
+    roll = amp * win * np.sin(arg_r)
+    dpitch = amp * (dwin * np.sin(arg_p) + win * w_p * np.cos(arg_p))
+    droll = amp * (dwin * np.sin(arg_r) + win * w_r * np.cos(arg_r))
     dyaw = np.deg2rad(dyaw_dps)
     c, s = np.cos(yaw), np.sin(yaw)
     acc = np.column_stack([dspeed * c - speed * dyaw * s, dspeed * s + speed * dyaw * c,
