@@ -150,9 +150,10 @@ def test_never_mode_does_not_learn_and_stationary_gate_ignores_motion(rng):
     late = t > 600
     err = np.abs(res.drift_radps[late, 2] - truth[late, 2]).max() / DPH
     assert err < 2.0, err  # deg/h: motion (1.0e5 deg/h) never learned as drift
-    # 'always' would learn the motion
+    # 'always' (with the plausible-drift gate opened) would learn the motion
     bad = Compensator(CompensatorConfig(training_mode='always', inputs=('time',),
-                                        hidden_neurons=2)).process(t, gyro + motion)
+                                        hidden_neurons=2, drift_max_radps=10.0)).process(
+        t, gyro + motion)
     assert np.abs(bad.drift_radps[late, 2] - truth[late, 2]).max() / DPH > 100.0
 
 
@@ -275,6 +276,23 @@ def test_from_params_roundtrip_and_unknown_keys():
     lenient = CompensatorConfig.from_params({'bogus': 1, 'imu_topic': 'x'}, ignore_unknown=True)
     assert lenient.unknown == ('bogus', 'imu_topic')
     assert set(PARAMETER_SPECS) == set(cfg.to_params())
+
+
+def test_out_of_range_and_frozen_samples_rejected_and_counted(rng):
+    t, gyro, _ = _signal(rng, 3000)
+    g = gyro.copy()
+    g[100] = [1e308, 0.0, 0.0]
+    g[200, 2] = -40.0  # beyond max_rate_radps (35 rad/s)
+    g[1000:1100] = g[1000]  # stuck sensor: 99 repetitions of one triad
+    comp = Compensator(CompensatorConfig(training_mode='always', frozen_samples=50))
+    res = comp.process(t[:1050], g[:1050])
+    res2 = comp.process(t[1050:], g[1050:])  # the run continues across chunks
+    valid = np.concatenate([res.valid, res2.valid])
+    assert not valid[100] and not valid[200]
+    assert valid[1000:1050].all() and not valid[1050:1100].any() and valid[1100:].all()
+    assert comp.stats['rejected'] == {'out_of_range': 2, 'frozen': 50}
+    drift = np.concatenate([res.drift_radps, res2.drift_radps])
+    assert np.all(np.isfinite(drift)) and np.abs(drift).max() < 1e-3
 
 
 def test_uncompensated_axes_pass_through(rng):

@@ -198,6 +198,8 @@ class Compensator:
         self._rate_ema = np.nan
         self._last_train_index = -1
         self._degraded = False
+        self._frozen_run = 0
+        self._frozen_last = None
 
     def set_runtime(self, **changes) -> None:
         """Change runtime-tunable parameters; they apply from the next sample."""
@@ -292,23 +294,29 @@ class Compensator:
                else np.asarray(reference_radps, float).reshape(n_in, 3))
         stat_ext = None if stationary is None else np.asarray(stationary, bool).reshape(n_in)
 
-        # ---- validity: finite stamp and gyro (and accel when given), strictly increasing
+        # ---- validity: finite, in range, not frozen, strictly increasing stamps
+        c = self.config
         finite = np.isfinite(t) & np.all(np.isfinite(gyro), axis=1)
         if accel is not None:
             finite &= np.all(np.isfinite(accel), axis=1)
-        valid = finite.copy()
+        with np.errstate(invalid='ignore', over='ignore'):
+            in_range = np.all(np.abs(gyro) <= c.max_rate_radps, axis=1)
+            if accel is not None:
+                in_range &= np.all(np.abs(accel) <= c.max_accel_mps2, axis=1)
+        in_range |= ~finite  # counted once, as non-finite
+        frozen = self._frozen(gyro, finite & in_range)
+        valid = finite & in_range & ~frozen
         prev = self._t_last
-        tv = np.where(finite, t, -np.inf)
+        tv = np.where(valid, t, -np.inf)
         run_max = np.maximum.accumulate(np.concatenate([[prev], tv]))[:-1]
         increasing = tv > run_max
+        order_bad = valid & ~increasing
         valid &= increasing
-        n_nonfinite = int(np.count_nonzero(~finite))
-        n_order = int(np.count_nonzero(finite & ~increasing))
-        if n_nonfinite:
-            self.rejected['non_finite'] = self.rejected.get('non_finite', 0) + n_nonfinite
-        if n_order:
-            self.rejected['non_increasing_stamp'] = (
-                self.rejected.get('non_increasing_stamp', 0) + n_order)
+        for reason, mask in (('non_finite', ~finite), ('out_of_range', ~in_range),
+                             ('frozen', frozen), ('non_increasing_stamp', order_bad)):
+            cnt = int(np.count_nonzero(mask))
+            if cnt:
+                self.rejected[reason] = self.rejected.get(reason, 0) + cnt
 
         drift_out = np.empty((n_in, 3))
         train_out = np.zeros(n_in, dtype=bool)
@@ -331,7 +339,6 @@ class Compensator:
                     self._rate_ema += min(1.0, dts.size / 200.0) * (med - self._rate_ema)
             self._t_last = tt[-1]
 
-            c = self.config
             # ---- training gate per sample (raw) and the known part of the source
             mode = c.training_mode
             acc_sel = None if accel is None else accel[sel]
@@ -368,6 +375,8 @@ class Compensator:
             if ref is not None and mode in ('auto', 'reference'):
                 known = np.where(ref_ok[:, None], ref[sel], known)
             source = g - known
+            # a source beyond any plausible drift is motion or a fault: never a target
+            gate = gate & np.all(np.abs(source) < c.drift_max_radps, axis=1)
             train_out[sel] = gate
 
             # ---- features and wavelons for the chunk
@@ -455,6 +464,31 @@ class Compensator:
         corrected = np.where(valid[:, None], gyro - drift_out, np.nan)
         corrected = np.where(np.isfinite(corrected), corrected, 0.0)
         return CompensationResult(drift_out, corrected, valid, train_out, self.drift_std_radps)
+
+    def _frozen(self, gyro, ok):
+        """Samples that repeat the previous gyro triad bit for bit, from the
+        ``frozen_samples``-th repetition on (a stuck sensor or a stale driver buffer)."""
+        lim = self.config.frozen_samples
+        n = gyro.shape[0]
+        out = np.zeros(n, dtype=bool)
+        if lim <= 0 or n == 0:
+            return out
+        idx = np.flatnonzero(ok)
+        if idx.size == 0:
+            return out
+        g = gyro[idx]
+        prev = self._frozen_last if self._frozen_last is not None else np.full(3, np.nan)
+        same = np.all(np.concatenate([prev[None, :], g[:-1]]) == g, axis=1)
+        # run length of repetitions ending at each sample (vectorised run-length count)
+        pos = np.arange(idx.size)
+        reset = np.where(same, -1, pos)
+        last_reset = np.maximum.accumulate(reset)
+        run = np.where(last_reset >= 0, pos - last_reset,
+                       pos + 1 + self._frozen_run)  # continuing the previous chunk's run
+        out[idx] = run >= lim
+        self._frozen_run = int(run[-1])
+        self._frozen_last = g[-1].copy()
+        return out
 
     def _drift_prev_chunk(self):
         return self._drift_last

@@ -92,6 +92,17 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
     _S('stationary_accel_std_mps2', 0.1, 'double',
        'Stationary if the std of |accel| over the window is below this, m/s^2.', 0.0, 100.0,
        runtime=True),
+    _S('max_rate_radps', 35.0, 'double',
+       'Samples with |gyro| above this (rad/s; 35 = 2000 deg/s) are rejected as out of range.',
+       1e-6, 1e6),
+    _S('max_accel_mps2', 2000.0, 'double',
+       'Samples with |accel| above this (m/s^2) are rejected as out of range.', 1e-6, 1e9),
+    _S('frozen_samples', 50, 'integer',
+       'Bit-identical consecutive gyro triads before the sensor is declared frozen and its '
+       'samples are rejected (0 disables).', 0, 1 << 30),
+    _S('drift_max_radps', 0.01, 'double',
+       'Largest plausible drift, rad/s: a training source (gyro - known rate) beyond it is '
+       'never trained on, in every training mode.', 1e-9, 10.0, runtime=True),
     _S('latitude_deg', float('nan'), 'double',
        'Latitude for Earth-rate removal from the training target, deg (NaN = unset).',
        -90.0, 90.0, runtime=True),
@@ -136,6 +147,10 @@ class CompensatorConfig:
     stationary_gyro_std_radps: float = 0.01
     stationary_gyro_max_radps: float = 0.02
     stationary_accel_std_mps2: float = 0.1
+    max_rate_radps: float = 35.0
+    max_accel_mps2: float = 2000.0
+    frozen_samples: int = 50
+    drift_max_radps: float = 0.01
     latitude_deg: float = float('nan')
     unknown: tuple = field(default=(), compare=False)
 

@@ -126,6 +126,14 @@ class WaveletNetwork:
         self.a = a
         self.b = b
         self.n_units = L + (1 if self.bias_unit else 0)
+        # additive layout: one input per wavelon, so eq. (5) reduces to an affine map of that
+        # input; fold the normalisation in (same values, no matrix product on the hot path)
+        self._owner = None
+        if layout == 'additive':
+            self._owner = np.argmax(a != 0.0, axis=1) if n > 1 else np.zeros(L, dtype=int)
+            a_own = a[np.arange(L), self._owner]
+            self._gain = a_own * self._scale[self._owner]
+            self._bias = a_own * self._offset[self._owner] - b
 
     def normalise(self, x) -> np.ndarray:
         """Map inputs (N, n) onto [-1, 1] per input."""
@@ -134,8 +142,11 @@ class WaveletNetwork:
 
     def hidden_output(self, x) -> np.ndarray:
         """h(k) of eq. (5) for inputs x (N, n) -> (N, n_units)."""
-        z = self.normalise(x)
-        t = z @ self.a.T - self.b  # sum_j a_lj x_j(k) - b_l
+        if self._owner is not None:
+            x = np.asarray(x, dtype=np.float64).reshape(-1, self.n_inputs)
+            t = x[:, self._owner] * self._gain + self._bias  # sum_j a_lj x_j(k) - b_l
+        else:
+            t = self.normalise(x) @ self.a.T - self.b  # sum_j a_lj x_j(k) - b_l
         h = mexican_hat(t) if self.activation == 'mexican_hat' else gaussian(t)
         if self.bias_unit:
             h = np.concatenate([h, np.ones((h.shape[0], 1))], axis=1)
