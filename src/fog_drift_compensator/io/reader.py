@@ -167,7 +167,7 @@ def _supported_list() -> str:
 
 def _type_error(topic: str, msgtype: str) -> BagReadError:
     name = normalize_msgtype(msgtype)
-    if name.rsplit('/', 1)[-1].lower() == 'imu' or 'imu' in name.lower():
+    if 'imu' in name.lower():
         msg = (
             f'topic {topic!r} has the foreign IMU schema {msgtype!r}; only '
             f'sensor_msgs/msg/Imu (ROS 1 sensor_msgs/Imu) is understood — convert it or pick '
