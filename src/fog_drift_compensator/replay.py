@@ -782,9 +782,21 @@ def write_report(rep: dict, out_dir) -> list[Path]:
     body = {k: v for k, v in rep.items() if not k.startswith('_')}
     files = []
 
+    def clean(o):  # strict JSON: non-finite numbers become null
+        if isinstance(o, float):
+            return o if math.isfinite(o) else None
+        if isinstance(o, dict):
+            return {k: clean(v) for k, v in o.items()}
+        if isinstance(o, (list, tuple)):
+            return [clean(v) for v in o]
+        if isinstance(o, np.generic):
+            return clean(o.item())
+        return o
+
     def save_json(path, obj):
         tmp = path.with_name('.' + path.name + '.tmp')
-        tmp.write_text(json.dumps(obj, indent=2, allow_nan=True) + '\n', encoding='utf-8')
+        tmp.write_text(json.dumps(clean(obj), indent=2, allow_nan=False) + '\n',
+                       encoding='utf-8')
         os.replace(tmp, path)
         files.append(path)
 
