@@ -682,3 +682,23 @@ def test_streaming_tail_after_other_channels_chunk(tmp_path, rng):
     for size in (64, 10_000):
         pieces = list(iter_imu_chunks(bag, '/imu', chunk_size=size))
         assert_array_equal(np.concatenate([p.angular_velocity for p in pieces]), gyro)
+
+
+@pytest.mark.parametrize('mode', ['FILE', 'MESSAGE'])
+def test_compressed_rosbag2(tmp_path, rng, mode):
+    """zstd file/message-compressed rosbag2 (read through rosbags, decoded vectorised)."""
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+
+    data = make_data(rng, n=90)
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    bag = tmp_path / 'z'
+    w = Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP)
+    w.set_compression(getattr(CompressionMode, mode), CompressionFormat.ZSTD)
+    with w:
+        conns = {}
+        for topic, typ, lt, msg in messages(ts, data):
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, typ, typestore=ts)
+            w.write(conns[topic], lt, ts.serialize_cdr(msg, typ))
+    check_contents(read_bag(bag), data)
+    check_contents(read_bag(bag, fast=False), data)
