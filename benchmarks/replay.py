@@ -38,12 +38,11 @@ import numpy as np
 from fog_drift_compensator import compensator as comp_mod
 from fog_drift_compensator.commands.demo import simulate_fog
 from fog_drift_compensator.compensator import Compensator
-from fog_drift_compensator.replay import iter_imu_stream
 from fog_drift_compensator.io.types import ImuArrays, Vector3Arrays
 from fog_drift_compensator.io.writer import McapWriter
-from fog_drift_compensator.replay import stamp_ordered
+from fog_drift_compensator.replay import iter_imu_stream, stamp_ordered
 
-CHUNK = 1 << 17
+CHUNK = 1 << 18
 
 
 def best_of(repeat: int, fn):

@@ -317,6 +317,55 @@ def iter_imu_stream(path, topic: str, chunk_size: int) -> Iterator[ImuArrays]:
         raise r._wrap(path, err) from err
 
 
+class _BackgroundWriter:
+    """Run the output writer's calls in one worker thread, overlapping them with the
+    compensator (the writer packs records with numpy and compresses in its own pool, both
+    mostly outside the GIL). At most ``depth`` batches wait; the first error is re-raised
+    in the caller at the next submit or at close."""
+
+    def __init__(self, writer, depth: int = 2) -> None:
+        import queue
+        import threading
+
+        self.writer = writer
+        self._q: queue.Queue = queue.Queue(maxsize=depth)
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name='fogdc-replay-writer',
+                                        daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while True:
+            job = self._q.get()
+            if job is None:
+                return
+            if self._error is None:
+                try:
+                    for fn, args in job:
+                        fn(*args)
+                except BaseException as err:  # noqa: BLE001 - re-raised in the caller
+                    self._error = err
+
+    def _check(self) -> None:
+        if self._error is not None:
+            raise self._error
+
+    def submit(self, job) -> None:
+        self._check()
+        self._q.put(job)
+
+    def close(self) -> None:
+        self._q.put(None)
+        self._thread.join()
+        self._check()
+        self.writer.close()
+
+    def abort(self) -> None:
+        self._q.put(None)
+        self._thread.join()
+        self.writer.abort()
+
+
 # ------------------------------------------------------------------------------ progress
 class Progress:
     """Progress on stderr: a bar redrawn in place on a tty, plain periodic lines otherwise.
@@ -432,7 +481,7 @@ class ReplayResult:
 
 def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                imu_topic: str | None = None, temperature_topic: str | None = None,
-               collect: bool = False, chunk_size: int = 1 << 17, reorder_window: int = 4096,
+               collect: bool = False, chunk_size: int = 1 << 18, reorder_window: int = 4096,
                progress: Progress | None = None,
                compensator: Compensator | None = None) -> ReplayResult:
     """Run every Imu message of a bag through the Compensator; optionally write the outputs.
@@ -499,11 +548,13 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
     mounting = pf.node_value('mounting')
 
     comp = compensator if compensator is not None else Compensator(cfg)
+    # orientation is only used for Earth-rate removal, i.e. when a latitude is set
+    need_quat = math.isfinite(comp.config.latitude_deg)
     writer = None
     if out_path is not None:
         from fog_drift_compensator.io.writer import McapWriter
 
-        writer = McapWriter(out_path)
+        writer = _BackgroundWriter(McapWriter(out_path))
     out_topic = pf.node_value('output_topic')
     drift_topic = pf.node_value('drift_topic')
     keep: dict[str, list] = {k: [] for k in ('stamp_ns', 'gyro_radps', 'drift_radps',
@@ -522,7 +573,8 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
             ref = None if ref_st is None else hold_last(st, ref_st, ref_val, ref_timeout)
             res = comp.process(t_s, ch.angular_velocity, accel_mps2=ch.linear_acceleration,
                                temperature_degC=temp,
-                               orientation_xyzw=_orientation_of(ch, mounting),
+                               orientation_xyzw=(_orientation_of(ch, mounting) if need_quat
+                                                 else None),
                                reference_radps=ref)
             v = res.valid
             allv = bool(v.all())
@@ -539,12 +591,14 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                     cov[has, 0] += var[0]
                     cov[has, 4] += var[1]
                     cov[has, 8] += var[2]
-                writer.write_imu(out_topic, ImuArrays(
-                    sub.stamp_ns, sub.orientation, corr, sub.linear_acceleration,
-                    sub.orientation_covariance, cov, sub.linear_acceleration_covariance,
-                    sub.frame_id))
-                writer.write_vector3(drift_topic, Vector3Arrays(sub.stamp_ns, drift,
-                                                                frame_id=sub.frame_id))
+                w = writer.writer
+                writer.submit([
+                    (w.write_imu, (out_topic, ImuArrays(
+                        sub.stamp_ns, sub.orientation, corr, sub.linear_acceleration,
+                        sub.orientation_covariance, cov, sub.linear_acceleration_covariance,
+                        sub.frame_id))),
+                    (w.write_vector3, (drift_topic, Vector3Arrays(sub.stamp_ns, drift,
+                                                                  frame_id=sub.frame_id)))])
             if collect:
                 keep['stamp_ns'].append(sub.stamp_ns)
                 keep['gyro_radps'].append(sub.angular_velocity)
