@@ -1,8 +1,8 @@
 # Single-axis rate table, z axis up: +/- rate steps (scale factor and its asymmetry), with a
 # temperature ramp (Shupe term during the ramps) and a 7 Hz dither line.
 description: rate-table steps with a thermal ramp
-rate_hz: 200.0
-duration_s: 360.0
+rate_hz: 100.0
+duration_s: 180.0
 seed: 3
 frame_id: imu_link
 scenario:
@@ -13,21 +13,21 @@ scenario:
   ramp_s: 2.0
   repeat: true
   steps:
-    - {rate_dps: 0.0, duration_s: 30.0}
-    - {rate_dps: 20.0, duration_s: 30.0}
-    - {rate_dps: -20.0, duration_s: 30.0}
-    - {rate_dps: 90.0, duration_s: 30.0}
-    - {rate_dps: -90.0, duration_s: 30.0}
-    - {rate_dps: 0.0, duration_s: 30.0}
+    - {rate_dps: 0.0, duration_s: 15.0}
+    - {rate_dps: 20.0, duration_s: 15.0}
+    - {rate_dps: -20.0, duration_s: 15.0}
+    - {rate_dps: 90.0, duration_s: 15.0}
+    - {rate_dps: -90.0, duration_s: 15.0}
+    - {rate_dps: 0.0, duration_s: 15.0}
 temperature:
   type: ramps
   start_degC: 20.0
   repeat: false
   segments:
-    - {rate_degC_per_min: 0.0, duration_s: 60.0}
-    - {rate_degC_per_min: 2.0, duration_s: 120.0}
-    - {rate_degC_per_min: 0.0, duration_s: 60.0}
-    - {rate_degC_per_min: -2.0, duration_s: 120.0}
+    - {rate_degC_per_min: 0.0, duration_s: 30.0}
+    - {rate_degC_per_min: 2.0, duration_s: 60.0}
+    - {rate_degC_per_min: 0.0, duration_s: 30.0}
+    - {rate_degC_per_min: -2.0, duration_s: 60.0}
 effects:
   all:
     earth_rate: {latitude_deg: 45.0}

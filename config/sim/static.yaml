@@ -3,7 +3,7 @@
 # useful for `fogdc allan`. Lengthen duration_s (e.g. 7200) for long-tau Allan analysis.
 description: static bench, tactical FOG, warm-up and thermal terms
 rate_hz: 100.0
-duration_s: 600.0
+duration_s: 200.0
 seed: 1
 frame_id: imu_link
 scenario:

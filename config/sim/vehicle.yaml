@@ -1,15 +1,15 @@
 # Ground vehicle: stops alternating with drives (turns, speed ramps, pitch/roll vibration),
 # with a magnetometer and a day-like sinusoidal temperature.
 description: vehicle drive with stops, magnetometer on
-rate_hz: 100.0
-duration_s: 420.0
+rate_hz: 50.0
+duration_s: 250.0
 seed: 4
 frame_id: imu_link
 scenario:
   type: vehicle
   yaw_deg: 0.0
-  stop_s: 40.0
-  drive_s: 100.0
+  stop_s: 30.0
+  drive_s: 90.0
   cruise_mps: 12.0
   accel_s: 10.0
   turn_rate_dps: 12.0

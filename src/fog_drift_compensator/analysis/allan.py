@@ -24,9 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
-from scipy.optimize import nnls
-from scipy.special import binom
-from scipy.stats import chi2
+from scipy.special import binom, chdtri
 
 from fog_drift_compensator.errors import ConfigError
 
@@ -296,9 +294,28 @@ def chi2_interval(dev, edf, confidence: float = ONE_SIGMA):
     dev = np.asarray(dev, dtype=np.float64)
     edf = np.asarray(edf, dtype=np.float64)
     p = (1.0 - confidence) / 2.0
-    low = dev * np.sqrt(edf / chi2.ppf(1.0 - p, edf))
-    high = dev * np.sqrt(edf / chi2.ppf(p, edf))
+    # chi2.ppf(q, edf) = chdtri(edf, 1 - q) (inverse survival function; scipy.special only)
+    low = dev * np.sqrt(edf / chdtri(edf, p))
+    high = dev * np.sqrt(edf / chdtri(edf, 1.0 - p))
     return low, high
+
+
+def nnls_small(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Exact non-negative least squares for a few columns: the best of all 2^k supports."""
+    k = a.shape[1]
+    best, best_cost = np.zeros(k), float(np.dot(b, b))
+    for mask in range(1, 1 << k):
+        cols = [j for j in range(k) if mask >> j & 1]
+        sol, *_ = np.linalg.lstsq(a[:, cols], b, rcond=None)
+        if np.any(sol < 0):
+            continue
+        r = b - a[:, cols] @ sol
+        cost = float(np.dot(r, r))
+        if cost < best_cost * (1 - 1e-12):
+            best_cost = cost
+            best = np.zeros(k)
+            best[cols] = sol
+    return best
 
 
 # ---------------------------------------------------------------------------------------------
@@ -474,7 +491,7 @@ def fit_ieee952(result: AllanResult, min_significance: float = 2.0,
         # column scaling for conditioning
         cs = np.linalg.norm(design * w[:, None], axis=0)
         cs[cs == 0] = 1.0
-        sol, _ = nnls(design * w[:, None] / cs, avar * w)
+        sol = nnls_small(design * w[:, None] / cs, avar * w)
         c = sol / cs
         new = design @ c
         if np.all(new > 0):
@@ -563,8 +580,14 @@ def kalibr_imu_yaml(fits: list[Ieee952Fit], rate_hz: float, topic: str) -> str:
     noise = kalibr_gyro_noise(fits)
     lines = ['# Kalibr IMU noise model from fogdc allan (IEEE Std 952 fit of the gyro axes).',
              '# Accelerometer entries are not estimated by fogdc allan: add them before use.']
-    lines += [f'# note: {n}' for n in noise['notes']]
-    lines += [f'gyroscope_noise_density: {noise["gyroscope_noise_density"]:.6e}  # rad/s/sqrt(Hz)',
-              f'gyroscope_random_walk: {noise["gyroscope_random_walk"]:.6e}  # rad/s^2/sqrt(Hz)',
+    lines += [f'# note: {n}' for n in dict.fromkeys(noise['notes'])]
+
+    def fmt(v):
+        return 'null' if v is None else f'{v:.6e}'
+
+    lines += [f'gyroscope_noise_density: {fmt(noise["gyroscope_noise_density"])}'
+              '  # rad/s/sqrt(Hz)',
+              f'gyroscope_random_walk: {fmt(noise["gyroscope_random_walk"])}'
+              '  # rad/s^2/sqrt(Hz)',
               f'rostopic: {topic}', f'update_rate: {rate_hz:.6g}  # Hz', '']
     return '\n'.join(lines)

@@ -187,6 +187,9 @@ class McapWriter:
         except OSError as err:
             raise BagWriteError(f'cannot write {str(self.path)!r}: {err.strerror}') from err
         self._tmp = Path(tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(fd, 0o666 & ~umask)  # mkstemp creates 0600; a bag is a normal file
         self._fh = os.fdopen(fd, 'wb')
         self._pos = 0
         self._closed = False

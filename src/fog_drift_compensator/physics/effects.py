@@ -24,7 +24,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.signal import lfilter
 
 from fog_drift_compensator.errors import ConfigError
 from fog_drift_compensator.sim.context import AXES, SimContext
@@ -189,6 +188,8 @@ def first_order_lag(x: np.ndarray, t_s: np.ndarray, lag_s: float) -> np.ndarray:
     """y' = (x - y)/lag, y(0) = x(0), exact for a piecewise-constant input at the mean step."""
     if lag_s <= 0:
         return x
+    from scipy.signal import lfilter  # lazy: keeps `fogdc --help` fast
+
     dt = float((t_s[-1] - t_s[0]) / (len(t_s) - 1))
     a = 1.0 - np.exp(-dt / lag_s)
     y, _ = lfilter([a], [1.0, -(1.0 - a)], x, zi=np.array([(1.0 - a) * x[0]]))
@@ -298,6 +299,8 @@ def _quant_avar(tau, p):
 
 def _gm_sim(ctx, p, rng, axis):
     """ḃ = −b/T + w, exact discretisation φ = e^{−dt/T}, stationary start."""
+    from scipy.signal import lfilter
+
     n = len(ctx)
     phi = np.exp(-_dt(ctx) / p['tau_s'])
     w = p['sigma_dph'] * np.sqrt(1.0 - phi * phi) * _white(rng, n)

@@ -64,7 +64,7 @@ def _check(section: dict, spec: dict, where: str) -> dict:
     out = {}
     for key, default in spec.items():
         value = section.get(key, default)
-        if value is None and key not in section:
+        if value is None:
             if key in _LIST_KEYS:  # optional list, required by some variants only
                 out[key] = None
                 continue
