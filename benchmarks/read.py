@@ -74,9 +74,7 @@ def main(argv: list[str] | None = None) -> int:
             np.array_equal(got.angular_velocity, imu.angular_velocity)
             and np.array_equal(got.stamp_ns, imu.stamp_ns)
         )
-        t_nocrc, _ = best_of(
-            args.repeat, lambda: read_bag(path, ['/imu/data'], verify_crc=False)
-        )
+        t_nocrc, _ = best_of(args.repeat, lambda: read_bag(path, ['/imu/data'], verify_crc=False))
         t_stream, count = best_of(
             args.repeat, lambda: sum(len(c) for c in iter_imu_chunks(path, '/imu/data'))
         )
