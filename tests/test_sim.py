@@ -236,3 +236,104 @@ def test_load_config_errors(tmp_path):
     bad.write_text('rate_hz: [1, 2\n')
     with pytest.raises(ConfigError, match='YAML'):
         load_config(bad)
+
+
+SMALL = """\
+rate_hz: 100.0
+duration_s: 30.0
+seed: 5
+scenario: {type: rate_table, axis: z, profile: sines,
+           sines: [{amplitude_dps: 20.0, frequency_hz: 0.2}]}
+temperature: {type: sinusoid, amplitude_degC: 3.0, period_s: 20.0}
+magnetometer: true
+effects:
+  all:
+    earth_rate: {latitude_deg: 45.0}
+    constant_bias: {bias_dph: 2.0}
+    angle_random_walk: {arw_deg_rt_h: 0.1}
+    quantization: {q_urad: 0.2}
+    scale_factor: {sf_ppm: 1000.0}
+"""
+
+
+def _run_cli(argv):
+    from fog_drift_compensator.cli import main
+
+    return main(argv)
+
+
+def test_fogdc_simulate_bag(tmp_path, capsys):
+    from fog_drift_compensator.io.reader import read_bag
+
+    cfg = tmp_path / 'small.yaml'
+    cfg.write_text(SMALL)
+    out = tmp_path / 'a.mcap'
+    assert _run_cli(['simulate', str(cfg), '-o', str(out), '--quiet']) == 0
+    bag = read_bag(out)
+    assert bag.topics == {
+        '/imu/data_raw': 'sensor_msgs/msg/Imu',
+        '/imu/temperature': 'sensor_msgs/msg/Temperature',
+        '/imu/mag': 'sensor_msgs/msg/MagneticField',
+        '/truth/angular_velocity': 'geometry_msgs/msg/Vector3Stamped',
+        '/truth/drift': 'geometry_msgs/msg/Vector3Stamped',
+    }
+    imu = bag.imu['/imu/data_raw']
+    truth = bag.vector3['/truth/angular_velocity']
+    drift = bag.vector3['/truth/drift']
+    assert len(imu) == 3000 and imu.frame_id == 'imu_link'
+    assert_array_equal(imu.stamp_ns, truth.stamp_ns)
+    assert imu.stamp_ns[0] == 1_767_225_600 * 10**9
+    assert_array_equal(np.diff(imu.stamp_ns), 10_000_000)
+    # same numbers as the library, in SI
+    ctx, sim = simulate_config(load_config(cfg))
+    dph = 180 / np.pi * 3600
+    assert_allclose(imu.angular_velocity * dph, sim.measured_dph, rtol=1e-15, atol=0)
+    assert_allclose(truth.xyz * dph, sim.true_dph, rtol=1e-15, atol=0)
+    assert_allclose(drift.xyz * dph, sim.drift_dph, rtol=1e-15, atol=0)
+    assert_allclose(imu.linear_acceleration, ctx.accel_g * 9.80665, rtol=1e-15)
+    assert_allclose(imu.orientation, ctx.orientation_xyzw, rtol=0, atol=0)
+    assert_allclose(bag.temperature['/imu/temperature'].value, ctx.temperature_degC)
+    assert_allclose(bag.magnetic_field['/imu/mag'].xyz, ctx.mag_gauss * 1e-4)
+    # measured - truth - drift is the white noise + quantization only
+    noise = (imu.angular_velocity - truth.xyz - drift.xyz) * dph
+    assert_allclose(noise.std(axis=0), 60 * 0.1 * 10.0, rtol=0.15)
+    # truth includes Earth rate: the z axis (up) sees Ω sin φ on top of the table rate
+    table = 20.0 * 3600 * np.sin(2 * np.pi * 0.2 * ctx.t_s)
+    assert_allclose(truth.xyz[:, 2] * dph, table + OMEGA_IE_DPH * np.sin(np.pi / 4),
+                    atol=1e-6)
+    # same config + seed: byte-identical file; --seed changes it
+    out2 = tmp_path / 'b.mcap'
+    assert _run_cli(['simulate', str(cfg), '-o', str(out2), '--quiet']) == 0
+    assert out.read_bytes() == out2.read_bytes()
+    out3 = tmp_path / 'c.mcap'
+    assert _run_cli(['simulate', str(cfg), '-o', str(out3), '--seed', '6', '--quiet']) == 0
+    assert out.read_bytes() != out3.read_bytes()
+
+
+def test_fogdc_simulate_bad_input(tmp_path, capsys):
+    cfg = tmp_path / 'bad.yaml'
+    cfg.write_text(SMALL.replace('constant_bias', 'constant_bais'))
+    out = tmp_path / 'x.mcap'
+    assert _run_cli(['simulate', str(cfg), '-o', str(out)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith('error:') and 'constant_bais' in err and 'Traceback' not in err
+    assert list(tmp_path.iterdir()) == [cfg]
+    assert _run_cli(['simulate', str(tmp_path / 'none.yaml'), '-o', str(out)]) == 1
+    assert _run_cli(['simulate', str(cfg).replace('bad', 'none'), '-o', str(out),
+                     '--seed', '-3']) == 1
+    assert list(tmp_path.iterdir()) == [cfg]
+
+
+def test_sample_bags_match_their_configs():
+    """bags/sim_<scenario>.mcap are the output of `fogdc simulate config/sim/<scenario>.yaml`."""
+    from fog_drift_compensator.io.reader import read_bag
+
+    bags = Path(__file__).resolve().parents[1] / 'bags'
+    for cfg_file in sorted(CONFIG_DIR.glob('*.yaml')):
+        bag_file = bags / f'sim_{cfg_file.stem}.mcap'
+        assert bag_file.exists(), bag_file
+        assert bag_file.stat().st_size < 5_000_000
+        contents = read_bag(bag_file, ['/imu/data_raw'])
+        _, sim = simulate_config(load_config(cfg_file))
+        got = contents.imu['/imu/data_raw'].angular_velocity * (180 / np.pi * 3600)
+        assert_allclose(got, sim.measured_dph, rtol=1e-15, atol=0)
