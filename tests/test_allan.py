@@ -248,3 +248,77 @@ def test_kalibr_units():
     doc = yaml.safe_load(text)
     assert_allclose(doc['gyroscope_noise_density'], 0.1 * math.pi / 180 / 60, rtol=1e-6)
     assert doc['rostopic'] == '/imu/data_raw' and doc['update_rate'] == 400
+
+
+def _bag_with_rates(path, rng, n=60_000, rate_hz=100.0):
+    from fog_drift_compensator.io.types import ImuArrays, Vector3Arrays
+    from fog_drift_compensator.io.writer import McapWriter
+
+    stamps = 10**18 + np.arange(n, dtype=np.int64) * int(1e9 / rate_hz)
+    # ARW 0.05 deg/sqrt(h) on all axes, in rad/s on the wire
+    w = 60 * 0.05 * np.sqrt(rate_hz) * rng.standard_normal((n, 3)) / (180 / np.pi * 3600)
+    with McapWriter(path) as writer:
+        writer.write_imu('/imu/data_raw', ImuArrays(stamps, np.tile([0, 0, 0, 1.0], (n, 1)), w,
+                                                    np.tile([0, 0, 9.8], (n, 1))))
+        writer.write_vector3('/truth/drift', Vector3Arrays(stamps, w * 0.5))
+    return w * (180 / np.pi * 3600)
+
+
+def test_fogdc_allan_outputs(tmp_path, rng, capsys):
+    import json
+
+    import yaml
+
+    from fog_drift_compensator.cli import main
+
+    bag = tmp_path / 'in.mcap'
+    w = _bag_with_rates(bag, rng)
+    out = tmp_path / 'a.json'
+    png = tmp_path / 'a.png'
+    kal = tmp_path / 'imu.yaml'
+    assert main(['allan', str(bag), '--json', str(out), '--plot', str(png),
+                 '--kalibr-yaml', str(kal)]) == 0
+    doc = json.loads(out.read_text())
+    assert set(doc) == {'rate_hz', 'axes'}
+    assert_allclose(doc['rate_hz'], 100.0, rtol=1e-12)
+    assert set(doc['axes']) == {'x', 'y', 'z'}
+    for i, axis in enumerate('xyz'):
+        ax = doc['axes'][axis]
+        assert set(ax) == {'tau_s', 'adev_dph', 'ci_low_dph', 'ci_high_dph', 'fit'}
+        ref = allan_deviation(w[:, i], 100.0)
+        assert_allclose(ax['tau_s'], ref.tau_s)
+        assert_allclose(ax['adev_dph'], ref.adev, rtol=1e-12)
+        assert_allclose(ax['ci_low_dph'], ref.ci_low, rtol=1e-12)
+        terms = ax['fit']['terms']
+        assert set(terms) == {'q_urad', 'arw_deg_rt_h', 'bi_dph', 'rrw_dph_rt_h',
+                              'ramp_dph_per_h'}
+        assert_allclose(terms['arw_deg_rt_h']['value'], 0.05, rtol=0.05)
+        assert terms['rrw_dph_rt_h']['value'] is None and terms['rrw_dph_rt_h']['reason']
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    kalibr = yaml.safe_load(kal.read_text())
+    assert_allclose(kalibr['gyroscope_noise_density'], 0.05 * math.pi / 180 / 60, rtol=0.06)
+    assert kalibr['gyroscope_random_walk'] > 0 and kalibr['update_rate'] == 100
+    # --taus and --topic
+    out2 = tmp_path / 'b.json'
+    assert main(['allan', str(bag), '--json', str(out2), '--taus', '7',
+                 '--topic', '/truth/drift']) == 0
+    doc2 = json.loads(out2.read_text())
+    assert len(doc2['axes']['x']['tau_s']) == 7
+    assert_allclose(doc2['axes']['x']['adev_dph'][0], 0.5 * doc['axes']['x']['adev_dph'][0],
+                    rtol=1e-9)
+
+
+def test_fogdc_allan_bad_input(tmp_path, rng, capsys):
+    from fog_drift_compensator.cli import main
+
+    bag = tmp_path / 'in.mcap'
+    _bag_with_rates(bag, rng, n=1000)
+    out = tmp_path / 'a.json'
+    assert main(['allan', str(bag), '--json', str(out), '--topic', '/nope']) == 1
+    err = capsys.readouterr().err
+    assert err.startswith('error:') and '/nope' in err and 'Traceback' not in err
+    assert main(['allan', str(tmp_path / 'missing.mcap'), '--json', str(out)]) == 1
+    with pytest.raises(SystemExit) as exc:
+        main(['allan', str(bag), '--json', str(out), '--taus', 'weekly'])
+    assert exc.value.code == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['in.mcap']
