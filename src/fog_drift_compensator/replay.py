@@ -630,46 +630,31 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
 
 
 # ------------------------------------------------------------------------------ analysis
-def allan_deviation(x, rate_hz: float, taus_per_decade: int = 8):
-    """Overlapping Allan deviation of a rate series (IEEE Std 952-1997, Annex C, eq. C.4).
+def allan_deviation(x, rate_hz: float, taus='octave'):
+    """Overlapping Allan deviation of a rate series per column (IEEE Std 952-1997, Annex C,
+    eq. C.5), from :func:`fog_drift_compensator.analysis.allan.allan_deviation`.
 
-    Uses ``analysis.allan`` when available; this fallback evaluates the overlapping
-    estimator sigma^2(tau) = 1 / (2 tau^2 (M - 2m)) sum (theta_{k+2m} - 2 theta_{k+m} +
-    theta_k)^2 on the integrated angle theta, for log-spaced cluster sizes m.
+    Parameters
+    ----------
+    x : (N,) or (N, k) rate samples, any unit.
+    rate_hz : sample rate, Hz.
 
     Returns
     -------
-    (tau_s, adev) : (K,) s and (K, ...) in the units of ``x``.
+    (tau_s, adev, ci_low, ci_high) : (K,) s and (K, k) in the units of ``x`` (1-sigma
+    chi-square intervals).
     """
-    try:
-        from fog_drift_compensator.analysis import allan as _allan  # lands with the simulator
+    from fog_drift_compensator.analysis.allan import allan_deviation as _adev
 
-        fn = getattr(_allan, 'overlapping_adev', None) or getattr(_allan, 'adev', None)
-    except ImportError:
-        fn = None
     x = np.asarray(x, dtype=np.float64)
-    if fn is not None:
-        try:
-            res = fn(x, rate_hz)
-            tau = np.asarray(getattr(res, 'tau_s', res[0]))
-            dev = np.asarray(getattr(res, 'adev', res[1]))
-            return tau, dev
-        except Exception:  # noqa: BLE001 - API still moving; fall back to the estimator here
-            pass
-    n = x.shape[0]
-    tau0 = 1.0 / rate_hz
-    theta = np.concatenate([np.zeros((1,) + x.shape[1:]), np.cumsum(x, axis=0)]) * tau0
-    m_max = max(1, (n - 1) // 2)
-    ms = np.unique(np.round(np.logspace(0, np.log10(m_max),
-                                        max(2, int(np.log10(m_max) * taus_per_decade) + 1))
-                            ).astype(np.int64))
-    ms = ms[(ms >= 1) & (ms <= m_max)]
-    out = []
-    for m in ms:
-        d = theta[2 * m:] - 2.0 * theta[m:-m] + theta[:-2 * m]
-        tau = m * tau0
-        out.append(np.sqrt(np.mean(d * d, axis=0) / (2.0 * tau * tau)))
-    return ms * tau0, np.array(out)
+    cols = x.reshape(x.shape[0], -1)
+    res = [_adev(cols[:, i], rate_hz, taus) for i in range(cols.shape[1])]
+    tau = res[0].tau_s
+    stack = [np.column_stack([getattr(r, f) for r in res]) for f in ('adev', 'ci_low',
+                                                                   'ci_high')]
+    if x.ndim == 1:
+        stack = [v[:, 0] for v in stack]
+    return (tau, *stack)
 
 
 def _rms(x, axis=0):
@@ -746,13 +731,17 @@ def build_report(result: ReplayResult, in_path, truth: dict | None = None) -> di
     if n > 16 and np.isfinite(rate_hz):
         raw_e = gyro - truth_rate if truth_rate is not None else gyro
         cor_e = corr - truth_rate if truth_rate is not None else corr
-        tau, a_raw = allan_deviation(raw_e, rate_hz)
-        _, a_cor = allan_deviation(cor_e, rate_hz)
+        tau, a_raw, lo_raw, hi_raw = allan_deviation(raw_e, rate_hz)
+        _, a_cor, lo_cor, hi_cor = allan_deviation(cor_e, rate_hz)
         rep['allan'] = {
             'of': 'measured - truth' if truth_rate is not None else 'measured',
             'tau_s': np.asarray(tau).tolist(),
             'raw_adev_dph': (np.asarray(a_raw) * DPH_PER_RADPS).tolist(),
             'corrected_adev_dph': (np.asarray(a_cor) * DPH_PER_RADPS).tolist(),
+            'raw_ci_low_dph': (lo_raw * DPH_PER_RADPS).tolist(),
+            'raw_ci_high_dph': (hi_raw * DPH_PER_RADPS).tolist(),
+            'corrected_ci_low_dph': (lo_cor * DPH_PER_RADPS).tolist(),
+            'corrected_ci_high_dph': (hi_cor * DPH_PER_RADPS).tolist(),
             'raw_bias_instability_dph': (np.min(a_raw, axis=0) * DPH_PER_RADPS).tolist(),
             'corrected_bias_instability_dph': (np.min(a_cor, axis=0) * DPH_PER_RADPS).tolist(),
         }

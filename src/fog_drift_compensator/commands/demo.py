@@ -1,7 +1,9 @@
 """``fogdc demo``: simulate a FOG recording, replay it through the compensator, summarise.
 
-Uses the project's simulator when it provides a scenario API; until then (and as the
-reference the benchmarks use) a self-contained numpy FOG model, :func:`simulate_fog`:
+:func:`simulate_recording` uses the project's simulator (``sim.config.simulate_config``)
+on an embedded config per scenario (:func:`sim_config`, PHYSICS.md effect ids); if the
+simulator cannot be imported it falls back to a self-contained numpy FOG model,
+:func:`simulate_fog`:
 
 per axis, drift (deg/h) = turn-on bias b0 + warm-up transient A (1 - exp(-t / tau_w))
 + temperature sensitivity k_T (T - 25 degC) + temperature-rate sensitivity
@@ -109,6 +111,77 @@ def simulate_fog(scenario: str = 'thermal_ramp', duration_s: float = 1800.0,
     }
 
 
+def sim_config(scenario: str = 'thermal_ramp', duration_s: float = 1800.0,
+               rate_hz: float = 100.0, seed: int = 0) -> dict:
+    """Embedded simulator config (``config/sim/README.md`` format) of a demo scenario.
+
+    A tactical FOG: per-axis constant bias, warm-up transient, temperature and
+    temperature-rate sensitivities, bias instability, a slow ramp and angle random walk.
+    No Earth rate (the compensator runs without a latitude in the demo). 'static': near
+    constant temperature; 'thermal_ramp': 20 -> 45 degC at 1.25 degC/min, then held;
+    'vehicle': drives with stops while warming up 20 -> 35 degC.
+    """
+    from fog_drift_compensator.errors import ConfigError
+
+    if scenario not in SCENARIOS:
+        raise ConfigError(f'scenario must be one of {SCENARIOS}, got {scenario!r}')
+    temperature = {
+        'static': {'type': 'sinusoid', 'mean_degC': 25.0, 'amplitude_degC': 0.3,
+                   'period_s': 900.0},
+        'thermal_ramp': {'type': 'ramps', 'start_degC': 20.0,
+                         'segments': [{'rate_degC_per_min': 1.25, 'duration_s': 1200.0}]},
+        'vehicle': {'type': 'warmup', 'start_degC': 20.0, 'final_degC': 35.0,
+                    'tau_s': 900.0},
+    }[scenario]
+    motion = ({'type': 'vehicle', 'stop_s': 60.0, 'drive_s': 120.0} if scenario == 'vehicle'
+              else {'type': 'static'})
+    effects = {
+        'all': {
+            'angle_random_walk': {'arw_deg_rt_h': 0.02},
+            'bias_instability': {'bi_dph': 0.3},
+            'warmup_transient': {'amplitude_dph': 2.0, 'tau_s': 300.0},
+            'temperature_bias': {'coef_dph_per_degC': 0.1},
+            'thermal_gradient_bias': {'coef_dph_per_degC_per_min': 1.0},
+            'rate_ramp': {'ramp_dph_per_h': 0.5},
+        },
+        'x': {'constant_bias': {'bias_dph': 3.0}},
+        'y': {'constant_bias': {'bias_dph': -2.0}},
+        'z': {'constant_bias': {'bias_dph': 4.0}},
+    }
+    if scenario == 'vehicle':
+        effects['all']['scale_factor'] = {'sf_ppm': 100.0}
+        effects['all']['g_sensitivity'] = {'coef_dph_per_g': 0.1}
+    return {'description': f'fogdc demo: {scenario}', 'rate_hz': float(rate_hz),
+            'duration_s': float(duration_s), 'seed': int(seed), 'frame_id': 'imu',
+            'scenario': motion, 'temperature': temperature, 'effects': effects}
+
+
+def simulate_recording(scenario: str = 'thermal_ramp', duration_s: float = 1800.0,
+                       rate_hz: float = 100.0, seed: int = 0) -> dict:
+    """A demo recording as :func:`simulate_fog`'s dict, from the project simulator when it
+    is importable (key ``'source'`` says which model made it)."""
+    import numpy as np
+
+    try:
+        from fog_drift_compensator.sim.config import simulate_config
+    except ImportError:
+        rec = simulate_fog(scenario, duration_s, rate_hz, rng=np.random.default_rng(seed))
+        rec['source'] = 'commands.demo.simulate_fog (fallback)'
+        return rec
+    from fog_drift_compensator.frames import DPH_PER_RADPS
+
+    ctx, out = simulate_config(sim_config(scenario, duration_s, rate_hz, seed))
+    still = ~np.any(ctx.true_rate_dph != 0.0, axis=1)
+    return {
+        't_s': ctx.t_s, 'gyro_radps': out.measured_dph / DPH_PER_RADPS,
+        'truth_rate_radps': out.true_dph / DPH_PER_RADPS,
+        'truth_drift_radps': out.drift_dph / DPH_PER_RADPS,
+        'accel_mps2': ctx.accel_g * 9.80665, 'temperature_degC': ctx.temperature_degC,
+        'orientation_xyzw': ctx.orientation_xyzw, 'stationary': still,
+        'rate_hz': float(rate_hz), 'source': 'sim.config.simulate_config',
+    }
+
+
 def write_fog_bag(path, rec: dict, t0_s: float = 1.7e9, temperature_rate_hz: float = 1.0,
                   frame_id: str = 'imu') -> None:
     """Write a :func:`simulate_fog` recording as MCAP: ``/imu/data_raw``,
@@ -170,7 +243,7 @@ def run(args: argparse.Namespace) -> int:
     if not (10.0 <= args.duration <= 86400.0):
         raise ConfigError(f'--duration must be in [10, 86400] s, got {args.duration}')
     t0 = time.perf_counter()
-    rec = simulate_fog(args.scenario, args.duration, rng=np.random.default_rng(args.seed))
+    rec = simulate_recording(args.scenario, args.duration, 100.0, args.seed)
     with tempfile.TemporaryDirectory(prefix='fogdc-demo-') as d:
         bag = os.path.join(d, 'demo.mcap')
         write_fog_bag(bag, rec)
@@ -180,7 +253,8 @@ def run(args: argparse.Namespace) -> int:
     if args.report:
         write_report(rep, args.report)
     print(f'fogdc demo: simulated {args.scenario} FOG, {args.duration:.0f} s at '
-          f'{rec["rate_hz"]:.0f} Hz, replayed through the compensator (defaults)')
+          f'{rec["rate_hz"]:.0f} Hz ({rec["source"]}), replayed through the compensator '
+          '(defaults)')
     print(summary_table(rep))
     dr = rep['drift_rms_error_dph']
     he = rep['heading_error']
