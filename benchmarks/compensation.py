@@ -8,9 +8,9 @@ temperature — exactly what ``fogdc replay`` feeds it; defaults, or ``--params 
 
 Recordings:
 
-- simulated, 1800 s at 100 Hz, seeds fixed (``commands.demo.simulate_fog``: static,
-  thermal_ramp 20 -> 45 degC, vehicle with stops while warming up). config/sim scenarios
-  are used instead when the simulator provides them (not yet at the time of writing).
+- simulated, 1800 s at 100 Hz, seeds fixed, by the project simulator on the embedded
+  configs of ``commands.demo.sim_config`` (PHYSICS.md effects; static, thermal_ramp
+  20 -> 45 degC, vehicle with stops while warming up; no Earth rate).
 - BROAD trials in /work/shared/data/broad (Laidig, Caruso, Cereatti, Seel, Data 2021,
   6(7), 72, CC BY 4.0; recorded by Kai Brands, converted by Daniel Laidig), loaded with
   ``io.convert.read_broad``; no temperature topic.
@@ -46,18 +46,38 @@ import json
 import os
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 from numba import njit
 
 from fog_drift_compensator.baselines import BASELINES, PEERS
-from fog_drift_compensator.commands.demo import simulate_fog
+from fog_drift_compensator.commands.demo import simulate_recording
 from fog_drift_compensator.compensator import Compensator
 from fog_drift_compensator.frames import DPH_PER_RADPS
 from fog_drift_compensator.replay import load_params
 
 BROAD_DIR = '/work/shared/data/broad'
+
+#: Sensor-grade settings per group. Rest detectors must match the sensor: the defaults
+#: (gyro |mean| < 0.02 rad/s = 4100 deg/h, MEMS-like) accept the slow phases of a drive as
+#: rest for a FOG. Simulated FOG (ARW 0.02 deg/sqrt(h): 12 deg/h per sample at 100 Hz):
+#: std < 2e-4 rad/s, |mean| < 1e-4 rad/s (21 deg/h), for the compensator and the own
+#: rest-based baselines alike; the peers are run twice, at their defaults and with their
+#: rest thresholds scaled the same way (VQF restThGyr, Fusion stationary_threshold, deg/s).
+#: BROAD (MEMS, biases 0.1-0.25 deg/s): the defaults, except the compensator's drift
+#: plausibility bound drift_max_radps (default 0.01 rad/s), raised to 0.05 rad/s: at the
+#: default no sample of trials 01, 04 and 26 is ever trained on.
+PROFILES = {
+    'simulated': {
+        'compensator': {'stationary_gyro_std_radps': 2e-4, 'stationary_gyro_max_radps': 1e-4},
+        'detector': {'gyro_std_radps': 2e-4, 'gyro_max_radps': 1e-4},
+        'vqf_tuned': {'restThGyr': 0.02},
+        'imufusion_bias_tuned': {'stationary_threshold_dps': 0.02},
+    },
+    'broad': {'compensator': {'drift_max_radps': 0.05}, 'detector': None},
+}
 SIM = (('static', 11), ('thermal_ramp', 12), ('vehicle', 13))
 CHUNK = 1 << 17
 
@@ -184,28 +204,41 @@ def score_broad(tr, bias):
     }
 
 
-def methods(include_peers=True):
+def methods(group: str) -> dict:
+    """name -> fn(gyro, rate_hz, accel) with the group's sensor-grade settings."""
+    prof = PROFILES[group]
+    det = prof.get('detector')
     m = dict(BASELINES)
-    if include_peers:
-        m.update(PEERS)
+    if det:
+        m['last_stationary_window'] = partial(BASELINES['last_stationary_window'], detector=det)
+        m['kalman_random_walk'] = partial(BASELINES['kalman_random_walk'], detector=det)
+    m.update(PEERS)
+    if 'vqf_tuned' in prof:
+        m['vqf_tuned'] = partial(PEERS['vqf'], **prof['vqf_tuned'])
+    if 'imufusion_bias_tuned' in prof:
+        m['imufusion_bias_tuned'] = partial(PEERS['imufusion_bias'],
+                                            **prof['imufusion_bias_tuned'])
     return m
 
 
 def run(args) -> dict:
-    cfg = load_params(args.params).config
-    out: dict = {'config': cfg.to_params(), 'simulated': {}, 'broad': {}, 'timing_s': {}}
+    base = load_params(args.params).config
+    cfgs = {g: base.replace(**PROFILES[g]['compensator']) for g in PROFILES}
+    out: dict = {'config': base.to_params(), 'profiles': PROFILES, 'simulated': {},
+                 'broad': {}, 'timing_s': {}}
     dur = 600.0 if args.quick else 1800.0
     for scen, seed in SIM:
-        rec = simulate_fog(scen, dur, 100.0, rng=np.random.default_rng(seed))
+        rec = simulate_recording(scen, dur, 100.0, seed)
+        out.setdefault('simulator', rec['source'])
         res = {}
-        for name, fn in methods().items():
+        for name, fn in methods('simulated').items():
             t0 = time.perf_counter()
             b = fn(rec['gyro_radps'], rec['rate_hz'], rec['accel_mps2'])
             res[name] = score_sim(rec, b)
             out['timing_s'][f'{scen}/{name}'] = round(time.perf_counter() - t0, 3)
         t0 = time.perf_counter()
         b, stats = compensator_bias(rec['t_s'], rec['gyro_radps'], rec['accel_mps2'],
-                                    rec['temperature_degC'], cfg)
+                                    rec['temperature_degC'], cfgs['simulated'])
         res['compensator'] = score_sim(rec, b)
         res['compensator']['stats'] = stats
         out['timing_s'][f'{scen}/compensator'] = round(time.perf_counter() - t0, 3)
@@ -216,10 +249,10 @@ def run(args) -> dict:
     for f in files:
         tr = load_broad(f)
         res = {}
-        for name, fn in methods().items():
+        for name, fn in methods('broad').items():
             b = fn(tr['gyro'], tr['rate_hz'], tr['accel'])
             res[name] = score_broad(tr, b)
-        b, stats = compensator_bias(tr['t_s'], tr['gyro'], tr['accel'], None, cfg)
+        b, stats = compensator_bias(tr['t_s'], tr['gyro'], tr['accel'], None, cfgs['broad'])
         res['compensator'] = score_broad(tr, b)
         res['compensator']['stats'] = stats
         out['broad'][tr['name']] = res
@@ -227,20 +260,24 @@ def run(args) -> dict:
 
 
 def markdown(out: dict, cmd: str) -> str:
-    names = list(next(iter(out['simulated'].values())).keys())
+    def names_of(group):
+        return list(next(iter(out[group].values())).keys())
     lines = ['# Drift compensation: baselines, peers and the compensator', '',
              f'Produced by `{cmd}` (seeded, deterministic). Lower is better everywhere.',
-             'Simulated recordings: 1800 s at 100 Hz from the self-contained FOG model of '
-             '`fogdc demo` (`commands/demo.py::simulate_fog`). BROAD: Laidig, Caruso, '
+             'Simulated recordings: 1800 s at 100 Hz, the project simulator on the embedded '
+             'configs of `fogdc demo` (`commands/demo.py::sim_config`). BROAD: Laidig, Caruso, '
              'Cereatti, Seel, "BROAD — A Benchmark for Robust Inertial Orientation '
              'Estimation", Data 2021, 6(7), 72, CC BY 4.0 (recorded by Kai Brands, converted '
              'by Daniel Laidig); MEMS IMU at 285.7 Hz, optical truth.', '',
-             'Metric definitions: see the docstring of `benchmarks/compensation.py`.', '']
+             'Metric definitions: see the docstring of `benchmarks/compensation.py`. '
+             'Sensor-grade settings (rest-detector thresholds; the BROAD plausibility '
+             'bound): `PROFILES` in the same file, also in the JSON output.', '']
 
     def table(title, group, keys):
         lines.append(f'## {title}')
         lines.append('')
         recs = list(out[group])
+        names = names_of(group)
         for key, label in keys:
             lines.append(f'### {label}')
             lines.append('')
@@ -277,7 +314,9 @@ def verdict(out: dict) -> list[str]:
     """Plain statements: where the compensator does not beat both peers on BROAD."""
     notes = []
     for trial, res in out['broad'].items():
-        for key in ('drift_rms_error_dph', 'heading_error_rms_deg'):
+        for key in ('drift_rms_error_dph', 'drift_rms_error_rest_dph', 'heading_error_end_deg',
+                    'heading_error_rms_deg', 'orientation_error_end_deg',
+                    'orientation_error_rms_deg'):
             c = abs(res['compensator'][key])
             for peer in PEERS:
                 p = abs(res[peer][key])

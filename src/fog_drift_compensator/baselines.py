@@ -168,12 +168,16 @@ def stationary_mask(gyro_radps, accel_mps2=None, window: int = 100,
 
 
 def last_stationary_window(gyro_radps, rate_hz, accel_mps2=None, window_s: float = 1.0,
-                           stationary=None):
-    """Bias = mean gyro of the last trailing window accepted by the rest detector, held."""
+                           stationary=None, detector: dict | None = None):
+    """Bias = mean gyro of the last trailing window accepted by the rest detector, held.
+
+    ``detector``: thresholds for :func:`stationary_mask` (``gyro_std_radps``,
+    ``gyro_max_radps``, ``accel_std_mps2``); ``stationary`` overrides the detector.
+    """
     g, a = _inputs(gyro_radps, accel_mps2)
     m = max(2, int(round(window_s * rate_hz)))
     mean, _, _ = _rolling(g, m)
-    stat = (stationary_mask(g, accel_mps2, m) if stationary is None
+    stat = (stationary_mask(g, accel_mps2, m, **(detector or {})) if stationary is None
             else np.asarray(stationary, bool))
     # index of the last stationary sample at or before k (forward fill)
     last = np.where(stat, np.arange(g.shape[0]), -1)
@@ -201,7 +205,7 @@ def _kalman(g, stat, dt, q, r, p0):
 def kalman_random_walk(gyro_radps, rate_hz, accel_mps2=None, t_s=None,
                        bias_instability_dph: float = 1.0, bias_tau_s: float = 100.0,
                        arw_deg_rt_h: float | None = None, initial_sigma_dph: float = 1.0e4,
-                       stationary=None):
+                       stationary=None, detector: dict | None = None):
     """Per-axis Kalman filter, random-walk bias, measured at rest (see module docstring).
 
     q = B^2 / tau (rad/s)^2/s, the random walk that reaches the bias instability B over
@@ -211,8 +215,8 @@ def kalman_random_walk(gyro_radps, rate_hz, accel_mps2=None, t_s=None,
     g, a = _inputs(gyro_radps, accel_mps2)
     n = g.shape[0]
     d2r = np.deg2rad(1.0) / 3600.0
-    stat = (stationary_mask(g, accel_mps2, max(2, int(round(rate_hz)))) if stationary is None
-            else np.asarray(stationary, bool))
+    stat = (stationary_mask(g, accel_mps2, max(2, int(round(rate_hz))), **(detector or {}))
+            if stationary is None else np.asarray(stationary, bool))
     if arw_deg_rt_h is None:
         idx = np.flatnonzero(stat)
         seg = g[idx[:max(2, int(rate_hz * 10))]] if idx.size > 2 else g[:max(2, int(rate_hz))]
