@@ -89,7 +89,7 @@ def test_streaming_equals_batch_of_each_window_in_its_interior(rng, window, hop,
     idx = np.concatenate([e[1] for e in emitted])
     val = np.concatenate([e[2] for e in emitted])
     assert ends.size > 10
-    for k, ii, vv in zip(ends, idx, val):
+    for k, ii, vv in zip(ends, idx, val, strict=True):
         win = x[k - window + 1:k + 1].T
         ref = denoise(win)
         pos_in = ii - (k - window + 1)

@@ -300,9 +300,9 @@ class Compensator:
         if accel is not None:
             finite &= np.all(np.isfinite(accel), axis=1)
         with np.errstate(invalid='ignore', over='ignore'):
-            in_range = np.all(np.abs(gyro) <= c.max_rate_radps, axis=1)
+            in_range = np.all(np.abs(gyro) < c.max_rate_radps, axis=1)  # saturation too
             if accel is not None:
-                in_range &= np.all(np.abs(accel) <= c.max_accel_mps2, axis=1)
+                in_range &= np.all(np.abs(accel) < c.max_accel_mps2, axis=1)
         in_range |= ~finite  # counted once, as non-finite
         frozen = self._frozen(gyro, finite & in_range)
         valid = finite & in_range & ~frozen

@@ -93,10 +93,11 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
        'Stationary if the std of |accel| over the window is below this, m/s^2.', 0.0, 100.0,
        runtime=True),
     _S('max_rate_radps', 35.0, 'double',
-       'Samples with |gyro| above this (rad/s; 35 = 2000 deg/s) are rejected as out of range.',
+       'Samples with |gyro| at or above this (rad/s; 35 = 2000 deg/s: set the sensor range, so '
+       'saturated samples count) are rejected as out of range.',
        1e-6, 1e6),
     _S('max_accel_mps2', 2000.0, 'double',
-       'Samples with |accel| above this (m/s^2) are rejected as out of range.', 1e-6, 1e9),
+       'Samples with |accel| at or above this (m/s^2) are rejected as out of range.', 1e-6, 1e9),
     _S('frozen_samples', 50, 'integer',
        'Bit-identical consecutive gyro triads before the sensor is declared frozen and its '
        'samples are rejected (0 disables).', 0, 1 << 30),

@@ -196,7 +196,8 @@ class DRLS:
         self.normalised = bool(normalised)
         if self.initial_gain > self.gain_limit:
             raise ConfigError(
-                f'initial_gain ({self.initial_gain}) must not exceed gain_limit ({self.gain_limit})'
+                f'initial_gain ({self.initial_gain}) must not exceed '
+                f'gain_limit ({self.gain_limit})'
             )
         self.reset()
 
