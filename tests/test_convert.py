@@ -438,7 +438,7 @@ def test_metadata_splice_readable_by_mcap_and_rosbags(tmp_path):
 # ------------------------------------------------------------------------------------------
 
 
-def test_fuzz_random_csv_only_configerror(tmp_path):
+def test_fuzz_random_csv_only_configerror(tmp_path, record_property):
     from hypothesis import HealthCheck, given, settings
     from hypothesis import strategies as st
 
@@ -505,6 +505,7 @@ def test_fuzz_random_csv_only_configerror(tmp_path):
 
     check()
     print(f'fuzzed CSV inputs tried: {tried["n"]} (accepted: {tried["ok"]})')
+    record_property('fuzz_inputs_tried', tried['n'])
     assert tried['n'] >= 100
     assert tried['ok'] > 0  # the generator does reach the success path
 

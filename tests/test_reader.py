@@ -495,7 +495,7 @@ def fuzz_base(tmp_path_factory):
     return d, blobs
 
 
-def test_fuzz_damaged_mcap_only_bagreaderror(fuzz_base):
+def test_fuzz_damaged_mcap_only_bagreaderror(fuzz_base, record_property):
     from hypothesis import HealthCheck, given, settings
     from hypothesis import strategies as st
 
@@ -544,6 +544,7 @@ def test_fuzz_damaged_mcap_only_bagreaderror(fuzz_base):
         f'fuzzed MCAP inputs tried: {_FUZZ_TRIED["mcap"]} '
         f'(reader calls that succeeded: {_FUZZ_TRIED["read_ok"]} of {3 * _FUZZ_TRIED["mcap"]})'
     )
+    record_property('fuzz_inputs_tried', _FUZZ_TRIED['mcap'])
     assert _FUZZ_TRIED['mcap'] >= 100
 
 
