@@ -196,6 +196,7 @@ class McapWriter:
         self._schemas: dict[str, tuple[int, bytes]] = {}  # msgtype -> (id, record)
         self._channels: dict[str, tuple[int, str, bytes]] = {}  # topic -> (id, type, record)
         self._pending: dict[int, _Pending] = {}
+        self._templates: dict[tuple, np.ndarray] = {}
         self._seq: dict[int, int] = {}
         self._counts: dict[int, int] = {}
         self._chunk_indexes: list[bytes] = []
@@ -313,7 +314,9 @@ class McapWriter:
             n, rec = part.shape
             offsets.append(base + rec * np.arange(n, dtype=np.uint64))
             base += n * rec
-        records = b''.join(p.tobytes() for p in pend.parts)
+        # zero-copy for one contiguous part: the record arrays are never modified once queued
+        flat = pend.parts[0] if len(pend.parts) == 1 else np.concatenate(pend.parts)
+        records = np.ascontiguousarray(flat).reshape(-1).data
         self._write_chunk(cid, records, np.concatenate(offsets), np.concatenate(pend.times))
         self._pending[cid] = _Pending()
 
@@ -354,22 +357,28 @@ class McapWriter:
         if np.any(stamp_ns < 0):
             raise BagWriteError(f'{topic}: negative stamps cannot be written')
         values = np.concatenate(blocks, axis=1) if len(blocks) > 1 else blocks[0]
-        dtype, payload = cdr_fixed_dtype(frame_id, values.shape[1])
-        rec = np.zeros(n, dtype=dtype)
-        rec['op'] = _OP_MESSAGE
-        rec['length'] = dtype.itemsize - 9
-        rec['channel'] = cid
+        dtype, _ = cdr_fixed_dtype(frame_id, values.shape[1])
+        key = (cid, frame_id, values.shape[1])
+        template = self._templates.get(key)
+        if template is None:  # constant part of every record of this channel
+            template = np.zeros(1, dtype=dtype)
+            template['op'] = _OP_MESSAGE
+            template['length'] = dtype.itemsize - 9
+            template['channel'] = cid
+            template['encap'] = np.void(b'\x00\x01\x00\x00')
+            name = frame_id.encode('utf-8')
+            template['str_len'] = len(name) + 1
+            frame_len = dtype.fields['frame'][0].itemsize
+            template['frame'] = np.void(name + b'\x00' * (frame_len - len(name)))
+            self._templates[key] = template
+        rec = np.empty(n, dtype=dtype)
+        rec[...] = template[0]
         seq0 = self._seq[cid]
         rec['sequence'] = (seq0 + np.arange(n, dtype=np.uint64)) & 0xFFFFFFFF
         rec['log_time'] = stamp_ns
         rec['publish_time'] = stamp_ns
-        rec['encap'] = np.void(b'\x00\x01\x00\x00')
         rec['sec'] = stamp_ns // 1_000_000_000
         rec['nanosec'] = stamp_ns % 1_000_000_000
-        name = frame_id.encode('utf-8')
-        rec['str_len'] = len(name) + 1
-        frame_len = dtype.fields['frame'][0].itemsize
-        rec['frame'] = np.void(name + b'\x00' * (frame_len - len(name)))
         rec['values'] = values
         self._seq[cid] = seq0 + n
         self._counts[cid] += n

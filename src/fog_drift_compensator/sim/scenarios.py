@@ -75,7 +75,9 @@ def _build(t, yaw, pitch, roll, dyaw, dpitch, droll, acc_enu, mag_enu) -> SimCon
     mag = None
     if mag_enu is not None:
         mag = np.einsum('nji,j->ni', r, np.asarray(mag_enu, dtype=np.float64))
-    return SimContext(t, np.rad2deg(w_radps) * DPH_PER_DPS, q, np.zeros(n), accel, mag)
+    ctx = SimContext(t, np.rad2deg(w_radps) * DPH_PER_DPS, q, np.zeros(n), accel, mag)
+    ctx._cache['rotation'] = (id(ctx.orientation_xyzw), r)  # computed once
+    return ctx
 
 
 def _time_base(rate_hz: float, duration_s: float) -> np.ndarray:
