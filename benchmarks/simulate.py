@@ -20,8 +20,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from fog_drift_compensator.commands.simulate import write_simulation
 from fog_drift_compensator.sim.config import simulate_config, validate_config
 
