@@ -271,3 +271,21 @@ def test_progress_plain_lines():
     lines = s.getvalue().splitlines()
     assert len(lines) == 5 and '\r' not in s.getvalue()
     assert '1000/1000' in lines[-1]
+
+
+def test_strapdown_heading_error():
+    from fog_drift_compensator.replay import heading_error_deg, strapdown
+
+    n = 1000
+    dt = np.full(n, 0.01)
+    dt[0] = 0.0
+    w = np.tile([0.0, 0.0, 0.1], (n, 1))
+    q = strapdown([0.0, 0.0, 0.0, 1.0], w, dt)
+    np.testing.assert_allclose(2 * np.arctan2(q[-1, 2], q[-1, 3]), 0.1 * 9.99, rtol=1e-12)
+    # a constant 1e-3 rad/s error about the vertical: heading error = 1e-3 t, also when the
+    # sensor is mounted on its side (body y vertical)
+    for q0, axis in (([0.0, 0.0, 0.0, 1.0], 2), ([np.sin(np.pi / 4), 0, 0, np.cos(np.pi / 4)], 1)):
+        e = np.zeros((n, 3))
+        e[:, axis] = 1e-3
+        h = heading_error_deg(strapdown(q0, w * 0 + e, dt), strapdown(q0, w * 0, dt))
+        np.testing.assert_allclose(h[-1], np.rad2deg(1e-3 * 9.99), rtol=1e-9)

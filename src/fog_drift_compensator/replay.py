@@ -41,6 +41,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
 from fog_drift_compensator.compensator import Compensator, CompensatorConfig
 from fog_drift_compensator.errors import BagReadError, ConfigError, FogDriftError
@@ -55,9 +56,11 @@ __all__ = [
     'ReplayResult',
     'allan_deviation',
     'build_report',
+    'heading_error_deg',
     'hold_last',
     'load_params',
     'replay_bag',
+    'strapdown',
     'write_report',
 ]
 
@@ -477,6 +480,7 @@ class ReplayResult:
     imu_topic: str = ''
     temperature_topic: str = ''
     warnings: list = field(default_factory=list)
+    first_orientation_xyzw: np.ndarray | None = None
 
 
 def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
@@ -561,11 +565,15 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                                              'corrected_radps', 'temperature_degC',
                                              'training')}
     n_in = n_valid = 0
+    q_first = None
     t0 = time.perf_counter()
     try:
         for ch in stamp_ordered(iter_imu_stream(in_path, imu_topic, chunk_size),
                                 reorder_window):
             n = len(ch)
+            if n_in == 0:
+                q = _orientation_of(_take(ch, slice(0, 1)), mounting)[0]
+                q_first = q if np.all(np.isfinite(q)) else None
             n_in += n
             st = ch.stamp_ns
             t_s = st * 1e-9
@@ -626,7 +634,7 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
         series = {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in keep.items()}
     return ReplayResult(n_in, n_valid, comp.stats, cfg, elapsed,
                         comp.training_residual_radps.copy(), series, dict(topics), imu_topic,
-                        temperature_topic or '', notes)
+                        temperature_topic or '', notes, q_first)
 
 
 # ------------------------------------------------------------------------------ analysis
@@ -655,6 +663,54 @@ def allan_deviation(x, rate_hz: float, taus='octave'):
     if x.ndim == 1:
         stack = [v[:, 0] for v in stack]
     return (tau, *stack)
+
+
+@njit(cache=True)
+def _strapdown(q0, w, dt):
+    n = w.shape[0]
+    q = np.empty((n, 4))
+    x, y, z, s = q0[0], q0[1], q0[2], q0[3]
+    for k in range(n):
+        ax, ay, az = w[k, 0] * dt[k], w[k, 1] * dt[k], w[k, 2] * dt[k]
+        th = np.sqrt(ax * ax + ay * ay + az * az)
+        if th > 1e-12:
+            f = np.sin(0.5 * th) / th
+            c = np.cos(0.5 * th)
+        else:
+            f, c = 0.5, 1.0
+        bx, by, bz = ax * f, ay * f, az * f
+        # q <- q (x) dq, Hamilton product, [x, y, z, w]
+        nx = s * bx + x * c + y * bz - z * by
+        ny = s * by - x * bz + y * c + z * bx
+        nz = s * bz + x * by - y * bx + z * c
+        ns = s * c - x * bx - y * by - z * bz
+        nn = np.sqrt(nx * nx + ny * ny + nz * nz + ns * ns)
+        x, y, z, s = nx / nn, ny / nn, nz / nn, ns / nn
+        q[k, 0], q[k, 1], q[k, 2], q[k, 3] = x, y, z, s
+    return q
+
+
+def strapdown(q0_xyzw, rate_radps, dt_s) -> np.ndarray:
+    """Gyro-only attitude integration q(k) = q(k-1) (x) exp(omega(k) dt(k) / 2).
+
+    q0_xyzw : (4,) sensor->navigation start orientation; rate_radps : (N, 3) body rates;
+    dt_s : (N,) step to each sample (0 for the first). Returns (N, 4) [x, y, z, w].
+    """
+    return _strapdown(np.asarray(q0_xyzw, dtype=np.float64),
+                      np.ascontiguousarray(rate_radps, dtype=np.float64),
+                      np.ascontiguousarray(dt_s, dtype=np.float64))
+
+
+def heading_error_deg(q_est_xyzw, q_true_xyzw) -> np.ndarray:
+    """Heading error: the twist about the vertical (navigation z) of the error rotation
+    q_est (x) q_true^-1, 2 atan2(q_z, q_w), wrapped to [-180, 180) deg."""
+    a, b = np.asarray(q_est_xyzw), np.asarray(q_true_xyzw)
+    x1, y1, z1, w1 = a.T
+    x2, y2, z2, w2 = -b[:, 0], -b[:, 1], -b[:, 2], b[:, 3]
+    w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
+    z = w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2
+    h = np.rad2deg(2.0 * np.arctan2(z, w))
+    return (h + 180.0) % 360.0 - 180.0
 
 
 def _rms(x, axis=0):
@@ -762,19 +818,26 @@ def build_report(result: ReplayResult, in_path, truth: dict | None = None) -> di
             'corrected': (_rms(cor_err[sel2]) * DPH_PER_RADPS).tolist(),
         }
     if truth_rate is not None or truth_drift is not None:
-        # heading error: integral of the z-rate error (z up, small angles), deg
-        if truth_rate is not None:
-            ez_raw = gyro[:, 2] - truth_rate[:, 2]
-            ez_cor = corr[:, 2] - truth_rate[:, 2]
-        else:
-            ez_raw = truth_drift[:, 2]
-            ez_cor = truth_drift[:, 2] - drift[:, 2]
         dts = np.concatenate([[0.0], dt])
-        h_raw = np.rad2deg(np.cumsum(ez_raw * dts))
-        h_cor = np.rad2deg(np.cumsum(ez_cor * dts))
+        if truth_rate is not None:
+            # gyro-only strapdown of the measured / corrected rates and of the true rate from
+            # the same start; error rotation in the navigation frame, twist about the vertical
+            q0 = result.first_orientation_xyzw
+            how = ('strapdown of the rates vs of /truth/angular_velocity from '
+                   + ('the first Imu orientation' if q0 is not None
+                      else 'identity (initial z axis taken as vertical)')
+                   + '; heading error = twist of the error rotation about the vertical')
+            q0 = np.array([0.0, 0.0, 0.0, 1.0]) if q0 is None else q0
+            q_true = strapdown(q0, truth_rate, dts)
+            h_raw = heading_error_deg(strapdown(q0, gyro, dts), q_true)
+            h_cor = heading_error_deg(strapdown(q0, corr, dts), q_true)
+        else:
+            how = 'integral of the z-axis drift error (z vertical, small angles)'
+            h_raw = np.rad2deg(np.cumsum(truth_drift[:, 2] * dts))
+            h_cor = np.rad2deg(np.cumsum((truth_drift[:, 2] - drift[:, 2]) * dts))
         k = max(1, n // 2000)
         rep['heading_error'] = {
-            'how': 'integral of the z-axis rate error (z vertical, small angles)',
+            'how': how,
             'end_raw_deg': float(h_raw[-1]),
             'end_corrected_deg': float(h_cor[-1]),
             't_s': t[::k].tolist(),
