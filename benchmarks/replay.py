@@ -154,7 +154,8 @@ def main(argv: list[str] | None = None) -> int:
         t_rosbags, k_rosbags = best_of(args.repeat, rosbags_raw)
 
         def read_only():
-            return list(stamp_ordered(iter_imu_stream(bag, '/imu/data_raw', CHUNK)))
+            return list(stamp_ordered(iter_imu_stream(bag, '/imu/data_raw', CHUNK), 4096,
+                                      CHUNK))
 
         t_read, chunks = best_of(args.repeat, read_only)
         from fog_drift_compensator.io.reader import read_bag

@@ -240,18 +240,29 @@ def _cat(parts: list[ImuArrays]) -> ImuArrays:
                      parts[0].frame_id, c('log_time_ns'))
 
 
-def stamp_ordered(chunks, reorder_window: int = 4096) -> Iterator[ImuArrays]:
+def stamp_ordered(chunks, reorder_window: int = 4096, batch: int = 1) -> Iterator[ImuArrays]:
     """Re-sort a stream of Imu chunks by header stamp with a bounded buffer.
 
     The last ``reorder_window`` messages (in stamp order) of what has been seen are held back
     until the next chunk arrives, so a message at most that many messages late is put in
-    its stamp place. The sort is stable (equal stamps keep arrival order).
+    its stamp place. The sort is stable (equal stamps keep arrival order). Pieces are
+    coalesced so that every yielded batch but the first and last holds at least ``batch``
+    messages
+    (the reader yields one MCAP chunk, ~10^4 messages, at a time; fewer, larger compensator
+    calls are cheaper). Memory: at most ``batch + reorder_window`` + one reader piece.
     """
     held: ImuArrays | None = None
+    pending: list[ImuArrays] = []
+    n_pending = 0
     for ch in chunks:
         if len(ch) == 0:
             continue
-        cur = ch if held is None else _cat([held, ch])
+        pending.append(ch)
+        n_pending += len(ch)
+        if n_pending < batch:
+            continue
+        cur = _cat(([held] if held is not None else []) + pending)
+        pending, n_pending = [], 0
         st = cur.stamp_ns
         if st.shape[0] > 1 and np.any(st[1:] < st[:-1]):
             cur = _take(cur, np.argsort(st, kind='stable'))
@@ -260,8 +271,14 @@ def stamp_ordered(chunks, reorder_window: int = 4096) -> Iterator[ImuArrays]:
         if cut:
             yield _take(cur, slice(0, cut))
         held = _take(cur, slice(cut, n))
-    if held is not None and len(held):
-        yield held
+    rest = ([held] if held is not None else []) + pending
+    if rest:
+        cur = _cat(rest)
+        st = cur.stamp_ns
+        if st.shape[0] > 1 and np.any(st[1:] < st[:-1]):
+            cur = _take(cur, np.argsort(st, kind='stable'))
+        if len(cur):
+            yield cur
 
 
 def iter_imu_stream(path, topic: str, chunk_size: int) -> Iterator[ImuArrays]:
@@ -569,7 +586,7 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
     t0 = time.perf_counter()
     try:
         for ch in stamp_ordered(iter_imu_stream(in_path, imu_topic, chunk_size),
-                                reorder_window):
+                                reorder_window, chunk_size):
             n = len(ch)
             if n_in == 0:
                 q = _orientation_of(_take(ch, slice(0, 1)), mounting)[0]
