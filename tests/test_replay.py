@@ -41,11 +41,21 @@ def _params_file(tmp_path, extra=None, section='fog_drift_compensator'):
     return p
 
 
-def test_replay_equals_sample_by_sample(small_bag, tmp_path):
+def test_replay_equals_sample_by_sample(small_bag, tmp_path, monkeypatch):
     """The 'one pipeline' guarantee: chunked replay == the node's one-sample calls, exactly."""
     path, _ = small_bag
     pf = load_params(_params_file(tmp_path))
-    res = replay_bag(path, None, params=pf, collect=True, chunk_size=777)
+    calls = []
+    orig = Compensator.process
+
+    def counting(self, *a, **k):
+        calls.append(len(a[0]))
+        return orig(self, *a, **k)
+
+    monkeypatch.setattr(Compensator, 'process', counting)
+    res = replay_bag(path, None, params=pf, collect=True, chunk_size=777, reorder_window=50)
+    monkeypatch.setattr(Compensator, 'process', orig)
+    assert len(calls) >= 3 and sum(calls) == 3000  # several chunks of unequal sizes
     b = read_bag(path)
     imu = b.imu['/imu/data_raw']
     temp = b.temperature['/imu/temperature']
