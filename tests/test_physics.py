@@ -379,3 +379,15 @@ def test_context_rejects_bad_time():
             np.zeros(3),
             np.zeros((3, 3)),
         )
+
+
+def test_rate_ramp_adev_slope_plus_one():
+    ctx = _static(n=20_000, rate_hz=10.0)
+    eff = EFFECTS['rate_ramp']
+    y = eff.simulate(ctx, {'ramp_dph_per_h': 36.0})
+    assert_allclose(y, 36.0 * ctx.t_s / 3600.0, rtol=1e-12)  # linear trend R·t
+    res = allan_deviation(y, 10.0, 'octave')
+    # a pure ramp has AVAR R²τ²/2 exactly (R in deg/h per s)
+    assert_allclose(res.adev ** 2, eff.avar(res.tau_s, {'ramp_dph_per_h': 36.0}), rtol=1e-6)
+    slope = np.polyfit(np.log(res.tau_s), np.log(res.adev), 1)[0]
+    assert_allclose(slope, 1.0, atol=1e-6)
