@@ -204,6 +204,9 @@ def _white(rng, n):
     return rng.standard_normal(n)
 
 
+_FLICKER_CACHE: dict = {}
+
+
 def flicker_noise(n: int, rng: np.random.Generator) -> np.ndarray:
     """Unit flicker (1/f) noise by Kasdin & Walter's fractional-difference filter, α = 1.
 
@@ -213,13 +216,21 @@ def flicker_noise(n: int, rng: np.random.Generator) -> np.ndarray:
     (IEEE Std 952 eq. C.14 with its two-sided PSD B²/(2π f)).
     Kasdin, Proc. IEEE 83(5):802 (1995), eq. 116.
     """
-    k = np.arange(1, n)
-    h = np.empty(n)
-    h[0] = 1.0
-    h[1:] = np.cumprod((0.5 + k - 1.0) / k)
+    from scipy import fft as sfft  # lazy; pocketfft C++ is faster than numpy.fft
+
+    m = sfft.next_fast_len(2 * n, real=True)
+    key = (n, m)
+    spectrum = _FLICKER_CACHE.get(key)
+    if spectrum is None:
+        k = np.arange(1, n)
+        h = np.empty(n)
+        h[0] = 1.0
+        h[1:] = np.cumprod((0.5 + k - 1.0) / k)
+        spectrum = sfft.rfft(h, m)
+        _FLICKER_CACHE.clear()  # one length at a time: bounded memory
+        _FLICKER_CACHE[key] = spectrum
     w = rng.standard_normal(n)
-    m = 1 << int(np.ceil(np.log2(2 * n)))
-    y = np.fft.irfft(np.fft.rfft(w, m) * np.fft.rfft(h, m), m)[:n]
+    y = sfft.irfft(sfft.rfft(w, m) * spectrum, m)[:n]
     return y
 
 
