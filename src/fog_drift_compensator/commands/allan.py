@@ -28,7 +28,8 @@ support it (slope region not reached, not significant).
 
 The rate comes from the angular velocity of sensor_msgs/Imu (rad/s; also
 geometry_msgs/Vector3Stamped such as /truth/drift), converted to deg/h; the sample rate
-from the header stamps (ADEV assumes uniform sampling: gaps are reported).
+from the header stamps (ADEV assumes uniform sampling: gaps are reported). Allan
+analysis characterises a *static* sensor: a warning is printed when the record moves.
 
 JSON: {"rate_hz": ..., "axes": {"x": {"tau_s": [...], "adev_dph": [...],
 "ci_low_dph": [...], "ci_high_dph": [...], "fit": {"terms": {...}, ...}}, "y": ..., "z": ...}}
@@ -138,6 +139,24 @@ def _atomic_write(path: str, write) -> None:
         raise
 
 
+#: 1-s mean rates varying by more than this (deg/h) mean the sensor moved
+MOTION_DPH = 3600.0
+
+
+def _warn_motion(y: np.ndarray, rate_hz: float, axis: str) -> None:
+    """Warn when the record is not static: Allan terms would describe the motion."""
+    block = max(1, int(round(rate_hz)))
+    nb = y.shape[0] // block
+    if nb < 2:
+        return
+    means = y[:nb * block].reshape(nb, block).mean(axis=1)
+    spread = float(np.max(np.abs(means - np.median(means))))
+    if spread > MOTION_DPH:
+        sys.stderr.write(f'warning: axis {axis}: 1-s mean rates vary by {spread / 3600:.3g} '
+                         'deg/s; the record is not static, so the Allan terms describe the '
+                         'motion, not the sensor noise\n')
+
+
 def analyse(stamp_ns: np.ndarray, rate_radps: np.ndarray, taus='octave', path: str = ''
             ) -> tuple[dict, list]:
     """(JSON-ready result, per-axis (AllanResult, Ieee952Fit)) of rates in rad/s."""
@@ -150,6 +169,7 @@ def analyse(stamp_ns: np.ndarray, rate_radps: np.ndarray, taus='octave', path: s
         y = np.asarray(rate_radps[:, i], dtype=np.float64) * DPH_PER_RADPS
         if not np.all(np.isfinite(y)):
             raise BagReadError(f'{path}: non-finite angular rates on axis {axis}')
+        _warn_motion(y, rate_hz, axis)
         res = allan_deviation(y, rate_hz, taus)
         fit = fit_ieee952(res)
         results.append((res, fit))
