@@ -220,13 +220,23 @@ def pair_from_config(real_path, config_path, imu_topic: str | None = None,
     config = load_config(Path(config_path))
     model = _config_model(config)
     ctx, real_rate, has_truth = context_from_bag(real_path, imu_topic)
+    notes = []
+    lat = next((e['earth_rate']['latitude_deg'] for e in model.values() if 'earth_rate' in e),
+               None)
+    if has_truth and lat is not None:
+        # the truth topic is the true inertial rate *including* Earth rate (as fogdc
+        # simulate writes it); the context wants it without, the model adds it back
+        from fog_drift_compensator.physics.effects import earth_rate_sensor_dph
+
+        ctx.true_rate_dph = ctx.true_rate_dph - earth_rate_sensor_dph(ctx, lat)
+        notes.append('true-rate topic taken to include Earth rate; removed at the sim '
+                     f'latitude {lat} deg before simulating')
     rng = np.random.default_rng(seed)
     det, _ = split_model(model)
     out_det = simulate_model(det, ctx, rng)
     out_full = simulate_model(model, ctx, rng)
-    true = np.asarray(ctx.true_rate_dph)
+    true = np.asarray(out_full.true_dph)
     ref = np.asarray(out_det.measured_dph)
-    notes = []
     if not has_truth:
         notes.append('real bag has no true-rate topic: its measured rate stands in for the '
                      'true rate; noise statistics are not compared')
@@ -241,11 +251,8 @@ def pair_from_config(real_path, config_path, imu_topic: str | None = None,
 
 
 def _config_model(config) -> dict:
-    """The ``{axis: {effect: params}}`` model of a loaded sim config."""
-    if isinstance(config, dict):
-        model = config.get('model', config.get('sensor', config))
-    else:
-        model = getattr(config, 'model', None)
+    """The ``{axis: {effect: params}}`` model of a loaded sim config (``effects``)."""
+    model = config.get('effects') if isinstance(config, dict) else None
     if not isinstance(model, dict):
-        raise ConfigError('sim config has no model section {axis: {effect: params}}')
+        raise ConfigError('sim config has no effects section {axis: {effect: params}}')
     return model

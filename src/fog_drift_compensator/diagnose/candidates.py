@@ -115,7 +115,7 @@ def deterministic_candidates(pair: DiagnosisPair, axis: str,
 
     # warmup_transient: A exp(-t / tau), tau on a log grid
     if warmup_taus_s is None:
-        hi = max(60.0, duration / 2.0)
+        hi = max(60.0, duration / 4.0)  # decays to < 2 % within the record
         warmup_taus_s = np.geomspace(min(20.0, hi / 4), hi, 18)
     w0 = sp('warmup_transient')
 

@@ -24,6 +24,7 @@ Per axis:
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -119,10 +120,18 @@ def _fit_fixed(y, x, ar, segs_rel):
     return beta, float(r @ r)
 
 
-def _test_sse(y, x, beta, ar, segs_rel):
+def _test_sse(y, x, beta, ar, test_rows):
+    """Prequential held-out score: the one-step prediction errors of the noise model over
+    the whole record (residual of the train-fitted terms), summed over the test rows only.
+
+    Whitening the whole record (rather than each held-out block alone) keeps the noise
+    model's knowledge of the current level at every block start; restarting the filter at
+    each block would penalise long-memory noise models and favour slow deterministic terms.
+    """
     r = y - (x @ beta if x.shape[1] else 0.0)
-    rw = stats.whiten(r, ar, segs_rel)
-    return float(rw @ rw), int(rw.shape[0])
+    e = stats.whiten_full(r, ar)
+    sel = test_rows[test_rows >= max(ar.order, 1) + 1]
+    return float(e[sel] @ e[sel]), int(sel.shape[0])
 
 
 class _AxisSelector:
@@ -154,32 +163,74 @@ class _AxisSelector:
 
     # ------------------------------------------------------------------ selection
 
+    def noise_model(self) -> stats.ArModel:
+        """The noise model, fitted once on the residual of the *largest* model.
+
+        Every candidate (each at its best nonlinear parameter by least squares) is fitted
+        jointly, and the AR / long-memory noise model is fitted to what none of them
+        explains (feasible GLS, GMWMX-style). Fitted on the residual of the smallest
+        model instead, the noise model would absorb the missing slow effects themselves
+        (a constant offset or a temperature trend looks like random walk) and hide them;
+        re-fitted per candidate, a slow candidate that soaks up long-memory noise would
+        leave a white residual and look significant. One noise model, the same for all
+        comparisons, avoids both.
+        """
+        cols = []
+        for cand in self.cands:
+            if cand.effect == 'rate_ramp':
+                # a linear trend is what a random walk looks like over one record: left in
+                # the noise model's data, so that rate random walk is not taken for a ramp
+                continue
+            best = None
+            for k in range(len(cand.grid)):
+                xc, _ = self.design(cand, k)
+                if xc.shape[1] == 0:
+                    continue
+                coef = np.linalg.lstsq(xc, self.y, rcond=None)[0]
+                r = self.y - xc @ coef
+                sse = float(r @ r)
+                if best is None or sse < best[0]:
+                    best = (sse, xc)
+            if best is not None:
+                cols.append(best[1])
+        x_big = np.hstack(cols) if cols else np.zeros((self.nb, 0))
+        return stats.gls(self.y, x_big, iterations=2).ar
+
     def base_models(self, x0):
         out = []
         for train, test in self.folds.folds:
             ytr, xtr = self.folds.split(self.y, train), self.folds.split(x0, train)
-            fit = stats.gls(ytr, xtr, iterations=2, segments=self.folds.rel[id(train)])
-            sse0, nt = _test_sse(self.folds.split(self.y, test), self.folds.split(x0, test),
-                                 fit.beta, fit.ar, self.folds.rel[id(test)])
-            out.append((fit.ar, sse0, nt))
-        full = stats.gls(self.y, x0, iterations=2)
+            beta, _ = _fit_fixed(ytr, xtr, self.noise, self.folds.rel[id(train)])
+            sse0, nt = _test_sse(self.y, x0, beta, self.noise, self.folds.rows[id(test)])
+            out.append((self.noise, sse0, nt))
+        full = stats.gls(self.y, x0, ar=self.noise)
         return out, full
 
     def score(self, x0, xc, base, full_ar, own_ar=False):
-        """Held-out gain (nats), Wald statistic and p-value of ``xc`` given ``x0``."""
+        """Held-out gain (nats), Wald statistic and p-value of ``xc`` given ``x0``.
+
+        ``own_ar=False``: both models scored with the base noise model (fitted on the
+        residual without the candidate). ``own_ar=True``: the noise model is re-fitted on
+        the residual *with* the candidate and both models are scored with it. The caller
+        keeps the smaller gain: a difference of noise models is never credited to the
+        candidate, and a slow candidate that merely soaks up long-memory noise fails the
+        base-model score.
+        """
         gain = 0.0
         x = np.hstack([x0, xc])
         for (train, test), (ar, sse0, nt) in zip(self.folds.folds, base, strict=False):
             ytr, xtr = self.folds.split(self.y, train), self.folds.split(x, train)
-            rel_tr, rel_te = self.folds.rel[id(train)], self.folds.rel[id(test)]
+            rel_tr = self.folds.rel[id(train)]
+            rows = self.folds.rows[id(test)]
             if own_ar:
                 fit = stats.gls(ytr, xtr, iterations=2, segments=rel_tr)
                 beta, ar_c = fit.beta, fit.ar
+                b0, _ = _fit_fixed(ytr, self.folds.split(x0, train), ar_c, rel_tr)
+                sse0, nt = _test_sse(self.y, x0, b0, ar_c, rows)
             else:
                 beta, _ = _fit_fixed(ytr, xtr, ar, rel_tr)
                 ar_c = ar
-            sse1, _ = _test_sse(self.folds.split(self.y, test), self.folds.split(x, test),
-                                beta, ar_c, rel_te)
+            sse1, _ = _test_sse(self.y, x, beta, ar_c, rows)
             gain += 0.5 * nt * np.log(sse0 / max(sse1, 1e-300))
         if own_ar:
             fit = stats.gls(self.y, x, iterations=2)
@@ -206,6 +257,7 @@ class _AxisSelector:
         nuisance: list[_Term] = []
         not_ident: list[dict] = []
         done: set[str] = set()
+        self.noise = self.noise_model()
         for _ in range(opts.max_terms + 3):
             if len(selected) >= opts.max_terms:
                 break
@@ -224,12 +276,12 @@ class _AxisSelector:
             if not scored:
                 break
             scored.sort(key=lambda s: -s.gain)
-            # re-score the leaders with their own noise model (iterated GLS)
-            for term in scored[:3]:
-                term.gain, term.wald, term.p_value, _ = self.score(
-                    x0, term.xb, base, full.ar, own_ar=True)
             leaders = sorted(scored[:3], key=lambda s: -s.gain)
             best = leaders[0]
+            if os.environ.get('DGDEBUG'):
+                print('round', self.axis, full.ar.describe(),
+                      [(s.cand.key, s.theta, round(s.gain, 1), round(s.wald, 1))
+                       for s in leaders])
             if best.gain < opts.gain_min or best.p_value > opts.p_max:
                 break
             rivals = [s for s in scored if s is not best and s.gain >= opts.gain_min
@@ -429,7 +481,7 @@ def diagnose_axis(pair: DiagnosisPair, axis: str, opts: DiagnoseOptions) -> Axis
                 'value': wald,
                 'p_value': p,
                 'dof': int(k),
-                'noise_model': f'AR({final.ar.order}) on {block_s:.3g} s blocks',
+                'noise_model': f'{final.ar.describe()} on {block_s:.3g} s blocks',
                 'held_out_loglik_gain_nats': term.gain,
             },
             'improvement': {
@@ -443,7 +495,9 @@ def diagnose_axis(pair: DiagnosisPair, axis: str, opts: DiagnoseOptions) -> Axis
         res.plots.setdefault('terms', []).append(
             (term.cand.effect, term.cand.channel, contrib))
     res.compare['held_out_block_residual_rms_dph'] = {'before': rms_none, 'after': rms_all}
-    res.compare['noise_model'] = {'ar_order': final.ar.order,
+    res.compare['noise_model'] = {'description': final.ar.describe(),
+                                  'ar_order': final.ar.order,
+                                  'long_memory': final.ar.components,
                                   'ar_phi': final.ar.phi.tolist(),
                                   'innovation_std_dph': float(np.sqrt(final.ar.sigma2))}
 
@@ -557,30 +611,31 @@ def _nnls_sim_coeffs(a: stats.Adev) -> dict:
 def _stochastic(pair, res, i, n_r, n_s, fs, opts):
     axis = AXES[i]
     n = n_r.shape[0]
-    ms = stats.adev_cluster_sizes(n // 2)
+    ms = stats.adev_cluster_sizes(n, min_clusters=2)  # tau up to T/4
     a_r = stats.oadev(n_r, fs, ms=ms)
     a_s = stats.oadev(n_s, fs, ms=ms)
-    halves = [stats.oadev(n_r[: n // 2], fs, ms=ms), stats.oadev(n_r[n // 2:], fs, ms=ms)]
+    ms_h = ms[ms <= (n // 2) // 4]
+    halves = [stats.oadev(n_r[: n // 2], fs, ms=ms_h), stats.oadev(n_r[n // 2:], fs, ms=ms_h)]
     bands = stats.separated_bands(a_r, a_s)
     res.compare['adev_real'] = a_r.to_json()
     res.compare['adev_sim'] = a_s.to_json()
     res.compare['adev_separated_tau_s'] = bands
     res.plots['adev_real'] = a_r
     res.plots['adev_sim'] = a_s
-    if not bands:
+    if not bands and not os.environ.get('DGDEBUG'):
         return
     tau = a_r.tau_s
-    k = min(tau.shape[0], a_s.tau_s.shape[0], *(h.tau_s.shape[0] for h in halves))
-    tau = tau[:k]
-    av_s = a_s.adev[:k] ** 2
-    var_s = (2 * a_s.rel_err[:k] * av_s) ** 2
+    kh = min(h.tau_s.shape[0] for h in halves)
+    av_s = a_s.adev ** 2
+    var_s = (2 * a_s.rel_err * av_s) ** 2
 
     def dvar(a):
-        av = a.adev[:k] ** 2
-        return av - av_s, (2 * a.rel_err[:k] * av) ** 2 + var_s
+        m = a.tau_s.shape[0]
+        av = a.adev ** 2
+        return av[:m] - av_s[:m], (2 * a.rel_err[:m] * av[:m]) ** 2 + var_s[:m]
 
     d_full, v_full = dvar(a_r)
-    d_h = [dvar(h) for h in halves]
+    d_h = [tuple(x[:kh] for x in dvar(h)) for h in halves]
     sim_model = (pair.sim_model or {}).get(axis) or {}
     sim_known = any(key in sim_model for key in (
         'angle_random_walk', 'rate_random_walk', 'bias_instability', 'quantization',
@@ -613,20 +668,24 @@ def _stochastic(pair, res, i, n_r, n_s, fs, opts):
             break
         _, cand, th, g = best
         gain = 0.0
+        g0h = [x[:kh] for x in g0]
+        gh = g[:kh]
         for a, b in ((0, 1), (1, 0)):
-            c_a, _ = fit(g0 + [g], *d_h[a])
-            c_a0, _ = fit(g0, *d_h[a])
+            c_a, _ = fit(g0h + [gh], *d_h[a])
+            c_a0, _ = fit(g0h, *d_h[a])
             db, vb = d_h[b]
-            r1 = db - (np.stack(g0 + [g], 1) @ c_a)
-            r0 = db - (np.stack(g0, 1) @ c_a0 if g0 else 0.0)
+            r1 = db - (np.stack(g0h + [gh], 1) @ c_a)
+            r0 = db - (np.stack(g0h, 1) @ c_a0 if g0h else 0.0)
             gain += 0.5 * float(np.sum(r0 * r0 / vb) - np.sum(r1 * r1 / vb))
+        if os.environ.get("DGDEBUG"):
+            print("stoch", cand.effect, th, fit(g0, d_full, v_full)[1], best[0], gain)
         if gain < opts.stoch_gain_min:
             break
         chosen.append((cand, th, g, gain))
     if not chosen:
         return
     c_all, _ = fit([c[2] for c in chosen], d_full, v_full)
-    c_h1, _ = fit([c[2] for c in chosen], *d_h[0])
+    c_h1, _ = fit([c[2][:kh] for c in chosen], *d_h[0])
     model_av = av_s + np.stack([c[2] for c in chosen], 1) @ c_all
     for (cand, th, g, gain), c, ch1 in zip(chosen, c_all, c_h1, strict=False):
         if sim_c is not None:
@@ -640,9 +699,11 @@ def _stochastic(pair, res, i, n_r, n_s, fs, opts):
         where_mask = contrib >= 0.25 * np.abs(d_full)
         tb = [b for b in bands if np.any(where_mask & (tau >= b[0]) & (tau <= b[1]))]
         tb = tb or bands
-        before = float(np.sqrt(np.mean(np.log(halves[1].adev[:k] / a_s.adev[:k]) ** 2)))
-        after_av = np.maximum(model_av, 1e-300)
-        after = float(np.sqrt(np.mean(np.log(halves[1].adev[:k] / np.sqrt(after_av)) ** 2)))
+        # held out: the model fitted on half 1, scored against the ADEV of half 2
+        model_h1 = np.maximum(av_s[:kh] + np.stack([c2[2][:kh] for c2 in chosen], 1) @ c_h1,
+                              1e-300)
+        before = float(np.sqrt(np.mean(np.log(halves[1].adev[:kh] / a_s.adev[:kh]) ** 2)))
+        after = float(np.sqrt(np.mean(np.log(halves[1].adev[:kh] / np.sqrt(model_h1)) ** 2)))
         res.findings.append({
             'axis': axis,
             'effect': cand.effect,

@@ -39,14 +39,15 @@ def updated_model(base: dict | None, findings: list[dict], key: str = 'parameter
 
 
 def _config_with_model(config: dict | None, model: dict) -> dict:
+    """The sim config (``config/sim/README.md`` format) with ``effects`` = ``model``."""
     if config is None:
-        return {'model': model}
+        return {'description': 'fogdc diagnose: found terms only (no sim config given); '
+                               'add rate_hz, duration_s and scenario to simulate it',
+                'effects': model}
     out = copy.deepcopy(config)
-    for key in ('model', 'sensor'):
-        if key in out and isinstance(out[key], dict):
-            out[key] = model
-            return out
-    out['model'] = model
+    out['effects'] = model
+    desc = out.get('description') or ''
+    out['description'] = (desc + ' + ' if desc else '') + 'terms found by fogdc diagnose'
     return out
 
 

@@ -10,13 +10,15 @@ that coloured noise does not fake significance (shared PHYSICS.md, identificatio
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import linalg, signal, special
 
 #: Largest AR order tried by :func:`fit_ar`.
 AR_MAX_ORDER = 6
+#: CI-weighted chi-square reduction of the Allan-variance fit that admits long memory.
+LONG_MEMORY_CHI2 = 9.0
 
 
 def block_mean(x: np.ndarray, m: int) -> np.ndarray:
@@ -30,54 +32,184 @@ def block_mean(x: np.ndarray, m: int) -> np.ndarray:
 
 @dataclass
 class ArModel:
-    """AR(p) noise model ``n(k) = sum_i phi_i n(k-i) + u(k)``, ``var(u) = sigma2``."""
+    """Noise model: a long-memory ARMA stage followed by a short AR(p) stage.
+
+    The long stage is white + first-order Gauss-Markov + random-walk noise, which is an
+    ARMA process ``P(B) n = Theta(B) v`` with ``P(B) = prod_i (1 - p_i B)`` (p = e^{-dt/T}
+    for Gauss-Markov, 1 for a random walk) and ``Theta`` the invertible spectral factor of
+    the moving-average part. The short stage ``v(k) = sum_i phi_i v(k-i) + u(k)``,
+    ``var(u) = sigma2``. The whitening filter ``A(B) P(B) / Theta(B)`` is monic, so the
+    innovation sums of squares of different models are comparable one-step prediction
+    errors.
+    """
 
     phi: np.ndarray
     sigma2: float
+    long_b: np.ndarray = field(default_factory=lambda: np.ones(1))
+    long_a: np.ndarray = field(default_factory=lambda: np.ones(1))
+    components: dict = field(default_factory=dict)
 
     @property
     def order(self) -> int:
         return int(self.phi.shape[0])
 
     @property
+    def has_long(self) -> bool:
+        return self.long_b.shape[0] > 1 or self.long_a.shape[0] > 1
+
+    @property
     def filter_b(self) -> np.ndarray:
-        """Whitening filter ``A(z) = 1 - sum_i phi_i z^-i`` (monic FIR)."""
+        """AR stage ``A(z) = 1 - sum_i phi_i z^-i`` (monic FIR)."""
         return np.concatenate(([1.0], -self.phi))
 
+    def describe(self) -> str:
+        parts = []
+        for gm in self.components.get('gm', []):
+            parts.append(f'GM(T={gm["tc_blocks"]:.3g} blocks)')
+        if self.components.get('rw_var', 0) > 0:
+            parts.append('RW')
+        long = ' + '.join(['white'] + parts) + ' (wavelet-variance fit), then ' if parts else ''
+        return f'{long}AR({self.order})'
 
-def fit_ar(x: np.ndarray, max_order: int = AR_MAX_ORDER) -> ArModel:
-    """Yule-Walker AR fit, order chosen by BIC (Yule-Walker keeps the model stationary).
 
-    Parameters
-    ----------
-    x : (n,) series (its mean is not removed: the regression model owns the mean).
-    max_order : largest order tried.
-    """
-    x = np.asarray(x, dtype=np.float64)
+def _acov(x: np.ndarray, max_lag: int) -> np.ndarray:
     n = x.shape[0]
-    max_order = int(min(max_order, max(0, n // 10)))
-    # biased autocovariance via FFT
     nfft = 1 << int(np.ceil(np.log2(2 * n)))
     fx = np.fft.rfft(x, nfft)
-    acov = np.fft.irfft(fx * np.conj(fx), nfft)[: max_order + 1] / n
-    best = ArModel(np.zeros(0), float(acov[0]) if acov[0] > 0 else 1e-300)
-    best_bic = n * np.log(max(best.sigma2, 1e-300))
+    return np.fft.irfft(fx * np.conj(fx), nfft)[: max_lag + 1] / n
+
+
+def _yule_walker(x: np.ndarray, max_order: int) -> tuple[np.ndarray, float, float]:
+    """(phi, sigma2, BIC) of the BIC-best Yule-Walker AR fit of order <= max_order."""
+    n = x.shape[0]
+    max_order = int(min(max_order, max(0, n // 10)))
+    acov = _acov(x, max_order)
+    best = (np.zeros(0), max(float(acov[0]), 1e-300))
+    best_bic = n * np.log(best[1])
     for p in range(1, max_order + 1):
         try:
-            phi = linalg.solve_toeplitz(acov[:p], acov[1 : p + 1])
+            phi = linalg.solve_toeplitz(acov[:p], acov[1: p + 1])
         except (linalg.LinAlgError, ValueError):
             break
-        s2 = float(acov[0] - np.dot(phi, acov[1 : p + 1]))
+        s2 = float(acov[0] - np.dot(phi, acov[1: p + 1]))
         if not np.isfinite(s2) or s2 <= 0:
             break
         bic = n * np.log(s2) + p * np.log(n)
         if bic < best_bic:
-            best, best_bic = ArModel(phi, s2), bic
-    return best
+            best, best_bic = (phi, s2), bic
+    return best[0], best[1], best_bic
+
+
+def _gm_shape(m: np.ndarray, tc: float) -> np.ndarray:
+    x = m / tc
+    out = np.empty_like(x)
+    small = x < 1e-3
+    xs = x[~small]
+    out[~small] = (2 * xs - 3 + 4 * np.exp(-xs) - np.exp(-2 * xs)) / xs ** 2
+    out[small] = (2.0 / 3.0) * x[small]
+    return out
+
+
+def _octave_avar(x: np.ndarray, max_frac: int = 4):
+    n = x.shape[0]
+    ms = 2 ** np.arange(0, max(1, int(np.log2(n // (2 * max_frac))) + 1))
+    cum = np.concatenate(([0.0], np.cumsum(x - x.mean())))
+    av = np.empty(ms.shape[0])
+    for k, m in enumerate(ms):
+        d = cum[2 * m:] - 2 * cum[m:-m] + cum[: -2 * m]
+        av[k] = 0.5 * np.mean(d * d) / (m * m)
+    return ms.astype(np.float64), av
+
+
+def _long_memory(x: np.ndarray):
+    """White + Gauss-Markov + random walk fitted to the octave Allan variance of ``x``
+    (CI-weighted NNLS per correlation time: the GMWM idea of Guerrier et al., JASA 2013),
+    returned as the ARMA whitening polynomials ``(P, Theta, components)`` or None.
+    """
+    from scipy.optimize import nnls
+
+    n = x.shape[0]
+    mf, av = _octave_avar(x)
+    w = np.sqrt(np.maximum(n / mf - 1.0, 1.0)) / np.maximum(av, 1e-300)
+    white_only = nnls((1.0 / mf * w)[:, None], av * w)[1] ** 2
+    best = None
+    tcs = np.geomspace(2.0, 4.0 * n, 14)
+    for a in range(tcs.shape[0]):
+        for b in range(a, tcs.shape[0]):
+            cols = [1.0 / mf, _gm_shape(mf, tcs[a]), mf / 3.0]
+            if b > a:  # a second Gauss-Markov scale (sums of GMs stand in for flicker)
+                cols.append(_gm_shape(mf, tcs[b]))
+            coef, res = nnls(np.stack(cols, 1) * w[:, None], av * w)
+            if best is None or res < best[0] - 1e-9:
+                best = (res, (tcs[a], tcs[b]), coef)
+    if white_only - best[0] ** 2 < LONG_MEMORY_CHI2:
+        return None  # the Allan variance shows no correlated component
+    _, (tc1, tc2), coef = best
+    s_w2, q_rw = coef[0], coef[2]
+    gms = [(tc1, coef[1])] + ([(tc2, coef[3])] if coef.shape[0] > 3 else [])
+    comps = []
+    for tc, var in gms:
+        if var > 0:
+            rho = float(np.exp(-1.0 / tc))
+            comps.append((rho, var * (1.0 - rho * rho)))
+    if q_rw > 0:
+        comps.append((1.0, q_rw))
+    if not comps:
+        return None
+    poly = np.array([1.0])
+    for p_i, _ in comps:
+        poly = np.convolve(poly, [1.0, -p_i])
+    q = len(comps)
+    gam = np.zeros(q + 1)
+
+    def add(fir, var):
+        for k in range(q + 1):
+            gam[k] += var * float(np.dot(fir[: fir.shape[0] - k], fir[k:]))
+
+    add(poly, s_w2)
+    for i, (_, var) in enumerate(comps):
+        fir = np.array([1.0])
+        for j, (p_j, _) in enumerate(comps):
+            if j != i:
+                fir = np.convolve(fir, [1.0, -p_j])
+        fir = np.concatenate((fir, np.zeros(q + 1 - fir.shape[0])))
+        add(fir, var)
+    cgf = np.array([gam[abs(j - q)] for j in range(2 * q + 1)])
+    roots = np.roots(cgf)
+    roots = roots[np.argsort(np.abs(roots))][:q]
+    roots = np.where(np.abs(roots) >= 1.0, roots / np.abs(roots) * (1 - 1e-9), roots)
+    theta = np.real(np.poly(roots))
+    info = {'white_var': float(s_w2), 'rw_var': float(q_rw),
+            'gm': [{'tc_blocks': float(tc), 'var': float(var)} for tc, var in gms if var > 0]}
+    return poly, theta, info
+
+
+def fit_ar(x: np.ndarray, max_order: int = AR_MAX_ORDER, long_memory: bool = True) -> ArModel:
+    """Fit the noise model: AR(p) by Yule-Walker, or the long-memory stage (white +
+    Gauss-Markov + random walk from the Allan variance) followed by AR(p); BIC decides.
+
+    The mean is not removed: the regression model owns it.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    n = x.shape[0]
+    phi, s2, bic = _yule_walker(x, max_order)
+    best = ArModel(phi, s2)
+    if not long_memory or n < 200:
+        return best
+    lm = _long_memory(x)
+    if lm is None:
+        return best
+    # a long-memory component barely changes one-step prediction errors (so BIC would drop
+    # it) but dominates the uncertainty of slow deterministic terms: it is kept whenever
+    # the Allan variance shows it
+    poly, theta, info = lm
+    v = signal.lfilter(poly, theta, x)
+    phi2, s22, _ = _yule_walker(v, max_order)
+    return ArModel(phi2, s22, poly, theta, info)
 
 
 def whiten(x: np.ndarray, ar: ArModel, segments: list[tuple[int, int]] | None = None):
-    """Apply the AR whitening filter along axis 0, per segment, dropping the first p rows.
+    """Apply the whitening filter along axis 0, per segment, dropping the first p rows.
 
     Parameters
     ----------
@@ -96,6 +228,8 @@ def whiten(x: np.ndarray, ar: ArModel, segments: list[tuple[int, int]] | None = 
         seg = x[lo:hi]
         if seg.shape[0] <= p:
             continue
+        if ar.has_long:
+            seg = signal.lfilter(ar.long_b, ar.long_a, seg, axis=0)
         if p == 0:
             out.append(seg)
         else:
@@ -103,6 +237,16 @@ def whiten(x: np.ndarray, ar: ArModel, segments: list[tuple[int, int]] | None = 
     if not out:
         return x[:0]
     return np.concatenate(out, axis=0)
+
+
+def whiten_full(x: np.ndarray, ar: ArModel) -> np.ndarray:
+    """Whitening filter over the whole series, same length (no rows dropped)."""
+    x = np.asarray(x, dtype=np.float64)
+    if ar.has_long:
+        x = signal.lfilter(ar.long_b, ar.long_a, x, axis=0)
+    if ar.order:
+        x = signal.lfilter(ar.filter_b, [1.0], x, axis=0)
+    return x
 
 
 @dataclass
