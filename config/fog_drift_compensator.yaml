@@ -64,10 +64,11 @@ fog_drift_compensator:
     stationary_gyro_max_radps: 0.02
     # Stationary if the std of |accel| over the window is below this, m/s^2. [double, runtime]
     stationary_accel_std_mps2: 0.1
-    # Samples with |gyro| above this (rad/s; 35 = 2000 deg/s) are rejected as out of range.
-    # [double, read-only]
+    # Samples with |gyro| at or above this (rad/s; 35 = 2000 deg/s: set the sensor range, so
+    # saturated samples count) are rejected as out of range. [double, read-only]
     max_rate_radps: 35.0
-    # Samples with |accel| above this (m/s^2) are rejected as out of range. [double, read-only]
+    # Samples with |accel| at or above this (m/s^2) are rejected as out of range. [double, read-
+    # only]
     max_accel_mps2: 2000.0
     # Bit-identical consecutive gyro triads before the sensor is declared frozen and its samples
     # are rejected (0 disables). [integer, read-only]

@@ -60,28 +60,80 @@ def test_timebase_mapping_is_strictly_increasing_over_many_loops(rng):
     assert np.all(np.diff(mapped) > 0)
 
 
-def _imu_like(q=(0.0, 0.0, 0.0, 1.0), cov0=0.0):
-    return SimpleNamespace(
-        orientation=SimpleNamespace(x=q[0], y=q[1], z=q[2], w=q[3]),
-        orientation_covariance=np.array([cov0] + [0.0] * 8),
-    )
+def _random_imu(rng, frame_id):
+    from sensor_msgs.msg import Imu
+
+    m = Imu()
+    m.header.frame_id = frame_id
+    m.header.stamp.sec, m.header.stamp.nanosec = 1_700_000_123, 456_789
+    vals = rng.normal(size=conv.IMU_DOUBLES)
+    o, av, la = m.orientation, m.angular_velocity, m.linear_acceleration
+    o.x, o.y, o.z, o.w = vals[0:4]
+    m.orientation_covariance[:] = vals[4:13]
+    av.x, av.y, av.z = vals[13:16]
+    m.angular_velocity_covariance[:] = vals[16:25]
+    la.x, la.y, la.z = vals[25:28]
+    m.linear_acceleration_covariance[:] = vals[28:37]
+    return m, vals
 
 
-def test_orientation_and_covariance_conversions():
-    out = np.zeros(4)
-    assert conv.orientation_into(_imu_like((0.0, 0.0, 0.6, 0.8)), out)
-    assert_allclose(out, [0.0, 0.0, 0.6, 0.8])
-    assert not conv.orientation_into(_imu_like(cov0=-1.0), out)
-    assert not conv.orientation_into(_imu_like((0.0, 0.0, 0.0, 0.0)), out)
-    assert not conv.orientation_into(_imu_like((math.nan, 0.0, 0.0, 1.0)), out)
-    cov_in = np.diag([1e-8, 2e-8, 3e-8]).ravel()
-    cov = np.zeros(9)
-    conv.covariance_into(cov_in, np.array([1e-4, 2e-4, math.nan]), cov)
-    assert_allclose(cov.reshape(3, 3).diagonal(), [1e-8 + 1e-8, 2e-8 + 4e-8, 3e-8 + 1e6])
-    assert np.all(np.isfinite(cov))
-    no_rate = np.array([-1.0] + [0.0] * 8)
-    conv.covariance_into(no_rate, np.array([1e-4] * 3), cov)
-    assert_allclose(cov, no_rate)
+@SRE
+@pytest.mark.parametrize('frame_id', ['', 'a', 'fog', 'imu_link', 'x' * 13, 'ünï'])
+def test_cdr_imu_read_and_patch_match_rclpy(rng, frame_id):
+    """The raw-CDR hot path agrees with rclpy's (de)serialiser for every header alignment."""
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import Imu
+
+    m, vals = _random_imu(rng, frame_id)
+    raw = serialize_message(m)
+    off = conv.imu_cdr_offset(raw)
+    assert off > 0
+    sec, nsec, d = conv.imu_cdr_unpack(raw, off)
+    assert (sec, nsec) == (1_700_000_123, 456_789)
+    assert_allclose(d, vals, rtol=0, atol=0)
+    assert conv.imu_cdr_frame_id(raw) == frame_id
+    cov = [float(x) for x in range(1, 10)]
+    out = deserialize_message(conv.imu_cdr_with_rate(raw, off, (1.5, -2.5, 3.5), cov), Imu)
+    assert out.header == m.header
+    assert (out.angular_velocity.x, out.angular_velocity.y, out.angular_velocity.z) == (
+        1.5, -2.5, 3.5)
+    assert list(out.angular_velocity_covariance) == cov
+    assert out.orientation == m.orientation and out.linear_acceleration == m.linear_acceleration
+    assert_allclose(out.linear_acceleration_covariance, m.linear_acceleration_covariance)
+    v = conv.vector3_stamped_cdr(raw, off, 4.0, 5.0, 6.0)
+    ref = Vector3Stamped()
+    ref.header = m.header
+    ref.vector.x, ref.vector.y, ref.vector.z = 4.0, 5.0, 6.0
+    assert deserialize_message(v, Vector3Stamped) == ref
+    assert len(v) == len(serialize_message(ref))
+    assert v[16 + len(frame_id.encode()) + 1:off] == bytes(off - 17 - len(frame_id.encode()))
+    # not little-endian XCDR1 -> not this layout (the node falls back to rclpy)
+    assert conv.imu_cdr_offset(b'\x00\x00\x00\x00' + raw[4:]) == -1
+    assert conv.imu_cdr_offset(raw[:-8]) == -1
+
+
+def test_orientation_and_covariance_rules():
+    d = [0.0] * conv.IMU_DOUBLES
+    d[0:4] = [0.0, 0.0, 0.6, 0.8]
+    assert conv.orientation_valid(d)
+    d[conv.IMU_QCOV] = -1.0
+    assert not conv.orientation_valid(d)
+    d[conv.IMU_QCOV] = 0.0
+    d[0:4] = [0.0, 0.0, 0.0, 0.0]
+    assert not conv.orientation_valid(d)
+    d[0:4] = [math.nan, 0.0, 0.0, 1.0]
+    assert not conv.orientation_valid(d)
+    var = [0.0] * 3
+    conv.drift_variance_into(np.array([1e-4, 2e-4, math.nan]), var)
+    assert_allclose(var, [1e-8, 4e-8, conv.UNKNOWN_VARIANCE])
+    cov = list(np.diag([1e-8, 2e-8, 3e-8]).ravel())
+    conv.add_drift_variance(cov, var)
+    assert_allclose(np.reshape(cov, (3, 3)).diagonal(), [2e-8, 6e-8, 3e-8 + 1e6])
+    assert np.all(np.isfinite(cov)) and cov[1] == 0.0
+    no_rate = [-1.0] + [0.0] * 8
+    conv.add_drift_variance(no_rate, var)
+    assert no_rate == [-1.0] + [0.0] * 8
 
 
 # ---------------------------------------------------------------- simulated recording
@@ -189,7 +241,11 @@ class Driver:
             while not predicate():
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    raise AssertionError(f'timed out waiting for {what}')
+                    last = self.diag[-1] if self.diag else {}
+                    keys = ('samples_received', 'samples_published', 'largest_batch', 'state')
+                    raise AssertionError(
+                        f'timed out waiting for {what} ({len(self.out)} outputs; node: '
+                        + ', '.join(f'{k}={last.get(k)}' for k in keys) + ')')
                 self.cond.wait(min(left, 0.2))
 
     def wait_connected(self, timeout_s=30.0):
@@ -376,13 +432,8 @@ def test_live_stream_is_corrected_and_drift_converges(ros_env, driver, node_log,
         driver.publish(last - 0.5 / FS_HZ, sim.gyro[-1])  # small step back
         driver.publish(last + 1.0 / FS_HZ, [math.nan, 0.0, 0.0])  # non-finite
         driver.stream(sim, 0, 200)  # bag loop: stamps restart from the first one
-        k = len(sim.t) - 1
-        resume = SimpleNamespace(  # a 2 s gap, then the recording goes on
-            t=last + 2.0 + np.arange(1, 60) / FS_HZ,
-            gyro=np.repeat(sim.gyro[k:], 59, 0),
-            accel=np.repeat(sim.accel[k:], 59, 0),
-            temp=np.full(59, sim.temp[k]),
-        )
+        # a 2 s gap, then the recording goes on (fresh noise: repeated values are 'frozen')
+        resume = simulate_fog(rng, duration_s=59 / FS_HZ, t0_s=last + 2.0)
         driver.stream(resume)
         driver.wait_for(lambda: len(driver.out) >= n0 + 259, 20.0, 'outputs after loop')
         d = driver.latest_diag(lambda d: int(d['samples_published']) == len(sim.t) + 259)
@@ -552,7 +603,7 @@ def test_play_publishes_a_bag_through_the_node_with_its_timing(
     from std_msgs.msg import Bool
 
     sim = simulate_fog(rng, duration_s=4.0)
-    n = 1200  # 3 s of bag time at 400 Hz
+    n = 800  # 2 s of bag time at 400 Hz
     bag = tmp_path / 'fog.mcap'
     stamp = _write_play_bag(bag, sim, n)
     clocks, flags = [], []
@@ -566,7 +617,7 @@ def test_play_publishes_a_bag_through_the_node_with_its_timing(
         fogdc = Path(sys.executable).with_name('fogdc')
         t0 = time.monotonic()
         play = subprocess.run(
-            [str(fogdc), 'play', str(bag), '--rate', '2', '--clock', '50', '--delay', '0.5'],
+            [str(fogdc), 'play', str(bag), '--rate', '1.5', '--clock', '50', '--delay', '20'],
             env=ros_env,
             capture_output=True,
             text=True,
@@ -574,18 +625,17 @@ def test_play_publishes_a_bag_through_the_node_with_its_timing(
         )
         wall = time.monotonic() - t0
         assert play.returncode == 0, play.stderr
-        assert f'played {n + 30 + 12} messages' in play.stderr
-        time.sleep(2.0)
-        print('DEBUG', len(driver.out), driver.diag[-1])
+        assert f'played {n + n // 40 + n // 100} messages' in play.stderr
         driver.wait_for(lambda: len(driver.out) >= n, 20.0, 'played samples')
         out = _outputs(driver)
         assert_allclose(out[:, 0], stamp, rtol=0, atol=0.5)  # every sample, in order
-        # timing: 3 s of bag at --rate 2 takes about 1.5 s (+ the 0.5 s delay, start-up)
-        assert wall >= 0.5 + (stamp[-1] - stamp[0]) * 1e-9 / 2 * 0.9
-        assert len(flags) == 12 and flags[:4] == [False, True, False, True]
+        # timing: 2 s of bag at --rate 1.5 takes 1.33 s (+ discovery and start-up)
+        assert wall >= (stamp[-1] - stamp[0]) * 1e-9 / 1.5
+        driver.wait_for(lambda: len(flags) >= n // 100, 10.0, 'stationary flags')
+        assert flags == [bool(k % 2) for k in range(n // 100)]
         # /clock in bag time, at most 50 Hz of bag time, non-decreasing
         clocks_a = np.array(clocks)
-        assert len(clocks_a) >= 0.9 * 50 * 3 and np.all(np.diff(clocks_a) >= 20_000_000 - 1)
+        assert len(clocks_a) >= 0.9 * 50 * 2 and np.all(np.diff(clocks_a) >= 20_000_000 - 1)
         assert stamp[0] <= clocks_a[0] and clocks_a[-1] <= stamp[-1]
     finally:
         stop_node(proc)

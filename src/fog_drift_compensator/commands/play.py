@@ -43,8 +43,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help='publish /clock (rosgraph_msgs/Clock) in bag time at HZ (default 100)')
     p.add_argument('--topics', nargs='+', metavar='TOPIC',
                    help='play only these topics (default: all)')
-    p.add_argument('--delay', type=float, default=1.0, metavar='S',
-                   help='wait S seconds after creating the publishers (discovery; default 1)')
+    p.add_argument('--delay', type=float, default=2.0, metavar='S',
+                   help='before playing, wait until every topic has a subscriber, at most S '
+                   'seconds (DDS discovery; default 2)')
     p.set_defaults(func=run)
     return p
 

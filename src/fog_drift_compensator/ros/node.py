@@ -42,6 +42,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
     qos_profile_sensor_data,
 )
+from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import Imu, Temperature
 from std_msgs.msg import Bool
@@ -82,6 +83,8 @@ class FogDriftCompensatorNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         self._ready = False
         self._alg: dict = {}
+        self._warn_next: dict[str, float] = {}
+        self._warn_suppressed: dict[str, int] = {}
         self._declare_all()
 
         alg, _ = P.split(self._values())
@@ -124,9 +127,11 @@ class FogDriftCompensatorNode(Node):
         self._stat_value = False
         self._stat_imu_time = -math.inf
         self._last_imu_stamp = -math.inf
-        self._out = Imu()
-        self._drift_msg = Vector3Stamped()
-        self._cov = self._out.angular_velocity_covariance  # numpy (9,), filled in place
+        self._offs: list[int] = []
+        self._fields: list[tuple] = []
+        self._cov = [0.0] * 9
+        self._var = [0.0, 0.0, 0.0]
+        self._frame_id: str | None = None
 
         self._load_state()
         self._make_io()
@@ -290,7 +295,8 @@ class FogDriftCompensatorNode(Node):
             history=HistoryPolicy.KEEP_LAST, depth=self._imu_queue_depth,
             reliability=qos_profile_sensor_data.reliability,
             durability=qos_profile_sensor_data.durability)
-        self._imu_sub = self.create_subscription(Imu, self._imu_topic, self._on_imu, imu_qos)
+        self._imu_sub = self.create_subscription(Imu, self._imu_topic, self._on_imu, imu_qos,
+                                                 raw=True)
         if self._temperature_topic:
             self.create_subscription(Temperature, self._temperature_topic,
                                      self._on_temperature, qos_profile_sensor_data)
@@ -326,22 +332,25 @@ class FogDriftCompensatorNode(Node):
         self._stat_value = bool(msg.data)
         self._stat_imu_time = self._last_imu_stamp  # Bool has no stamp: age in IMU time
 
-    def _on_imu(self, msg: Imu) -> None:
+    def _on_imu(self, raw: bytes) -> None:
         """Hot path: this Imu plus any already queued behind it, one core call, outputs.
 
-        Adaptive batching: when the node keeps up, a batch is the one message (lowest
-        latency); when messages queued up (a slow hop of the core, a scheduling hiccup), up
-        to ``max_batch`` of them are taken from the subscription and passed to the core in
-        one ``process`` call, whose fixed per-call cost is then shared.
+        The subscription is raw (serialised CDR): the fields are read from the bytes and the
+        outputs are the input bytes with the rate and covariance replaced (see
+        ``conversions``), so no message object is built per sample. Adaptive batching: when
+        the node keeps up, a batch is the one message (lowest latency); when messages queued
+        up (a slow hop of the core, a scheduling hiccup), up to ``max_batch`` of them are
+        taken from the subscription and passed to the core in one ``process`` call, whose
+        fixed per-call cost is then shared.
         """
         batch = self._batch
         batch.clear()
-        batch.append(msg)
+        batch.append(raw)
         if self._max_batch > 1:
             handle = self._imu_sub.handle
             with handle:
                 while len(batch) < self._max_batch:
-                    info = handle.take_message(Imu, False)
+                    info = handle.take_message(Imu, True)
                     if info is None:
                         break
                     batch.append(info[0])
@@ -359,23 +368,40 @@ class FogDriftCompensatorNode(Node):
         ref = self._ref if self._reference_topic else None
         stat = self._stat if self._stationary_topic else None
         mounting = self._mounting
+        offs = self._offs
+        fields = self._fields
+        offs.clear()
+        fields.clear()
         any_quat = False
-        for k, msg in enumerate(batch):
-            t_raw = conv.stamp_to_s(msg.header.stamp)
+        isfinite = math.isfinite
+        orientation_valid = conv.orientation_valid
+        for k in range(n):
+            raw = batch[k]
+            off = conv.imu_cdr_offset(raw)
+            if off < 0:  # not little-endian XCDR1: let rclpy decode, re-encode natively
+                raw = serialize_message(deserialize_message(raw, Imu))
+                batch[k] = raw
+                off = conv.imu_cdr_offset(raw)
+            sec, nsec, d = conv.imu_cdr_unpack(raw, off)
+            offs.append(off)
+            fields.append(d)
+            t_raw = sec + nsec * 1e-9
             t_core, event = tb.update(t_raw)
             if event is not None:
                 self._on_stamp_event(event, t_raw)
             self._last_imu_stamp = t_raw
             t[k] = t_core
-            av = msg.angular_velocity
-            g[k, 0] = av.x
-            g[k, 1] = av.y
-            g[k, 2] = av.z
-            la = msg.linear_acceleration
-            a[k, 0] = la.x
-            a[k, 1] = la.y
-            a[k, 2] = la.z
-            if conv.orientation_into(msg, q[k]):
+            g[k, 0] = d[13]
+            g[k, 1] = d[14]
+            g[k, 2] = d[15]
+            a[k, 0] = d[25]
+            a[k, 1] = d[26]
+            a[k, 2] = d[27]
+            if orientation_valid(d):
+                q[k, 0] = d[0]
+                q[k, 1] = d[1]
+                q[k, 2] = d[2]
+                q[k, 3] = d[3]
                 any_quat = True
             elif mounting is not None:
                 q[k] = mounting
@@ -393,6 +419,8 @@ class FogDriftCompensatorNode(Node):
             if stat is not None:
                 stat[k] = self._stat_value and (
                     t_raw - self._stat_imu_time <= self._stationary_timeout_s)
+        if self._frame_id is None:
+            self._frame_id = conv.imu_cdr_frame_id(batch[0])
 
         res = self._comp.process(
             t[:n], g[:n], accel_mps2=a[:n],
@@ -403,60 +431,72 @@ class FogDriftCompensatorNode(Node):
         valid = res.valid
         corrected = res.corrected_radps
         drift = res.drift_radps
-        std = res.drift_std_radps
-        out = self._out
-        ov = out.angular_velocity
-        dm = self._drift_msg
-        dv = dm.vector
-        for k, msg in enumerate(batch):
+        var = self._var
+        conv.drift_variance_into(res.drift_std_radps, var)
+        cov = self._cov
+        add_variance = conv.add_drift_variance
+        publish = self._pub.publish
+        drift_pub = self._drift_pub
+        for k in range(n):
             if not valid[k]:
-                self.get_logger().warning(
-                    f'input rejected by the compensator (stamp {t[k]:.9f} s); see '
-                    '/diagnostics', throttle_duration_sec=WARN_THROTTLE_S)
+                if self._throttled('rejected'):
+                    self._warn('rejected', f'input rejected by the compensator (stamp '
+                               f'{t[k]:.9f} s); see /diagnostics')
                 continue
             c = corrected[k]
-            d = drift[k]
-            cx, cy, cz = c[0], c[1], c[2]
-            dx, dy, dz = d[0], d[1], d[2]
-            if not (math.isfinite(cx + cy + cz) and math.isfinite(dx + dy + dz)):
+            dr = drift[k]
+            cx, cy, cz = float(c[0]), float(c[1]), float(c[2])
+            dx, dy, dz = float(dr[0]), float(dr[1]), float(dr[2])
+            if not (isfinite(cx + cy + cz) and isfinite(dx + dy + dz)):
                 self._events['non_finite_output'] += 1
-                self.get_logger().error(
-                    'compensator returned a non-finite rate: sample not published',
-                    throttle_duration_sec=WARN_THROTTLE_S)
+                if self._throttled('non_finite_output'):
+                    self._warn('non_finite_output', 'compensator returned a non-finite rate: '
+                               'sample not published', error=True)
                 continue
-            out.header = msg.header
-            out.orientation = msg.orientation
-            out.orientation_covariance = msg.orientation_covariance
-            out.linear_acceleration = msg.linear_acceleration
-            out.linear_acceleration_covariance = msg.linear_acceleration_covariance
-            ov.x = cx
-            ov.y = cy
-            ov.z = cz
-            conv.covariance_into(msg.angular_velocity_covariance, std, self._cov)
-            self._pub.publish(out)
-            if self._drift_pub is not None:
-                dm.header = msg.header
-                dv.x = dx
-                dv.y = dy
-                dv.z = dz
-                self._drift_pub.publish(dm)
+            d = fields[k]
+            cov[:] = d[conv.IMU_WCOV:conv.IMU_WCOV + 9]
+            add_variance(cov, var)
+            raw = batch[k]
+            off = offs[k]
+            publish(conv.imu_cdr_with_rate(raw, off, (cx, cy, cz), cov))
+            if drift_pub is not None:
+                drift_pub.publish(conv.vector3_stamped_cdr(raw, off, dx, dy, dz))
             self._published += 1
 
     def _on_stamp_event(self, event: str, t_raw: float) -> None:
         self._events[event] += 1
-        log = self.get_logger()
+        if not self._throttled(event):
+            return
         if event == conv.EVENT_JUMP_BACKWARDS:
-            log.warning(f'time jumped backwards to {t_raw:.3f} s (bag loop or clock reset): '
-                        'time base reset, model kept', throttle_duration_sec=WARN_THROTTLE_S)
+            text = (f'time jumped backwards to {t_raw:.3f} s (bag loop or clock reset): '
+                    'time base reset, model kept')
         elif event == conv.EVENT_GAP:
-            log.warning(f'gap in the input before {t_raw:.3f} s',
-                        throttle_duration_sec=WARN_THROTTLE_S)
+            text = f'gap in the input before {t_raw:.3f} s'
         elif event == conv.EVENT_RATE_CHANGE:
-            log.warning(f'input rate changed to {self._timebase.nominal_rate_hz:.1f} Hz',
-                        throttle_duration_sec=WARN_THROTTLE_S)
+            text = f'input rate changed to {self._timebase.nominal_rate_hz:.1f} Hz'
         else:
-            log.warning(f'{event.replace("_", " ")} at {t_raw:.9f} s: sample rejected',
-                        throttle_duration_sec=WARN_THROTTLE_S)
+            text = f'{event.replace("_", " ")} at {t_raw:.9f} s: sample rejected'
+        self._warn(event, text)
+
+    def _throttled(self, key: str) -> bool:
+        """True at most once per WARN_THROTTLE_S per key; counts the suppressed calls.
+
+        Checked before building the message: rclpy's own ``throttle_duration_sec`` inspects
+        the caller's frame on every call (~0.5 ms), too slow for a 2 kHz path.
+        """
+        now = time.monotonic()
+        if now < self._warn_next.get(key, 0.0):
+            self._warn_suppressed[key] = self._warn_suppressed.get(key, 0) + 1
+            return False
+        self._warn_next[key] = now + WARN_THROTTLE_S
+        return True
+
+    def _warn(self, key: str, text: str, error: bool = False) -> None:
+        n = self._warn_suppressed.pop(key, 0)
+        if n:
+            text += f' ({n} more since the last such message)'
+        log = self.get_logger()
+        (log.error if error else log.warning)(text)
 
     # ------------------------------------------------------------------ services, state
     def _srv_reset(self, request, response):
@@ -486,8 +526,9 @@ class FogDriftCompensatorNode(Node):
         except (FogDriftError, OSError) as err:
             self._events['state_file_errors'] += 1
             self._save_status = f'save failed: {err}'
-            self.get_logger().error(f'cannot save state to {self._state_file}: {err}',
-                                    throttle_duration_sec=WARN_THROTTLE_S)
+            if self._throttled('save'):
+                self._warn('save', f'cannot save state to {self._state_file}: {err}',
+                           error=True)
             return False, str(err)
         self._last_save_wall = time.monotonic()
         self._save_status = 'saved'
@@ -537,7 +578,7 @@ class FogDriftCompensatorNode(Node):
         state = str(st.get('state', 'unknown'))
         status = DiagnosticStatus()
         status.name = f'{self.get_name()}: drift compensation'
-        status.hardware_id = self._out.header.frame_id or self._imu_topic
+        status.hardware_id = self._frame_id or self._imu_topic
         stale = self._last_input_wall is None or now - self._last_input_wall > STALE_AFTER_S
         if stale:
             status.level = DiagnosticStatus.STALE

@@ -48,7 +48,7 @@ def play(bag, *, rate: float = 1.0, loop: bool = False, clock_hz: float | None =
         clock_pub = node.create_publisher(Clock, '/clock', 10) if clock_hz else None
         clock_msg = Clock()
         clock_step_ns = int(1e9 / clock_hz) if clock_hz else 0
-        time.sleep(delay_s)
+        _wait_for_subscribers([*pubs.values(), *([clock_pub] if clock_pub else [])], delay_s)
         passes = 0
         while True:
             passes += 1
@@ -64,6 +64,19 @@ def play(bag, *, rate: float = 1.0, loop: bool = False, clock_hz: float | None =
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def _wait_for_subscribers(publishers: list, timeout_s: float) -> None:
+    """Give DDS discovery time: until every publisher has a subscriber, at most timeout_s.
+
+    Messages published before a subscriber is matched are lost to it (volatile QoS).
+    """
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if all(p.get_subscription_count() > 0 for p in publishers):
+            time.sleep(0.2)  # matched on our side; let the other side finish too
+            return
+        time.sleep(0.02)
 
 
 def _play_once(bag: Iterable, pubs: dict, counts: dict, rate: float, clock_pub, clock_msg,
