@@ -42,7 +42,7 @@ from fog_drift_compensator.io.types import ImuArrays, Vector3Arrays
 from fog_drift_compensator.io.writer import McapWriter
 from fog_drift_compensator.replay import iter_imu_stream, stamp_ordered
 
-CHUNK = 1 << 18
+CHUNK = 1 << 16
 
 
 def best_of(repeat: int, fn):

@@ -502,7 +502,7 @@ class ReplayResult:
 
 def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                imu_topic: str | None = None, temperature_topic: str | None = None,
-               collect: bool = False, chunk_size: int = 1 << 18, reorder_window: int = 4096,
+               collect: bool = False, chunk_size: int = 1 << 16, reorder_window: int = 4096,
                progress: Progress | None = None,
                compensator: Compensator | None = None) -> ReplayResult:
     """Run every Imu message of a bag through the Compensator; optionally write the outputs.

@@ -44,8 +44,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument('--temperature-topic', default=None,
                    help="temperature topic, '' to disable (default: the file's "
                         'temperature_topic, else /imu/temperature)')
-    p.add_argument('--chunk-size', type=int, default=1 << 18,
-                   help='Imu messages per compensator call (default 262144)')
+    p.add_argument('--chunk-size', type=int, default=1 << 16,
+                   help='Imu messages per compensator call (default 65536)')
     p.add_argument('--progress', choices=('auto', 'always', 'never'), default='auto',
                    help='progress on stderr: auto = for bags over 200000 messages or unknown '
                         'size on a tty (a bar on a tty, periodic lines otherwise)')
