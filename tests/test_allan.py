@@ -258,8 +258,10 @@ def _bag_with_rates(path, rng, n=60_000, rate_hz=100.0):
     # ARW 0.05 deg/sqrt(h) on all axes, in rad/s on the wire
     w = 60 * 0.05 * np.sqrt(rate_hz) * rng.standard_normal((n, 3)) / (180 / np.pi * 3600)
     with McapWriter(path) as writer:
+        # accelerometer white noise of 2e-3 m/s^2/sqrt(Hz): sigma per sample = nd·sqrt(fs)
+        acc = np.array([0, 0, 9.8]) + 2e-3 * np.sqrt(rate_hz) * rng.standard_normal((n, 3))
         writer.write_imu('/imu/data_raw', ImuArrays(stamps, np.tile([0, 0, 0, 1.0], (n, 1)), w,
-                                                    np.tile([0, 0, 9.8], (n, 1))))
+                                                    acc))
         writer.write_vector3('/truth/drift', Vector3Arrays(stamps, w * 0.5))
     return w * (180 / np.pi * 3600)
 
@@ -298,6 +300,8 @@ def test_fogdc_allan_outputs(tmp_path, rng, capsys):
     kalibr = yaml.safe_load(kal.read_text())
     assert_allclose(kalibr['gyroscope_noise_density'], 0.05 * math.pi / 180 / 60, rtol=0.06)
     assert kalibr['gyroscope_random_walk'] > 0 and kalibr['update_rate'] == 100
+    assert_allclose(kalibr['accelerometer_noise_density'], 2e-3, rtol=0.06)
+    assert kalibr['accelerometer_random_walk'] > 0
     # --taus and --topic
     out2 = tmp_path / 'b.json'
     assert main(['allan', str(bag), '--json', str(out2), '--taus', '7',

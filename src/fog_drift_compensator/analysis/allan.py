@@ -550,18 +550,9 @@ def fit_ieee952(result: AllanResult, min_significance: float = 2.0,
 # Kalibr
 
 
-def kalibr_gyro_noise(fits: list[Ieee952Fit]) -> dict:
-    """Kalibr gyroscope noise terms (SI) from per-axis fits: the largest over the axes.
-
-    ``gyroscope_noise_density`` = N in rad/s/√Hz (N[°/√h]·(π/180)/60);
-    ``gyroscope_random_walk`` = K in rad/s²/√Hz (K[(°/h)/√h]·(π/180)/3600/60).
-    Unsupported terms use their 95 % upper bound (reported in ``notes``).
-    """
-    out: dict = {'notes': []}
-    for key, name, factor in (
-        ('gyroscope_noise_density', 'arw_deg_rt_h', math.pi / 180.0 / 60.0),
-        ('gyroscope_random_walk', 'rrw_dph_rt_h', math.pi / 180.0 / 3600.0 / 60.0),
-    ):
+def _kalibr_terms(fits, keys, factors, notes) -> dict:
+    out = {}
+    for key, name, factor in zip(keys, ('arw_deg_rt_h', 'rrw_dph_rt_h'), factors, strict=True):
         vals = []
         for fit in fits:
             term = fit.terms[name]
@@ -569,23 +560,59 @@ def kalibr_gyro_noise(fits: list[Ieee952Fit]) -> dict:
                 vals.append(term['value'])
             elif term['upper_bound_95'] is not None:
                 vals.append(term['upper_bound_95'])
-                out['notes'].append(f'{name} not supported by the data ({term["reason"]}); '
-                                    f'{key} uses its 95 % upper bound')
+                notes.append(f'{key}: {name} not supported by the data ({term["reason"]}); '
+                             'its 95 % upper bound is used')
         out[key] = max(vals) * factor if vals else None
     return out
 
 
-def kalibr_imu_yaml(fits: list[Ieee952Fit], rate_hz: float, topic: str) -> str:
-    """Text of a Kalibr ``imu.yaml`` (gyroscope entries; accelerometer ones must be added)."""
+def kalibr_gyro_noise(fits: list[Ieee952Fit]) -> dict:
+    """Kalibr gyroscope noise terms (SI) from per-axis fits: the largest over the axes.
+
+    ``gyroscope_noise_density`` = N in rad/s/√Hz (N[°/√h]·(π/180)/60);
+    ``gyroscope_random_walk`` = K in rad/s²/√Hz (K[(°/h)/√h]·(π/180)/3600/60).
+    Unsupported terms use their 95 % upper bound (reported in ``notes``).
+    """
+    notes: list[str] = []
+    out = _kalibr_terms(fits, ('gyroscope_noise_density', 'gyroscope_random_walk'),
+                        (math.pi / 180.0 / 60.0, math.pi / 180.0 / 3600.0 / 60.0), notes)
+    out['notes'] = notes
+    return out
+
+
+def kalibr_accel_noise(fits: list[Ieee952Fit]) -> dict:
+    """Kalibr accelerometer terms from fits of accelerations *in m/s²* (not deg/h).
+
+    The fit names its terms in gyro units; for an input in m/s² the white-noise coefficient
+    is ``arw·60`` in m/s²·√s = m/s²/√Hz (``accelerometer_noise_density``) and the random walk
+    ``rrw/60`` in m/s³/√Hz (``accelerometer_random_walk``).
+    """
+    notes: list[str] = []
+    out = _kalibr_terms(fits, ('accelerometer_noise_density', 'accelerometer_random_walk'),
+                        (60.0, 1.0 / 60.0), notes)
+    out['notes'] = notes
+    return out
+
+
+def kalibr_imu_yaml(fits: list[Ieee952Fit], rate_hz: float, topic: str,
+                    accel_fits: list[Ieee952Fit] | None = None) -> str:
+    """Text of a Kalibr ``imu.yaml``; accelerometer entries when ``accel_fits`` are given
+    (fits of the linear acceleration in m/s²), else null with a note."""
     noise = kalibr_gyro_noise(fits)
-    lines = ['# Kalibr IMU noise model from fogdc allan (IEEE Std 952 fit of the gyro axes).',
-             '# Accelerometer entries are not estimated by fogdc allan: add them before use.']
-    lines += [f'# note: {n}' for n in dict.fromkeys(noise['notes'])]
+    acc = kalibr_accel_noise(accel_fits) if accel_fits else {
+        'accelerometer_noise_density': None, 'accelerometer_random_walk': None,
+        'notes': ['accelerometer terms not estimated (no usable linear acceleration)']}
+    lines = ['# Kalibr IMU noise model from fogdc allan (IEEE Std 952 fits, largest over axes).']
+    lines += [f'# note: {n}' for n in dict.fromkeys(acc['notes'] + noise['notes'])]
 
     def fmt(v):
         return 'null' if v is None else f'{v:.6e}'
 
-    lines += [f'gyroscope_noise_density: {fmt(noise["gyroscope_noise_density"])}'
+    lines += [f'accelerometer_noise_density: {fmt(acc["accelerometer_noise_density"])}'
+              '  # m/s^2/sqrt(Hz)',
+              f'accelerometer_random_walk: {fmt(acc["accelerometer_random_walk"])}'
+              '  # m/s^3/sqrt(Hz)',
+              f'gyroscope_noise_density: {fmt(noise["gyroscope_noise_density"])}'
               '  # rad/s/sqrt(Hz)',
               f'gyroscope_random_walk: {fmt(noise["gyroscope_random_walk"])}'
               '  # rad/s^2/sqrt(Hz)',

@@ -34,7 +34,9 @@ analysis characterises a *static* sensor: a warning is printed when the record m
 JSON: {"rate_hz": ..., "axes": {"x": {"tau_s": [...], "adev_dph": [...],
 "ci_low_dph": [...], "ci_high_dph": [...], "fit": {"terms": {...}, ...}}, "y": ..., "z": ...}}
 Kalibr imu.yaml: gyroscope_noise_density (rad/s/sqrt(Hz)) = N, gyroscope_random_walk
-(rad/s^2/sqrt(Hz)) = K, the largest over the axes.
+(rad/s^2/sqrt(Hz)) = K, the largest over the axes; accelerometer_noise_density /
+accelerometer_random_walk from the same fit of the Imu linear acceleration (null when the
+acceleration is absent or noise-free). Unsupported terms use their 95 % upper bound.
 """
 
 DPH_PER_RADPS = 180.0 / math.pi * 3600.0
@@ -74,17 +76,17 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     return p
 
 
-def _read_rates(path: str, topic: str) -> tuple[np.ndarray, np.ndarray]:
-    """(stamp_ns, rate rad/s (N, 3)) of ``topic`` via ``io.reader.read_bag``."""
+def _read_rates(path: str, topic: str):
+    """(stamp_ns, rate rad/s (N, 3), acceleration m/s² (N, 3) or None) of ``topic``."""
     from fog_drift_compensator.io.reader import read_bag
 
     contents = read_bag(path, [topic])
     if topic in contents.imu:
         arr = contents.imu[topic]
-        return arr.stamp_ns, arr.angular_velocity
+        return arr.stamp_ns, arr.angular_velocity, arr.linear_acceleration
     if topic in contents.vector3:
         arr = contents.vector3[topic]
-        return arr.stamp_ns, arr.xyz
+        return arr.stamp_ns, arr.xyz, None
     kind = contents.topics.get(topic, 'missing')
     raise BagReadError(f'{path}: topic {topic} ({kind}) carries no angular rate '
                        '(need sensor_msgs/Imu or geometry_msgs/Vector3Stamped)')
@@ -179,6 +181,25 @@ def analyse(stamp_ns: np.ndarray, rate_radps: np.ndarray, taus='octave', path: s
     return _clean(out), results
 
 
+def _accel_fits(accel, rate_hz: float):
+    """IEEE 952 fits of the linear acceleration (m/s², octave taus), or None when it is
+    absent or has no noise (e.g. an ideal simulated accelerometer)."""
+    from fog_drift_compensator.analysis.allan import allan_deviation, fit_ieee952
+
+    if accel is None:
+        return None
+    fits = []
+    for i in range(3):
+        a = np.asarray(accel[:, i], dtype=np.float64)
+        if not np.all(np.isfinite(a)) or np.ptp(a) == 0:
+            return None
+        try:
+            fits.append(fit_ieee952(allan_deviation(a, rate_hz)))
+        except ConfigError:
+            return None
+    return fits
+
+
 def plot(results: list, rate_hz: float, title: str, path: str) -> None:
     """Log-log ADEV per axis with CI bands and the fitted IEEE 952 model (Agg, PNG)."""
     import matplotlib
@@ -209,7 +230,7 @@ def plot(results: list, rate_hz: float, title: str, path: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    stamp_ns, rates = _read_rates(args.bag, args.topic)
+    stamp_ns, rates, accel = _read_rates(args.bag, args.topic)
     result, per_axis = analyse(stamp_ns, rates, args.taus, args.bag)
 
     def write_json(tmp):
@@ -223,7 +244,9 @@ def run(args: argparse.Namespace) -> int:
     if args.kalibr_yaml:
         from fog_drift_compensator.analysis.allan import kalibr_imu_yaml
 
-        text = kalibr_imu_yaml([f for _, f in per_axis], result['rate_hz'], args.topic)
+        accel_fits = _accel_fits(accel, result['rate_hz'])
+        text = kalibr_imu_yaml([f for _, f in per_axis], result['rate_hz'], args.topic,
+                               accel_fits)
 
         def write_yaml(tmp):
             Path(tmp).write_text(text)
