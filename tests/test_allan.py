@@ -326,3 +326,22 @@ def test_fogdc_allan_bad_input(tmp_path, rng, capsys):
         main(['allan', str(bag), '--json', str(out), '--taus', 'weekly'])
     assert exc.value.code == 2
     assert sorted(p.name for p in tmp_path.iterdir()) == ['in.mcap']
+
+
+def test_welch_psd_level_and_lines(rng):
+    from fog_drift_compensator.analysis.psd import detect_lines, welch_psd
+
+    fs, sigma = 50.0, 2.0
+    x = sigma * rng.standard_normal(2 ** 16)
+    res = welch_psd(x, fs, segment_s=40.0)
+    # one-sided white PSD = 2σ²/fs; the 68 % interval covers it at most frequencies
+    level = 2 * sigma ** 2 / fs
+    inner = slice(2, -2)
+    assert_allclose(np.mean(res.psd[inner]), level, rtol=0.03)
+    cover = np.mean((res.ci_low[inner] <= level) & (level <= res.ci_high[inner]))
+    assert 0.5 < cover < 0.9
+    assert detect_lines(x, fs, segment_s=40.0) == []  # no line in white noise
+    t = np.arange(x.size) / fs
+    lines = detect_lines(x + 1.0 * np.sin(2 * np.pi * 3.3 * t), fs, segment_s=40.0)
+    assert len(lines) == 1 and abs(lines[0].frequency_hz - 3.3) < 0.02
+    assert_allclose(lines[0].amplitude, 1.0, rtol=0.15)

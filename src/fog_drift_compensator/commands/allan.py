@@ -66,7 +66,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument('bag', metavar='IN_BAG', help='input bag (.mcap, rosbag2 dir, .bag)')
     p.add_argument('--json', required=True, metavar='OUT.json', help='result JSON file')
     p.add_argument('--plot', metavar='OUT.png', help='ADEV plot (deg/h vs s), PNG')
-    p.add_argument('--kalibr-yaml', metavar='OUT.yaml', help='Kalibr imu.yaml (gyro terms)')
+    p.add_argument('--kalibr-yaml', metavar='OUT.yaml',
+                   help='Kalibr imu.yaml (gyro and accelerometer terms, SI)')
     p.add_argument('--taus', type=_taus, default='octave',
                    help="cluster times: octave (default), decade, all (every cluster size, "
                         "short records), or a count of log-spaced taus")
