@@ -208,6 +208,7 @@ def test_temperature_profiles(spec, checks):
     ({'effects': {'x': {'magnetic_sensitivity': {'coef_dph_per_gauss': 1.0}}}}, 'magnetometer'),
     ({'effects': {'x': {'earth_rate': {'latitude_deg': 10.0}},
                   'y': {'earth_rate': {'latitude_deg': 20.0}}}}, 'latitude'),
+    ({'effects': {'x': {'earth_rate': {'latitude_deg': 10.0}}}}, 'every axis'),
     ({'seed': -1}, 'seed'),
     ({'duration_s': 'long'}, 'duration_s'),
     ({'scenario': {'type': 'multi_position', 'positions': [{'yaw_deg': 1.0}]}}, 'dwell_s'),

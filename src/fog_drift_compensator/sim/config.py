@@ -162,6 +162,10 @@ def validate_config(config: dict) -> dict:
     if uses_mag and not out['magnetometer']['enabled']:
         raise ConfigError('effects: magnetic_sensitivity needs magnetometer.enabled: true')
     earth_rate_latitude(out['effects'])  # consistent latitude across axes
+    with_earth = [a for a in AXES if 'earth_rate' in out['effects'][a]]
+    if with_earth and len(with_earth) != len(AXES):
+        raise ConfigError(f'effects: earth_rate is set on {", ".join(with_earth)} only; the '
+                          'true inertial rate needs it on every axis (use effects.all)')
     return out
 
 
