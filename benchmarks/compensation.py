@@ -10,7 +10,9 @@ Recordings:
 
 - simulated, 1800 s at 100 Hz, seeds fixed, by the project simulator on the embedded
   configs of ``commands.demo.sim_config`` (PHYSICS.md effects; static, thermal_ramp
-  20 -> 45 degC, vehicle with stops while warming up; no Earth rate).
+  20 -> 45 degC, vehicle with stops while warming up; no Earth rate), and the simulator's
+  example configs ``config/sim/static.yaml`` and ``config/sim/vehicle.yaml`` lengthened to
+  1800 s (with Earth rate; see ``SIM_YAML`` for how it is scored).
 - BROAD trials in /work/shared/data/broad (Laidig, Caruso, Cereatti, Seel, Data 2021,
   6(7), 72, CC BY 4.0; recorded by Kai Brands, converted by Daniel Laidig), loaded with
   ``io.convert.read_broad``; no temperature topic.
@@ -82,13 +84,43 @@ SIM = (('static', 11), ('thermal_ramp', 12), ('vehicle', 13))
 CHUNK = 1 << 17
 
 
-def compensator_bias(t_s, gyro, accel, temp, config):
+#: The simulator's example configs, lengthened to 1800 s. They include Earth rate, which no
+#: baseline models: every method (the compensator too) is scored on what it must remove to
+#: give the rate relative to the local level frame, i.e. drift + Earth rate in the sensor
+#: frame, and the heading error is against the true rate excluding Earth rate. An extra
+#: row, ``compensator_latitude``, gives the compensator the latitude and the orientation
+#: (it then removes Earth rate from its training target) and adds the known Earth rate to
+#: its drift estimate, as a navigation system with a latitude would.
+SIM_YAML = ('config/sim/static.yaml', 'config/sim/vehicle.yaml')
+
+
+def sim_yaml_recording(path, duration_s):
+    from fog_drift_compensator.sim.config import load_config, simulate_config
+    from fog_drift_compensator.sim.model import earth_rate_latitude
+
+    cfg = load_config(path)
+    cfg['duration_s'] = float(duration_s)
+    ctx, out = simulate_config(cfg)
+    earth = (out.true_dph - ctx.true_rate_dph) / DPH_PER_RADPS
+    return {
+        't_s': ctx.t_s, 'gyro_radps': out.measured_dph / DPH_PER_RADPS,
+        'truth_rate_radps': ctx.true_rate_dph / DPH_PER_RADPS,
+        'truth_drift_radps': out.drift_dph / DPH_PER_RADPS + earth,
+        'earth_radps': earth,
+        'accel_mps2': ctx.accel_g * 9.80665, 'temperature_degC': ctx.temperature_degC,
+        'orientation_xyzw': ctx.orientation_xyzw, 'rate_hz': float(cfg['rate_hz']),
+        'latitude_deg': earth_rate_latitude(cfg['effects']),
+    }
+
+
+def compensator_bias(t_s, gyro, accel, temp, config, quat=None):
     comp = Compensator(config)
     out = np.empty_like(gyro)
     for i in range(0, gyro.shape[0], CHUNK):
         s = slice(i, i + CHUNK)
         r = comp.process(t_s[s], gyro[s], accel_mps2=accel[s],
-                         temperature_degC=None if temp is None else temp[s])
+                         temperature_degC=None if temp is None else temp[s],
+                         orientation_xyzw=None if quat is None else quat[s])
         out[s] = r.drift_radps
     return out, comp.stats
 
@@ -243,6 +275,26 @@ def run(args) -> dict:
         res['compensator']['stats'] = stats
         out['timing_s'][f'{scen}/compensator'] = round(time.perf_counter() - t0, 3)
         out['simulated'][scen] = res
+    for path in SIM_YAML:
+        if not os.path.exists(path):
+            continue
+        name = Path(path).name
+        rec = sim_yaml_recording(path, dur)
+        res = {}
+        for mname, fn in methods('simulated').items():
+            res[mname] = score_sim(rec, fn(rec['gyro_radps'], rec['rate_hz'], rec['accel_mps2']))
+        cfg = cfgs['simulated']
+        b, stats = compensator_bias(rec['t_s'], rec['gyro_radps'], rec['accel_mps2'],
+                                    rec['temperature_degC'], cfg)
+        res['compensator'] = score_sim(rec, b)
+        res['compensator']['stats'] = stats
+        if rec['latitude_deg'] is not None:
+            cfg = cfg.replace(latitude_deg=float(rec['latitude_deg']))
+            b, stats = compensator_bias(rec['t_s'], rec['gyro_radps'], rec['accel_mps2'],
+                                        rec['temperature_degC'], cfg, rec['orientation_xyzw'])
+            res['compensator_latitude'] = score_sim(rec, b + rec['earth_radps'])
+            res['compensator_latitude']['stats'] = stats
+        out['simulated'][name] = res
     files = sorted(glob.glob(os.path.join(args.broad, '*.mat')))
     if args.quick:
         files = files[:2]
@@ -261,11 +313,17 @@ def run(args) -> dict:
 
 def markdown(out: dict, cmd: str) -> str:
     def names_of(group):
-        return list(next(iter(out[group].values())).keys())
+        names: list = []
+        for res in out[group].values():
+            names += [n for n in res if n not in names]
+        return names
+
     lines = ['# Drift compensation: baselines, peers and the compensator', '',
              f'Produced by `{cmd}` (seeded, deterministic). Lower is better everywhere.',
              'Simulated recordings: 1800 s at 100 Hz, the project simulator on the embedded '
-             'configs of `fogdc demo` (`commands/demo.py::sim_config`). BROAD: Laidig, Caruso, '
+             'configs of `fogdc demo` (`commands/demo.py::sim_config`), and the simulator\'s '
+             '`config/sim/static.yaml` and `vehicle.yaml` lengthened to 1800 s (with Earth '
+             'rate: scored on drift + Earth rate, see `SIM_YAML`). BROAD: Laidig, Caruso, '
              'Cereatti, Seel, "BROAD — A Benchmark for Robust Inertial Orientation '
              'Estimation", Data 2021, 6(7), 72, CC BY 4.0 (recorded by Kai Brands, converted '
              'by Daniel Laidig); MEMS IMU at 285.7 Hz, optical truth.', '',
@@ -286,8 +344,11 @@ def markdown(out: dict, cmd: str) -> str:
             for nm in names:
                 vals = []
                 for r in recs:
+                    if nm not in out[group][r]:
+                        vals.append('–')
+                        continue
                     v = out[group][r][nm][key]
-                    best = min(abs(out[group][r][m][key]) for m in names)
+                    best = min(abs(x[key]) for x in out[group][r].values())
                     s = f'{v:.3g}'
                     vals.append(f'**{s}**' if abs(v) == best else s)
                 lines.append(f'| {nm} | ' + ' | '.join(vals) + ' |')
