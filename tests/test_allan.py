@@ -114,16 +114,21 @@ def test_kernel_matches_numpy_reference(rng):
             assert noise_id_phase(z, m) == noise_id_phase_numpy(z, m)
 
 
-@pytest.mark.parametrize('alpha', [-2, -1, 0])
+@pytest.mark.parametrize('alpha', [-2, -1, 0, 1, 2])
 def test_edf_matches_allantools_greenhall(alpha):
+    checked = 0
     for n_phase in (101, 1001, 100_001):
         for m in (1, 2, 5, 10, 33, 34, 100, 1000, 20000):
             if 2 * m >= n_phase - 1:
                 continue
-            ref = allantools.edf_greenhall(alpha=alpha, d=2, m=m, N=n_phase, overlapping=True,
-                                           modified=False)
-            # our direct sums replace Greenhall's table 2 (J > 100): 0.2 % agreement
-            assert_allclose(edf_oadev(alpha, m, n_phase), ref, rtol=2e-3)
+            try:
+                ref = allantools.edf_greenhall(alpha=alpha, d=2, m=m, N=n_phase,
+                                               overlapping=True, modified=False)
+            except NotImplementedError:
+                continue
+            assert_allclose(edf_oadev(alpha, m, n_phase), ref, rtol=1e-9)
+            checked += 1
+    assert checked >= 15
 
 
 def test_tau_selection():

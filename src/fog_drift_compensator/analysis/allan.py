@@ -32,7 +32,6 @@ from fog_drift_compensator.errors import ConfigError
 ONE_SIGMA = math.erf(1.0 / math.sqrt(2.0))
 DPH_PER_RADPS = 180.0 / math.pi * 3600.0
 _J_MAX = 100  # Greenhall & Riley's summation limit
-_J_CAP = 20000  # our cap for the direct sums that replace their tables 2/3
 
 
 @dataclass
@@ -240,12 +239,18 @@ def _basic_sum(j_n, m_n, s, f, alpha):
     return total
 
 
-def edf_oadev(alpha: int, m: int, n_phase: int) -> float:
-    """EDF of the overlapping Allan variance (Greenhall & Riley 2003, d = 2, F = S = m).
+#: Greenhall & Riley (2003), table 2, d = 2 (Allan): (a0, a1) by alpha, for J > 100, r > 3
+_TABLE2_D2 = {1: (790.0, 410.0), 0: (2.0 / 3.0, 1.0 / 3.0), -1: (0.852, 0.375),
+              -2: (1.079, 0.368)}
+#: table 3, d = 2, alpha = 1: sz(0, m, 1) ≈ b0 + b1·ln m
+_TABLE3_D2 = (15.23, 12.0)
 
-    Their tables (cases r > d+1 with J > 100) are replaced by the direct sum they
-    approximate, rescaled to at most 20 000 terms; white PM (α = 2) with ⌈r⌉ ≤ 2 and
-    fewer than 3 points fall back to a chi-squared of one degree of freedom.
+
+def edf_oadev(alpha: int, m: int, n_phase: int) -> float:
+    """EDF of the overlapping Allan variance (Greenhall & Riley, PTTI 2003; d = 2, F = S = m).
+
+    The published algorithm with its tables 2 and 3 for d = 2 (as Stable32). White PM
+    (α = 2) with ⌈r⌉ ≤ 2, where the paper gives no closed form, falls back to M/2.
     """
     d = 2
     alpha = int(min(2, max(-2, alpha)))
@@ -257,32 +262,33 @@ def edf_oadev(alpha: int, m: int, n_phase: int) -> float:
     s = m
     j_n = min(big_m, (d + 1) * s)
     r = big_m / s
-    if alpha == 2:
+    if alpha == 2:  # case 4
         if math.ceil(r) <= d:
             return max(1.0, float(big_m) / 2.0)  # no closed form: conservative
         a0 = binom(4 * d, 2 * d) / binom(2 * d, d) ** 2
         return 1.0 / ((a0 - d / 2.0 / r) / big_m)
-    if alpha == 1:
+    if alpha == 1:  # case 3
         f = float(m)
         if j_n <= _J_MAX:
             inv = _basic_sum(j_n, big_m, s, f, 1) / (float(_sz(0.0, f, 1)) ** 2 * big_m)
-        else:  # cases 3.2 / 3.3 with the sum evaluated on a coarser grid
-            s2 = min(float(s), _J_CAP / (d + 1)) if r > d + 1 else _J_MAX / r
-            m2 = r * s2 if r > d + 1 else _J_MAX
-            j2 = min(m2, (d + 1) * s2)
-            inv = _basic_sum(j2, m2, s2, s2, 1) / (float(_sz(0.0, f, 1)) ** 2 * m2)
+        else:
+            b0, b1 = _TABLE3_D2
+            norm = (b0 + b1 * math.log(m)) ** 2
+            if r > d + 1:
+                a0, a1 = _TABLE2_D2[1]
+                inv = (a0 - a1 / r) / (norm * r)
+            else:
+                m2 = _J_MAX / r
+                inv = _basic_sum(_J_MAX, _J_MAX, m2, m2, 1) / (norm * _J_MAX)
         return 1.0 / inv
-    # alpha <= 0
+    # case 2: alpha <= 0
     if j_n <= _J_MAX:
         f = float(m) if m * (d + 1) <= _J_MAX else math.inf
         inv = _basic_sum(j_n, big_m, s, f, alpha) / (float(_sz(0.0, f, alpha)) ** 2 * big_m)
-    elif r > d + 1:  # case 2.2: the sum of table 2, on at most _J_CAP terms
-        s2 = min(float(s), _J_CAP / (d + 1))
-        m2 = r * s2
-        j2 = (d + 1) * s2
-        inv = _basic_sum(j2, m2, s2, math.inf, alpha) / (
-            float(_sz(0.0, math.inf, alpha)) ** 2 * m2)
-    else:  # case 2.3
+    elif r > d + 1:
+        a0, a1 = _TABLE2_D2[alpha]
+        inv = (a0 - a1 / r) / r
+    else:
         s2 = _J_MAX / r
         inv = _basic_sum(_J_MAX, _J_MAX, s2, math.inf, alpha) / (
             float(_sz(0.0, math.inf, alpha)) ** 2 * _J_MAX)
