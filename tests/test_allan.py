@@ -140,6 +140,8 @@ def test_tau_selection():
     assert_array_equal(cluster_sizes(101, '5'), cluster_sizes(101, 5))
     with pytest.raises(ConfigError):
         cluster_sizes(1001, 'weekly')
+    with pytest.raises(ConfigError, match='log-spaced'):
+        cluster_sizes(10_000_001, 'all')
     with pytest.raises(ConfigError):
         allan_deviation([1.0, 2.0], 1.0)
     with pytest.raises(ConfigError):

@@ -32,6 +32,8 @@ from fog_drift_compensator.errors import ConfigError
 ONE_SIGMA = math.erf(1.0 / math.sqrt(2.0))
 DPH_PER_RADPS = 180.0 / math.pi * 3600.0
 _J_MAX = 100  # Greenhall & Riley's summation limit
+#: largest cluster size for taus='all' (its cost is O(N·m_max))
+ALL_TAUS_MAX = 100_000
 
 
 @dataclass
@@ -85,6 +87,11 @@ def cluster_sizes(n_phase: int, taus='octave') -> np.ndarray:
             dec = 10 ** np.arange(int(math.floor(math.log10(m_max))) + 1)
             m = np.concatenate([dec, 2 * dec, 4 * dec])
         elif taus == 'all':
+            if m_max > ALL_TAUS_MAX:
+                raise ConfigError(f"taus='all' on {n_phase - 1} samples means {m_max} cluster "
+                                  'sizes, O(N) each: use a count of log-spaced taus (e.g. 200) '
+                                  f"or 'octave'; 'all' is for records up to "
+                                  f'{2 * ALL_TAUS_MAX} samples')
             m = np.arange(1, m_max + 1)
         else:
             try:
