@@ -9,7 +9,8 @@ random values, zstd chunks from ``io.writer.McapWriter``) in a temporary directo
 - mcap ``make_reader(...).iter_messages()`` iterating the raw records,
 
 each the best of ``--repeat`` runs, and prints JSON with msgs/s and the ratios of the fast
-path to the two baselines. Usage::
+path to the two baselines, by wall time and (fast path vs rosbags) by CPU time of all
+threads, which other load on a shared machine distorts less. Usage::
 
     .venv/bin/python benchmarks/read.py [--n 1000000] [--repeat 3]
 """
@@ -49,12 +50,21 @@ def build(path: Path, n: int, rng: np.random.Generator) -> ImuArrays:
 
 
 def best_of(repeat: int, fn) -> tuple[float, object]:
+    """Best wall time of ``repeat`` runs; the CPU time (all threads) of each run is kept in
+    ``CPU_S`` under the function's name, as a measure that other load on the machine does
+    not inflate as much as wall time."""
     best, out = float('inf'), None
     for _ in range(repeat):
+        c0 = time.process_time()
         t0 = time.perf_counter()
         out = fn()
-        best = min(best, time.perf_counter() - t0)
+        wall = time.perf_counter() - t0
+        CPU_S[fn.__name__] = min(CPU_S.get(fn.__name__, float('inf')), time.process_time() - c0)
+        best = min(best, wall)
     return best, out
+
+
+CPU_S: dict[str, float] = {}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -68,16 +78,23 @@ def main(argv: list[str] | None = None) -> int:
         imu = build(path, args.n, rng)
         n = args.n
 
-        t_fast, contents = best_of(args.repeat, lambda: read_bag(path, ['/imu/data']))
+        def fast_read():
+            return read_bag(path, ['/imu/data'])
+
+        def fast_read_no_crc():
+            return read_bag(path, ['/imu/data'], verify_crc=False)
+
+        def fast_stream():
+            return sum(len(c) for c in iter_imu_chunks(path, '/imu/data'))
+
+        t_fast, contents = best_of(args.repeat, fast_read)
         got = contents.imu['/imu/data']  # type: ignore[union-attr]
         exact = bool(
             np.array_equal(got.angular_velocity, imu.angular_velocity)
             and np.array_equal(got.stamp_ns, imu.stamp_ns)
         )
-        t_nocrc, _ = best_of(args.repeat, lambda: read_bag(path, ['/imu/data'], verify_crc=False))
-        t_stream, count = best_of(
-            args.repeat, lambda: sum(len(c) for c in iter_imu_chunks(path, '/imu/data'))
-        )
+        t_nocrc, _ = best_of(args.repeat, fast_read_no_crc)
+        t_stream, count = best_of(args.repeat, fast_stream)
 
         from rosbags.rosbag2 import Reader
 
@@ -118,6 +135,9 @@ def main(argv: list[str] | None = None) -> int:
         'rosbags_raw_iter_s': round(t_rosbags, 3),
         'mcap_iter_messages_s': round(t_mcap, 3),
         'stream_count_ok': count == n,
+        'fast_read_msgs_per_cpu_s': round(n / CPU_S['fast_read']),
+        'rosbags_raw_iter_msgs_per_cpu_s': round(k_rosbags / CPU_S['rosbags_raw']),
+        'ratio_cpu_fast_vs_rosbags_raw': round(CPU_S['rosbags_raw'] / CPU_S['fast_read'], 2),
         'cpu_count': os.cpu_count(),
         'load_avg_1min': round(os.getloadavg()[0], 2),
         'python': platform.python_version(),
