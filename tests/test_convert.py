@@ -173,6 +173,8 @@ def test_mapping_validation():
         CsvMapping(quat_cols=('a', 'b', 'c'))
     with pytest.raises(ConfigError, match='positive'):
         CsvMapping(time_col=None, rate_hz=-5.0)
+    with pytest.raises(ConfigError, match='both a time column'):
+        CsvMapping(time_col='t', rate_hz=100.0)
 
 
 # ------------------------------------------------------------------------------------------

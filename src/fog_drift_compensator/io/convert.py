@@ -134,6 +134,11 @@ class CsvMapping:
         ):
             if cols is not None and len(cols) != n:
                 raise ConfigError(f'{name} needs {n} columns, got {len(cols)}: {list(cols)}')
+        if self.time_col is not None and self.rate_hz is not None:
+            raise ConfigError(
+                f'both a time column ({self.time_col!r}) and a sampling rate ({self.rate_hz} '
+                f'Hz) given: use one (time_col=None for uniform sampling)'
+            )
         if self.time_col is None:
             if self.rate_hz is None:
                 raise ConfigError('no time column: give the sampling rate (--rate-hz)')
