@@ -182,6 +182,7 @@ class Driver:
         self.pub = self.node.create_publisher(Imu, '/imu/data_raw', qos_profile_sensor_data)
         self.temp_pub = self.node.create_publisher(Temperature, '/imu/temperature', 10)
         self.stat_pub = self.node.create_publisher(Bool, '/zupt', 10)
+        self.ref_pub = None
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
@@ -277,6 +278,21 @@ class Driver:
         m.temperature = float(value)
         self.temp_pub.publish(m)
 
+    def publish_reference(self, t_s, rate):
+        from nav_msgs.msg import Odometry
+
+        if self.ref_pub is None:
+            self.ref_pub = self.node.create_publisher(Odometry, '/ins/odom', 100)
+            deadline = time.monotonic() + 10.0
+            while self.ref_pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+                time.sleep(0.02)
+        m = Odometry()
+        sec, nsec = conv.s_to_stamp_fields(float(t_s))
+        m.header.stamp.sec, m.header.stamp.nanosec = int(sec), int(nsec)
+        a = m.twist.twist.angular
+        a.x, a.y, a.z = (float(v) for v in rate)
+        self.ref_pub.publish(m)
+
     def stream(self, sim, start=0, stop=None, window=50, timeout_s=60.0):
         """Publish samples [start, stop) keeping at most ``window`` unanswered in flight.
 
@@ -295,6 +311,12 @@ class Driver:
                     if time.monotonic() > deadline:
                         raise AssertionError(f'node stopped answering at sample {k}')
                     self.cond.wait(0.5)
+            flag = getattr(sim, 'stationary', None)
+            if flag is not None and k % 20 == 0:  # a detector publishes continuously
+                self.stat_pub.publish(self.Bool(data=bool(flag)))
+            ref = getattr(sim, 'ref', None)
+            if ref is not None and np.all(np.isfinite(ref[k])):
+                self.publish_reference(sim.t[k], ref[k])
             self.publish(sim.t[k], sim.gyro[k], sim.accel[k])
         self.wait_for(lambda: len(self.out) >= base + (stop - start), 30.0, 'last outputs')
         self.wait_for(lambda: len(self.drift) >= len(self.out), 10.0, 'last drift messages')
@@ -469,6 +491,21 @@ def test_parameters_services_and_corrupt_state(ros_env, driver, node_log, tmp_pa
         assert d['state_file_load'].startswith('ignored'), d['state_file_load']
         assert int(d['events_state_file_errors']) == 1
 
+        # training_mode stationary with the external flag: trains only while it says so
+        def trained_after(flag, sim):
+            sim.stationary = flag
+            driver.stream(sim)
+            n_out = len(driver.out)
+            return int(driver.latest_diag(
+                lambda d: int(d['samples_published']) == n_out)['samples_trained'])
+
+        still = simulate_fog(rng, duration_s=2.0)
+        assert trained_after(False, still) == 0
+        still2 = simulate_fog(rng, duration_s=2.0, t0_s=still.t[-1] + 1.0 / FS_HZ)
+        assert trained_after(True, still2) > 0.5 * len(still2.t)
+        driver.out.clear()
+        driver.drift.clear()
+
         ok = driver.set_params(
             forgetting_factor=0.999, training_mode='always', latitude_deg=48.1, save_period_s=30.0
         )
@@ -611,7 +648,8 @@ def test_play_publishes_a_bag_through_the_node_with_its_timing(
         Clock, '/clock', lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec), 1000
     )
     driver.node.create_subscription(Bool, '/zupt', lambda m: flags.append(m.data), 100)
-    proc = start_node(ros_env, 'stationary_topic:=/zupt', 'training_mode:=always', log=node_log)
+    # the driver is the only /zupt subscriber: play waits for one subscriber per topic
+    proc = start_node(ros_env, 'training_mode:=always', 'use_sim_time:=true', log=node_log)
     try:
         driver.wait_connected()
         fogdc = Path(sys.executable).with_name('fogdc')
@@ -647,3 +685,42 @@ def test_play_refuses_bad_input(tmp_path):
         proc = subprocess.run([str(fogdc), *args], capture_output=True, text=True, timeout=60)
         assert proc.returncode != 0
         assert proc.stderr.startswith('error:') and 'Traceback' not in proc.stderr
+
+
+@pytest.mark.ros
+@SRE
+def test_reference_trains_through_motion_and_only_while_fresh(ros_env, driver, node_log, rng):
+    """A fresh Odometry reference lets the core learn the drift while the vehicle turns."""
+    sim = simulate_fog(rng, duration_s=12.0)
+    n = len(sim.t)
+    seg = (np.arange(n) // int(2 * FS_HZ)) % 3  # piecewise constant turn rates (rad/s)
+    true_rate = np.zeros((n, 3))
+    true_rate[:, 2] = np.array([0.1, -0.05, 0.15])[seg]
+    sim.gyro = sim.gyro + true_rate
+    sim.ref = true_rate.copy()
+    part = int(8 * FS_HZ)
+    sim.ref[part:] = np.nan  # the reference stops; the motion goes on
+    proc = start_node(ros_env, 'reference_topic:=/ins/odom', 'reference_type:=odometry',
+                      'training_mode:=auto', 'reference_timeout_s:=0.05', log=node_log)
+    try:
+        driver.wait_connected()
+        driver.stream(sim, 0, part)
+        d1 = driver.latest_diag(lambda d: int(d['samples_published']) == part)
+        drift = np.array([x[1:] for x in driver.drift])
+        # learned the drift, not the motion (0.05-0.15 rad/s, 1000x the drift)
+        tail = slice(part - int(2 * FS_HZ), part)
+        err = np.abs(drift[tail] - sim.drift[tail]).mean(axis=0)
+        assert np.all(err < 0.2 * np.abs(sim.drift[tail]).mean(axis=0)), err / DPH
+        driver.stream(sim, part, n)
+        d2 = driver.latest_diag(lambda d: int(d['samples_published']) == n)
+        # no fresh reference and turning: no training in the second part (beyond the
+        # denoiser lag of targets of the first part)
+        assert int(d2['samples_trained']) - int(d1['samples_trained']) < 0.1 * (n - part)
+        out = _outputs(driver)
+        # corrected = measured - drift: the motion passes through untouched
+        assert_allclose(out[part:, 3].mean(), true_rate[part:, 2].mean(), rtol=0.02)
+        assert stop_node(proc) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
