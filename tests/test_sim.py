@@ -338,3 +338,20 @@ def test_sample_bags_match_their_configs():
         _, sim = simulate_config(load_config(cfg_file))
         got = contents.imu['/imu/data_raw'].angular_velocity * (180 / np.pi * 3600)
         assert_allclose(got, sim.measured_dph, rtol=1e-15, atol=0)
+
+
+def test_vehicle_specific_force_integrates_to_speed():
+    cfg = _cfg(rate_hz=100.0, duration_s=130.0,
+               scenario={'type': 'vehicle', 'stop_s': 30.0, 'drive_s': 100.0,
+                         'cruise_mps': 12.0, 'accel_s': 10.0},
+               effects={})
+    ctx, _ = simulate_config(cfg)
+    r = Rotation.from_quat(ctx.orientation_xyzw)
+    a_enu = r.apply(ctx.accel_g * 9.80665) - np.array([0.0, 0.0, 9.80665])
+    dt = np.diff(ctx.t_s)[:, None]
+    v = np.vstack([np.zeros(3), np.cumsum(0.5 * (a_enu[1:] + a_enu[:-1]) * dt, axis=0)])
+    speed = np.linalg.norm(v, axis=1)
+    mid = (ctx.t_s > 45) & (ctx.t_s < 115)  # cruising
+    assert_allclose(speed[mid], 12.0, rtol=2e-3)
+    assert_allclose(v[:, 2], 0.0, atol=1e-6)  # level ground
+    assert speed[-1] < 0.05  # stopped again
