@@ -352,3 +352,27 @@ def test_welch_psd_level_and_lines(rng):
     lines = detect_lines(x + 1.0 * np.sin(2 * np.pi * 3.3 * t), fs, segment_s=40.0)
     assert len(lines) == 1 and abs(lines[0].frequency_hz - 3.3) < 0.02
     assert_allclose(lines[0].amplitude, 1.0, rtol=0.15)
+
+
+def test_streaming_twin_equals_batch(rng):
+    from fog_drift_compensator.analysis.allan import StreamingAllan
+
+    y = 3.0 * rng.standard_normal(100_000) + np.cumsum(0.01 * rng.standard_normal(100_000))
+    y += 15.0
+    batch = allan_deviation(y, 50.0, 'octave')
+    twin = StreamingAllan(50.0, batch.m)
+    for chunk in np.array_split(y, [1, 7, 5000, 5001, 60_000]):  # uneven, incl. tiny chunks
+        twin.update(chunk)
+    res = twin.result()
+    assert_array_equal(res.m, batch.m)
+    assert_array_equal(res.n, batch.n)
+    assert_allclose(res.adev, batch.adev, rtol=1e-9)
+    # intervals: alpha from the slope instead of the lag-1 ACF, close to the batch ones
+    assert_allclose(res.ci_low, batch.ci_low, rtol=0.05)
+    assert_allclose(res.ci_high, batch.ci_high, rtol=0.1)
+    # partial results grow with the data
+    part = StreamingAllan(50.0, batch.m)
+    part.update(y[:1000])
+    assert part.result().m[-1] <= 499
+    with pytest.raises(ConfigError):
+        StreamingAllan(50.0, batch.m).result()

@@ -429,6 +429,82 @@ def allan_deviation(rate, rate_hz: float, taus='octave', confidence: float = ONE
     return oadev_phase(x, rate_hz, taus, confidence)
 
 
+class StreamingAllan:
+    """Streaming twin of :func:`allan_deviation`: the same overlapping ADEV, chunk by chunk.
+
+    Keeps the running phase and its last 2·m_max values, and per cluster size the running
+    sum of squared second differences, so memory is O(m_max) whatever the record length.
+    ADEV and counts equal the batch result (to rounding: the batch removes the global mean
+    before the cumulative sum, the twin the first chunk's mean). Noise identification needs
+    the whole record, so the twin's intervals take α from the local ADEV slope
+    (μ = d ln σ²/d ln τ, α = −μ − 1, white PM for μ ≤ −1.5), an approximation of the batch
+    lag-1 ACF identification.
+
+    Parameters
+    ----------
+    rate_hz : sample rate, Hz.
+    cluster_sizes : cluster sizes m (samples), e.g. ``cluster_sizes(n + 1, 'octave')``.
+    """
+
+    def __init__(self, rate_hz: float, cluster_sizes, confidence: float = ONE_SIGMA) -> None:
+        if not rate_hz > 0:
+            raise ConfigError(f'rate_hz must be > 0, got {rate_hz}')
+        self.rate_hz = float(rate_hz)
+        self.m = np.unique(np.asarray(cluster_sizes, dtype=np.int64).reshape(-1))
+        if self.m.size == 0 or self.m[0] < 1:
+            raise ConfigError('cluster sizes must be >= 1')
+        self.confidence = confidence
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget all samples."""
+        self.n_samples = 0
+        self.offset: float | None = None
+        self._tail = np.zeros(1)  # phase, starting at x0 = 0
+        self._sums = np.zeros(self.m.shape[0])
+
+    def update(self, rate) -> None:
+        """Append rate samples (same units as the batch input)."""
+        y = np.asarray(rate, dtype=np.float64).reshape(-1)
+        if y.size == 0:
+            return
+        if not np.all(np.isfinite(y)):
+            raise ConfigError('Allan deviation input contains non-finite values')
+        if self.offset is None:
+            self.offset = float(y.mean())
+        x_new = self._tail[-1] + np.cumsum(y - self.offset) / self.rate_hz
+        x = np.concatenate([self._tail, x_new])
+        t = self._tail.shape[0]
+        for k, m in enumerate(self.m):
+            start = max(0, t - 2 * int(m))  # second differences ending in the new part
+            if x.shape[0] - start > 2 * m:
+                self._sums[k] += second_difference_sums(x[start:], self.m[k:k + 1])[0]
+        self._tail = x[-(2 * int(self.m[-1]) + 1):]
+        self.n_samples += y.size
+
+    def result(self) -> AllanResult:
+        """ADEV at the cluster sizes with at least one second difference so far."""
+        n_phase = self.n_samples + 1
+        ok = n_phase - 2 * self.m >= 1
+        ms = self.m[ok]
+        if ms.size == 0:
+            raise ConfigError('not enough samples for any cluster size yet')
+        counts = n_phase - 2 * ms
+        tau0 = 1.0 / self.rate_hz
+        adev = np.sqrt(self._sums[ok] / (2.0 * (ms * tau0) ** 2 * counts))
+        tau = ms * tau0
+        if ms.size > 1:
+            mu = np.gradient(np.log(np.maximum(adev, 1e-300) ** 2), np.log(tau))
+        else:
+            mu = np.array([-1.0])
+        alpha = np.where(mu <= -1.5, 2, np.clip(np.round(-mu - 1.0), -2, 0)).astype(np.int64)
+        edf = np.array([edf_oadev(int(a), int(m), n_phase) for a, m in zip(alpha, ms,
+                                                                          strict=True)])
+        low, high = chi2_interval(adev, edf, self.confidence)
+        return AllanResult(tau, adev, low, high, counts.astype(np.int64), ms, edf, alpha,
+                           self.rate_hz, self.n_samples, self.confidence)
+
+
 # ---------------------------------------------------------------------------------------------
 # IEEE Std 952 five-term fit
 
