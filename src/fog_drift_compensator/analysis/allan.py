@@ -10,7 +10,8 @@
   squares on the Allan *variance* with weights from the EDF (iteratively reweighted on the
   model, so the weighting does not favour low estimates), each term reported with its 68 %
   interval, or flagged with the reason the data cannot support it.
-- :func:`kalibr_imu_yaml` — Kalibr ``imu.yaml`` gyroscope noise density / random walk.
+- :class:`StreamingAllan` — the streaming twin of :func:`allan_deviation` (same ADEV).
+- :func:`kalibr_imu_yaml` — Kalibr ``imu.yaml`` noise densities / random walks (SI).
 
 Units: rates in deg/h (PHYSICS.md), τ in s; terms named as PHYSICS.md (``q_urad``,
 ``arw_deg_rt_h``, ``bi_dph``, ``rrw_dph_rt_h``, ``ramp_dph_per_h``).
