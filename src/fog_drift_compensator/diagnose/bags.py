@@ -256,3 +256,24 @@ def _config_model(config) -> dict:
     if not isinstance(model, dict):
         raise ConfigError('sim config has no effects section {axis: {effect: params}}')
     return model
+
+
+def pair_from_sim_outputs(ctx_real, out_real, out_sim, ctx_sim=None,
+                          sim_model: dict | None = None) -> DiagnosisPair:
+    """In-memory twin of :func:`pair_from_bags` for two ``simulate_config`` results.
+
+    What the bags would carry: real measured rate, sim measured rate, the sim's true rate
+    (``/truth/angular_velocity``, Earth rate included), orientation, temperature, specific
+    force and field of the real recording. ``sim_model`` (optional) lets the findings report
+    totals (sim value + correction) instead of corrections.
+    """
+    del ctx_sim  # same scenario: the real context carries the channels
+    truth = np.asarray(out_sim.true_dph)
+    real = np.asarray(out_real.measured_dph)
+    sim = np.asarray(out_sim.measured_dph)
+    return DiagnosisPair(
+        t_s=ctx_real.t_s - ctx_real.t_s[0], real_dph=real, ref_dph=sim, true_rate_dph=truth,
+        real_error_dph=real - truth, sim_error_dph=sim - truth,
+        orientation_xyzw=ctx_real.orientation_xyzw, temperature_degC=ctx_real.temperature_degC,
+        accel_g=ctx_real.accel_g, mag_gauss=ctx_real.mag_gauss, sim_model=sim_model,
+        ref_noise_factor=2)

@@ -41,6 +41,11 @@ from fog_drift_compensator.diagnose.pair import AXES, DiagnosisPair
 from fog_drift_compensator.errors import ConfigError
 
 
+#: Candidates without a channel of their own (generic slow shapes), kept out of the data the
+#: noise model is fitted on.
+SLOW_GENERIC = ('constant_bias', 'rate_ramp', 'warmup_transient')
+
+
 @dataclass
 class DiagnoseOptions:
     """Thresholds of the selection (defaults calibrated on the null pairs of the suite)."""
@@ -176,10 +181,12 @@ class _AxisSelector:
         comparisons, avoids both.
         """
         cols = []
+        ones = np.ones((self.nb, 1))
         for cand in self.cands:
-            if cand.effect == 'rate_ramp':
-                # a linear trend is what a random walk looks like over one record: left in
-                # the noise model's data, so that rate random walk is not taken for a ramp
+            if cand.effect in SLOW_GENERIC:
+                # an offset, a trend or a slow decay is what long-memory noise looks like
+                # over one record: left in the noise model's data, so that Gauss-Markov,
+                # flicker or random-walk noise is not taken for a bias, ramp or warm-up
                 continue
             best = None
             for k in range(len(cand.grid)):
@@ -191,19 +198,20 @@ class _AxisSelector:
                 sse = float(r @ r)
                 if best is None or sse < best[0]:
                     best = (sse, xc)
-            if best is not None:
+            if best is not None and stats.r2_on(best[1], ones) < 0.95:
                 cols.append(best[1])
         x_big = np.hstack(cols) if cols else np.zeros((self.nb, 0))
         return stats.gls(self.y, x_big, iterations=2).ar
 
-    def base_models(self, x0):
+    def base_models(self, x0, noise=None):
+        noise = self.noise if noise is None else noise
         out = []
         for train, test in self.folds.folds:
             ytr, xtr = self.folds.split(self.y, train), self.folds.split(x0, train)
-            beta, _ = _fit_fixed(ytr, xtr, self.noise, self.folds.rel[id(train)])
-            sse0, nt = _test_sse(self.y, x0, beta, self.noise, self.folds.rows[id(test)])
-            out.append((self.noise, sse0, nt))
-        full = stats.gls(self.y, x0, ar=self.noise)
+            beta, _ = _fit_fixed(ytr, xtr, noise, self.folds.rel[id(train)])
+            sse0, nt = _test_sse(self.y, x0, beta, noise, self.folds.rows[id(test)])
+            out.append((noise, sse0, nt))
+        full = stats.gls(self.y, x0, ar=noise)
         return out, full
 
     def score(self, x0, xc, base, full_ar, own_ar=False):
@@ -263,6 +271,7 @@ class _AxisSelector:
                 break
             x0 = self._x(selected + nuisance)
             base, full = self.base_models(x0)
+            small = None  # noise model of the current model's own residual (lazy)
             scored = []
             for cand in self.cands:
                 if cand.key in done:
@@ -272,6 +281,18 @@ class _AxisSelector:
                     continue
                 xc, mask = self.design(cand, k)
                 gain, wald, p, _ = self.score(x0, xc, base, full.ar)
+                if cand.effect in SLOW_GENERIC and gain >= opts.gain_min:
+                    # generic slow shapes are scored under the second noise model too (the
+                    # one fitted on the current residual, which lets slow noise explain
+                    # them) and keep the worse score
+                    if small is None:
+                        ar_small = stats.gls(self.y, x0, iterations=2).ar
+                        small = self.base_models(x0, ar_small)
+                    g2, w2, p2, _ = self.score(x0, xc, small[0], small[1].ar)
+                    if g2 < gain:
+                        gain = g2
+                    if p2 > p:
+                        wald, p = w2, p2
                 scored.append(_Term(cand, cand.grid[k], xc, mask, gain, wald, p))
             if not scored:
                 break
@@ -678,7 +699,7 @@ def _stochastic(pair, res, i, n_r, n_s, fs, opts):
             r0 = db - (np.stack(g0h, 1) @ c_a0 if g0h else 0.0)
             gain += 0.5 * float(np.sum(r0 * r0 / vb) - np.sum(r1 * r1 / vb))
         if os.environ.get("DGDEBUG"):
-            print("stoch", cand.effect, th, fit(g0, d_full, v_full)[1], best[0], gain)
+            print("stoch", axis, cand.effect, th, fit(g0, d_full, v_full)[1], best[0], gain)
         if gain < opts.stoch_gain_min:
             break
         chosen.append((cand, th, g, gain))

@@ -1,0 +1,292 @@
+"""Concealed-effects proof suite of ``fogdc diagnose`` (issue 6); prints JSON.
+
+Each case is a sim/real pair generated with the simulator of ``fogdc simulate``
+(``sim.simulate_config``, seeds fixed; real seed 101, sim seed 202 so each side has its own
+noise realisation of the same scenario). The real recording has one or two effects that
+the sim config leaves out, made hard to see (far below the per-sample noise, only at long
+tau, only during motion, only in one line, or confounded). Per case: the top finding, the
+parameter error, the runtime; summary: right-effect-first rate, parameters within +-25 %
+(+-35 % for correlation times), clean nulls. Speed: the runtime of each diagnosis is also
+given as a ratio to the simulation of the same pair (baseline measured in the same run).
+
+    .venv/bin/python benchmarks/concealed_effects.py [--quick] [--cases a,b] [--out F.json]
+        [--bags DIR]
+
+``--bags DIR`` also writes the pair of one case as MCAP bags and runs the full CLI
+(``fogdc diagnose --real --sim --json``) on it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import sys
+import time
+
+import numpy as np
+
+from fog_drift_compensator.diagnose.bags import pair_from_sim_outputs
+from fog_drift_compensator.diagnose.engine import diagnose
+from fog_drift_compensator.sim import simulate_config, validate_config
+
+REAL_SEED, SIM_SEED = 101, 202
+
+BASE_EFFECTS = {
+    'constant_bias': {'bias_dph': 0.3},
+    'angle_random_walk': {'arw_deg_rt_h': 0.01},
+    'earth_rate': {'latitude_deg': 45.0},
+}
+
+STATIC = {'type': 'static', 'yaw_deg': 30.0}
+RAMPS = {'type': 'ramps', 'start_degC': 20.0, 'repeat': True, 'segments': [
+    {'rate_degC_per_min': 0.0, 'duration_s': 300.0},
+    {'rate_degC_per_min': 0.5, 'duration_s': 900.0},
+    {'rate_degC_per_min': 0.0, 'duration_s': 300.0},
+    {'rate_degC_per_min': -0.5, 'duration_s': 900.0}]}
+SINE_T = {'type': 'sinusoid', 'mean_degC': 25.0, 'amplitude_degC': 6.0, 'period_s': 1500.0}
+TABLE = {'type': 'rate_table', 'axis': 'z', 'yaw_deg': 0.0, 'profile': 'steps',
+         'ramp_s': 2.0, 'repeat': True, 'steps': [
+             {'rate_dps': 0.0, 'duration_s': 60.0}, {'rate_dps': 30.0, 'duration_s': 30.0},
+             {'rate_dps': 0.0, 'duration_s': 60.0}, {'rate_dps': -30.0, 'duration_s': 30.0},
+             {'rate_dps': 0.0, 'duration_s': 60.0}, {'rate_dps': 90.0, 'duration_s': 20.0},
+             {'rate_dps': 0.0, 'duration_s': 60.0}, {'rate_dps': -90.0, 'duration_s': 20.0}]}
+HEADINGS = {'type': 'multi_position', 'transition_s': 10.0, 'repeat': True, 'positions': [
+    {'yaw_deg': 0.0, 'dwell_s': 440.0}, {'yaw_deg': 90.0, 'dwell_s': 440.0},
+    {'yaw_deg': 180.0, 'dwell_s': 440.0}, {'yaw_deg': 270.0, 'dwell_s': 440.0}]}
+
+
+def _cfg(scenario, effects, temperature=None, duration_s=3600.0, rate_hz=100.0):
+    return {'rate_hz': rate_hz, 'duration_s': duration_s, 'scenario': scenario,
+            'temperature': temperature or {'type': 'constant', 'value_degC': 25.0},
+            'effects': {'all': copy.deepcopy(effects)}}
+
+
+def _with(effects, **extra):
+    out = copy.deepcopy(effects)
+    out.update(copy.deepcopy(extra))
+    return out
+
+
+def _on_z(cfg, **extra):
+    cfg = copy.deepcopy(cfg)
+    cfg['effects']['z'] = copy.deepcopy(extra)
+    return cfg
+
+
+def cases() -> dict:
+    """name -> (sim config, real config, expectation)."""
+    base = BASE_EFFECTS
+    gm_base = _with(base, gauss_markov={'sigma_dph': 0.05, 'tau_s': 300.0})
+    out = {}
+    sim = _cfg(STATIC, base, RAMPS)
+    out['shupe_during_ramps'] = (sim, _on_z(sim, thermal_gradient_bias={
+        'coef_dph_per_degC_per_min': 0.3}), {
+        'effect': 'thermal_gradient_bias', 'axis': 'z',
+        'params': {'coef_dph_per_degC_per_min': (0.3, 0.25)}})
+    sim = _cfg(STATIC, gm_base, SINE_T)
+    out['temperature_bias_with_gm_confounder'] = (sim, _on_z(sim, temperature_bias={
+        'coef_dph_per_degC': 0.05}), {
+        'effect': 'temperature_bias', 'axis': 'z',
+        'params': {'coef_dph_per_degC': (0.05, 0.25)}})
+    sim = _cfg(HEADINGS, {k: v for k, v in base.items() if k != 'earth_rate'})
+    out['earth_rate_turntable'] = (sim, _cfg(HEADINGS, base), {
+        'effect': 'earth_rate', 'axis': 'x', 'params': {'latitude_deg': (45.0, 0.25)}})
+    sim = _cfg(STATIC, {k: v for k, v in base.items() if k != 'earth_rate'})
+    out['earth_rate_single_orientation'] = (sim, _cfg(STATIC, base), {
+        'not_identifiable': ['constant_bias', 'earth_rate']})
+    sim = _cfg(STATIC, base, duration_s=12 * 3600.0, rate_hz=10.0)
+    # RRW K = sqrt(3) N: crosses the ARW line at tau = 1 h
+    out['rrw_above_1h'] = (sim, _on_z(sim, rate_random_walk={
+        'rrw_dph_rt_h': float(np.sqrt(3.0) * 0.01)}), {
+        'effect': 'rate_random_walk', 'axis': 'z', 'params': {'rrw_dph_rt_h': (0.0173, 0.25)}})
+    sim = _cfg(STATIC, base)
+    sigma = 60 * 0.01 * np.sqrt(100.0)  # per-sample ARW noise, deg/h
+    out['sinusoid_10x_below_noise'] = (sim, _on_z(sim, sinusoidal={
+        'amplitude_dph': float(sigma / 10), 'frequency_hz': 0.37}), {
+        'effect': 'sinusoidal', 'axis': 'z',
+        'params': {'amplitude_dph': (float(sigma / 10), 0.25), 'frequency_hz': (0.37, 0.25)}})
+    sim = _cfg(TABLE, base)
+    out['scale_factor_only_in_motion'] = (sim, _on_z(sim, scale_factor={'sf_ppm': 150.0}), {
+        'effect': 'scale_factor', 'axis': 'z', 'params': {'sf_ppm': (150.0, 0.25)}})
+    sim = _cfg(STATIC, base, duration_s=1800.0)
+    out['quantization'] = (sim, _on_z(sim, quantization={'q_urad': 0.3}), {
+        'effect': 'quantization', 'axis': 'z', 'params': {'q_urad': (0.3, 0.25)}})
+    sim = _cfg(STATIC, base)
+    out['gauss_markov'] = (sim, _on_z(sim, gauss_markov={'sigma_dph': 0.25, 'tau_s': 120.0}), {
+        'effect': 'gauss_markov', 'axis': 'z',
+        'params': {'sigma_dph': (0.25, 0.25), 'tau_s': (120.0, 0.35)}})
+    sim = _cfg(STATIC, base)
+    out['warmup_transient'] = (sim, _on_z(sim, warmup_transient={
+        'amplitude_dph': 0.8, 'tau_s': 300.0}), {
+        'effect': 'warmup_transient', 'axis': 'z',
+        'params': {'amplitude_dph': (0.8, 0.25), 'tau_s': (300.0, 0.35)}})
+    sim = _cfg(STATIC, base)
+    out['wrong_arw'] = (sim, _on_z(sim, angle_random_walk={'arw_deg_rt_h': 0.012}), {
+        'effect': 'angle_random_walk', 'axis': 'z', 'params': {'arw_deg_rt_h': (0.012, 0.25)}})
+    sim = _cfg(TABLE, base, RAMPS)
+    out['two_at_once_sf_and_shupe'] = (sim, _on_z(
+        sim, scale_factor={'sf_ppm': 150.0},
+        thermal_gradient_bias={'coef_dph_per_degC_per_min': 0.3}), {
+        'effects': ['scale_factor', 'thermal_gradient_bias'], 'axis': 'z',
+        'params': {'sf_ppm': (150.0, 0.25), 'coef_dph_per_degC_per_min': (0.3, 0.25)}})
+    # null pairs: the sim config is the real one (own noise realisations)
+    full = _with(base, bias_instability={'bi_dph': 0.02},
+                 gauss_markov={'sigma_dph': 0.05, 'tau_s': 300.0},
+                 temperature_bias={'coef_dph_per_degC': 0.02},
+                 thermal_gradient_bias={'coef_dph_per_degC_per_min': 0.1})
+    sim = _cfg(STATIC, full, RAMPS)
+    out['null_static_thermal'] = (sim, sim, {'null': True})
+    sim = _cfg(TABLE, _with(base, scale_factor={'sf_ppm': 200.0},
+                            bias_instability={'bi_dph': 0.02}))
+    out['null_rate_table'] = (sim, sim, {'null': True})
+    sim = _cfg(HEADINGS, _with(base, rate_random_walk={'rrw_dph_rt_h': 0.005}))
+    out['null_headings_rrw'] = (sim, sim, {'null': True})
+    return out
+
+
+def _param_error(finding, params):
+    errs = {}
+    for name, (true, tol) in params.items():
+        if finding is None or name not in finding['parameters']:
+            continue
+        got = finding['parameters'][name]
+        errs[name] = {'true': true, 'found': got, 'rel_error': abs(got - true) / abs(true),
+                      'tolerance': tol}
+    return errs
+
+
+def score_case(result: dict, expect: dict) -> dict:
+    findings = result['findings']
+    top = findings[0] if findings else None
+    rec = {'verdict': result['verdict'],
+           'top_finding': None if top is None else {
+               'axis': top['axis'], 'effect': top['effect'], 'parameters': top['parameters']},
+           'n_findings': len(findings),
+           'findings': [(f['axis'], f['effect']) for f in findings],
+           'not_identifiable': [(d['axis'], d['effects']) for d in result['not_identifiable']]}
+    if expect.get('null'):
+        rec['right_first'] = None
+        rec['null_clean'] = not findings and not result['not_identifiable']
+        return rec
+    if 'not_identifiable' in expect:
+        want = sorted(expect['not_identifiable'])
+        ok = any(sorted(d['effects']) == want for d in result['not_identifiable'])
+        rec['right_first'] = bool(ok and not findings)
+        rec['params_ok'] = None
+        return rec
+    wanted = expect.get('effects') or [expect['effect']]
+    got = [f['effect'] for f in findings[: len(wanted)]]
+    rec['right_first'] = sorted(got) == sorted(wanted)
+    errs = {}
+    for eff in wanted:
+        f = next((f for f in findings if f['effect'] == eff), None)
+        errs.update(_param_error(f, expect['params']))
+    rec['param_errors'] = errs
+    rec['params_ok'] = bool(errs) and all(e['rel_error'] <= e['tolerance']
+                                          for e in errs.values()) and len(errs) == len(
+        expect['params'])
+    return rec
+
+
+def run_case(name, sim_cfg, real_cfg):
+    t0 = time.perf_counter()
+    sim_v = validate_config(sim_cfg)
+    ctx_r, out_r = simulate_config(real_cfg, seed=REAL_SEED)
+    ctx_s, out_s = simulate_config(sim_cfg, seed=SIM_SEED)
+    t_sim = time.perf_counter() - t0
+    pair = pair_from_sim_outputs(ctx_r, out_r, out_s, ctx_s, sim_model=sim_v['effects'])
+    t1 = time.perf_counter()
+    result, _ = diagnose(pair)
+    t_diag = time.perf_counter() - t1
+    return result, t_sim, t_diag, len(pair)
+
+
+def run_cli_case(directory, name, sim_cfg, real_cfg):
+    """Write the pair as bags (fogdc simulate's topics) and run ``fogdc diagnose``."""
+    import subprocess
+    from pathlib import Path
+
+    from fog_drift_compensator.io.types import ImuArrays, ScalarArrays, Vector3Arrays
+    from fog_drift_compensator.io.writer import McapWriter
+
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    r2d = np.pi / 180.0 / 3600.0
+    paths = {}
+    for tag, cfg, seed in (('real', real_cfg, REAL_SEED), ('sim', sim_cfg, SIM_SEED)):
+        ctx, out = simulate_config(cfg, seed=seed)
+        ns = (1_767_225_600_000_000_000 + np.round(ctx.t_s * 1e9)).astype(np.int64)
+        path = d / f'{name}_{tag}.mcap'
+        with McapWriter(path) as w:
+            w.write_imu('/imu/data_raw', ImuArrays(
+                ns, ctx.orientation_xyzw, out.measured_dph * r2d, ctx.accel_g * 9.80665,
+                frame_id='imu_link'))
+            w.write_temperature('/imu/temperature', ScalarArrays(ns, ctx.temperature_degC))
+            w.write_vector3('/truth/angular_velocity', Vector3Arrays(ns, out.true_dph * r2d))
+            w.write_vector3('/truth/drift', Vector3Arrays(ns, out.drift_dph * r2d))
+        paths[tag] = path
+    out_json = d / f'{name}.json'
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, '-m', 'fog_drift_compensator.cli', 'diagnose',
+                           '--real', str(paths['real']), '--sim', str(paths['sim']),
+                           '--json', str(out_json), '--report', str(d / f'{name}_report')],
+                          capture_output=True, text=True)
+    dt = time.perf_counter() - t0
+    return {'returncode': proc.returncode, 'stdout': proc.stdout.strip().splitlines(),
+            'stderr': proc.stderr.strip()[-500:], 'wall_s': dt,
+            'result': json.loads(out_json.read_text()) if out_json.exists() else None}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--cases', help='comma list of case names (default: all)')
+    ap.add_argument('--quick', action='store_true', help='skip the 12 h RRW case')
+    ap.add_argument('--out', help='also write the JSON here')
+    ap.add_argument('--bags', metavar='DIR', help='run one case through bags + the CLI')
+    args = ap.parse_args(argv)
+    allc = cases()
+    names = list(allc) if not args.cases else args.cases.split(',')
+    if args.quick:
+        names = [n for n in names if n != 'rrw_above_1h']
+    per_case = {}
+    for name in names:
+        sim_cfg, real_cfg, expect = allc[name]
+        result, t_sim, t_diag, n = run_case(name, sim_cfg, real_cfg)
+        rec = score_case(result, expect)
+        rec.update({'runtime_s': t_diag, 'baseline_simulate_pair_s': t_sim,
+                    'ratio_to_baseline': t_diag / t_sim, 'samples_per_axis': n})
+        per_case[name] = rec
+        print(f'{name}: top={rec["top_finding"] and rec["top_finding"]["effect"]} '
+              f'right_first={rec.get("right_first")} params_ok={rec.get("params_ok")} '
+              f'null_clean={rec.get("null_clean")} {t_diag:.1f} s', file=sys.stderr)
+    effect_cases = [r for r in per_case.values() if r.get('right_first') is not None]
+    param_cases = [r for r in per_case.values() if r.get('params_ok') is not None]
+    nulls = [r for r in per_case.values() if 'null_clean' in r]
+    summary = {
+        'n_cases': len(per_case),
+        'right_effect_first_rate': (sum(r['right_first'] for r in effect_cases)
+                                    / max(len(effect_cases), 1)),
+        'params_within_tolerance_rate': (sum(r['params_ok'] for r in param_cases)
+                                         / max(len(param_cases), 1)),
+        'nulls_clean': f'{sum(r["null_clean"] for r in nulls)}/{len(nulls)}',
+        'targets': {'right_effect_first_rate': 0.9, 'params_tolerance': '25 % (35 % for '
+                    'correlation times)', 'nulls_clean': 'all'},
+        'max_runtime_1h_100hz_3axis_s': max(
+            (r['runtime_s'] for r in per_case.values() if r['samples_per_axis'] == 360000),
+            default=None),
+    }
+    out = {'benchmark': 'concealed_effects', 'summary': summary, 'cases': per_case}
+    if args.bags:
+        name = 'two_at_once_sf_and_shupe' if 'two_at_once_sf_and_shupe' in allc else names[0]
+        out['cli_case'] = {name: run_cli_case(args.bags, name, *allc[name][:2])}
+    text = json.dumps(out, indent=1, default=float)
+    print(text)
+    if args.out:
+        with open(args.out, 'w') as fh:
+            fh.write(text + '\n')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
