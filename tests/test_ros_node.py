@@ -587,7 +587,7 @@ def test_state_survives_kill_9_and_restart(ros_env, driver, node_log, tmp_path, 
 
     n0 = len(driver.out)
     proc = start_node(
-        ros_env, f'state_file:={state}', 'save_period_s:=0.5', 'training_mode:=never', log=node_log
+        ros_env, f'state_file:={state}', 'save_period_s:=0.0', 'training_mode:=never', log=node_log
     )
     try:
         driver.wait_for(
@@ -600,7 +600,11 @@ def test_state_survives_kill_9_and_restart(ros_env, driver, node_log, tmp_path, 
         resumed = np.array(driver.drift[n0][1:])
         # the restarted node predicts with the saved model, not from scratch (zero)
         assert_allclose(resumed, trained, rtol=0.2, atol=5 * DPH)
+        # no periodic save now (save_period_s 0): the file changes only by the shutdown save
+        before = state.stat().st_mtime_ns
         assert stop_node(proc, signal.SIGTERM) == 0
+        assert state.stat().st_mtime_ns > before
+        assert [p.name for p in tmp_path.iterdir() if p.name != 'node.log'] == ['state.bin']
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -719,6 +723,36 @@ def test_reference_trains_through_motion_and_only_while_fresh(ros_env, driver, n
         out = _outputs(driver)
         # corrected = measured - drift: the motion passes through untouched
         assert_allclose(out[part:, 3].mean(), true_rate[part:, 2].mean(), rtol=0.02)
+        assert stop_node(proc) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.mark.ros
+@SRE
+def test_earth_rate_removed_with_latitude_and_mounting(ros_env, driver, node_log, rng):
+    """Imu without orientation + ``mounting`` + ``latitude_deg``: Earth rate is not drift."""
+    lat = 45.0
+    omega_ie = 15.041067 * DPH
+    el = math.radians(lat)
+    earth_enu = omega_ie * np.array([0.0, math.cos(el), math.sin(el)])
+    sim = simulate_fog(rng, duration_s=16.0)
+    sim.gyro = sim.gyro + earth_enu  # sensor axes = ENU (identity mounting)
+    proc = start_node(ros_env, 'training_mode:=always', f'latitude_deg:={lat}',
+                      'mounting:=[0.0, 0.0, 0.0, 1.0]', log=node_log)
+    try:
+        driver.wait_connected()
+        driver.stream(sim)
+        drift = np.array([d[1:] for d in driver.drift])
+        out = _outputs(driver)
+        tail = slice(len(sim.t) // 2, None)
+        err = np.abs(drift[tail] - sim.drift[tail]).mean(axis=0)
+        err_if_learned = np.abs(drift[tail] - sim.drift[tail] - earth_enu).mean(axis=0)
+        assert np.all(err[1:] < 0.5 * err_if_learned[1:]), (err / DPH, err_if_learned / DPH)
+        # the corrected rate keeps the inertial (Earth) rate an INS integrates
+        assert_allclose(out[tail, 2:4].mean(axis=0), earth_enu[1:], rtol=0, atol=3 * DPH)
         assert stop_node(proc) == 0
     finally:
         if proc.poll() is None:

@@ -228,7 +228,7 @@ class FogDriftCompensatorNode(Node):
             self._save_period_s = float(v['save_period_s'])
         if 'mounting' in v:
             m = v['mounting']
-            self._mounting = None if m is None else np.asarray(m, dtype=float).reshape(1, 4)
+            self._mounting = None if m is None else np.asarray(m, dtype=float).reshape(4)
         if 'reference_timeout_s' in v:
             self._reference_timeout_s = float(v['reference_timeout_s'])
         if 'stationary_timeout_s' in v:
