@@ -20,6 +20,7 @@ Run: ``fog-drift-node --ros-args --params-file config/fog_drift_compensator.yaml
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import os
 import sys
@@ -657,6 +658,10 @@ def main(args: list[str] | None = None) -> int:
     rc = 0
     try:
         node = FogDriftCompensatorNode()
+        # Start-up objects (modules, compiled kernels) need no more garbage collection:
+        # keeping them out of the collector's scans shortens the pauses on the hot path.
+        gc.collect()
+        gc.freeze()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
