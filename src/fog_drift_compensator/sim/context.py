@@ -55,7 +55,10 @@ class SimContext:
         return int(self.t_s.shape[0])
 
     def rotation_matrices(self) -> np.ndarray:
-        """(N, 3, 3) sensor->ENU rotation matrices of ``orientation_xyzw`` (cached)."""
+        """(N, 3, 3) sensor->ENU rotation matrices of ``orientation_xyzw``.
+
+        Cached per array object: assign a new array rather than editing it in place.
+        """
         key = id(self.orientation_xyzw)
         hit = self._cache.get('rotation')
         if hit is None or hit[0] != key:
