@@ -258,7 +258,7 @@ def gm_avar_shape(tau_s: np.ndarray, tc_s: float) -> np.ndarray:
     g = np.empty_like(x)
     xs = x[~small]
     g[~small] = (2 * xs - 3 + 4 * np.exp(-xs) - np.exp(-2 * xs)) / xs ** 2
-    g[small] = (2.0 / 3.0) * x[small]
+    g[small] = (2.0 / 3.0) * x[small] - 0.5 * x[small] ** 2
     return g
 
 

@@ -40,7 +40,6 @@ from fog_drift_compensator.diagnose.candidates import (
 from fog_drift_compensator.diagnose.pair import AXES, DiagnosisPair
 from fog_drift_compensator.errors import ConfigError
 
-
 #: Candidates without a channel of their own (generic slow shapes), kept out of the data the
 #: noise model is fitted on.
 SLOW_GENERIC = ('constant_bias', 'rate_ramp', 'warmup_transient')

@@ -106,7 +106,7 @@ def _gm_shape(m: np.ndarray, tc: float) -> np.ndarray:
     small = x < 1e-3
     xs = x[~small]
     out[~small] = (2 * xs - 3 + 4 * np.exp(-xs) - np.exp(-2 * xs)) / xs ** 2
-    out[small] = (2.0 / 3.0) * x[small]
+    out[small] = (2.0 / 3.0) * x[small] - 0.5 * x[small] ** 2
     return out
 
 

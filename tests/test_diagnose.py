@@ -1,0 +1,297 @@
+"""fogdc diagnose: statistics, concealed effects, null pairs, not-identifiable, CLI contract.
+
+Pairs are simulated with ``sim.simulate_config`` (own noise realisation per side, seeds
+fixed); records are short (10-20 min) and, where the effect lives on one axis, only that
+axis is diagnosed, so that every case runs in a few seconds.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import numpy as np
+import pytest
+import yaml
+
+from fog_drift_compensator.cli import main as fogdc
+from fog_drift_compensator.diagnose import stats
+from fog_drift_compensator.diagnose.bags import pair_from_sim_outputs
+from fog_drift_compensator.diagnose.candidates import gm_avar_shape
+from fog_drift_compensator.diagnose.engine import diagnose
+from fog_drift_compensator.io.types import ImuArrays, ScalarArrays, Vector3Arrays
+from fog_drift_compensator.io.writer import McapWriter
+from fog_drift_compensator.physics.effects import get_effect
+from fog_drift_compensator.sim import load_config, simulate_config, validate_config
+
+BASE = {'constant_bias': {'bias_dph': 0.3}, 'angle_random_walk': {'arw_deg_rt_h': 0.01},
+        'earth_rate': {'latitude_deg': 45.0}}
+STATIC = {'type': 'static', 'yaw_deg': 30.0}
+RAMPS = {'type': 'ramps', 'start_degC': 20.0, 'repeat': True, 'segments': [
+    {'rate_degC_per_min': 0.0, 'duration_s': 120.0},
+    {'rate_degC_per_min': 1.0, 'duration_s': 240.0},
+    {'rate_degC_per_min': 0.0, 'duration_s': 120.0},
+    {'rate_degC_per_min': -1.0, 'duration_s': 240.0}]}
+TABLE = {'type': 'rate_table', 'axis': 'z', 'profile': 'steps', 'ramp_s': 2.0,
+         'repeat': True, 'steps': [
+             {'rate_dps': 0.0, 'duration_s': 40.0}, {'rate_dps': 30.0, 'duration_s': 20.0},
+             {'rate_dps': 0.0, 'duration_s': 40.0}, {'rate_dps': -30.0, 'duration_s': 20.0}]}
+HEADINGS = {'type': 'multi_position', 'transition_s': 10.0, 'repeat': True, 'positions': [
+    {'yaw_deg': 0.0, 'dwell_s': 140.0}, {'yaw_deg': 90.0, 'dwell_s': 140.0},
+    {'yaw_deg': 180.0, 'dwell_s': 140.0}, {'yaw_deg': 270.0, 'dwell_s': 140.0}]}
+
+
+def _cfg(scenario, effects, temperature=None, duration_s=1200.0, rate_hz=50.0, z=None):
+    cfg = {'rate_hz': rate_hz, 'duration_s': duration_s, 'scenario': scenario,
+           'temperature': temperature or {'type': 'constant', 'value_degC': 25.0},
+           'effects': {'all': copy.deepcopy(effects)}}
+    if z:
+        cfg['effects']['z'] = copy.deepcopy(z)
+    return cfg
+
+
+def _pair(sim_cfg, real_cfg, real_seed=11, sim_seed=22):
+    ctx_r, out_r = simulate_config(real_cfg, seed=real_seed)
+    ctx_s, out_s = simulate_config(sim_cfg, seed=sim_seed)
+    return pair_from_sim_outputs(ctx_r, out_r, out_s, ctx_s,
+                                 sim_model=validate_config(sim_cfg)['effects'])
+
+
+def _effects(result, axis=None):
+    return [f['effect'] for f in result['findings'] if axis is None or f['axis'] == axis]
+
+
+# ------------------------------------------------------------------ statistics
+
+
+def test_fit_ar_recovers_ar1(rng):
+    from scipy.signal import lfilter
+
+    x = lfilter([1.0], [1.0, -0.7], rng.standard_normal(20000))
+    ar = stats.fit_ar(x, long_memory=False)
+    assert ar.order >= 1
+    np.testing.assert_allclose(ar.phi[0], 0.7, atol=0.03)
+    np.testing.assert_allclose(ar.sigma2, 1.0, rtol=0.05)
+
+
+def test_long_memory_whitens_white_plus_gauss_markov(rng):
+    from scipy.signal import lfilter
+
+    n, phi = 40000, np.exp(-1.0 / 400.0)
+    x = rng.standard_normal(n) + lfilter([1.0], [1.0, -phi], rng.standard_normal(n) * 0.06)
+    ar = stats.fit_ar(x)
+    assert ar.has_long
+    mf, av_raw = stats._octave_avar(x)
+    e = stats.whiten_full(x, ar)[100:]
+    mf, av = stats._octave_avar(e)
+    keep = mf <= n / 100
+    # the raw series is far from white at 100-400 samples; the whitened one falls as 1/m
+    assert np.max(av_raw * mf / av_raw[0]) > 2.0
+    np.testing.assert_allclose((av * mf / av[0])[keep], 1.0, atol=0.15)
+
+
+def test_oadev_white_slope_and_ci(rng):
+    x = rng.standard_normal(100000) * 6.0
+    a = stats.oadev(x, 100.0)
+    slope = np.polyfit(np.log(a.tau_s[:10]), np.log(a.adev[:10]), 1)[0]
+    np.testing.assert_allclose(slope, -0.5, atol=0.03)
+    assert np.all(a.ci_low <= a.adev) and np.all(a.adev <= a.ci_high)
+
+
+def test_gm_avar_matches_catalog():
+    tau = np.geomspace(0.1, 1e4, 30)
+    p = {'sigma_dph': 0.2, 'tau_s': 150.0}
+    np.testing.assert_allclose(0.04 * gm_avar_shape(tau, 150.0),
+                               get_effect('gauss_markov').avar(tau, p), rtol=1e-6)
+
+
+def test_gls_with_coloured_noise_does_not_fake_significance(rng):
+    """A slow regressor in strongly coloured noise: OLS would call it significant."""
+    from scipy.signal import lfilter
+
+    n = 5000
+    t = np.arange(n)
+    x = np.sin(2 * np.pi * t / 2000.0)[:, None]
+    hits_ols = hits_gls = 0
+    for _ in range(20):
+        y = lfilter([1.0], [1.0, -0.995], rng.standard_normal(n))
+        fit = stats.gls(y, x)
+        _, p = stats.wald_test(fit, np.array([0]))
+        hits_gls += p < 1e-3
+        beta, res, *_ = np.linalg.lstsq(x, y, rcond=None)
+        se = np.sqrt(res[0] / (n - 1) / (x[:, 0] @ x[:, 0]))
+        hits_ols += abs(beta[0] / se) > 3.3
+    assert hits_ols >= 10
+    assert hits_gls <= 1
+
+
+# ------------------------------------------------------------------ concealed effects
+
+
+def test_shupe_term_during_ramps_found_with_parameter():
+    sim = _cfg(STATIC, BASE, RAMPS)
+    real = _cfg(STATIC, BASE, RAMPS, z={'thermal_gradient_bias': {
+        'coef_dph_per_degC_per_min': 0.2}})
+    result, _ = diagnose(_pair(sim, real), axes=('z',))
+    assert result['verdict'] == 'mismatch'
+    top = result['findings'][0]
+    assert top['effect'] == 'thermal_gradient_bias'
+    assert top['where']['channel'] == 'temperature_rate'
+    np.testing.assert_allclose(top['parameters']['coef_dph_per_degC_per_min'], 0.2, rtol=0.25)
+    assert top['improvement']['held_out'] is True
+    assert top['improvement']['after'] < top['improvement']['before']
+    # the box-shaped term lives in the ramps: every window overlaps a ramp
+    for t0, t1 in top['where']['time_s']:
+        assert (t0 % 720.0) < 400.0 or (t1 % 720.0) > 480.0
+
+
+def test_scale_factor_only_in_motion():
+    sim = _cfg(TABLE, BASE)
+    real = _cfg(TABLE, BASE, z={'scale_factor': {'sf_ppm': 150.0}})
+    result, _ = diagnose(_pair(sim, real), axes=('z',))
+    top = result['findings'][0]
+    assert top['effect'] == 'scale_factor'
+    np.testing.assert_allclose(top['parameters']['sf_ppm'], 150.0, rtol=0.1)
+
+
+def test_sinusoid_ten_times_below_per_sample_noise():
+    sigma = 60 * 0.01 * np.sqrt(50.0)
+    sim = _cfg(STATIC, BASE)
+    real = _cfg(STATIC, BASE, z={'sinusoidal': {'amplitude_dph': sigma / 10,
+                                                'frequency_hz': 0.73}})
+    result, _ = diagnose(_pair(sim, real), axes=('z',))
+    top = result['findings'][0]
+    assert top['effect'] == 'sinusoidal'
+    np.testing.assert_allclose(top['parameters']['frequency_hz'], 0.73, rtol=1e-3)
+    np.testing.assert_allclose(top['parameters']['amplitude_dph'], sigma / 10, rtol=0.25)
+    lo, hi = top['where']['frequency_hz']
+    assert lo <= 0.73 <= hi
+
+
+def test_wrong_arw_magnitude():
+    sim = _cfg(STATIC, BASE, duration_s=600.0)
+    real = _cfg(STATIC, BASE, duration_s=600.0,
+                z={'angle_random_walk': {'arw_deg_rt_h': 0.013}})
+    result, _ = diagnose(_pair(sim, real), axes=('z',))
+    top = result['findings'][0]
+    assert top['effect'] == 'angle_random_walk'
+    np.testing.assert_allclose(top['parameters']['arw_deg_rt_h'], 0.013, rtol=0.1)
+    assert top['where']['tau_s'][0] <= 0.1
+
+
+def test_two_effects_found_as_two_findings():
+    sim = _cfg(TABLE, BASE, RAMPS)
+    real = _cfg(TABLE, BASE, RAMPS, z={
+        'scale_factor': {'sf_ppm': 150.0},
+        'thermal_gradient_bias': {'coef_dph_per_degC_per_min': 0.3}})
+    result, _ = diagnose(_pair(sim, real), axes=('z',))
+    assert sorted(_effects(result)[:2]) == ['scale_factor', 'thermal_gradient_bias']
+
+
+def test_earth_rate_single_orientation_is_not_identifiable():
+    no_earth = {k: v for k, v in BASE.items() if k != 'earth_rate'}
+    result, _ = diagnose(_pair(_cfg(STATIC, no_earth, duration_s=600.0),
+                               _cfg(STATIC, BASE, duration_s=600.0)), axes=('z',))
+    assert result['findings'] == []
+    assert result['verdict'] == 'mismatch'
+    (entry,) = result['not_identifiable']
+    assert entry['axis'] == 'z'
+    assert entry['effects'] == ['constant_bias', 'earth_rate']
+
+
+def test_earth_rate_identified_across_headings():
+    no_earth = {k: v for k, v in BASE.items() if k != 'earth_rate'}
+    result, _ = diagnose(_pair(_cfg(HEADINGS, no_earth), _cfg(HEADINGS, BASE)),
+                         axes=('x',))
+    top = result['findings'][0]
+    assert top['effect'] == 'earth_rate'
+    np.testing.assert_allclose(top['parameters']['latitude_deg'], 45.0, atol=3.0)
+
+
+@pytest.mark.parametrize('scenario,temperature,extra', [
+    (STATIC, RAMPS, {'gauss_markov': {'sigma_dph': 0.05, 'tau_s': 200.0},
+                     'thermal_gradient_bias': {'coef_dph_per_degC_per_min': 0.2}}),
+    (TABLE, None, {'scale_factor': {'sf_ppm': 200.0}, 'bias_instability': {'bi_dph': 0.02}}),
+])
+def test_null_pair_is_consistent(scenario, temperature, extra):
+    cfg = _cfg(scenario, {**BASE, **extra}, temperature)
+    result, _ = diagnose(_pair(cfg, cfg))
+    assert result['verdict'] == 'consistent'
+    assert result['findings'] == [] and result['not_identifiable'] == []
+
+
+# ------------------------------------------------------------------ CLI
+
+
+def _write_bag(path, cfg, seed):
+    ctx, out = simulate_config(cfg, seed=seed)
+    ns = (1_767_225_600_000_000_000 + np.round(ctx.t_s * 1e9)).astype(np.int64)
+    r = np.pi / 180.0 / 3600.0
+    with McapWriter(path) as w:
+        w.write_imu('/imu/data_raw', ImuArrays(ns, ctx.orientation_xyzw, out.measured_dph * r,
+                                               ctx.accel_g * 9.80665, frame_id='imu_link'))
+        w.write_temperature('/imu/temperature', ScalarArrays(ns, ctx.temperature_degC))
+        w.write_vector3('/truth/angular_velocity', Vector3Arrays(ns, out.true_dph * r))
+
+
+CONTRACT_FINDING = {'axis', 'effect', 'parameters', 'where', 'evidence', 'improvement'}
+
+
+def test_cli_sim_bag_json_contract_and_report(tmp_path):
+    sim = _cfg(STATIC, BASE, RAMPS, duration_s=1440.0)
+    real = _cfg(STATIC, BASE, RAMPS, duration_s=1440.0,
+                z={'thermal_gradient_bias': {'coef_dph_per_degC_per_min': 0.3}})
+    _write_bag(tmp_path / 'real.mcap', real, 1)
+    _write_bag(tmp_path / 'sim.mcap', sim, 2)
+    out = tmp_path / 'out.json'
+    rc = fogdc(['diagnose', '--real', str(tmp_path / 'real.mcap'), '--sim',
+                str(tmp_path / 'sim.mcap'), '--axes', 'z', '--json', str(out),
+                '--report', str(tmp_path / 'rep')])
+    assert rc == 0
+    res = json.loads(out.read_text())
+    assert res['verdict'] == 'mismatch'
+    assert set(res) >= {'verdict', 'findings', 'not_identifiable'}
+    f = res['findings'][0]
+    assert set(f) >= CONTRACT_FINDING
+    assert f['effect'] == 'thermal_gradient_bias'
+    assert set(f['where']) == {'tau_s', 'frequency_hz', 'time_s', 'channel'}
+    assert set(f['evidence']) >= {'statistic', 'value', 'p_value'}
+    assert set(f['improvement']) >= {'metric', 'before', 'after', 'held_out'}
+    page = (tmp_path / 'rep' / 'report.md').read_text()
+    assert 'thermal_gradient_bias' in page
+    assert (tmp_path / 'rep' / 'adev_z.png').stat().st_size > 1000
+
+
+def test_cli_sim_config_model_out_loadable_and_improves(tmp_path):
+    sim = _cfg(TABLE, BASE, duration_s=900.0)
+    real = _cfg(TABLE, BASE, duration_s=900.0, z={'scale_factor': {'sf_ppm': 300.0}})
+    _write_bag(tmp_path / 'real.mcap', real, 1)
+    (tmp_path / 'sim.yaml').write_text(yaml.safe_dump(sim))
+    model_out = tmp_path / 'model.yaml'
+    out = tmp_path / 'out.json'
+    rc = fogdc(['diagnose', '--real', str(tmp_path / 'real.mcap'), '--sim-config',
+                str(tmp_path / 'sim.yaml'), '--axes', 'z', '--json', str(out),
+                '--model-out', str(model_out)])
+    assert rc == 0
+    res = json.loads(out.read_text())
+    assert res['findings'][0]['effect'] == 'scale_factor'
+    cfg = load_config(model_out)
+    np.testing.assert_allclose(cfg['effects']['z']['scale_factor']['sf_ppm'], 300.0, rtol=0.1)
+    assert 'scale_factor' not in cfg['effects']['x']
+    z = res['resimulation']['axes']['z']
+    assert res['resimulation']['held_out'] is True
+    assert z['after'] < 0.5 * z['before']
+
+
+def test_cli_bad_input_no_output(tmp_path, capsys):
+    out = tmp_path / 'out.json'
+    rc = fogdc(['diagnose', '--real', str(tmp_path / 'nope.mcap'), '--sim',
+                str(tmp_path / 'nope2.mcap'), '--json', str(out)])
+    assert rc != 0
+    assert 'error:' in capsys.readouterr().err
+    assert not out.exists()
+    (tmp_path / 'x.mcap').write_bytes(b'not a bag')
+    rc = fogdc(['diagnose', '--real', str(tmp_path / 'x.mcap'), '--sim',
+                str(tmp_path / 'x.mcap'), '--json', str(out), '--axes', 'q'])
+    assert rc != 0
+    assert not out.exists()
