@@ -312,3 +312,67 @@ def test_stream_equals_read_bag_multi_topic(small_bag):
     assert_array_equal(np.concatenate([p.stamp_ns for p in parts]), whole.stamp_ns)
     assert_array_equal(np.concatenate([p.angular_velocity for p in parts]),
                        whole.angular_velocity)
+
+
+@pytest.mark.parametrize('fmt', ['sqlite3', 'ros1'])
+def test_replay_other_formats_match_mcap(tmp_path, rng, fmt):
+    """A rosbag2 sqlite3 directory or a ROS 1 bag replays to the same numbers as MCAP."""
+    from rosbags.typesys import Stores, get_typestore
+
+    rec = simulate_fog('thermal_ramp', 12.0, 50.0, rng=rng)
+    mcap_path = tmp_path / 'ref.mcap'
+    write_fog_bag(mcap_path, rec)
+    b = read_bag(mcap_path, ['/imu/data_raw', '/imu/temperature'])
+    imu, temp = b.imu['/imu/data_raw'], b.temperature['/imu/temperature']
+    ts = get_typestore(Stores.ROS2_JAZZY if fmt == 'sqlite3' else Stores.ROS1_NOETIC)
+    T = ts.types
+    IMU, TEMP = 'sensor_msgs/msg/Imu', 'sensor_msgs/msg/Temperature'
+
+    def header(ns):
+        stamp = T['builtin_interfaces/msg/Time'](sec=int(ns // 10**9), nanosec=int(ns % 10**9))
+        if fmt == 'ros1':
+            return T['std_msgs/msg/Header'](seq=0, stamp=stamp, frame_id='imu')
+        return T['std_msgs/msg/Header'](stamp=stamp, frame_id='imu')
+
+    def v3(v):
+        return T['geometry_msgs/msg/Vector3'](x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+    msgs = []
+    for k in range(len(imu)):
+        q = imu.orientation[k]
+        m = T[IMU](header(imu.stamp_ns[k]),
+                   T['geometry_msgs/msg/Quaternion'](x=q[0], y=q[1], z=q[2], w=q[3]),
+                   imu.orientation_covariance[k].copy(), v3(imu.angular_velocity[k]),
+                   imu.angular_velocity_covariance[k].copy(), v3(imu.linear_acceleration[k]),
+                   imu.linear_acceleration_covariance[k].copy())
+        msgs.append(('/imu/data_raw', IMU, int(imu.stamp_ns[k]), m))
+    for k in range(len(temp)):
+        m = T[TEMP](header(temp.stamp_ns[k]), float(temp.value[k]), 0.0)
+        msgs.append(('/imu/temperature', TEMP, int(temp.stamp_ns[k]) - 1, m))
+    msgs.sort(key=lambda x: x[2])
+    if fmt == 'sqlite3':
+        from rosbags.rosbag2 import StoragePlugin, Writer
+
+        path = tmp_path / 'bag2'
+        with Writer(path, version=9, storage_plugin=StoragePlugin.SQLITE3) as w:
+            conns = {}
+            for topic, typ, lt, msg in msgs:
+                if topic not in conns:
+                    conns[topic] = w.add_connection(topic, typ, typestore=ts)
+                w.write(conns[topic], lt, ts.serialize_cdr(msg, typ))
+    else:
+        from rosbags.rosbag1 import Writer
+
+        path = tmp_path / 'bag1.bag'
+        with Writer(path) as w:
+            conns = {}
+            for topic, typ, lt, msg in msgs:
+                if topic not in conns:
+                    conns[topic] = w.add_connection(topic, typ, typestore=ts)
+                w.write(conns[topic], lt, ts.serialize_ros1(msg, typ))
+    pf = load_params(_params_file(tmp_path))
+    ref = replay_bag(mcap_path, None, params=pf, collect=True, chunk_size=128)
+    got = replay_bag(path, tmp_path / 'out.mcap', params=pf, collect=True, chunk_size=128)
+    assert got.n_valid == ref.n_valid == len(imu)
+    assert_array_equal(got.series['drift_radps'], ref.series['drift_radps'])
+    assert len(read_bag(tmp_path / 'out.mcap').imu['/imu/data_corrected']) == len(imu)
