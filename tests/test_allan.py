@@ -186,6 +186,7 @@ def test_ieee952_fit_white_noise_only(rng):
     y = _sim(rng, 200_000, 100.0, arw=0.1)
     fit = fit_ieee952(allan_deviation(y, 100.0))
     arw = fit.terms['arw_deg_rt_h']
+    assert_allclose(fit.readoff['arw_deg_rt_h_at_1s'], 0.1, rtol=0.05)  # N read at 1 s
     assert arw['supported']
     assert arw['ci_low'] <= 0.1 <= arw['ci_high'] or abs(arw['value'] / 0.1 - 1) < 0.02
     assert_allclose(arw['value'], 0.1, rtol=0.03)

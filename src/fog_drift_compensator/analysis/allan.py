@@ -33,6 +33,8 @@ from fog_drift_compensator.errors import ConfigError
 ONE_SIGMA = math.erf(1.0 / math.sqrt(2.0))
 DPH_PER_RADPS = 180.0 / math.pi * 3600.0
 _J_MAX = 100  # Greenhall & Riley's summation limit
+#: ADEV floor of flicker noise per unit B: sqrt(2 ln 2 / π) ≈ 0.664 (IEEE Std 952 eq. C.14)
+BI_FLOOR_FACTOR = math.sqrt(2.0 * math.log(2.0) / math.pi)
 #: largest cluster size for taus='all' (its cost is O(N·m_max))
 ALL_TAUS_MAX = 100_000
 
@@ -543,6 +545,7 @@ class Ieee952Fit:
     terms: dict[str, dict]
     tau_s: np.ndarray
     model_adev: np.ndarray
+    readoff: dict = field(default_factory=dict)
 
     def value(self, name: str) -> float | None:
         return self.terms[name]['value']
@@ -550,6 +553,7 @@ class Ieee952Fit:
     def to_dict(self) -> dict:
         return {'terms': self.terms,
                 'model_adev_dph': [float(v) for v in self.model_adev],
+                'readoff': self.readoff,
                 'method': 'IEEE Std 952-1997 eq. C.14; NNLS on AVAR weighted by EDF '
                           '(IRLS on the model); 68.3 % intervals'}
 
@@ -633,7 +637,33 @@ def fit_ieee952(result: AllanResult, min_significance: float = 2.0,
         terms[name] = entry
     full_model = np.sqrt(np.maximum(_design(np.asarray(result.tau_s, dtype=np.float64)) @ c,
                                     0.0))
-    return Ieee952Fit(terms, np.asarray(result.tau_s, dtype=np.float64), full_model)
+    return Ieee952Fit(terms, np.asarray(result.tau_s, dtype=np.float64), full_model,
+                      readoff_values(result))
+
+
+def readoff_values(result: AllanResult) -> dict:
+    """Classical graphical read-offs (PHYSICS.md / IEEE Std 952 Annex C), for comparison
+    with data sheets: N = ADEV(1 s)/60 (log-log interpolation, None outside the measured
+    τ), B = min ADEV / 0.664 at ``tau_min_s``, K = ADEV(3 s)·60 (meaningful only where the
+    +½ slope holds there; the fit terms say whether it does)."""
+    tau = np.asarray(result.tau_s, dtype=np.float64)
+    adev = np.asarray(result.adev, dtype=np.float64)
+    ok = np.isfinite(adev) & (adev > 0)
+    tau, adev = tau[ok], adev[ok]
+
+    def at(t):
+        if tau.size < 2 or not tau[0] <= t <= tau[-1]:
+            return None
+        return float(np.exp(np.interp(np.log(t), np.log(tau), np.log(adev))))
+
+    n1, k3 = at(1.0), at(3.0)
+    kmin = int(np.argmin(adev)) if adev.size else None
+    return {
+        'arw_deg_rt_h_at_1s': None if n1 is None else n1 / 60.0,
+        'rrw_dph_rt_h_at_3s': None if k3 is None else k3 * 60.0,  # ADEV(3 s) = K/60
+        'bi_dph_from_min': None if kmin is None else float(adev[kmin] / BI_FLOOR_FACTOR),
+        'tau_min_s': None if kmin is None else float(tau[kmin]),
+    }
 
 
 # ---------------------------------------------------------------------------------------------
