@@ -223,6 +223,27 @@ def markdown(out, argv) -> str:
     tv = out['target_vs_true_drift']
     lines += ['', f'For scale: the denoised target itself differs from the true simulated drift '
               f'by RMS {tv["rms_error_dph"]:.3f} deg/h ({tv["ratio_rms_pct"]:.2f} % of RMS).', '']
+    div = [r['variant'] for r in out['variants']
+           if r['ratio_rms_pct'] is None or r['ratio_rms_pct'] > 1e4]
+    ok = [r for r in out['variants'] if r['ratio_rms_pct'] is not None
+          and r['ratio_rms_pct'] <= 1e4 and r['epochs']]
+    best = min(ok, key=lambda r: r['ratio_rms_pct']) if ok else None
+    lines += ['## Findings', '',
+              f'- Diverged (NaN or > 10^4 %): {len(div)} of '
+              f'{sum(1 for r in out["variants"] if r["epochs"])} DRLS variants, every one '
+              'with lambda = 0.63: ' + '; '.join(div) + '. With lambda = 0.63 a gain U '
+              'grows by 1/lambda per sample while its wavelon is inactive (up to the gain '
+              'limit), so the next sample that activates it takes a huge step; the '
+              'normalised step (/ max(1, sum U h^2)) bounds the change of the current '
+              'output only, not of the other samples\' outputs.']
+    if best:
+        lines.append(f'- Best DRLS variant: {best["variant"]}: {best["ratio_rms_pct"]:.2f} % '
+                     f'(paper metric), {best["offset_free_pct"]:.1f} % offset-free.')
+    lines += ['- The paper\'s <= 1.5 % is not reproduced. On these records even the '
+              'least-squares optimum of the network stays far above it, because the '
+              'denoised target keeps quantisation and ARW noise and part of the drift '
+              '(record-to-record bias, ambient temperature, bias instability) is not a '
+              'function of [rate, time]. We do not have the authors\' records.', '']
     return '\n'.join(lines) + '\n'
 
 
