@@ -100,7 +100,10 @@ def features(rec) -> np.ndarray:
 
 def errors(y, d) -> dict:
     e = y - d
-    rms = float(np.sqrt(np.mean(e * e)))
+    with np.errstate(over='ignore', invalid='ignore'):
+        rms = float(np.sqrt(np.mean(e * e)))
+    if not np.isfinite(rms):  # diverged to finite but huge weights
+        return {'ratio_rms_pct': None, 'offset_free_pct': None, 'rms_error_dph': None}
     return {'ratio_rms_pct': 100.0 * rms / float(np.sqrt(np.mean(d * d))),
             'offset_free_pct': 100.0 * rms / float(np.std(d)),
             'rms_error_dph': rms}
