@@ -340,12 +340,17 @@ class McapWriter:
             room = per_chunk
 
     def _write_fixed(self, topic: str, msgtype: str, stamp_ns: np.ndarray, frame_id: str,
-                     columns: list[np.ndarray]) -> None:
+                     columns: list) -> None:
+        """``columns``: float64 field blocks in message order; an int k is k zero fields
+        (left to the zero template, no copy)."""
         self._check_open()
         stamp_ns = np.asarray(stamp_ns, dtype=np.int64).reshape(-1)
         n = stamp_ns.shape[0]
         blocks = []
         for col in columns:
+            if isinstance(col, int):
+                blocks.append(col)
+                continue
             col = np.asarray(col, dtype=np.float64)
             if col.shape[0] != n:
                 raise BagWriteError(f'{topic}: field arrays must have {n} rows like stamp_ns, '
@@ -356,9 +361,9 @@ class McapWriter:
             return
         if np.any(stamp_ns < 0):
             raise BagWriteError(f'{topic}: negative stamps cannot be written')
-        values = np.concatenate(blocks, axis=1) if len(blocks) > 1 else blocks[0]
-        dtype, _ = cdr_fixed_dtype(frame_id, values.shape[1])
-        key = (cid, frame_id, values.shape[1])
+        width = sum(b if isinstance(b, int) else b.shape[1] for b in blocks)
+        dtype, _ = cdr_fixed_dtype(frame_id, width)
+        key = (cid, frame_id, width)
         template = self._templates.get(key)
         if template is None:  # constant part of every record of this channel
             template = np.zeros(1, dtype=dtype)
@@ -379,7 +384,14 @@ class McapWriter:
         rec['publish_time'] = stamp_ns
         rec['sec'] = stamp_ns // 1_000_000_000
         rec['nanosec'] = stamp_ns % 1_000_000_000
-        rec['values'] = values
+        vals = rec['values']
+        col0 = 0
+        for b in blocks:
+            if isinstance(b, int):
+                col0 += b  # zeros from the template
+                continue
+            vals[:, col0:col0 + b.shape[1]] = b
+            col0 += b.shape[1]
         self._seq[cid] = seq0 + n
         self._counts[cid] += n
         self._add_records(cid, rec.view(np.uint8).reshape(n, dtype.itemsize), stamp_ns)
@@ -387,8 +399,7 @@ class McapWriter:
     # -- public API ---------------------------------------------------------------------
     def write_imu(self, topic: str, arrays: ImuArrays) -> None:
         """Append ``sensor_msgs/msg/Imu`` messages (orientation, rad/s, m/s^2)."""
-        n = len(arrays)
-        z9 = np.zeros((n, 9))
+        z9 = 9  # zero covariance: from the record template
         self._write_fixed(topic, IMU, arrays.stamp_ns, arrays.frame_id, [
             arrays.orientation,
             z9 if arrays.orientation_covariance is None else arrays.orientation_covariance,
@@ -402,8 +413,7 @@ class McapWriter:
 
     def write_temperature(self, topic: str, arrays: ScalarArrays) -> None:
         """Append ``sensor_msgs/msg/Temperature`` messages (``value`` in degC)."""
-        n = len(arrays)
-        var = np.zeros(n) if arrays.variance is None else arrays.variance
+        var = 1 if arrays.variance is None else arrays.variance
         self._write_fixed(topic, TEMPERATURE, arrays.stamp_ns, arrays.frame_id,
                           [arrays.value, var])
 
@@ -414,8 +424,7 @@ class McapWriter:
 
     def write_magnetic_field(self, topic: str, arrays: Vector3Arrays) -> None:
         """Append ``sensor_msgs/msg/MagneticField`` messages (tesla)."""
-        n = len(arrays)
-        cov = np.zeros((n, 9)) if arrays.covariance is None else arrays.covariance
+        cov = 9 if arrays.covariance is None else arrays.covariance
         self._write_fixed(topic, MAGNETIC_FIELD, arrays.stamp_ns, arrays.frame_id,
                           [arrays.xyz, cov])
 
