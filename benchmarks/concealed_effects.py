@@ -238,13 +238,116 @@ def run_cli_case(directory, name, sim_cfg, real_cfg):
             'result': json.loads(out_json.read_text()) if out_json.exists() else None}
 
 
+#: Nominal sensor model of the BROAD "simulation": the optical reference rate through an
+#: ideal-bias MEMS gyro with datasheet-class white noise (0.3 deg/sqrt(h) per axis).
+BROAD_NOMINAL = {'angle_random_walk': {'arw_deg_rt_h': 0.3}}
+BROAD_ATTRIBUTION = ('BROAD (Laidig, Caruso, Cereatti, Seel, Data 2021, 6(7), 72), '
+                     'CC BY 4.0; data recorded by Kai Brands, converted by Daniel Laidig')
+
+
+def broad_pair(path, seed=7):
+    """(pair, ctx) for one BROAD trial: real = the MEMS gyro, sim = optical rate + nominal.
+
+    The true rate is the body rate of the optical quaternions, omega_k =
+    2 log(q_{k-2}^-1 q_{k+2}) / (4 dt) (as ``fogdc convert`` derives it), linearly
+    interpolated over lost tracking; orientation, specific force and field are the
+    recording's own.
+    """
+    import scipy.io
+    from scipy.spatial.transform import Rotation
+
+    from fog_drift_compensator.sim import SimContext, simulate_model
+
+    d = scipy.io.loadmat(path, squeeze_me=True)
+    fs = float(d['sampling_rate'])
+    n = d['imu_gyr'].shape[0]
+    t = np.arange(n) / fs
+    q_wxyz = np.asarray(d['opt_quat'], dtype=np.float64)
+    ok = np.all(np.isfinite(q_wxyz), axis=1)
+    q = np.where(ok[:, None], q_wxyz[:, [1, 2, 3, 0]], [0.0, 0.0, 0.0, 1.0])
+    rot = Rotation.from_quat(q)
+    w = np.full((n, 3), np.nan)
+    rel = (rot[:-4].inv() * rot[4:]).as_rotvec() / (4.0 / fs)
+    good = ok[:-4] & ok[4:]
+    w[2:-2][good] = rel[good]
+    valid = np.all(np.isfinite(w), axis=1)
+    for j in range(3):
+        w[:, j] = np.interp(t, t[valid], w[valid, j])
+    r2d = 180.0 / np.pi * 3600.0
+    truth = w * r2d
+    ctx = SimContext(t_s=t, true_rate_dph=truth, orientation_xyzw=q,
+                     temperature_degC=np.full(n, 25.0),
+                     accel_g=np.asarray(d['imu_acc']) / 9.80665,
+                     mag_gauss=np.asarray(d['imu_mag']) * 0.01)
+    model = {a: copy.deepcopy(BROAD_NOMINAL) for a in 'xyz'}
+    rng = np.random.default_rng(seed)
+    ref = simulate_model({a: {} for a in 'xyz'}, ctx, rng).measured_dph
+    full = simulate_model(model, ctx, rng).measured_dph
+    real = np.asarray(d['imu_gyr']) * r2d
+    from fog_drift_compensator.diagnose.pair import DiagnosisPair
+
+    pair = DiagnosisPair(t_s=t, real_dph=real, ref_dph=ref, true_rate_dph=truth,
+                         real_error_dph=real - truth, sim_error_dph=full - truth,
+                         orientation_xyzw=q, temperature_degC=ctx.temperature_degC,
+                         accel_g=ctx.accel_g, mag_gauss=ctx.mag_gauss, sim_model=model,
+                         ref_noise_factor=1, notes=[BROAD_ATTRIBUTION])
+    return pair, ctx
+
+
+def run_broad(paths, report_dir=None):
+    from fog_drift_compensator.diagnose.model import resimulate
+
+    out = {}
+    for path in paths:
+        name = path.split('/')[-1].rsplit('.', 1)[0]
+        pair, ctx = broad_pair(path)
+        t0 = time.perf_counter()
+        result, per_axis = diagnose(pair)
+        dt = time.perf_counter() - t0
+        resim = resimulate(pair, per_axis, ctx, seed=8) if result['findings'] else None
+        if report_dir:
+            from pathlib import Path
+
+            from fog_drift_compensator.diagnose.report import write_report
+
+            result['resimulation'] = resim
+            write_report(Path(report_dir) / name, result, per_axis, pair,
+                         title=f'fogdc diagnose on BROAD {name}')
+        out[name] = {
+            'samples': len(pair), 'rate_hz': pair.rate_hz, 'runtime_s': dt,
+            'verdict': result['verdict'],
+            'findings': [{'axis': f['axis'], 'effect': f['effect'],
+                          'parameters': f['parameters'],
+                          'evidence': {k: f['evidence'][k] for k in ('statistic', 'value',
+                                                                     'p_value')},
+                          'improvement': f['improvement']} for f in result['findings']],
+            'not_identifiable': result['not_identifiable'],
+            'held_out_block_residual_rms_dph': {
+                a: result['compare'][a]['held_out_block_residual_rms_dph'] for a in 'xyz'},
+            'resimulation': resim,
+        }
+        print(f'{name}: {len(result["findings"])} findings, {dt:.1f} s', file=sys.stderr)
+    return {'attribution': BROAD_ATTRIBUTION, 'nominal_model': BROAD_NOMINAL, 'trials': out}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--cases', help='comma list of case names (default: all)')
     ap.add_argument('--quick', action='store_true', help='skip the 12 h RRW case')
     ap.add_argument('--out', help='also write the JSON here')
     ap.add_argument('--bags', metavar='DIR', help='run one case through bags + the CLI')
+    ap.add_argument('--broad', nargs='+', metavar='MAT',
+                    help='instead: diagnose BROAD trials (real gyro vs optical rate + nominal '
+                         'model)')
+    ap.add_argument('--broad-report', metavar='DIR', help='with --broad: reports per trial')
     args = ap.parse_args(argv)
+    if args.broad:
+        text = json.dumps(run_broad(args.broad, args.broad_report), indent=1, default=float)
+        print(text)
+        if args.out:
+            with open(args.out, 'w') as fh:
+                fh.write(text + '\n')
+        return 0
     allc = cases()
     names = list(allc) if not args.cases else args.cases.split(',')
     if args.quick:

@@ -79,7 +79,7 @@ class _Channels:
         self.temp = self._series(bag.temperature, t0_ns, ('temp',), scalar=True)
         self.mag = self._series(bag.magnetic_field, t0_ns, ('mag',), scale=TESLA_TO_GAUSS)
         self.truth = self._series(bag.vector3, t0_ns, ('truth', 'true', 'reference', 'ref'),
-                                  scale=RAD_S_TO_DPH, exclude=('drift',))
+                                  scale=RAD_S_TO_DPH, exclude=('drift', 'movement'))
         self.drift = self._series(bag.vector3, t0_ns, ('drift',), scale=RAD_S_TO_DPH)
 
     def _series(self, d, t0_ns, words, scalar=False, scale=1.0, exclude=()):

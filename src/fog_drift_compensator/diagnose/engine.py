@@ -446,6 +446,13 @@ def diagnose_axis(pair: DiagnosisPair, axis: str, opts: DiagnoseOptions) -> Axis
 
     # ---- deterministic selection
     selected, nuisance, not_ident = sel.run()
+    ramp = next((t for t in selected if t.cand.effect == 'rate_ramp'), None)
+    if ramp is not None and pair.real_error_dph is not None and pair.sim_error_dph is not None:
+        why = _ramp_or_rrw(pair.real_error_dph[:, i], pair.sim_error_dph[:, i], fs)
+        if why:
+            selected.remove(ramp)
+            not_ident.append({'axis': axis, 'effects': ['rate_ramp', 'rate_random_walk'],
+                              'why': why, 'held_out_gain_nats': ramp.gain})
     res.not_identifiable = not_ident
     all_terms = selected + nuisance
     x_all = sel._x(all_terms)
@@ -545,6 +552,34 @@ def diagnose_axis(pair: DiagnosisPair, axis: str, opts: DiagnoseOptions) -> Axis
                     pair.sim_error_dph[:, i], fs, opts)
     res.findings.sort(key=lambda f: -f['_strength'])
     return res
+
+
+def _ramp_or_rrw(n_r, n_s, fs) -> str | None:
+    """Can a rate random walk explain the long-tau excess as well as a ramp?
+
+    Over one record a random-walk realisation looks like a trend. Both are fitted to the
+    Allan variance difference real - sim (CI-weighted; ramp R^2 tau^2 / 2, RRW K^2 tau / 3,
+    IEEE Std 952 Annex C); if the RRW fit is within 4 chi-square units of the ramp fit, the
+    two are not separable from this recording and a reason is returned.
+    """
+    n = n_r.shape[0]
+    ms = stats.adev_cluster_sizes(n, min_clusters=2)
+    a_r = stats.oadev(n_r, fs, ms=ms)
+    a_s = stats.oadev(n_s, fs, ms=ms)
+    tau = a_r.tau_s
+    d = a_r.adev ** 2 - a_s.adev ** 2
+    v = (2 * a_r.rel_err * a_r.adev ** 2) ** 2 + (2 * a_s.rel_err * a_s.adev ** 2) ** 2
+    out = {}
+    for name, g in (('ramp', (tau / 3600.0) ** 2 / 2.0), ('rrw', tau / (3.0 * 3600.0))):
+        w = 1.0 / np.sqrt(v)
+        c = float(np.linalg.lstsq((g * w)[:, None], d * w, rcond=None)[0][0])
+        r = (d - c * g) * w
+        out[name] = (float(r @ r), c)
+    if out['rrw'][1] > 0 and out['rrw'][0] <= out['ramp'][0] + 4.0:
+        return (f'the long-tau Allan variance excess is fitted as well by rate random walk '
+                f'(chi2 {out["rrw"][0]:.1f}) as by a ramp (chi2 {out["ramp"][0]:.1f}): one '
+                'record cannot tell a trend from a random-walk realisation')
+    return None
 
 
 def _is_motion_line(motion, fs, f, thr):

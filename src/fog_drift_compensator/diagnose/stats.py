@@ -110,7 +110,7 @@ def _gm_shape(m: np.ndarray, tc: float) -> np.ndarray:
     return out
 
 
-def _octave_avar(x: np.ndarray, max_frac: int = 4):
+def _octave_avar(x: np.ndarray, max_frac: int = 2):
     n = x.shape[0]
     ms = 2 ** np.arange(0, max(1, int(np.log2(n // (2 * max_frac))) + 1))
     cum = np.concatenate(([0.0], np.cumsum(x - x.mean())))
