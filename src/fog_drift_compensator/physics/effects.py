@@ -405,7 +405,12 @@ def _mis_reg(ctx, p, axis):
 def hermite_interp(x_new: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Cubic Hermite interpolation with ``np.gradient`` slopes (held constant outside)."""
     slope = np.gradient(y, x)
-    j = np.clip(np.searchsorted(x, x_new, side='right') - 1, 0, x.shape[0] - 2)
+    step = (x[-1] - x[0]) / (x.shape[0] - 1)
+    if np.ptp(np.diff(x)) <= 1e-9 * step:  # uniform time base: the interval by arithmetic
+        j = np.floor((x_new - x[0]) / step).astype(np.int64)
+        j = np.clip(j - (x[np.clip(j, 0, x.shape[0] - 1)] > x_new), 0, x.shape[0] - 2)
+    else:
+        j = np.clip(np.searchsorted(x, x_new, side='right') - 1, 0, x.shape[0] - 2)
     h = x[j + 1] - x[j]
     s = np.clip((x_new - x[j]) / h, 0.0, 1.0)
     s2, s3 = s * s, s * s * s
