@@ -38,9 +38,10 @@ import numpy as np
 from fog_drift_compensator import compensator as comp_mod
 from fog_drift_compensator.commands.demo import simulate_fog
 from fog_drift_compensator.compensator import Compensator
+from fog_drift_compensator.io.reader import iter_imu_chunks
 from fog_drift_compensator.io.types import ImuArrays, Vector3Arrays
 from fog_drift_compensator.io.writer import McapWriter
-from fog_drift_compensator.replay import iter_imu_stream, stamp_ordered
+from fog_drift_compensator.replay import stamp_ordered
 
 CHUNK = 1 << 16
 
@@ -154,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
         t_rosbags, k_rosbags = best_of(args.repeat, rosbags_raw)
 
         def read_only():
-            return list(stamp_ordered(iter_imu_stream(bag, '/imu/data_raw', CHUNK), 4096,
+            return list(stamp_ordered(iter_imu_chunks(bag, '/imu/data_raw', CHUNK), 4096,
                                       CHUNK))
 
         t_read, chunks = best_of(args.repeat, read_only)

@@ -303,11 +303,11 @@ def test_strapdown_heading_error():
 
 def test_stream_equals_read_bag_multi_topic(small_bag):
     """The streamed Imu topic of a multi-topic bag is complete and equals read_bag's."""
-    from fog_drift_compensator.replay import iter_imu_stream
+    from fog_drift_compensator.io.reader import iter_imu_chunks
 
     path, _ = small_bag
     whole = read_bag(path, ['/imu/data_raw']).imu['/imu/data_raw']
-    parts = list(iter_imu_stream(path, '/imu/data_raw', 500))
+    parts = list(iter_imu_chunks(path, '/imu/data_raw', 500))
     assert all(len(p) <= 500 for p in parts)
     assert_array_equal(np.concatenate([p.stamp_ns for p in parts]), whole.stamp_ns)
     assert_array_equal(np.concatenate([p.angular_velocity for p in parts]),

@@ -281,62 +281,6 @@ def stamp_ordered(chunks, reorder_window: int = 4096, batch: int = 1) -> Iterato
             yield cur
 
 
-def iter_imu_stream(path, topic: str, chunk_size: int) -> Iterator[ImuArrays]:
-    """``io.reader.iter_imu_chunks`` plus the final flush it misses.
-
-    WORKAROUND (reported to the reader's owner): ``iter_imu_chunks`` keeps the messages of
-    the last Imu chunk pending when the chunk that follows it in start-time order holds
-    other topics only (e.g. every bag whose topics were written into separate chunks of
-    the same time span), and never emits them: a small bag then yields nothing. This
-    generator is the same loop over the reader's internal chunk iterator with the final
-    flush; it goes away when the reader is fixed.
-    """
-    from fog_drift_compensator.io import reader as r
-
-    try:
-        bag = r._classify(path)
-        indexes = r._mcap_indexes(bag)
-        if indexes is None:  # rosbags path: iter_imu_chunks is correct there
-            yield from r.iter_imu_chunks(path, topic, chunk_size)
-            return
-        available = r._topics_of(bag, indexes)
-        wanted = r._select(bag, available, [topic])
-        if wanted[topic] != 'imu':
-            raise BagReadError(f'{bag.path}: topic {topic!r} is {available[topic]}, '
-                               'not sensor_msgs/msg/Imu')
-        pending: list = []
-        frame_id = None
-
-        def emit(ready):
-            nonlocal frame_id
-            if frame_id is None and ready.n:
-                frame_id = ready.frame_id
-            for i in range(0, ready.n, chunk_size):
-                piece = ready.take(slice(i, i + chunk_size))
-                piece.frame_id = frame_id or ''
-                yield r._assemble('imu', piece)
-
-        for bound, parts in r._iter_parts(bag, indexes, wanted, True, True, chunk_size):
-            if topic in parts:
-                pending.append(parts[topic])
-            if not pending:
-                continue
-            merged = r._Part.concat(pending, 'imu').sorted()
-            if bound is None:
-                ready, pending = merged, []
-            else:
-                cut = int(np.searchsorted(merged.log_time_ns, bound, side='left'))
-                ready = merged.take(slice(0, cut))
-                pending = [merged.take(slice(cut, None))] if cut < merged.n else []
-            yield from emit(ready)
-        if pending:
-            yield from emit(r._Part.concat(pending, 'imu').sorted())
-    except FogDriftError:
-        raise
-    except Exception as err:
-        raise r._wrap(path, err) from err
-
-
 class _BackgroundWriter:
     """Run the output writer's calls in one worker thread, overlapping them with the
     compensator (the writer packs records with numpy and compresses in its own pool, both
@@ -524,7 +468,7 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
     ------
     BagReadError, BagWriteError, ConfigError
     """
-    from fog_drift_compensator.io.reader import list_topics, read_bag
+    from fog_drift_compensator.io.reader import iter_imu_chunks, list_topics, read_bag
 
     pf = params if params is not None else ParamFile(CompensatorConfig())
     cfg = pf.config
@@ -585,7 +529,7 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
     q_first = None
     t0 = time.perf_counter()
     try:
-        for ch in stamp_ordered(iter_imu_stream(in_path, imu_topic, chunk_size),
+        for ch in stamp_ordered(iter_imu_chunks(in_path, imu_topic, chunk_size),
                                 reorder_window, chunk_size):
             n = len(ch)
             if n_in == 0:
