@@ -248,7 +248,7 @@ def stamp_ordered(chunks, reorder_window: int = 4096, batch: int = 1) -> Iterato
     its stamp place. The sort is stable (equal stamps keep arrival order). Pieces are
     coalesced so that every yielded batch but the first and last holds at least ``batch``
     messages
-    (the reader yields one MCAP chunk, ~10^4 messages, at a time; fewer, larger compensator
+    (a reader may yield smaller pieces, e.g. one per MCAP chunk; fewer, larger compensator
     calls are cheaper). Memory: at most ``batch + reorder_window`` + one reader piece.
     """
     held: ImuArrays | None = None
