@@ -177,7 +177,10 @@ def _long_memory(x: np.ndarray):
     cgf = np.array([gam[abs(j - q)] for j in range(2 * q + 1)])
     roots = np.roots(cgf)
     roots = roots[np.argsort(np.abs(roots))][:q]
-    roots = np.where(np.abs(roots) >= 1.0, roots / np.abs(roots) * (1 - 1e-9), roots)
+    mod = np.abs(roots)
+    outside = mod >= 1.0
+    roots = roots.astype(complex)
+    roots[outside] = roots[outside] / mod[outside] * (1 - 1e-9)  # keep Theta invertible
     theta = np.real(np.poly(roots))
     info = {'white_var': float(s_w2), 'rw_var': float(q_rw),
             'gm': [{'tc_blocks': float(tc), 'var': float(var)} for tc, var in gms if var > 0]}
