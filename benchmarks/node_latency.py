@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-ECHO_SOURCE = r'''
+ECHO_SOURCE = r"""
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -59,7 +59,7 @@ except (KeyboardInterrupt, ExternalShutdownException):
 finally:
     node.destroy_node()
     rclpy.try_shutdown()
-'''
+"""
 
 DPH = np.pi / 180.0 / 3600.0
 
@@ -70,7 +70,7 @@ def _cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / tick  # utime + stime
 
 
-SUBSCRIBER_SOURCE = r'''
+SUBSCRIBER_SOURCE = r"""
 import signal, struct, sys, time
 import numpy as np
 import rclpy
@@ -111,7 +111,7 @@ finally:
     np.save(out_path, np.stack([sent[:n[0]], recv[:n[0]]]))
     node.destroy_node()
     rclpy.try_shutdown()
-'''
+"""
 
 
 class Publisher:
@@ -127,16 +127,19 @@ class Publisher:
         self.node = rclpy.create_node('latency_publisher')
         self.Imu = Imu
         self.Temperature = Temperature
-        self.pub = self.node.create_publisher(Imu, '/imu/data_raw', QoSProfile(
-            depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
+        self.pub = self.node.create_publisher(
+            Imu, '/imu/data_raw', QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+        )
         self.temp_pub = self.node.create_publisher(Temperature, '/imu/temperature', 10)
 
     def wait_matched(self, timeout_s=60.0):
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            if (self.pub.get_subscription_count() > 0
-                    and self.node.count_subscribers('/imu/data_corrected') > 0
-                    and self.node.count_publishers('/imu/data_corrected') > 0):
+            if (
+                self.pub.get_subscription_count() > 0
+                and self.node.count_subscribers('/imu/data_corrected') > 0
+                and self.node.count_publishers('/imu/data_corrected') > 0
+            ):
                 time.sleep(1.0)  # let the output side finish matching too
                 return
             time.sleep(0.05)
@@ -147,8 +150,9 @@ class Publisher:
         m = self.Imu()
         m.header.frame_id = 'fog'
         m.orientation_covariance[0] = -1.0
-        m.angular_velocity_covariance[0] = m.angular_velocity_covariance[4] = \
-            m.angular_velocity_covariance[8] = (30 * DPH) ** 2
+        m.angular_velocity_covariance[0] = m.angular_velocity_covariance[
+            4
+        ] = m.angular_velocity_covariance[8] = (30 * DPH) ** 2
         tmsg = self.Temperature()
         n = int(rate_hz * duration_s)
         noise = rng.normal(0.0, 30 * DPH, (n, 3)) + np.array([60.0, -45.0, 90.0]) * DPH
@@ -194,10 +198,16 @@ def _stop(proc):
 
 def measure(target_cmd, env, rate_hz, duration_s, seed, tmp_dir):
     out = Path(tmp_dir) / f'recv_{os.getpid()}_{int(rate_hz)}_{seed}.npy'
-    target = subprocess.Popen(target_cmd, env=env, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL, start_new_session=True)
-    sub = subprocess.Popen([sys.executable, '-c', SUBSCRIBER_SOURCE, str(out)], env=env,
-                           start_new_session=True)
+    target = subprocess.Popen(
+        target_cmd,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    sub = subprocess.Popen(
+        [sys.executable, '-c', SUBSCRIBER_SOURCE, str(out)], env=env, start_new_session=True
+    )
     pub = Publisher()
     rng = np.random.default_rng(seed)
     try:
@@ -238,12 +248,14 @@ def measure(target_cmd, env, rate_hz, duration_s, seed, tmp_dir):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--duration', type=float, default=30.0, help='seconds per measurement')
-    ap.add_argument('--rates', type=float, nargs='+', default=[1000.0, 2000.0],
-                    help='input rates, Hz')
+    ap.add_argument(
+        '--rates', type=float, nargs='+', default=[1000.0, 2000.0], help='input rates, Hz'
+    )
     ap.add_argument('--domain', type=int, default=150 + os.getpid() % 50)
     args = ap.parse_args(argv)
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-               ROS_DOMAIN_ID=str(args.domain))
+    env = dict(
+        os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(args.domain)
+    )
     os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(args.domain))
     node_exe = str(Path(sys.executable).with_name('fog-drift-node'))
     targets = {

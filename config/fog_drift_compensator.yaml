@@ -84,8 +84,9 @@ fog_drift_compensator:
     # read-only]
     imu_topic: '/imu/data_raw'
     # Depth of the imu_topic subscription queue (best effort, volatile: sensor-data QoS with a
-    # deeper queue; 200 = 100 ms at 2 kHz, the slack for a slow core hop). [integer, read-only]
-    imu_queue_depth: 200
+    # deeper queue; 1000 = 0.5 s at 2 kHz of slack for a stalled node: a lost IMU sample is a
+    # lost angle increment). [integer, read-only]
+    imu_queue_depth: 1000
     # Most queued Imu messages passed to the core in one call when the node fell behind (1 =
     # always one at a time). [integer, read-only]
     max_batch: 64

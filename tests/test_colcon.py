@@ -29,9 +29,23 @@ def install(tmp_path_factory):
     base = tmp_path_factory.mktemp('colcon')
     colcon = str(COLCON if COLCON.exists() else shutil.which('colcon'))
     proc = subprocess.run(
-        [colcon, '--log-base', str(base / 'log'), 'build', '--base-paths', str(ROOT / 'ros_ws'),
-         '--build-base', str(base / 'build'), '--install-base', str(base / 'install')],
-        cwd=base, capture_output=True, text=True, timeout=300)
+        [
+            colcon,
+            '--log-base',
+            str(base / 'log'),
+            'build',
+            '--base-paths',
+            str(ROOT / 'ros_ws'),
+            '--build-base',
+            str(base / 'build'),
+            '--install-base',
+            str(base / 'install'),
+        ],
+        cwd=base,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return base / 'install'
 
@@ -45,8 +59,16 @@ def test_package_xml_declares_the_runtime_dependencies():
     assert root.get('format') == '3'
     assert root.findtext('name') == PKG
     deps = {e.text for e in root.findall('exec_depend')}
-    for dep in ('rclpy', 'sensor_msgs', 'geometry_msgs', 'nav_msgs', 'std_msgs', 'std_srvs',
-                'diagnostic_msgs', 'rcl_interfaces'):
+    for dep in (
+        'rclpy',
+        'sensor_msgs',
+        'geometry_msgs',
+        'nav_msgs',
+        'std_msgs',
+        'std_srvs',
+        'diagnostic_msgs',
+        'rcl_interfaces',
+    ):
         assert dep in deps
     assert root.find('export/build_type').text == 'ament_python'
 
@@ -73,8 +95,13 @@ def test_colcon_build_installs_package_files(install):
 
 def test_installed_entry_point_runs(install, ros_env, tmp_path):
     exe = install / PKG / 'lib' / PKG / EXE
-    out = subprocess.run(_sourced(install, f'{exe} --list-parameters'), env=ros_env,
-                         capture_output=True, text=True, timeout=60)
+    out = subprocess.run(
+        _sourced(install, f'{exe} --list-parameters'),
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert out.returncode == 0, out.stderr
     from fog_drift_compensator.ros.params import parameter_table_markdown
 
@@ -84,8 +111,12 @@ def test_installed_entry_point_runs(install, ros_env, tmp_path):
     log = tmp_path / 'node.log'
     with open(log, 'w') as f:
         proc = subprocess.Popen(
-            _sourced(install, f'exec {exe} --ros-args --params-file {cfg}'), env=ros_env,
-            stdout=f, stderr=subprocess.STDOUT, start_new_session=True)
+            _sourced(install, f'exec {exe} --ros-args --params-file {cfg}'),
+            env=ros_env,
+            stdout=f,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
         try:
             deadline = time.monotonic() + 30.0
             while 'compensating' not in log.read_text():

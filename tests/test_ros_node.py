@@ -97,7 +97,10 @@ def test_cdr_imu_read_and_patch_match_rclpy(rng, frame_id):
     out = deserialize_message(conv.imu_cdr_with_rate(raw, off, (1.5, -2.5, 3.5), cov), Imu)
     assert out.header == m.header
     assert (out.angular_velocity.x, out.angular_velocity.y, out.angular_velocity.z) == (
-        1.5, -2.5, 3.5)
+        1.5,
+        -2.5,
+        3.5,
+    )
     assert list(out.angular_velocity_covariance) == cov
     assert out.orientation == m.orientation and out.linear_acceleration == m.linear_acceleration
     assert_allclose(out.linear_acceleration_covariance, m.linear_acceleration_covariance)
@@ -107,7 +110,7 @@ def test_cdr_imu_read_and_patch_match_rclpy(rng, frame_id):
     ref.vector.x, ref.vector.y, ref.vector.z = 4.0, 5.0, 6.0
     assert deserialize_message(v, Vector3Stamped) == ref
     assert len(v) == len(serialize_message(ref))
-    assert v[16 + len(frame_id.encode()) + 1:off] == bytes(off - 17 - len(frame_id.encode()))
+    assert v[16 + len(frame_id.encode()) + 1 : off] == bytes(off - 17 - len(frame_id.encode()))
     # not little-endian XCDR1 -> not this layout (the node falls back to rclpy)
     assert conv.imu_cdr_offset(b'\x00\x00\x00\x00' + raw[4:]) == -1
     assert conv.imu_cdr_offset(raw[:-8]) == -1
@@ -246,7 +249,9 @@ class Driver:
                     keys = ('samples_received', 'samples_published', 'largest_batch', 'state')
                     raise AssertionError(
                         f'timed out waiting for {what} ({len(self.out)} outputs; node: '
-                        + ', '.join(f'{k}={last.get(k)}' for k in keys) + ')')
+                        + ', '.join(f'{k}={last.get(k)}' for k in keys)
+                        + ')'
+                    )
                 self.cond.wait(min(left, 0.2))
 
     def wait_connected(self, timeout_s=30.0):
@@ -296,7 +301,7 @@ class Driver:
     def stream(self, sim, start=0, stop=None, window=50, timeout_s=60.0):
         """Publish samples [start, stop) keeping at most ``window`` unanswered in flight.
 
-        ``window`` stays well below the node's input queue (``imu_queue_depth``, 200), so the
+        ``window`` stays well below the node's input queue (``imu_queue_depth``, 1000), so the
         best-effort input never overflows and every sample must come back.
         """
         stop = len(sim.t) if stop is None else stop
@@ -496,8 +501,11 @@ def test_parameters_services_and_corrupt_state(ros_env, driver, node_log, tmp_pa
             sim.stationary = flag
             driver.stream(sim)
             n_out = len(driver.out)
-            return int(driver.latest_diag(
-                lambda d: int(d['samples_published']) == n_out)['samples_trained'])
+            return int(
+                driver.latest_diag(lambda d: int(d['samples_published']) == n_out)[
+                    'samples_trained'
+                ]
+            )
 
         still = simulate_fog(rng, duration_s=2.0)
         assert trained_after(False, still) == 0
@@ -704,8 +712,14 @@ def test_reference_trains_through_motion_and_only_while_fresh(ros_env, driver, n
     sim.ref = true_rate.copy()
     part = int(8 * FS_HZ)
     sim.ref[part:] = np.nan  # the reference stops; the motion goes on
-    proc = start_node(ros_env, 'reference_topic:=/ins/odom', 'reference_type:=odometry',
-                      'training_mode:=auto', 'reference_timeout_s:=0.05', log=node_log)
+    proc = start_node(
+        ros_env,
+        'reference_topic:=/ins/odom',
+        'reference_type:=odometry',
+        'training_mode:=auto',
+        'reference_timeout_s:=0.05',
+        log=node_log,
+    )
     try:
         driver.wait_connected()
         driver.stream(sim, 0, part)
@@ -740,8 +754,13 @@ def test_earth_rate_removed_with_latitude_and_mounting(ros_env, driver, node_log
     earth_enu = omega_ie * np.array([0.0, math.cos(el), math.sin(el)])
     sim = simulate_fog(rng, duration_s=16.0)
     sim.gyro = sim.gyro + earth_enu  # sensor axes = ENU (identity mounting)
-    proc = start_node(ros_env, 'training_mode:=always', f'latitude_deg:={lat}',
-                      'mounting:=[0.0, 0.0, 0.0, 1.0]', log=node_log)
+    proc = start_node(
+        ros_env,
+        'training_mode:=always',
+        f'latitude_deg:={lat}',
+        'mounting:=[0.0, 0.0, 0.0, 1.0]',
+        log=node_log,
+    )
     try:
         driver.wait_connected()
         driver.stream(sim)

@@ -22,8 +22,10 @@ from fog_drift_compensator.ros import params as P  # noqa: E402
 from fog_drift_compensator.ros.node import NODE_NAME, FogDriftCompensatorNode  # noqa: E402
 
 # rosidl_generator_py imports lark, which imports the deprecated sre_parse/sre_constants.
-pytestmark = [pytest.mark.ros,
-              pytest.mark.filterwarnings('ignore:module .sre_(parse|constants). is deprecated')]
+pytestmark = [
+    pytest.mark.ros,
+    pytest.mark.filterwarnings('ignore:module .sre_(parse|constants). is deprecated'),
+]
 
 ROOT = Path(__file__).resolve().parents[1]
 YAML = ROOT / 'config' / 'fog_drift_compensator.yaml'
@@ -43,8 +45,7 @@ def _commented_keys() -> set[str]:
 
 def _make_node(ros_env, extra_args=()):
     ctx = Context()
-    rclpy.init(args=['test', '--ros-args', '--params-file', str(YAML), *extra_args],
-               context=ctx)
+    rclpy.init(args=['test', '--ros-args', '--params-file', str(YAML), *extra_args], context=ctx)
     try:
         node = FogDriftCompensatorNode(context=ctx)
     except BaseException:
@@ -118,7 +119,12 @@ def test_cross_field_error_at_start_is_a_config_error(ros_env):
 def test_bad_parameter_exits_with_one_line_error(ros_env, tmp_path):
     proc = subprocess.run(
         [str(NODE_EXE), '--ros-args', '-p', 'training_mode:=sometimes'],
-        env=ros_env, capture_output=True, text=True, timeout=60, cwd=tmp_path)
+        env=ros_env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 1
     assert 'error:' in proc.stderr and 'training_mode' in proc.stderr
     assert 'Traceback' not in proc.stderr

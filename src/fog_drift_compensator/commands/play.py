@@ -33,19 +33,37 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
             'Publish the topics of IN_BAG (MCAP file, rosbag2 directory or ROS 1 .bag) with '
             'their recorded timing scaled by --rate, optionally with /clock. Runs until the '
             'bag ends (or Ctrl-C with --loop). DDS discovery follows ROS_DOMAIN_ID and '
-            'ROS_AUTOMATIC_DISCOVERY_RANGE as for any ROS 2 process.'),
+            'ROS_AUTOMATIC_DISCOVERY_RANGE as for any ROS 2 process.'
+        ),
     )
     p.add_argument('bag', metavar='IN_BAG', help='bag to play')
-    p.add_argument('--rate', type=float, default=1.0,
-                   help='playback speed factor (default 1.0; 2 = twice real time)')
+    p.add_argument(
+        '--rate',
+        type=float,
+        default=1.0,
+        help='playback speed factor (default 1.0; 2 = twice real time)',
+    )
     p.add_argument('--loop', action='store_true', help='play the bag again at its end')
-    p.add_argument('--clock', nargs='?', type=float, const=100.0, default=None, metavar='HZ',
-                   help='publish /clock (rosgraph_msgs/Clock) in bag time at HZ (default 100)')
-    p.add_argument('--topics', nargs='+', metavar='TOPIC',
-                   help='play only these topics (default: all)')
-    p.add_argument('--delay', type=float, default=2.0, metavar='S',
-                   help='before playing, wait until every topic has a subscriber, at most S '
-                   'seconds (DDS discovery; default 2)')
+    p.add_argument(
+        '--clock',
+        nargs='?',
+        type=float,
+        const=100.0,
+        default=None,
+        metavar='HZ',
+        help='publish /clock (rosgraph_msgs/Clock) in bag time at HZ (default 100)',
+    )
+    p.add_argument(
+        '--topics', nargs='+', metavar='TOPIC', help='play only these topics (default: all)'
+    )
+    p.add_argument(
+        '--delay',
+        type=float,
+        default=2.0,
+        metavar='S',
+        help='before playing, wait until every topic has a subscriber, at most S '
+        'seconds (DDS discovery; default 2)',
+    )
     p.set_defaults(func=run)
     return p
 
@@ -93,7 +111,8 @@ class RawBag:
             if missing:
                 raise BagReadError(
                     f'{self.path}: no topic {", ".join(missing)} in the bag; it has '
-                    f'{", ".join(sorted(available)) or "no topics"}')
+                    f'{", ".join(sorted(available)) or "no topics"}'
+                )
             available = {t: available[t] for t in topics}
         self.topics = {t: _ros2_type_name(m) for t, m in available.items()}
         if not self.topics:
@@ -117,11 +136,13 @@ class RawBag:
         with self.path.open('rb') as f:
             reader = make_reader(f)
             for _schema, channel, message in reader.iter_messages(
-                    topics=list(self.topics), log_time_order=True):
+                topics=list(self.topics), log_time_order=True
+            ):
                 if channel.message_encoding != 'cdr':
                     raise BagReadError(
                         f'{self.path}: topic {channel.topic} uses encoding '
-                        f'{channel.message_encoding!r}; only ROS 2 CDR can be played')
+                        f'{channel.message_encoding!r}; only ROS 2 CDR can be played'
+                    )
                 yield message.log_time, channel.topic, bytes(message.data)
 
     def _rosbags(self) -> Iterator[tuple[int, str, bytes]]:

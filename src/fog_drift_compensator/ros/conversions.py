@@ -19,8 +19,14 @@ EVENT_BACKWARDS = 'backwards_stamp'
 EVENT_GAP = 'gap'
 EVENT_RATE_CHANGE = 'rate_change'
 EVENT_NON_FINITE_STAMP = 'non_finite_stamp'
-EVENTS = (EVENT_JUMP_BACKWARDS, EVENT_DUPLICATE, EVENT_BACKWARDS, EVENT_GAP,
-          EVENT_RATE_CHANGE, EVENT_NON_FINITE_STAMP)
+EVENTS = (
+    EVENT_JUMP_BACKWARDS,
+    EVENT_DUPLICATE,
+    EVENT_BACKWARDS,
+    EVENT_GAP,
+    EVENT_RATE_CHANGE,
+    EVENT_NON_FINITE_STAMP,
+)
 
 
 def stamp_to_s(stamp) -> float:
@@ -57,8 +63,13 @@ class TimeBase:
         Number of consecutive off-nominal steps that confirm a rate change.
     """
 
-    def __init__(self, jump_threshold_s: float = 1.0, gap_factor: float = 5.0,
-                 rate_tolerance: float = 0.3, confirm: int = 20) -> None:
+    def __init__(
+        self,
+        jump_threshold_s: float = 1.0,
+        gap_factor: float = 5.0,
+        rate_tolerance: float = 0.3,
+        confirm: int = 20,
+    ) -> None:
         self.jump_threshold_s = float(jump_threshold_s)
         self.gap_factor = float(gap_factor)
         self.rate_tolerance = float(rate_tolerance)
@@ -193,7 +204,7 @@ def imu_cdr_offset(raw: bytes) -> int:
 def imu_cdr_frame_id(raw: bytes) -> str:
     """header.frame_id of a little-endian CDR Imu (or any stamped message)."""
     n = _HEAD.unpack_from(raw, 4)[2]
-    return raw[16:16 + max(n - 1, 0)].decode('utf-8', 'replace')
+    return raw[16 : 16 + max(n - 1, 0)].decode('utf-8', 'replace')
 
 
 def imu_cdr_unpack(raw: bytes, off: int) -> tuple[int, int, tuple]:
@@ -205,7 +216,7 @@ def imu_cdr_unpack(raw: bytes, off: int) -> tuple[int, int, tuple]:
 def imu_cdr_with_rate(raw: bytes, off: int, rate, cov) -> bytes:
     """Copy of a CDR Imu with angular_velocity and its covariance replaced (no re-encoding)."""
     w = off + 8 * IMU_W
-    return raw[:w] + _D12.pack(rate[0], rate[1], rate[2], *cov) + raw[w + 96:]
+    return raw[:w] + _D12.pack(rate[0], rate[1], rate[2], *cov) + raw[w + 96 :]
 
 
 def vector3_stamped_cdr(raw_imu: bytes, off: int, x: float, y: float, z: float) -> bytes:
@@ -215,4 +226,4 @@ def vector3_stamped_cdr(raw_imu: bytes, off: int, x: float, y: float, z: float) 
     are whatever its serialiser left there).
     """
     end = 16 + _HEAD.unpack_from(raw_imu, 4)[2]
-    return raw_imu[:end] + _PAD[:off - end] + _D3.pack(x, y, z)
+    return raw_imu[:end] + _PAD[: off - end] + _D3.pack(x, y, z)

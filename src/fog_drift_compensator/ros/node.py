@@ -63,6 +63,7 @@ DIAGNOSTICS_PERIOD_S = 1.0
 STALE_AFTER_S = 2.0
 WARN_THROTTLE_S = 5.0
 
+
 def _plain(value):
     """rclpy parameter value -> plain Python (arrays as lists)."""
     if isinstance(value, (list, tuple)) or hasattr(value, 'tolist'):
@@ -138,14 +139,16 @@ class FogDriftCompensatorNode(Node):
         self._make_io()
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._diag_timer = self.create_timer(
-            DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._steady)
+            DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._steady
+        )
         self._save_timer = None
         self._arm_save_timer()
         self._ready = True
         self.get_logger().info(
             f'compensating {self._imu_topic} -> {self._output_topic} '
             f'(training_mode={alg.get("training_mode", "?")}, state_file='
-            f'{self._state_file or "none"})')
+            f'{self._state_file or "none"})'
+        )
 
     def _warm_up(self) -> None:
         """Run a scratch Compensator (same config) once, before subscribing.
@@ -171,9 +174,15 @@ class FogDriftCompensatorNode(Node):
                 if k + size > n:
                     break
                 sl = slice(k, k + size)
-                scratch.process(t[sl], gyro[sl], accel_mps2=accel[sl], temperature_degC=temp[sl],
-                                orientation_xyzw=quat[sl], reference_radps=gyro[sl],
-                                stationary=np.ones(size, dtype=bool))
+                scratch.process(
+                    t[sl],
+                    gyro[sl],
+                    accel_mps2=accel[sl],
+                    temperature_degC=temp[sl],
+                    orientation_xyzw=quat[sl],
+                    reference_radps=gyro[sl],
+                    stationary=np.ones(size, dtype=bool),
+                )
                 k += size
         scratch.process(t[k:], gyro[k:], accel_mps2=accel[k:], temperature_degC=temp[k:])
         self.get_logger().debug(f'core warmed up in {time.monotonic() - t_start:.2f} s')
@@ -254,8 +263,10 @@ class FogDriftCompensatorNode(Node):
         """
         if not self._ready:
             return SetParametersResult(successful=True)  # declaration: checked as a whole
-        changes = {p.name: (None if p.type_ == Parameter.Type.NOT_SET else _plain(p.value))
-                   for p in parameters}
+        changes = {
+            p.name: (None if p.type_ == Parameter.Type.NOT_SET else _plain(p.value))
+            for p in parameters
+        }
         for name, value in changes.items():
             reason = P.validate_node_value(name, value)
             if reason:
@@ -266,7 +277,8 @@ class FogDriftCompensatorNode(Node):
             if not_runtime:
                 return SetParametersResult(
                     successful=False,
-                    reason=f'{", ".join(not_runtime)}: structural, set at start only')
+                    reason=f'{", ".join(not_runtime)}: structural, set at start only',
+                )
             merged = {**self._alg, **alg}
             try:
                 CompensatorConfig.from_params(merged)
@@ -275,8 +287,8 @@ class FogDriftCompensatorNode(Node):
                 return SetParametersResult(successful=False, reason=str(err))
             self._alg = merged
             self.get_logger().info(
-                'runtime parameters applied: '
-                + ', '.join(f'{k}={v!r}' for k, v in alg.items()))
+                'runtime parameters applied: ' + ', '.join(f'{k}={v!r}' for k, v in alg.items())
+            )
         if node:
             self._apply_runtime_node_params(node)
             if 'save_period_s' in node:
@@ -285,32 +297,45 @@ class FogDriftCompensatorNode(Node):
 
     # ------------------------------------------------------------------ graph wiring
     def _make_io(self) -> None:
-        rel = (ReliabilityPolicy.RELIABLE if self._output_reliability == 'reliable'
-               else ReliabilityPolicy.BEST_EFFORT)
+        rel = (
+            ReliabilityPolicy.RELIABLE
+            if self._output_reliability == 'reliable'
+            else ReliabilityPolicy.BEST_EFFORT
+        )
         out_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=rel)
         self._pub = self.create_publisher(Imu, self._output_topic, out_qos)
-        self._drift_pub = (self.create_publisher(Vector3Stamped, self._drift_topic, out_qos)
-                           if self._drift_topic else None)
+        self._drift_pub = (
+            self.create_publisher(Vector3Stamped, self._drift_topic, out_qos)
+            if self._drift_topic
+            else None
+        )
         self._diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         imu_qos = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=self._imu_queue_depth,
+            history=HistoryPolicy.KEEP_LAST,
+            depth=self._imu_queue_depth,
             reliability=qos_profile_sensor_data.reliability,
-            durability=qos_profile_sensor_data.durability)
-        self._imu_sub = self.create_subscription(Imu, self._imu_topic, self._on_imu, imu_qos,
-                                                 raw=True)
+            durability=qos_profile_sensor_data.durability,
+        )
+        self._imu_sub = self.create_subscription(
+            Imu, self._imu_topic, self._on_imu, imu_qos, raw=True
+        )
         if self._temperature_topic:
-            self.create_subscription(Temperature, self._temperature_topic,
-                                     self._on_temperature, qos_profile_sensor_data)
+            self.create_subscription(
+                Temperature, self._temperature_topic, self._on_temperature, qos_profile_sensor_data
+            )
         if self._reference_topic:
             if self._reference_type == 'odometry':
-                self.create_subscription(Odometry, self._reference_topic,
-                                         self._on_odometry, qos_profile_sensor_data)
+                self.create_subscription(
+                    Odometry, self._reference_topic, self._on_odometry, qos_profile_sensor_data
+                )
             else:
-                self.create_subscription(TwistStamped, self._reference_topic,
-                                         self._on_twist, qos_profile_sensor_data)
+                self.create_subscription(
+                    TwistStamped, self._reference_topic, self._on_twist, qos_profile_sensor_data
+                )
         if self._stationary_topic:
-            self.create_subscription(Bool, self._stationary_topic, self._on_stationary,
-                                     qos_profile_sensor_data)
+            self.create_subscription(
+                Bool, self._stationary_topic, self._on_stationary, qos_profile_sensor_data
+            )
         self.create_service(Trigger, '~/reset', self._srv_reset)
         self.create_service(Trigger, '~/save_state', self._srv_save_state)
 
@@ -419,16 +444,20 @@ class FogDriftCompensatorNode(Node):
                     ref[k, 0] = ref[k, 1] = ref[k, 2] = math.nan
             if stat is not None:
                 stat[k] = self._stat_value and (
-                    t_raw - self._stat_imu_time <= self._stationary_timeout_s)
+                    t_raw - self._stat_imu_time <= self._stationary_timeout_s
+                )
         if self._frame_id is None:
             self._frame_id = conv.imu_cdr_frame_id(batch[0])
 
         res = self._comp.process(
-            t[:n], g[:n], accel_mps2=a[:n],
+            t[:n],
+            g[:n],
+            accel_mps2=a[:n],
             temperature_degC=None if temp is None else temp[:n],
             orientation_xyzw=q[:n] if any_quat else None,
             reference_radps=None if ref is None else ref[:n],
-            stationary=None if stat is None else stat[:n])
+            stationary=None if stat is None else stat[:n],
+        )
         valid = res.valid
         corrected = res.corrected_radps
         drift = res.drift_radps
@@ -441,8 +470,11 @@ class FogDriftCompensatorNode(Node):
         for k in range(n):
             if not valid[k]:
                 if self._throttled('rejected'):
-                    self._warn('rejected', f'input rejected by the compensator (stamp '
-                               f'{t[k]:.9f} s); see /diagnostics')
+                    self._warn(
+                        'rejected',
+                        f'input rejected by the compensator (stamp '
+                        f'{t[k]:.9f} s); see /diagnostics',
+                    )
                 continue
             c = corrected[k]
             dr = drift[k]
@@ -451,11 +483,14 @@ class FogDriftCompensatorNode(Node):
             if not (isfinite(cx + cy + cz) and isfinite(dx + dy + dz)):
                 self._events['non_finite_output'] += 1
                 if self._throttled('non_finite_output'):
-                    self._warn('non_finite_output', 'compensator returned a non-finite rate: '
-                               'sample not published', error=True)
+                    self._warn(
+                        'non_finite_output',
+                        'compensator returned a non-finite rate: sample not published',
+                        error=True,
+                    )
                 continue
             d = fields[k]
-            cov[:] = d[conv.IMU_WCOV:conv.IMU_WCOV + 9]
+            cov[:] = d[conv.IMU_WCOV : conv.IMU_WCOV + 9]
             add_variance(cov, var)
             raw = batch[k]
             off = offs[k]
@@ -469,8 +504,10 @@ class FogDriftCompensatorNode(Node):
         if not self._throttled(event):
             return
         if event == conv.EVENT_JUMP_BACKWARDS:
-            text = (f'time jumped backwards to {t_raw:.3f} s (bag loop or clock reset): '
-                    'time base reset, model kept')
+            text = (
+                f'time jumped backwards to {t_raw:.3f} s (bag loop or clock reset): '
+                'time base reset, model kept'
+            )
         elif event == conv.EVENT_GAP:
             text = f'gap in the input before {t_raw:.3f} s'
         elif event == conv.EVENT_RATE_CHANGE:
@@ -528,8 +565,7 @@ class FogDriftCompensatorNode(Node):
             self._events['state_file_errors'] += 1
             self._save_status = f'save failed: {err}'
             if self._throttled('save'):
-                self._warn('save', f'cannot save state to {self._state_file}: {err}',
-                           error=True)
+                self._warn('save', f'cannot save state to {self._state_file}: {err}', error=True)
             return False, str(err)
         self._last_save_wall = time.monotonic()
         self._save_status = 'saved'
@@ -559,7 +595,8 @@ class FogDriftCompensatorNode(Node):
             self._save_timer = None
         if self._state_file and self._save_period_s > 0.0:
             self._save_timer = self.create_timer(
-                self._save_period_s, self.save_state, clock=self._steady)
+                self._save_period_s, self.save_state, clock=self._steady
+            )
 
     def close(self) -> None:
         """Final save at shutdown (the state is the one of the last processed sample)."""
@@ -633,13 +670,20 @@ def _parse_cli(argv: list[str]) -> argparse.Namespace:
         description=(
             'ROS 2 node fog_drift_compensator: online FOG drift compensation. ROS arguments '
             'go after --ros-args, e.g. fog-drift-node --ros-args --params-file '
-            'config/fog_drift_compensator.yaml -r /imu/data_raw:=/my_imu/data'),
+            'config/fog_drift_compensator.yaml -r /imu/data_raw:=/my_imu/data'
+        ),
     )
-    parser.add_argument('--list-parameters', action='store_true',
-                        help='print the parameter table (Markdown) and exit')
-    parser.add_argument('--print-yaml', action='store_true',
-                        help='print a parameter file with every parameter at its default '
-                        '(config/fog_drift_compensator.yaml) and exit')
+    parser.add_argument(
+        '--list-parameters',
+        action='store_true',
+        help='print the parameter table (Markdown) and exit',
+    )
+    parser.add_argument(
+        '--print-yaml',
+        action='store_true',
+        help='print a parameter file with every parameter at its default '
+        '(config/fog_drift_compensator.yaml) and exit',
+    )
     return parser.parse_args(argv)
 
 
@@ -665,8 +709,11 @@ def main(args: list[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (ConfigError, rclpy.exceptions.InvalidParameterTypeException,
-            rclpy.exceptions.InvalidParameterValueException) as err:
+    except (
+        ConfigError,
+        rclpy.exceptions.InvalidParameterTypeException,
+        rclpy.exceptions.InvalidParameterValueException,
+    ) as err:
         sys.stderr.write(f'error: {err}\n')
         rc = 1
     finally:

@@ -65,80 +65,151 @@ NODE_PARAMETER_SPECS: dict[str, NodeParamSpec] = {
     s.name: s
     for s in (
         NodeParamSpec(
-            'imu_topic', '/imu/data_raw', 'string',
-            'Input sensor_msgs/Imu topic (best effort, volatile, keep last imu_queue_depth).'),
+            'imu_topic',
+            '/imu/data_raw',
+            'string',
+            'Input sensor_msgs/Imu topic (best effort, volatile, keep last imu_queue_depth).',
+        ),
         NodeParamSpec(
-            'imu_queue_depth', 200, 'integer',
+            'imu_queue_depth',
+            1000,
+            'integer',
             'Depth of the imu_topic subscription queue (best effort, volatile: sensor-data '
-            'QoS with a deeper queue; 200 = 100 ms at 2 kHz, the slack for a slow core hop).',
-            1, 100000),
+            'QoS with a deeper queue; 1000 = 0.5 s at 2 kHz of slack for a stalled node: a '
+            'lost IMU sample is a lost angle increment).',
+            1,
+            100000,
+        ),
         NodeParamSpec(
-            'max_batch', 64, 'integer',
+            'max_batch',
+            64,
+            'integer',
             'Most queued Imu messages passed to the core in one call when the node fell '
-            'behind (1 = always one at a time).', 1, 4096),
+            'behind (1 = always one at a time).',
+            1,
+            4096,
+        ),
         NodeParamSpec(
-            'temperature_topic', '/imu/temperature', 'string',
-            "Input sensor_msgs/Temperature topic (degC); '' disables the temperature input."),
+            'temperature_topic',
+            '/imu/temperature',
+            'string',
+            "Input sensor_msgs/Temperature topic (degC); '' disables the temperature input.",
+        ),
         NodeParamSpec(
-            'reference_topic', '', 'string',
-            "Angular-rate reference from the INS stack (rad/s, in the IMU frame), used as "
-            "the training truth while fresh; '' disables. Type chosen by reference_type."),
+            'reference_topic',
+            '',
+            'string',
+            'Angular-rate reference from the INS stack (rad/s, in the IMU frame), used as '
+            "the training truth while fresh; '' disables. Type chosen by reference_type.",
+        ),
         NodeParamSpec(
-            'reference_type', 'twist', 'string',
+            'reference_type',
+            'twist',
+            'string',
             'Message type of reference_topic: twist = geometry_msgs/TwistStamped '
             '(twist.angular), odometry = nav_msgs/Odometry (twist.twist.angular).',
-            choices=('twist', 'odometry')),
+            choices=('twist', 'odometry'),
+        ),
         NodeParamSpec(
-            'stationary_topic', '', 'string',
-            "std_msgs/Bool zero-velocity flag from the stack's detector; '' disables."),
+            'stationary_topic',
+            '',
+            'string',
+            "std_msgs/Bool zero-velocity flag from the stack's detector; '' disables.",
+        ),
         NodeParamSpec(
-            'output_topic', '/imu/data_corrected', 'string',
+            'output_topic',
+            '/imu/data_corrected',
+            'string',
             'Output sensor_msgs/Imu: input header, corrected angular_velocity, '
-            'angular_velocity_covariance = input covariance + drift variance.'),
+            'angular_velocity_covariance = input covariance + drift variance.',
+        ),
         NodeParamSpec(
-            'drift_topic', '/imu/drift', 'string',
-            'Output geometry_msgs/Vector3Stamped: drift estimate (rad/s), input header.'),
+            'drift_topic',
+            '/imu/drift',
+            'string',
+            'Output geometry_msgs/Vector3Stamped: drift estimate (rad/s), input header.',
+        ),
         NodeParamSpec(
-            'output_reliability', 'reliable', 'string',
+            'output_reliability',
+            'reliable',
+            'string',
             'QoS reliability of the outputs (keep last 10). reliable reaches every '
             'subscriber; best_effort only best-effort ones.',
-            choices=('reliable', 'best_effort')),
+            choices=('reliable', 'best_effort'),
+        ),
         NodeParamSpec(
-            'state_file', '', 'string',
-            "Model state file: loaded at start (a corrupt or incompatible file is reported "
-            "and ignored), saved every save_period_s, on ~/save_state and at shutdown, "
-            "atomically. '' disables persistence."),
+            'state_file',
+            '',
+            'string',
+            'Model state file: loaded at start (a corrupt or incompatible file is reported '
+            'and ignored), saved every save_period_s, on ~/save_state and at shutdown, '
+            "atomically. '' disables persistence.",
+        ),
         NodeParamSpec(
-            'save_period_s', 60.0, 'double',
+            'save_period_s',
+            60.0,
+            'double',
             'Period of the automatic state save (wall time, s); 0 disables the periodic save.',
-            0.0, 86400.0, runtime=True),
+            0.0,
+            86400.0,
+            runtime=True,
+        ),
         NodeParamSpec(
-            'mounting', None, 'double_array',
+            'mounting',
+            None,
+            'double_array',
             'Fixed sensor->ENU orientation [x, y, z, w], used when the Imu message carries '
             'no orientation (orientation_covariance[0] == -1 or a zero quaternion). Unset by '
-            'default.', runtime=True),
+            'default.',
+            runtime=True,
+        ),
         NodeParamSpec(
-            'reference_timeout_s', 0.1, 'double',
+            'reference_timeout_s',
+            0.1,
+            'double',
             'A reference older (by header stamp) than this is not fresh: no reference then.',
-            0.0, 3600.0, runtime=True),
+            0.0,
+            3600.0,
+            runtime=True,
+        ),
         NodeParamSpec(
-            'stationary_timeout_s', 0.5, 'double',
+            'stationary_timeout_s',
+            0.5,
+            'double',
             'A stationary flag older than this (IMU time since it arrived) counts as False.',
-            0.0, 3600.0, runtime=True),
+            0.0,
+            3600.0,
+            runtime=True,
+        ),
         NodeParamSpec(
-            'temperature_timeout_s', 5.0, 'double',
+            'temperature_timeout_s',
+            5.0,
+            'double',
             'A temperature older (by header stamp) than this is not available (NaN).',
-            0.0, 3600.0, runtime=True),
+            0.0,
+            3600.0,
+            runtime=True,
+        ),
         NodeParamSpec(
-            'time_jump_threshold_s', 1.0, 'double',
+            'time_jump_threshold_s',
+            1.0,
+            'double',
             'A stamp this much earlier than the previous one is a time jump (bag loop, '
             'clock reset): the time base is reset and the jump counted. Smaller backward '
             'or repeated stamps are rejected as samples.',
-            1e-6, 1e9, runtime=True),
+            1e-6,
+            1e9,
+            runtime=True,
+        ),
         NodeParamSpec(
-            'gap_factor', 5.0, 'double',
+            'gap_factor',
+            5.0,
+            'double',
             'A stamp step above gap_factor times the nominal step is counted as a gap.',
-            1.5, 1e6, runtime=True),
+            1.5,
+            1e6,
+            runtime=True,
+        ),
     )
 }
 
@@ -178,14 +249,14 @@ def descriptor(spec) -> ParameterDescriptor:
         lo = -_DOUBLE_MAX if spec.min is None else float(spec.min)
         hi = _DOUBLE_MAX if spec.max is None else float(spec.max)
         d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
-        constraints.append(f"range [{_fmt(spec.min, '-inf')}, {_fmt(spec.max, 'inf')}]")
+        constraints.append(f'range [{_fmt(spec.min, "-inf")}, {_fmt(spec.max, "inf")}]')
     elif kind == ParameterType.PARAMETER_INTEGER and (
         spec.min is not None or spec.max is not None
     ):
         lo = _INT64_MIN if spec.min is None else int(math.ceil(spec.min))
         hi = _INT64_MAX if spec.max is None else int(math.floor(spec.max))
         d.integer_range = [IntegerRange(from_value=lo, to_value=hi, step=1)]
-        constraints.append(f"range [{_fmt(spec.min, '-inf')}, {_fmt(spec.max, 'inf')}]")
+        constraints.append(f'range [{_fmt(spec.min, "-inf")}, {_fmt(spec.max, "inf")}]')
     constraints.append('runtime-tunable' if spec.runtime else 'read-only (set at start)')
     d.description = text
     d.additional_constraints = '; '.join(constraints)
@@ -236,15 +307,18 @@ def validate_node_value(name: str, value: Any) -> str | None:
 
 def parameter_table_markdown() -> str:
     """A Markdown table of every parameter (for docs/ros.md and ``--list-parameters``)."""
-    rows = ['| name | type | default | constraints | description |',
-            '| --- | --- | --- | --- | --- |']
+    rows = [
+        '| name | type | default | constraints | description |',
+        '| --- | --- | --- | --- | --- |',
+    ]
     for name, spec in all_specs().items():
         d = descriptor(spec)
         default = default_value(spec)
         shown = 'unset' if default is None else repr(default)
         rows.append(
             f'| `{name}` | {spec.type} | `{shown}` | {d.additional_constraints} | '
-            f'{d.description.replace("|", "/")} |')
+            f'{d.description.replace("|", "/")} |'
+        )
     return '\n'.join(rows) + '\n'
 
 

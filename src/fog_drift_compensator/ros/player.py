@@ -14,13 +14,22 @@ from rosgraph_msgs.msg import Clock
 from fog_drift_compensator.errors import BagReadError
 
 #: Reliable publishers reach reliable and best-effort subscribers alike.
-PLAY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
+PLAY_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 
 
-def play(bag, *, rate: float = 1.0, loop: bool = False, clock_hz: float | None = None,
-         delay_s: float = 1.0) -> int:
+def play(
+    bag,
+    *,
+    rate: float = 1.0,
+    loop: bool = False,
+    clock_hz: float | None = None,
+    delay_s: float = 1.0,
+) -> int:
     """Publish ``bag`` (iterable of (log_ns, topic, cdr), with ``.topics``); return 0.
 
     Pacing: message k is published at ``wall0 + (log_k - log_0) / rate``; a late message is
@@ -56,8 +65,11 @@ def play(bag, *, rate: float = 1.0, loop: bool = False, clock_hz: float | None =
             if not loop or not rclpy.ok():
                 break
         total = sum(counts.values())
-        sys.stderr.write(f'played {total} messages ({passes} pass(es)): '
-                         + ', '.join(f'{t} {n}' for t, n in counts.items()) + '\n')
+        sys.stderr.write(
+            f'played {total} messages ({passes} pass(es)): '
+            + ', '.join(f'{t} {n}' for t, n in counts.items())
+            + '\n'
+        )
     except (KeyboardInterrupt, ExternalShutdownException):
         sys.stderr.write(f'stopped after {sum(counts.values())} messages\n')
     finally:
@@ -79,8 +91,9 @@ def _wait_for_subscribers(publishers: list, timeout_s: float) -> None:
         time.sleep(0.02)
 
 
-def _play_once(bag: Iterable, pubs: dict, counts: dict, rate: float, clock_pub, clock_msg,
-               clock_step_ns: int) -> None:
+def _play_once(
+    bag: Iterable, pubs: dict, counts: dict, rate: float, clock_pub, clock_msg, clock_step_ns: int
+) -> None:
     t0_ns = None
     wall0 = 0.0
     next_clock_ns = None

@@ -16,16 +16,21 @@ from launch_ros.substitutions import FindPackageShare
 
 def generate_launch_description():
     default_params = PathJoinSubstitution(
-        [FindPackageShare('fog_drift_compensator_ros'), 'config', 'fog_drift_compensator.yaml'])
-    return LaunchDescription([
-        DeclareLaunchArgument(
-            'params_file', default_value=default_params,
-            description='ROS parameter file for the fog_drift_compensator node'),
-        Node(
-            package='fog_drift_compensator_ros',
-            executable='fog_drift_compensator_node',
-            name='fog_drift_compensator',
-            parameters=[LaunchConfiguration('params_file')],
-            output='screen',
-        ),
-    ])
+        [FindPackageShare('fog_drift_compensator_ros'), 'config', 'fog_drift_compensator.yaml']
+    )
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument(
+                'params_file',
+                default_value=default_params,
+                description='ROS parameter file for the fog_drift_compensator node',
+            ),
+            Node(
+                package='fog_drift_compensator_ros',
+                executable='fog_drift_compensator_node',
+                name='fog_drift_compensator',
+                parameters=[LaunchConfiguration('params_file')],
+                output='screen',
+            ),
+        ]
+    )
