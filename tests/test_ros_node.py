@@ -687,6 +687,39 @@ def test_play_publishes_a_bag_through_the_node_with_its_timing(
         clocks_a = np.array(clocks)
         assert len(clocks_a) >= 0.9 * 50 * 2 and np.all(np.diff(clocks_a) >= 20_000_000 - 1)
         assert stamp[0] <= clocks_a[0] and clocks_a[-1] <= stamp[-1]
+
+        # --loop: the stamps jump back at every pass; the node resets its time base and
+        # goes on correcting (the bag is longer than time_jump_threshold_s)
+        n1 = len(driver.out)
+        looping = subprocess.Popen(
+            [
+                str(fogdc),
+                'play',
+                str(bag),
+                '--loop',
+                '--rate',
+                '2',
+                '--topics',
+                '/imu/data_raw',
+                '--delay',
+                '20',
+            ],
+            env=ros_env,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            driver.wait_for(lambda: len(driver.out) >= n1 + n + 100, 30.0, 'a second pass')
+        finally:
+            looping.send_signal(signal.SIGINT)
+            _, err = looping.communicate(timeout=20)
+        assert looping.returncode == 0 and 'stopped after' in err, err
+        time.sleep(0.5)
+        d = driver.latest_diag()
+        assert int(d['events_time_jump_backwards']) >= 2
+        published = int(d['samples_published'])
+        driver.wait_for(lambda: len(driver.out) >= published, 20.0, 'outputs in flight')
+        assert np.all(np.isfinite(_outputs(driver)))
     finally:
         stop_node(proc)
 
@@ -777,3 +810,91 @@ def test_earth_rate_removed_with_latitude_and_mounting(ros_env, driver, node_log
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+@pytest.mark.parametrize('kind', ['mcap', 'rosbag2_sqlite3', 'ros1'])
+def test_play_reads_every_bag_kind_as_cdr_in_log_time_order(tmp_path, kind):
+    """``fogdc play``'s reader: stored payloads as ROS 2 CDR, merged in log-time order."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from fog_drift_compensator.commands.play import RawBag, message_class
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    Bool = ts.types['std_msgs/msg/Bool']
+    Temperature = ts.types['sensor_msgs/msg/Temperature']
+    Header = ts.types['std_msgs/msg/Header']
+    Time = ts.types['builtin_interfaces/msg/Time']
+    msgs = []
+    for k in range(10):
+        t_ns = 1_000_000_000 + k * 10_000_000
+        if k % 3 == 0:
+            msgs.append((t_ns, '/flag', 'std_msgs/msg/Bool', Bool(data=bool(k % 2))))
+        else:
+            hdr = Header(stamp=Time(sec=1, nanosec=k * 10_000_000), frame_id='fog')
+            msgs.append(
+                (
+                    t_ns,
+                    '/temp',
+                    'sensor_msgs/msg/Temperature',
+                    Temperature(header=hdr, temperature=20.0 + k, variance=0.0),
+                )
+            )
+    if kind == 'mcap':
+        from fog_drift_compensator.io.writer import McapWriter
+
+        path = tmp_path / 'b.mcap'
+        with McapWriter(path) as w:
+            for topic, msgtype in (
+                ('/flag', 'std_msgs/msg/Bool'),
+                ('/temp', 'sensor_msgs/msg/Temperature'),
+            ):
+                sel = [m for m in msgs if m[1] == topic]
+                w.write_raw(
+                    topic,
+                    msgtype,
+                    [m[0] for m in sel],
+                    [bytes(ts.serialize_cdr(m[3], msgtype)) for m in sel],
+                )
+    elif kind == 'rosbag2_sqlite3':
+        from rosbags.rosbag2 import Writer
+
+        path = tmp_path / 'b2'
+        with Writer(path, version=8) as w:
+            conns = {
+                t: w.add_connection(t, m, typestore=ts) for t, m in {(x[1], x[2]) for x in msgs}
+            }
+            for t_ns, topic, msgtype, m in msgs:
+                w.write(conns[topic], t_ns, ts.serialize_cdr(m, msgtype))
+    else:  # ROS 1 types: Header has a seq field that ROS 2 dropped
+        from rosbags.rosbag1 import Writer
+
+        ts1 = get_typestore(Stores.ROS1_NOETIC)
+        path = tmp_path / 'b.bag'
+        with Writer(path) as w:
+            conns = {
+                t: w.add_connection(t, m, typestore=ts1) for t, m in {(x[1], x[2]) for x in msgs}
+            }
+            for t_ns, topic, msgtype, m in msgs:
+                if msgtype.endswith('Temperature'):
+                    T1 = ts1.types[msgtype]
+                    h = m.header
+                    m = T1(
+                        header=ts1.types['std_msgs/msg/Header'](
+                            seq=7, stamp=h.stamp, frame_id=h.frame_id
+                        ),
+                        temperature=m.temperature,
+                        variance=m.variance,
+                    )
+                w.write(conns[topic], t_ns, ts1.serialize_ros1(m, msgtype))
+    bag = RawBag(path)
+    assert bag.topics == {'/flag': 'std_msgs/msg/Bool', '/temp': 'sensor_msgs/msg/Temperature'}
+    got = list(bag)
+    assert [(t, topic) for t, topic, _ in got] == [(m[0], m[1]) for m in msgs]
+    for (_t, _topic, raw), (_t2, _topic2, msgtype, m) in zip(got, msgs, strict=True):
+        assert ts.deserialize_cdr(raw, msgtype) == m
+        assert message_class(msgtype) is not None
+    assert [topic for _, topic, _ in RawBag(path, ['/flag'])] == ['/flag'] * 4
+    from fog_drift_compensator.errors import BagReadError
+
+    with pytest.raises(BagReadError, match='/nope'):
+        RawBag(path, ['/nope'])

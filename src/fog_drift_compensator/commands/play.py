@@ -98,7 +98,9 @@ class RawBag:
     """Stream the stored CDR payloads of a bag in log-time order (no decoding).
 
     Bare ``.mcap`` files are read with the ``mcap`` package; rosbag2 directories and ROS 1
-    bags with ``rosbags.highlevel.AnyReader`` (ROS 1 payloads converted to CDR).
+    bags with ``rosbags.highlevel.AnyReader``. ROS 1 messages are decoded and mapped onto
+    the same-named Jazzy types (fields ROS 2 dropped, e.g. ``Header.seq``, are left out),
+    then serialised as CDR.
     """
 
     def __init__(self, path: str | Path, topics: list[str] | None = None) -> None:
@@ -149,13 +151,36 @@ class RawBag:
         from rosbags.highlevel import AnyReader
         from rosbags.typesys import Stores, get_typestore
 
-        with AnyReader([self.path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as r:
+        ros2 = get_typestore(Stores.ROS2_JAZZY)
+        with AnyReader([self.path], default_typestore=ros2) as r:
             conns = [c for c in r.connections if c.topic in self.topics]
             ros1 = r.is2 is False
             for conn, log_ns, raw in r.messages(connections=conns):
-                if ros1:
-                    raw = r.typestore.ros1_to_cdr(raw, conn.msgtype)
+                if ros1:  # ROS 1 types differ (Header.seq): decode, map onto the Jazzy type
+                    msg = _to_ros2(r.deserialize(raw, conn.msgtype), ros2)
+                    raw = ros2.serialize_cdr(msg, _ros2_type_name(conn.msgtype))
                 yield log_ns, conn.topic, bytes(raw)
+
+
+def _to_ros2(msg, store):
+    """A rosbags ROS 1 message as the same-named Jazzy message (fields ROS 2 lacks dropped)."""
+    import dataclasses
+
+    name = getattr(msg, '__msgtype__', None)
+    if name is None:
+        if isinstance(msg, list):
+            return [_to_ros2(m, store) for m in msg]
+        return msg
+    cls = store.types.get(_ros2_type_name(name))
+    if cls is None:
+        raise BagReadError(f'ROS 1 type {name} has no ROS 2 Jazzy counterpart to publish')
+    return cls(
+        **{
+            f.name: _to_ros2(getattr(msg, f.name), store)
+            for f in dataclasses.fields(cls)
+            if f.name != '__msgtype__'
+        }
+    )
 
 
 def run(args) -> int:
