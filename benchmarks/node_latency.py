@@ -265,6 +265,7 @@ def main(argv=None) -> int:
     import tempfile
 
     tmp_dir = tempfile.mkdtemp(prefix='fogdc_latency_')
+    load_start = os.getloadavg()[0]
     result = {'duration_s': args.duration, 'machine_cpus': os.cpu_count(), 'rates': {}}
     for rate in args.rates:
         per = {}
@@ -276,6 +277,9 @@ def main(argv=None) -> int:
             per['p50_latency_ratio_node_over_echo'] = n['latency_p50_ms'] / e['latency_p50_ms']
         per['cpu_ratio_node_over_echo'] = n['cpu_percent'] / max(e['cpu_percent'], 1e-9)
         result['rates'][f'{rate:g}_hz'] = per
+    # other processes on the machine compete with all three processes measured here
+    result['load_average_1min_start'] = load_start
+    result['load_average_1min_end'] = os.getloadavg()[0]
     print(json.dumps(result, indent=2))
     return 0
 
