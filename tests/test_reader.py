@@ -259,8 +259,8 @@ def test_variable_frame_id_mixed_sizes(tmp_path, rng):
     n = 300
     frames = [('imu', 'imu_link', 'a_much_longer_frame_name')[i % 3] for i in range(n)]
     data = make_data(rng, n=n, frame_ids=frames)
-    for fmt in ('mcap', 'sqlite3'):
-        bag = write_bag(tmp_path / fmt, fmt, data)
+    for fmt in ('mcap', 'sqlite3', 'ros1'):
+        bag = write_bag(tmp_path / fmt, fmt, data, store='noetic' if fmt == 'ros1' else 'jazzy')
         check_contents(read_bag(bag), data)
         check_contents(read_bag(bag, fast=False), data)
 
@@ -703,3 +703,16 @@ def test_compressed_rosbag2(tmp_path, rng, mode):
             w.write(conns[topic], lt, ts.serialize_cdr(msg, typ))
     check_contents(read_bag(bag), data)
     check_contents(read_bag(bag, fast=False), data)
+
+
+def test_ros1_vectorised_without_per_message_deserialiser(tmp_path, rng, monkeypatch):
+    from rosbags.highlevel import AnyReader
+
+    data = make_data(rng, n=150)
+    bag = write_bag(tmp_path / 'bag', 'ros1', data, store='noetic')
+
+    def no_deserialize(*_a, **_k):
+        raise AssertionError('per-message deserialiser used on constant-size ROS 1 messages')
+
+    monkeypatch.setattr(AnyReader, 'deserialize', no_deserialize)
+    check_contents(read_bag(bag), data)

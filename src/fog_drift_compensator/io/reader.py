@@ -8,15 +8,17 @@ Three decoders, fastest first; each message is decoded by the first that applies
    (``zstandard`` / ``lz4``, the modules the ``mcap`` package uses), its CRC checked, and the
    message records of every wanted channel are gathered with numpy fancy indexing. The CDR
    payloads are then decoded vectorised (below).
-2. **Vectorised CDR decode** of raw payloads obtained from rosbags (rosbag2 sqlite3, file- or
-   message-compressed rosbag2). ROS 2 CDR (XCDR1, OMG DDS-XTypes 1.3 section 7.4.3.5) aligns a
-   primitive of size s to a multiple of s *relative to the payload start*, i.e. after the
-   4-byte encapsulation header. All messages of one size whose string lengths match form a
-   group with one fixed layout, read with ``np.ndarray(..., strides=...)`` over a structured
-   dtype. Only little-endian plain CDR (encapsulation id 0x0001) is decoded this way.
-3. **Generic deserialiser**: the rosbags typestore (``AnyReader``), for ROS 1 bags,
-   big-endian or otherwise unusual payloads, and whenever ``fast=False`` is passed (which
-   the tests use to check that the fast paths are exact).
+2. **Vectorised decode** of raw payloads obtained from rosbags (rosbag2 sqlite3, file- or
+   message-compressed rosbag2, ROS 1 bags). ROS 2 CDR (XCDR1, OMG DDS-XTypes 1.3 section
+   7.4.3.5) aligns a primitive of size s to a multiple of s *relative to the payload start*,
+   i.e. after the 4-byte encapsulation header; ROS 1 serialisation packs fields without
+   alignment. All messages of one size whose string lengths match form a group with one
+   fixed layout, read with ``np.ndarray(..., strides=...)`` over a structured dtype. Of ROS 2
+   payloads only little-endian plain CDR (encapsulation id 0x0001) is decoded this way.
+3. **Generic deserialiser**: the rosbags typestore (``AnyReader``), for big-endian or
+   otherwise unusual payloads (message by message, inside the vectorised decoder), and for
+   everything whenever ``fast=False`` is passed (which the tests use to check that the fast
+   paths are exact).
 
 Supported types (any distro's name: ``sensor_msgs/Imu`` and ``sensor_msgs/msg/Imu`` alike):
 ``sensor_msgs/Imu`` -> ``BagContents.imu``; ``sensor_msgs/Temperature`` ->
@@ -321,44 +323,58 @@ class _Layout:
     frame_range: tuple[int, int]  # frame_id bytes (without NUL) relative to payload start
 
 
-def _cdr_layout(buf: np.ndarray, off: int, size: int, key: str) -> _Layout | None:
-    """Layout of the CDR payload at ``buf[off:off+size]`` (None if it does not parse).
+def _cdr_layout(
+    buf: np.ndarray, off: int, size: int, key: str, ros1: bool = False
+) -> _Layout | None:
+    """Layout of the payload at ``buf[off:off+size]`` (None if it does not parse).
 
-    Offsets follow the XCDR1 rule: a primitive of size s starts at a multiple of s counted
-    from the first byte after the 4-byte encapsulation header.
+    ROS 2 CDR: offsets follow the XCDR1 rule, a primitive of size s starts at a multiple of
+    s counted from the first byte after the 4-byte encapsulation header; strings carry their
+    NUL in the length. ROS 1: no encapsulation header, no alignment, ``Header`` starts with
+    ``uint32 seq``, time is two ``uint32``, strings have no NUL.
     """
-    names: list[str] = ['encap', 'sec', 'nanosec']
-    formats: list[Any] = ['>u2', '<i4', '<u4']
-    offsets: list[int] = [0, 4, 8]
+    base = 0 if ros1 else 4
+    if ros1:
+        names: list[str] = ['seq', 'sec', 'nanosec']
+        formats: list[Any] = ['<u4', '<u4', '<u4']
+        offsets: list[int] = [0, 4, 8]
+        pos = 12
+    else:
+        names = ['encap', 'sec', 'nanosec']
+        formats = ['>u2', '<i4', '<u4']
+        offsets = [0, 4, 8]
+        pos = 8  # after builtin_interfaces/Time (two 4-byte fields)
+    nul = 0 if ros1 else 1
     strlens: list[tuple[str, int]] = []
     frame_range = (0, 0)
-    pos = 8  # after builtin_interfaces/Time (two 4-byte fields)
     tokens = (('str', 'frame_id', 0), *_SPECS[key])
     for kind, name, n in tokens:
         if kind == 'str':
-            pos = (pos + 3) & ~3
-            if 4 + pos + 4 > size:
+            if not ros1:
+                pos = (pos + 3) & ~3
+            if base + pos + 4 > size:
                 return None
-            start = off + 4 + pos
+            start = off + base + pos
             length = int(buf[start]) | int(buf[start + 1]) << 8
             length |= int(buf[start + 2]) << 16 | int(buf[start + 3]) << 24
-            if length < 1 or 4 + pos + 4 + length > size:
+            if length < nul or base + pos + 4 + length > size:
                 return None
             fname = f'_len_{name}'
             names.append(fname)
             formats.append('<u4')
-            offsets.append(4 + pos)
+            offsets.append(base + pos)
             strlens.append((fname, length))
             if name == 'frame_id':
-                frame_range = (4 + pos + 4, 4 + pos + 4 + length - 1)
+                frame_range = (base + pos + 4, base + pos + 4 + length - nul)
             pos += 4 + length
         else:
-            pos = (pos + 7) & ~7
+            if not ros1:
+                pos = (pos + 7) & ~7
             names.append(name)
             formats.append(('<f8', (n,)))
-            offsets.append(4 + pos)
+            offsets.append(base + pos)
             pos += 8 * n
-    if 4 + pos > size:
+    if base + pos > size or (ros1 and base + pos != size):
         return None
     dtype = np.dtype({'names': names, 'formats': formats, 'offsets': offsets, 'itemsize': size})
     return _Layout(size, dtype, tuple(strlens), frame_range)
@@ -388,6 +404,7 @@ def _decode_cdr(
     key: str,
     generic: Callable[[bytes], Any],
     out: tuple[np.ndarray, dict[str, np.ndarray]] | None = None,
+    ros1: bool = False,
 ) -> tuple[np.ndarray, dict[str, np.ndarray], str]:
     """Decode N CDR payloads ``buf[offs[i]:offs[i]+lens[i]]`` of message kind ``key``.
 
@@ -411,11 +428,11 @@ def _decode_cdr(
     for size in sizes:
         idx = None if len(sizes) == 1 else np.flatnonzero(lens == size)
         goffs = offs if idx is None else offs[idx]
-        layout = _cdr_layout(buf, int(goffs[0]), int(size), key)
+        layout = _cdr_layout(buf, int(goffs[0]), int(size), key, ros1)
         if layout is None:
             continue
         recs = _gather(buf, goffs, layout.dtype)
-        ok = recs['encap'] == _CDR_LE
+        ok = np.ones(recs.shape[0], dtype=bool) if ros1 else recs['encap'] == _CDR_LE
         for fname, expect in layout.strlens:
             ok &= recs[fname] == expect
         if not bool(ok.all()):
@@ -428,7 +445,7 @@ def _decode_cdr(
             values[name][target] = recs[name].reshape(-1, k)
         done[target] = True
     if done[0]:
-        a, b = _cdr_layout(buf, int(offs[0]), int(lens[0]), key).frame_range  # type: ignore
+        a, b = _cdr_layout(buf, int(offs[0]), int(lens[0]), key, ros1).frame_range  # type: ignore
         frame_id = bytes(buf[int(offs[0]) + a : int(offs[0]) + b]).decode('utf-8', 'replace')
     if not bool(done.all()):
         getters = _GETTERS[key]
@@ -1032,12 +1049,20 @@ def _rosbags_parts(
             s0 = seq[topic]
             seq[topic] += n
             raws[topic], logs[topic] = [], []
-            if is_cdr and fast:
+            if fast:  # vectorised; odd messages deserialised one by one inside
                 lens = np.fromiter((len(r) for r in raw), dtype=np.int64, count=n)
                 offs = np.zeros(n, dtype=np.int64)
                 np.cumsum(lens[:-1], out=offs[1:])
                 buf = np.frombuffer(b''.join(raw), dtype=np.uint8)
-                stamp, values, frame = _decode_cdr(buf, offs, lens, key, deser[topic])
+                if is_cdr:
+                    generic = deser[topic]
+                else:
+                    msgtype = conn_types[topic]
+
+                    def generic(r: bytes) -> Any:
+                        return reader.deserialize(r, msgtype)
+
+                stamp, values, frame = _decode_cdr(buf, offs, lens, key, generic, ros1=not is_cdr)
                 return _Part(
                     n,
                     stamp,
