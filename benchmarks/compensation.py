@@ -62,15 +62,14 @@ from fog_drift_compensator.replay import load_params
 
 BROAD_DIR = '/work/shared/data/broad'
 
-#: Sensor-grade settings per group. Rest detectors must match the sensor: the defaults
-#: (gyro |mean| < 0.02 rad/s = 4100 deg/h, MEMS-like) accept the slow phases of a drive as
-#: rest for a FOG. Simulated FOG (ARW 0.02 deg/sqrt(h): 12 deg/h per sample at 100 Hz):
+#: Sensor-grade settings per group. Rest detectors must match the sensor: the defaults are
+#: FOG-grade (gyro std < 2e-3 rad/s, |mean| < 3e-4 rad/s = 62 deg/h). Simulated FOG (ARW 0.02 deg/sqrt(h): 12 deg/h per sample at 100 Hz):
 #: std < 2e-4 rad/s, |mean| < 1e-4 rad/s (21 deg/h), for the compensator and the own
 #: rest-based baselines alike; the peers are run twice, at their defaults and with their
 #: rest thresholds scaled the same way (VQF restThGyr, Fusion stationary_threshold, deg/s).
-#: BROAD (MEMS, biases 0.1-0.25 deg/s): the defaults, except the compensator's drift
-#: plausibility bound drift_max_radps (default 0.01 rad/s), raised to 0.05 rad/s: at the
-#: default no sample of trials 01, 04 and 26 is ever trained on.
+#: BROAD (MEMS, biases 0.1-0.25 deg/s, per-sample noise 0.13-0.16 deg/s): MEMS-grade rest
+#: thresholds for the compensator (std < 0.01 rad/s, |mean| < 0.02 rad/s, |accel| std
+#: < 0.1 m/s^2); the baselines' own detectors and the peers at their defaults.
 PROFILES = {
     'simulated': {
         'compensator': {'stationary_gyro_std_radps': 2e-4, 'stationary_gyro_max_radps': 1e-4},
@@ -78,7 +77,9 @@ PROFILES = {
         'vqf_tuned': {'restThGyr': 0.02},
         'imufusion_bias_tuned': {'stationary_threshold_dps': 0.02},
     },
-    'broad': {'compensator': {'drift_max_radps': 0.05}, 'detector': None},
+    'broad': {'compensator': {'stationary_gyro_std_radps': 0.01,
+                              'stationary_gyro_max_radps': 0.02,
+                              'stationary_accel_std_mps2': 0.1}, 'detector': None},
 }
 SIM = (('static', 11), ('thermal_ramp', 12), ('vehicle', 13))
 CHUNK = 1 << 17

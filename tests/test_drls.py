@@ -130,6 +130,21 @@ def test_batch_training_stops_at_tolerance(rng):
     assert hist[-1] < hist[0]
 
 
+def test_batch_training_never_reports_a_diverged_network_as_converged(rng):
+    n = 5000
+    t = np.arange(n) / 100.0
+    net = WaveletNetwork([0.0, -1.0], [t[-1], 1.0], hidden=30)
+    H = net.hidden_output(np.c_[t, 0.3 * np.sin(t / 5.0)])
+    d = 1.0 + 0.1 * rng.standard_normal(n)
+    with np.errstate(all='ignore'):
+        w, _, hist = train_batch(H, d, lam=0.63, initial_gain=1.0, gain_limit=10.0,
+                                 tolerance=1e-3, max_epochs=5, normalised=False)
+    assert not np.all(np.isfinite(w))
+    assert len(hist) == 5 and not np.isfinite(hist[-1])
+    with pytest.raises(ConfigError, match='finite'):
+        train_batch(H, np.full(n, np.nan))
+
+
 def test_activations():
     assert mexican_hat(np.array([0.0]))[0] == 1.0
     assert mexican_hat(np.array([1.0]))[0] == 0.0

@@ -66,12 +66,13 @@ class CompensationResult:
 
 @njit(cache=True)
 def _run_axis(Hc, off, tgt, gate, ends, lag, hop, w, U, lam, gain_limit, normalised,
-              pred, resid):
+              drift_max, pred, resid):
     """Predict and train one axis over a chunk (see module docstring).
 
     Hc (M, L) hidden outputs of carried history + chunk; the chunk starts at row ``off``.
     tgt (M,) targets (NaN = none), gate (M,) eroded training gate, ends (N,) hop-end flags.
-    resid (3,) accumulators: [sum e^2, count, last |e|].
+    resid (3,) accumulators: [sum e^2, count, last |e|]. Targets with |d| >= drift_max are
+    skipped.
     """
     n = ends.shape[0]
     L = w.shape[0]
@@ -82,7 +83,8 @@ def _run_axis(Hc, off, tgt, gate, ends, lag, hop, w, U, lam, gain_limit, normali
             for j in range(lo, loc - lag + 1):
                 if j >= 0 and gate[j]:
                     dj = tgt[j]
-                    if np.isfinite(dj):
+                    # a denoised target beyond any plausible drift is motion or a fault
+                    if np.isfinite(dj) and abs(dj) < drift_max:
                         e = _drls_step(w, U, Hc[j], dj, lam, gain_limit, normalised)
                         if np.isfinite(e):
                             resid[0] += e * e
@@ -375,8 +377,6 @@ class Compensator:
             if ref is not None and mode in ('auto', 'reference'):
                 known = np.where(ref_ok[:, None], ref[sel], known)
             source = g - known
-            # a source beyond any plausible drift is motion or a fault: never a target
-            gate = gate & np.all(np.abs(source) < c.drift_max_radps, axis=1)
             train_out[sel] = gate
 
             # ---- features and wavelons for the chunk
@@ -424,8 +424,8 @@ class Compensator:
                 pred = np.empty(n)
                 before = self._resid[ax, 1]
                 _run_axis(Hcat, n_hist, np.ascontiguousarray(tgt[:, ax]), ge, ends, lag, hop,
-                          self.w[ax], self.U[ax], lam, c.gain_limit, c.drls_normalised, pred,
-                          self._resid[ax])
+                          self.w[ax], self.U[ax], lam, c.gain_limit, c.drls_normalised,
+                          c.drift_max_radps, pred, self._resid[ax])
                 trained = int(self._resid[ax, 1] - before)
                 if not (np.all(np.isfinite(self.w[ax])) and np.all(np.isfinite(pred))):
                     # cannot happen with finite inputs and bounded gains; never emit NaN
@@ -438,7 +438,7 @@ class Compensator:
                     self.samples_trained += trained
                     if trained and ends_g.size:
                         # last hop end of this chunk at which some gated target was used
-                        usable = ge & np.isfinite(tgt[:, ax])
+                        usable = ge & (np.abs(tgt[:, ax]) < c.drift_max_radps)
                         for k_end in ends_g[::-1]:
                             j_hi = k_end - lag - base
                             j_lo = max(j_hi - hop + 1, 0)

@@ -83,13 +83,13 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
        'stationary, reference.', choices=TRAINING_MODES, runtime=True),
     _S('stationary_window', 100, 'integer',
        'Samples of the stationary detector window.', 2, 1 << 20),
-    _S('stationary_gyro_std_radps', 0.01, 'double',
-       'Stationary if every gyro axis std over the window is below this, rad/s.', 0.0, 10.0,
-       runtime=True),
-    _S('stationary_gyro_max_radps', 0.02, 'double',
-       'Stationary only if |mean gyro| of every axis is below this, rad/s.', 0.0, 10.0,
-       runtime=True),
-    _S('stationary_accel_std_mps2', 0.1, 'double',
+    _S('stationary_gyro_std_radps', 2e-3, 'double',
+       'Stationary if every gyro axis std over the window is below this, rad/s (FOG-grade '
+       'default; a MEMS IMU needs about 0.01).', 0.0, 10.0, runtime=True),
+    _S('stationary_gyro_max_radps', 3e-4, 'double',
+       'Stationary only if |mean gyro| of every axis is below this, rad/s (62 deg/h: above '
+       'FOG bias + Earth rate; a MEMS IMU needs about 0.02).', 0.0, 10.0, runtime=True),
+    _S('stationary_accel_std_mps2', 0.05, 'double',
        'Stationary if the std of |accel| over the window is below this, m/s^2.', 0.0, 100.0,
        runtime=True),
     _S('max_rate_radps', 35.0, 'double',
@@ -102,8 +102,8 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
        'Bit-identical consecutive gyro triads before the sensor is declared frozen and its '
        'samples are rejected (0 disables).', 0, 1 << 30),
     _S('drift_max_radps', 0.01, 'double',
-       'Largest plausible drift, rad/s: a training source (gyro - known rate) beyond it is '
-       'never trained on, in every training mode.', 1e-9, 10.0, runtime=True),
+       'Largest plausible drift, rad/s: a denoised training target (gyro - known rate) '
+       'beyond it is never trained on, in every training mode.', 1e-9, 10.0, runtime=True),
     _S('latitude_deg', float('nan'), 'double',
        'Latitude for Earth-rate removal from the training target, deg (NaN = unset).',
        -90.0, 90.0, runtime=True),
@@ -145,9 +145,9 @@ class CompensatorConfig:
     axes: tuple = ('x', 'y', 'z')
     training_mode: str = 'auto'
     stationary_window: int = 100
-    stationary_gyro_std_radps: float = 0.01
-    stationary_gyro_max_radps: float = 0.02
-    stationary_accel_std_mps2: float = 0.1
+    stationary_gyro_std_radps: float = 2e-3
+    stationary_gyro_max_radps: float = 3e-4
+    stationary_accel_std_mps2: float = 0.05
     max_rate_radps: float = 35.0
     max_accel_mps2: float = 2000.0
     frozen_samples: int = 50

@@ -148,6 +148,8 @@ def _train_epochs(H, d, w, U, lam, gain_limit, tol, max_epochs, d_rms, normalise
             e = _drls_step(w, U, H[k], d[k], lam, gain_limit, normalised)
             if np.isfinite(e):
                 s += e * e
+            else:  # a non-finite sample or a diverged network: never 'converged'
+                s = np.inf
         hist[ep] = np.sqrt(s / n) / d_rms
         if hist[ep] <= tol:
             return hist[:ep + 1]
@@ -166,6 +168,8 @@ def train_batch(H, d, w=None, U=None, lam=0.63, initial_gain=1.0e3,
     d = np.ascontiguousarray(d, dtype=np.float64).reshape(-1)
     if H.ndim != 2 or H.shape[0] != d.shape[0] or H.shape[0] < 1:
         raise ConfigError('train_batch needs H (N, L) and d (N,) with N >= 1')
+    if not (np.all(np.isfinite(H)) and np.all(np.isfinite(d))):
+        raise ConfigError('train_batch needs finite H and d (drop non-finite samples first)')
     L = H.shape[1]
     w = np.zeros(L) if w is None else np.array(w, dtype=np.float64)
     U = np.full(L, check_gain('initial_gain', initial_gain)) if U is None else np.array(U, float)
