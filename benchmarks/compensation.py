@@ -329,8 +329,8 @@ def markdown(out: dict, cmd: str) -> str:
              'Estimation", Data 2021, 6(7), 72, CC BY 4.0 (recorded by Kai Brands, converted '
              'by Daniel Laidig); MEMS IMU at 285.7 Hz, optical truth.', '',
              'Metric definitions: see the docstring of `benchmarks/compensation.py`. '
-             'Sensor-grade settings (rest-detector thresholds; the BROAD plausibility '
-             'bound): `PROFILES` in the same file, also in the JSON output.', '']
+             'Sensor-grade settings (rest-detector thresholds): `PROFILES` in the same '
+             'file, also in the JSON output.', '']
 
     def table(title, group, keys):
         lines.append(f'## {title}')
