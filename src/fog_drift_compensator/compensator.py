@@ -96,6 +96,95 @@ def _run_axis(Hc, off, tgt, gate, ends, lag, hop, w, U, lam, gain_limit, normali
 
 
 @njit(cache=True)
+def _stationary_kernel(g, an, ring_g, ring_a, sums, ist, std_g, max_g, std_a, out):
+    """Rolling rest detector over the last m = len(ring_a) samples (causal).
+
+    g (n, 3) gyro, an (n,) |accel| (NaN = not available: the last value is held).
+    sums = [sum g (3), sum g^2 (3), sum a, sum a^2]; ist = [pos, count, pushes, acc_seen].
+    out[k] = every axis std < std_g and |mean| < max_g (and, once an accelerometer has been
+    seen, std |a| < std_a), over a full window. Sums are recomputed exactly from the ring
+    every m pushes to bound rounding drift.
+    """
+    m = ring_a.shape[0]
+    for k in range(g.shape[0]):
+        pos = ist[0]
+        a = an[k]
+        if np.isfinite(a):
+            ist[3] = 1
+        else:
+            a = ring_a[(pos - 1) % m] if ist[1] > 0 else 0.0
+        if ist[1] == m:
+            for j in range(3):
+                old = ring_g[pos, j]
+                sums[j] -= old
+                sums[3 + j] -= old * old
+            olda = ring_a[pos]
+            sums[6] -= olda
+            sums[7] -= olda * olda
+        for j in range(3):
+            v = g[k, j]
+            ring_g[pos, j] = v
+            sums[j] += v
+            sums[3 + j] += v * v
+        ring_a[pos] = a
+        sums[6] += a
+        sums[7] += a * a
+        ist[0] = (pos + 1) % m
+        if ist[1] < m:
+            ist[1] += 1
+        ist[2] += 1
+        if ist[2] % m == 0:  # exact refresh
+            for j in range(8):
+                sums[j] = 0.0
+            for i in range(ist[1]):
+                for j in range(3):
+                    v = ring_g[i, j]
+                    sums[j] += v
+                    sums[3 + j] += v * v
+                sums[6] += ring_a[i]
+                sums[7] += ring_a[i] * ring_a[i]
+        ok = ist[1] == m
+        if ok:
+            for j in range(3):
+                mean = sums[j] / m
+                var = sums[3 + j] / m - mean * mean
+                if var < 0.0:
+                    var = 0.0
+                if not (np.sqrt(var) < std_g and abs(mean) < max_g):
+                    ok = False
+            if ok and ist[3] == 1:
+                ma = sums[6] / m
+                va = sums[7] / m - ma * ma
+                if va < 0.0:
+                    va = 0.0
+                ok = np.sqrt(va) < std_a
+        out[k] = ok
+
+
+@njit(cache=True)
+def _frozen_kernel(g, ok, last, ist, lim, out):
+    """out[k] = sample k repeats the previous accepted gyro triad bit for bit, from the
+    lim-th repetition on. last (3,) previous triad; ist = [run, have_last]."""
+    for k in range(g.shape[0]):
+        if not ok[k]:
+            continue
+        same = ist[1] == 1
+        if same:
+            for j in range(3):
+                if g[k, j] != last[j]:
+                    same = False
+                    break
+        if same:
+            ist[0] += 1
+        else:
+            ist[0] = 0
+            for j in range(3):
+                last[j] = g[k, j]
+            ist[1] = 1
+        out[k] = ist[0] >= lim
+
+
+@njit(cache=True)
 def _temperature_features(t, T, tau, state):
     """Causal smoothed temperature and its rate (degC/min).
 
@@ -183,8 +272,6 @@ class Compensator:
         W = c.window_size
         self._hist_H = np.zeros((3 if self._per_axis_features else 1, 0, L))
         self._hist_gate = np.zeros(0, dtype=bool)
-        self._hist_gyro = np.zeros((0, 3))
-        self._hist_accn = np.zeros(0)
         self._hist_cap = W
         self._t0 = None
         self._t_last = -np.inf
@@ -200,8 +287,9 @@ class Compensator:
         self._rate_ema = np.nan
         self._last_train_index = -1
         self._degraded = False
-        self._frozen_run = 0
-        self._frozen_last = None
+        self._frozen_last = np.zeros(3)
+        self._frozen_ist = np.zeros(2, dtype=np.int64)
+        self._init_detector(c.stationary_window)
 
     def set_runtime(self, **changes) -> None:
         """Change runtime-tunable parameters; they apply from the next sample."""
@@ -241,37 +329,25 @@ class Compensator:
         return feats
 
     def _stationary(self, gyro, accel):
-        """Own detector: per-axis std and |mean| of the gyro and std of |accel| over the last
-        ``stationary_window`` samples (causal, rolling)."""
+        """Own rest detector (see :func:`_stationary_kernel`); always keeps its window
+        current so that a change of ``training_mode`` finds it ready."""
         c = self.config
         m = c.stationary_window
-        g = np.concatenate([self._hist_gyro[-(m - 1):] if m > 1 else self._hist_gyro[:0], gyro])
-        n_hist = g.shape[0] - gyro.shape[0]
-        cs = np.concatenate([np.zeros((1, 3)), np.cumsum(g, axis=0)])
-        cs2 = np.concatenate([np.zeros((1, 3)), np.cumsum(g * g, axis=0)])
-        idx = np.arange(n_hist, g.shape[0]) + 1
-        start = np.maximum(idx - m, 0)
-        cnt = (idx - start)[:, None]
-        mean = (cs[idx] - cs[start]) / cnt
-        var = np.maximum((cs2[idx] - cs2[start]) / cnt - mean * mean, 0.0)
-        ok = (cnt[:, 0] >= m) & np.all(np.sqrt(var) < c.stationary_gyro_std_radps, axis=1)
-        ok &= np.all(np.abs(mean) < c.stationary_gyro_max_radps, axis=1)
-        if accel is not None:
-            an = np.linalg.norm(accel, axis=1)
-            a = np.concatenate([self._hist_accn[-(m - 1):] if m > 1 else self._hist_accn[:0],
-                                an])
-            ca = np.concatenate([[0.0], np.cumsum(a)])
-            ca2 = np.concatenate([[0.0], np.cumsum(a * a)])
-            na = a.shape[0] - an.shape[0]
-            ia = np.arange(na, a.shape[0]) + 1
-            sa = np.maximum(ia - m, 0)
-            cn = ia - sa
-            ma = (ca[ia] - ca[sa]) / cn
-            va = np.maximum((ca2[ia] - ca2[sa]) / cn - ma * ma, 0.0)
-            ok &= np.sqrt(va) < c.stationary_accel_std_mps2
-            self._hist_accn = a[-m:]
-        self._hist_gyro = g[-m:]
-        return ok
+        if self._ring_a.shape[0] != m:
+            self._init_detector(m)
+        an = (np.full(gyro.shape[0], np.nan) if accel is None
+              else np.sqrt(np.einsum('ij,ij->i', accel, accel)))
+        out = np.empty(gyro.shape[0], dtype=np.bool_)
+        _stationary_kernel(np.ascontiguousarray(gyro), an, self._ring_g, self._ring_a,
+                           self._det_sums, self._det_ist, c.stationary_gyro_std_radps,
+                           c.stationary_gyro_max_radps, c.stationary_accel_std_mps2, out)
+        return out
+
+    def _init_detector(self, m: int) -> None:
+        self._ring_g = np.zeros((m, 3))
+        self._ring_a = np.zeros(m)
+        self._det_sums = np.zeros(8)
+        self._det_ist = np.zeros(4, dtype=np.int64)
 
     # ------------------------------------------------------------------ main entry
     def process(self, t_s, gyro_radps, *, accel_mps2=None, temperature_degC=None,
@@ -301,10 +377,10 @@ class Compensator:
         finite = np.isfinite(t) & np.all(np.isfinite(gyro), axis=1)
         if accel is not None:
             finite &= np.all(np.isfinite(accel), axis=1)
-        with np.errstate(invalid='ignore', over='ignore'):
-            in_range = np.all(np.abs(gyro) < c.max_rate_radps, axis=1)  # saturation too
-            if accel is not None:
-                in_range &= np.all(np.abs(accel) < c.max_accel_mps2, axis=1)
+        # NaN compares False (counted as non-finite below, not as out of range)
+        in_range = np.all(np.abs(gyro) < c.max_rate_radps, axis=1)  # saturation too
+        if accel is not None:
+            in_range &= np.all(np.abs(accel) < c.max_accel_mps2, axis=1)
         in_range |= ~finite  # counted once, as non-finite
         frozen = self._frozen(gyro, finite & in_range)
         valid = finite & in_range & ~frozen
@@ -333,7 +409,7 @@ class Compensator:
             dts = np.diff(np.concatenate([[self._t_last], tt])) if np.isfinite(
                 self._t_last) else np.diff(tt)
             if dts.size:
-                med = float(np.median(dts))
+                med = float(np.median(dts)) if dts.size > 2 else float(dts.mean())
                 if not np.isfinite(self._rate_ema):
                     self._rate_ema = med
                 if med > 0:
@@ -345,18 +421,10 @@ class Compensator:
             mode = c.training_mode
             acc_sel = None if accel is None else accel[sel]
             need_stat = mode in ('auto', 'stationary')
+            own = self._stationary(g, acc_sel)  # always run: keeps its window current
             if need_stat:
-                if stat_ext is not None:
-                    stat = stat_ext[sel]
-                    self._stationary(g, acc_sel)  # keep the detector's history current
-                else:
-                    stat = self._stationary(g, acc_sel)
+                stat = stat_ext[sel] if stat_ext is not None else own
             else:
-                m = c.stationary_window  # keep the detector's history for a mode change
-                self._hist_gyro = np.concatenate([self._hist_gyro, g])[-m:]
-                if acc_sel is not None:
-                    self._hist_accn = np.concatenate(
-                        [self._hist_accn, np.linalg.norm(acc_sel, axis=1)])[-m:]
                 stat = np.zeros(n, dtype=bool)
             ref_ok = (np.zeros(n, dtype=bool) if ref is None
                       else np.all(np.isfinite(ref[sel]), axis=1))
@@ -469,25 +537,10 @@ class Compensator:
         """Samples that repeat the previous gyro triad bit for bit, from the
         ``frozen_samples``-th repetition on (a stuck sensor or a stale driver buffer)."""
         lim = self.config.frozen_samples
-        n = gyro.shape[0]
-        out = np.zeros(n, dtype=bool)
-        if lim <= 0 or n == 0:
-            return out
-        idx = np.flatnonzero(ok)
-        if idx.size == 0:
-            return out
-        g = gyro[idx]
-        prev = self._frozen_last if self._frozen_last is not None else np.full(3, np.nan)
-        same = np.all(np.concatenate([prev[None, :], g[:-1]]) == g, axis=1)
-        # run length of repetitions ending at each sample (vectorised run-length count)
-        pos = np.arange(idx.size)
-        reset = np.where(same, -1, pos)
-        last_reset = np.maximum.accumulate(reset)
-        run = np.where(last_reset >= 0, pos - last_reset,
-                       pos + 1 + self._frozen_run)  # continuing the previous chunk's run
-        out[idx] = run >= lim
-        self._frozen_run = int(run[-1])
-        self._frozen_last = g[-1].copy()
+        out = np.zeros(gyro.shape[0], dtype=np.bool_)
+        if lim > 0 and gyro.shape[0]:
+            _frozen_kernel(np.ascontiguousarray(gyro), ok, self._frozen_last, self._frozen_ist,
+                           lim, out)
         return out
 
     def _drift_prev_chunk(self):
@@ -498,8 +551,10 @@ class Compensator:
     def training_residual_radps(self) -> np.ndarray:
         """RMS of the DRLS a-priori errors (target - prediction) so far, per axis, rad/s."""
         s, cnt = self._resid[:, 0], self._resid[:, 1]
-        with np.errstate(invalid='ignore', divide='ignore'):
-            return np.where(cnt > 0, np.sqrt(s / np.maximum(cnt, 1)), np.nan)
+        out = np.full(3, np.nan)
+        have = cnt > 0
+        out[have] = np.sqrt(s[have] / cnt[have])
+        return out
 
     @property
     def drift_std_radps(self) -> np.ndarray:
