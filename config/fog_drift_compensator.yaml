@@ -58,12 +58,14 @@ fog_drift_compensator:
     training_mode: 'auto'
     # Samples of the stationary detector window. [integer, read-only]
     stationary_window: 100
-    # Stationary if every gyro axis std over the window is below this, rad/s. [double, runtime]
-    stationary_gyro_std_radps: 0.01
-    # Stationary only if |mean gyro| of every axis is below this, rad/s. [double, runtime]
-    stationary_gyro_max_radps: 0.02
+    # Stationary if every gyro axis std over the window is below this, rad/s (FOG-grade default;
+    # a MEMS IMU needs about 0.01). [double, runtime]
+    stationary_gyro_std_radps: 0.002
+    # Stationary only if |mean gyro| of every axis is below this, rad/s (62 deg/h: above FOG bias
+    # + Earth rate; a MEMS IMU needs about 0.02). [double, runtime]
+    stationary_gyro_max_radps: 0.0003
     # Stationary if the std of |accel| over the window is below this, m/s^2. [double, runtime]
-    stationary_accel_std_mps2: 0.1
+    stationary_accel_std_mps2: 0.05
     # Samples with |gyro| at or above this (rad/s; 35 = 2000 deg/s: set the sensor range, so
     # saturated samples count) are rejected as out of range. [double, read-only]
     max_rate_radps: 35.0
@@ -73,8 +75,8 @@ fog_drift_compensator:
     # Bit-identical consecutive gyro triads before the sensor is declared frozen and its samples
     # are rejected (0 disables). [integer, read-only]
     frozen_samples: 50
-    # Largest plausible drift, rad/s: a training source (gyro - known rate) beyond it is never
-    # trained on, in every training mode. [double, runtime]
+    # Largest plausible drift, rad/s: a denoised training target (gyro - known rate) beyond it is
+    # never trained on, in every training mode. [double, runtime]
     drift_max_radps: 0.01
     # Latitude for Earth-rate removal from the training target, deg (NaN = unset). [double,
     # runtime]
