@@ -643,6 +643,17 @@ class FogDriftCompensatorNode(Node):
             values.append((f'training_residual_{axis}_radps', _num(r)))
         for reason, count in sorted(dict(st.get('rejected', {})).items()):
             values.append((f'rejected_{reason}', count))
+        shown = {
+            'state',
+            'samples_seen',
+            'samples_trained',
+            'training_residual_radps',
+            'rejected',
+            'input_rate_hz',
+        }
+        for key, value in st.items():  # whatever else the core reports (e.g. gaps)
+            if key not in shown and isinstance(value, (int, float, str, np.number)):
+                values.append((f'core_{key}', _num(value) if isinstance(value, float) else value))
         for event, count in self._events.items():
             values.append((f'events_{event}', count))
         values.append(('state_file', self._state_file or 'none'))
