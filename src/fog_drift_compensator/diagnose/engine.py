@@ -199,7 +199,8 @@ class _AxisSelector:
                     best = (sse, xc)
             if best is not None and stats.r2_on(best[1], ones) < 0.95:
                 cols.append(best[1])
-        x_big = np.hstack(cols) if cols else np.zeros((self.nb, 0))
+        # the mean is always taken out: left in, an offset would hide in the noise model
+        x_big = np.hstack([ones] + cols)
         return stats.gls(self.y, x_big, iterations=2).ar
 
     def base_models(self, x0, noise=None):
@@ -270,7 +271,6 @@ class _AxisSelector:
                 break
             x0 = self._x(selected + nuisance)
             base, full = self.base_models(x0)
-            small = None  # noise model of the current model's own residual (lazy)
             scored = []
             for cand in self.cands:
                 if cand.key in done:
@@ -281,13 +281,12 @@ class _AxisSelector:
                 xc, mask = self.design(cand, k)
                 gain, wald, p, _ = self.score(x0, xc, base, full.ar)
                 if cand.effect in SLOW_GENERIC and gain >= opts.gain_min:
-                    # generic slow shapes are scored under the second noise model too (the
-                    # one fitted on the current residual, which lets slow noise explain
-                    # them) and keep the worse score
-                    if small is None:
-                        ar_small = stats.gls(self.y, x0, iterations=2).ar
-                        small = self.base_models(x0, ar_small)
-                    g2, w2, p2, _ = self.score(x0, xc, small[0], small[1].ar)
+                    # generic slow shapes are scored under a second noise model too, fitted
+                    # on the residual of the current terms plus this one (what is left of
+                    # the slow noise once the shape is taken out), and keep the worse score
+                    ar2 = stats.gls(self.y, np.hstack([x0, xc]), iterations=2).ar
+                    small = self.base_models(x0, ar2)
+                    g2, w2, p2, _ = self.score(x0, xc, small[0], ar2)
                     if g2 < gain:
                         gain = g2
                     if p2 > p:

@@ -89,7 +89,7 @@ def write_report(directory, result: dict, per_axis: dict, pair: DiagnosisPair,
             ax.set_xlabel('tau_s [s]')
             ax.set_ylabel('ADEV [deg/h]')
             ax.grid(True, which='both', alpha=0.3)
-            ax.legend()
+            ax.legend(loc='lower left')
             ax.set_title(f'axis {axis}: Allan deviation of the errors (95 % CI)')
             name = f'adev_{axis}.png'
             fig.tight_layout()
@@ -107,7 +107,7 @@ def write_report(directory, result: dict, per_axis: dict, pair: DiagnosisPair,
         ax.set_xlabel('frequency_hz [Hz]')
         ax.set_ylabel('PSD [(deg/h)^2/Hz]')
         ax.grid(True, which='both', alpha=0.3)
-        ax.legend()
+        ax.legend(loc='lower left')
         name = f'psd_{axis}.png'
         fig.tight_layout()
         fig.savefig(out / name, dpi=90)
@@ -125,7 +125,7 @@ def write_report(directory, result: dict, per_axis: dict, pair: DiagnosisPair,
             axs[0].plot(tb, contrib, lw=1.2, label=eff)
         axs[0].set_xlabel('time_s [s]')
         axs[0].set_ylabel('residual [deg/h]')
-        axs[0].legend(fontsize=7)
+        axs[0].legend(fontsize=7, loc='upper right')
         for ax, (eff, ch, contrib) in zip(axs[1:], terms[:2], strict=False):
             others = sum(c for e2, _, c in terms if e2 != eff) if len(terms) > 1 else 0.0
             ax.plot(contrib, yb - others, ',', alpha=0.5)
