@@ -898,3 +898,65 @@ def test_play_reads_every_bag_kind_as_cdr_in_log_time_order(tmp_path, kind):
 
     with pytest.raises(BagReadError, match='/nope'):
         RawBag(path, ['/nope'])
+
+
+@pytest.mark.ros
+@SRE
+def test_node_never_publishes_non_finite_and_outlives_a_core_error(ros_env, rng):
+    """In-process node, core replaced by stubs: NaN results and exceptions are not published."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.serialization import serialize_message
+
+    from fog_drift_compensator.ros.node import FogDriftCompensatorNode
+
+    ctx = Context()
+    rclpy.init(args=['test', '--ros-args', '-p', 'max_batch:=8'], context=ctx)
+    node = FogDriftCompensatorNode(context=ctx)
+    try:
+        sent = []
+        node._pub.publish = sent.append  # capture what would go on the wire
+        m, _ = _random_imu(rng, 'fog')
+
+        def raw(k):
+            m.header.stamp.sec = 100 + k
+            return serialize_message(m)
+
+        class Stub:
+            def __init__(self, corrected=None, fail=False):
+                self.corrected, self.fail = corrected, fail
+
+            def process(self, t, g, **kw):
+                if self.fail:
+                    raise RuntimeError('core bug')
+                k = len(t)
+                c = g.copy() if self.corrected is None else np.full((k, 3), self.corrected)
+                return SimpleNamespace(
+                    valid=np.ones(k, bool),
+                    corrected_radps=c,
+                    drift_radps=np.zeros((k, 3)),
+                    drift_std_radps=np.full(3, math.nan),
+                )
+
+        node._comp = Stub(fail=True)
+        node._process([raw(0), raw(1)])
+        assert node._events['core_errors'] == 2 and not sent
+        node._comp = Stub(corrected=math.nan)
+        node._process([raw(2)])
+        assert node._events['non_finite_output'] == 1 and not sent
+        node._comp = Stub()
+        node._process([raw(3)])
+        assert len(sent) == 1
+        from rclpy.serialization import deserialize_message
+        from sensor_msgs.msg import Imu
+
+        out = deserialize_message(sent[0], Imu)
+        cov = np.asarray(out.angular_velocity_covariance)
+        # unknown drift std (NaN): a huge but finite variance on the diagonal
+        expected = np.asarray(m.angular_velocity_covariance).copy()
+        expected[[0, 4, 8]] += 1e6
+        assert np.all(np.isfinite(cov))
+        assert_allclose(cov, expected, rtol=1e-12)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)

@@ -101,7 +101,8 @@ class FogDriftCompensatorNode(Node):
 
         self._timebase = conv.TimeBase(self._jump_threshold_s, self._gap_factor)
         self._events = dict.fromkeys(conv.EVENTS, 0)
-        self._events.update(non_finite_output=0, state_file_errors=0)
+        self._events.update(non_finite_output=0, state_file_errors=0, core_errors=0)
+        self._core_errors_at_last_diag = 0
         self._published = 0
         self._received = 0
         self._received_at_last_diag = 0
@@ -449,15 +450,28 @@ class FogDriftCompensatorNode(Node):
         if self._frame_id is None:
             self._frame_id = conv.imu_cdr_frame_id(batch[0])
 
-        res = self._comp.process(
-            t[:n],
-            g[:n],
-            accel_mps2=a[:n],
-            temperature_degC=None if temp is None else temp[:n],
-            orientation_xyzw=q[:n] if any_quat else None,
-            reference_radps=None if ref is None else ref[:n],
-            stationary=None if stat is None else stat[:n],
-        )
+        try:
+            res = self._comp.process(
+                t[:n],
+                g[:n],
+                accel_mps2=a[:n],
+                temperature_degC=None if temp is None else temp[:n],
+                orientation_xyzw=q[:n] if any_quat else None,
+                reference_radps=None if ref is None else ref[:n],
+                stationary=None if stat is None else stat[:n],
+            )
+        except Exception as err:  # noqa: BLE001 - a vehicle node must outlive a core bug
+            # Nothing is published for these samples (never a guess); counted, reported as
+            # ERROR in /diagnostics, logged with its type (throttled).
+            self._events['core_errors'] += n
+            if self._throttled('core_error'):
+                self._warn(
+                    'core_error',
+                    f'compensator failed on {n} sample(s), not '
+                    f'published: {type(err).__name__}: {err}',
+                    error=True,
+                )
+            return
         valid = res.valid
         corrected = res.corrected_radps
         drift = res.drift_radps
@@ -618,7 +632,11 @@ class FogDriftCompensatorNode(Node):
         status.name = f'{self.get_name()}: drift compensation'
         status.hardware_id = self._frame_id or self._imu_topic
         stale = self._last_input_wall is None or now - self._last_input_wall > STALE_AFTER_S
-        if stale:
+        core_errors = self._events['core_errors']
+        if core_errors > self._core_errors_at_last_diag:
+            status.level = DiagnosticStatus.ERROR
+            status.message = 'compensator failing: samples not published'
+        elif stale:
             status.level = DiagnosticStatus.STALE
             status.message = f'no input on {self._imu_topic}'
         elif state == 'degraded' or self._events['non_finite_output']:
@@ -662,6 +680,7 @@ class FogDriftCompensatorNode(Node):
         if self._last_save_wall is not None:
             values.append(('last_save_age_s', f'{now - self._last_save_wall:.1f}'))
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values]
+        self._core_errors_at_last_diag = core_errors
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [status]
