@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -960,3 +961,57 @@ def test_node_never_publishes_non_finite_and_outlives_a_core_error(ros_env, rng)
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+def _rss_mb(pid):
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmRSS:'):
+            return int(line.split()[1]) / 1024.0
+    return math.nan
+
+
+@pytest.mark.slow
+@pytest.mark.ros
+@SRE
+def test_soak_looped_bag_with_bad_samples(ros_env, driver, node_log, tmp_path, rng):
+    """90 s of a looped 1 kHz bag with NaN and repeated samples: outputs stay finite, the node
+    keeps up with the player and its memory does not grow."""
+    sim = simulate_fog(rng, duration_s=5.0, fs_hz=1000.0)
+    sim.gyro[::997] = np.nan  # non-finite samples
+    sim.gyro[500:520] = sim.gyro[499]  # a frozen stretch
+    bag = tmp_path / 'soak.mcap'
+    _write_play_bag(bag, sim, len(sim.t))
+    proc = start_node(
+        ros_env, f'state_file:={tmp_path / "state.bin"}', 'save_period_s:=5.0', log=node_log
+    )
+    fogdc = Path(sys.executable).with_name('fogdc')
+    player = None
+    try:
+        driver.wait_connected()
+        player = subprocess.Popen(
+            [str(fogdc), 'play', str(bag), '--loop', '--delay', '20', '--topics', '/imu/data_raw'],
+            env=ros_env,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        time.sleep(20.0)
+        rss0 = _rss_mb(proc.pid)
+        time.sleep(70.0)
+        rss1 = _rss_mb(proc.pid)
+        player.send_signal(signal.SIGINT)
+        _, err = player.communicate(timeout=20)
+        played = int(re.search(r'stopped after (\d+) messages', err).group(1))
+        time.sleep(1.5)
+        d = driver.latest_diag()
+        assert np.all(np.isfinite(_outputs(driver)))
+        assert int(d['events_time_jump_backwards']) >= 10
+        assert int(d['events_core_errors']) == 0 and int(d['events_non_finite_output']) == 0
+        assert d['_level'] in (0, 1), d['_message']  # OK or WARN, never ERROR
+        assert rss1 - rss0 < 30.0, (rss0, rss1)
+        # the node kept up with the player (the test's own subscriber may not: not checked)
+        assert int(d['samples_received']) >= 0.99 * played, (d['samples_received'], played)
+    finally:
+        if player is not None and player.poll() is None:
+            player.kill()
+            player.wait()
+        stop_node(proc)
