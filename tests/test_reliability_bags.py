@@ -367,10 +367,9 @@ def test_stamps_diagnose_reports_duplicates(corpus, tmp_path, capsys):
 @pytest.mark.parametrize('command, case', [
     ('replay', 'trunc_10'),
     ('allan', 'zero_length'),
-    pytest.param('diagnose_real', 'foreign_imu_schema', marks=pytest.mark.xfail(
-        strict=True, reason=(
-            'diagnose/bags.py:35 lets the reader\'s UserWarning (foreign IMU schema) reach '
-            'stderr as a raw Python warning (file:line + source line) before the error line'))),
+    # was xfail: the reader's UserWarning reached stderr as a raw Python warning; the CLI
+    # now prints every warning as one 'warning: ...' line
+    ('diagnose_real', 'foreign_imu_schema'),
     ('diagnose_sim', 'chunkflip_0'),
 ])
 def test_subprocess_refusal(corpus, tmp_path, command, case):

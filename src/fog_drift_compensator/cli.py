@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 
 from fog_drift_compensator import __version__
 from fog_drift_compensator.errors import FogDriftError
@@ -55,7 +56,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """Warnings reach the user as one ``warning: ...`` line, never as file:line + source."""
+    text = ' '.join(str(message).split())
+    (file or sys.stderr).write(f'warning: {text}\n')
+
+
 def main(argv: list[str] | None = None) -> int:
+    warnings.showwarning = _show_warning
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, 'func', None):
