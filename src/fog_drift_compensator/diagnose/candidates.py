@@ -195,7 +195,11 @@ def deterministic_candidates(pair: DiagnosisPair, axis: str,
                 lat = np.degrees(np.arcsin(np.clip(sa, -1.0, 1.0)))
             else:
                 lat = np.degrees(np.arctan2(sa, ca))
-            return {'latitude_deg': float(lat)}
+            mag = float(np.hypot(ca, sa)) if var_n > 0 and var_u > 0 else None
+            out = {'latitude_deg': float(lat)}
+            if mag is not None:
+                out['_magnitude'] = mag  # |fit| / Omega_ie, checked, not reported
+            return out
 
         out.append(Candidate('earth_rate', 'orientation', lambda th, c=cols: c, _earth_params))
 

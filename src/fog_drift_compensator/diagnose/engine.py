@@ -481,9 +481,16 @@ def diagnose_axis(pair: DiagnosisPair, axis: str, opts: DiagnoseOptions) -> Axis
         full_beta = np.zeros(term.mask.shape[0])
         full_beta[term.mask] = beta
         params = term.cand.params(full_beta, term.theta)
+        implausible = _implausible(term.cand.effect, params)
+        if implausible:
+            res.compare.setdefault('rejected', []).append(
+                {'effect': term.cand.effect, 'parameters': params, 'why': implausible})
+            continue
+        params = {k: v for k, v in params.items() if not k.startswith('_')}
         beta_a = np.zeros(term.mask.shape[0])
         beta_a[term.mask] = fit_a.beta[idx]
-        params_a = term.cand.params(beta_a, term.theta)
+        params_a = {k: v for k, v in term.cand.params(beta_a, term.theta).items()
+                    if not k.startswith('_')}
         contrib = term.xb @ beta
         others = [t for t in all_terms if t is not term]
         rms_before = _fold_rms(sel, others)
@@ -551,6 +558,25 @@ def diagnose_axis(pair: DiagnosisPair, axis: str, opts: DiagnoseOptions) -> Axis
                     pair.sim_error_dph[:, i], fs, opts)
     res.findings.sort(key=lambda f: -f['_strength'])
     return res
+
+
+def _implausible(effect: str, params: dict) -> str | None:
+    """A significant fit whose parameters the catalog cannot hold is not that effect."""
+    if effect == 'earth_rate':
+        mag = params.get('_magnitude')
+        lat = params['latitude_deg']
+        if not -90.0 <= lat <= 90.0 or (mag is not None and not 0.7 <= mag <= 1.3):
+            return (f'Earth-rate design fits, but with latitude {lat:.1f} deg and magnitude '
+                    f'{mag if mag is None else round(mag, 2)} x Omega_ie: another '
+                    'orientation-dependent error, not Earth rate')
+    from fog_drift_compensator.physics.effects import get_effect
+
+    eff = get_effect(effect)
+    for name, par in eff.parameters.items():
+        v = params.get(name)
+        if isinstance(v, float) and not par.choices and not par.low <= v <= par.high:
+            return f'{name} = {v:.4g} outside the catalog bounds [{par.low}, {par.high}]'
+    return None
 
 
 def _ramp_or_rrw(n_r, n_s, fs) -> str | None:
