@@ -62,6 +62,8 @@ finally:
 """
 
 DPH = np.pi / 180.0 / 3600.0
+#: Frame id of the input stream; the subscriber counts only messages carrying it.
+FRAME_ID = f'bench{os.getpid()}'
 
 
 def _cpu_s(pid: int) -> float:
@@ -78,6 +80,8 @@ from rclpy.executors import ExternalShutdownException
 from sensor_msgs.msg import Imu
 
 out_path = sys.argv[1]
+# only our publisher's messages count (frame id 'bench<pid>'): CDR string at byte 16
+tag = sys.argv[2].encode() + b'\x00'
 recv = np.zeros(1 << 21, dtype=np.int64)
 sent = np.zeros(1 << 21, dtype=np.int64)
 n = [0]
@@ -90,7 +94,7 @@ def on_out(raw):  # raw CDR: 4-byte encapsulation, then header.stamp (int32 sec,
     while raw is not None:
         now = time.time_ns()
         k = n[0]
-        if k < recv.shape[0]:
+        if k < recv.shape[0] and raw[16:16 + len(tag)] == tag:
             sec, nsec = unpack(raw, 4)
             recv[k] = now
             sent[k] = sec * 1_000_000_000 + nsec
@@ -148,7 +152,7 @@ class Publisher:
     def stream(self, rate_hz, duration_s, rng):
         """Publish at ``rate_hz``; return (first stamp ns, last stamp ns, count, seconds)."""
         m = self.Imu()
-        m.header.frame_id = 'fog'
+        m.header.frame_id = FRAME_ID
         m.orientation_covariance[0] = -1.0
         m.angular_velocity_covariance[0] = m.angular_velocity_covariance[
             4
@@ -206,7 +210,9 @@ def measure(target_cmd, env, rate_hz, duration_s, seed, tmp_dir):
         start_new_session=True,
     )
     sub = subprocess.Popen(
-        [sys.executable, '-c', SUBSCRIBER_SOURCE, str(out)], env=env, start_new_session=True
+        [sys.executable, '-c', SUBSCRIBER_SOURCE, str(out), FRAME_ID],
+        env=env,
+        start_new_session=True,
     )
     pub = Publisher()
     rng = np.random.default_rng(seed)
@@ -251,7 +257,8 @@ def main(argv=None) -> int:
     ap.add_argument(
         '--rates', type=float, nargs='+', default=[1000.0, 2000.0], help='input rates, Hz'
     )
-    ap.add_argument('--domain', type=int, default=150 + os.getpid() % 50)
+    # outside the test suite's domains (100-199, tests/conftest.py)
+    ap.add_argument('--domain', type=int, default=200 + os.getpid() % 30)
     args = ap.parse_args(argv)
     env = dict(
         os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(args.domain)
