@@ -330,6 +330,53 @@ def run_broad(paths, report_dir=None):
     return {'attribution': BROAD_ATTRIBUTION, 'nominal_model': BROAD_NOMINAL, 'trials': out}
 
 
+def write_figures(out: dict, directory) -> list[str]:
+    """Summary PNGs of a suite run: parameter errors against tolerance, runtimes."""
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    cases_ = out['cases']
+    labels, errs, tols, colors = [], [], [], []
+    for name, rec in cases_.items():
+        for pname, e in (rec.get('param_errors') or {}).items():
+            labels.append(f'{name}\n{pname}')
+            errs.append(100 * e['rel_error'])
+            tols.append(100 * e['tolerance'])
+            colors.append('C2' if e['rel_error'] <= e['tolerance'] else 'C3')
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    x = np.arange(len(labels))
+    ax.bar(x, errs, color=colors)
+    ax.plot(x, tols, 'k_', markersize=18, label='tolerance')
+    ax.set_xticks(x, labels, rotation=80, fontsize=6)
+    ax.set_ylabel('parameter error [%]')
+    ax.set_title('concealed effects: fitted parameter error of the concealed term')
+    ax.legend(loc='upper right')
+    fig.tight_layout()
+    files = [str(d / 'concealed_param_errors.png')]
+    fig.savefig(files[0], dpi=100)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(10, 4))
+    names = list(cases_)
+    ok = [('C7' if r.get('right_first') is None else ('C2' if r['right_first'] else 'C3'))
+          if 'null_clean' not in r else ('C2' if r['null_clean'] else 'C3')
+          for r in cases_.values()]
+    ax.bar(np.arange(len(names)), [r['runtime_s'] for r in cases_.values()], color=ok)
+    ax.set_xticks(np.arange(len(names)), names, rotation=70, fontsize=7)
+    ax.set_ylabel('runtime_s [s] (3 axes)')
+    ax.set_title('diagnosis runtime per case (green: right effect first / null clean)')
+    fig.tight_layout()
+    files.append(str(d / 'concealed_runtime.png'))
+    fig.savefig(files[1], dpi=100)
+    plt.close(fig)
+    return files
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--cases', help='comma list of case names (default: all)')
@@ -340,6 +387,7 @@ def main(argv=None) -> int:
                     help='instead: diagnose BROAD trials (real gyro vs optical rate + nominal '
                          'model)')
     ap.add_argument('--broad-report', metavar='DIR', help='with --broad: reports per trial')
+    ap.add_argument('--figures', metavar='DIR', help='summary PNGs of the suite')
     args = ap.parse_args(argv)
     if args.broad:
         text = json.dumps(run_broad(args.broad, args.broad_report), indent=1, default=float)
@@ -383,6 +431,8 @@ def main(argv=None) -> int:
     if args.bags:
         name = 'two_at_once_sf_and_shupe' if 'two_at_once_sf_and_shupe' in allc else names[0]
         out['cli_case'] = {name: run_cli_case(args.bags, name, *allc[name][:2])}
+    if args.figures:
+        out['figures'] = write_figures(out, args.figures)
     text = json.dumps(out, indent=1, default=float)
     print(text)
     if args.out:
