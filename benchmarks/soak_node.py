@@ -228,7 +228,10 @@ def soak(duration_s: float, rate_hz: float, warmup_s: float, env: dict, seed: in
     window_s = min(60.0, duration_s / 10.0)
     early = lat_ms[t_rel_s < window_s]
     late = lat_ms[t_rel_s >= t_rel_s.max() - window_s] if received else lat_ms
-    p99 = (lambda x: float(np.percentile(x, 99)) if x.size else None)
+
+    def p99(x):
+        return float(np.percentile(x, 99)) if x.size else None
+
     log_text = log.read_text(errors='replace')
     return {
         'duration_s': duration_s,

@@ -34,15 +34,15 @@ import pytest
 
 pytest.importorskip('rclpy')
 
+from fog_drift_compensator.ros import params as P  # noqa: E402
 from test_ros_node import (  # noqa: E402  (tests/ is on sys.path under pytest)
     FS_HZ,
+    NODE_EXE,
     Driver,
     simulate_fog,
     start_node,
     stop_node,
 )
-
-from fog_drift_compensator.ros import params as P  # noqa: E402
 
 pytestmark = [
     pytest.mark.ros,
@@ -179,7 +179,7 @@ def test_params_file_with_unknown_keys_is_warned(ros_env, driver, node_log, tmp_
         '    forgetting_factor: 0.9999\n    windw_size: 128\n    not_a_parameter: 1\n'
     )
     proc = subprocess.Popen(
-        [str(start_node.__globals__['NODE_EXE']), '--ros-args', '--params-file', str(params),
+        [str(NODE_EXE), '--ros-args', '--params-file', str(params),
          '-p', 'save_period_s:=0.0'],
         env=ros_env, stdout=node_log, stderr=subprocess.STDOUT, start_new_session=True,
     )
