@@ -36,9 +36,10 @@ import numpy as np
 DPH = np.pi / 180.0 / 3600.0
 
 SUBSCRIBER_SOURCE = r"""
-import struct, sys, time
+import json, struct, sys, time
 import numpy as np
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import ExternalShutdownException
 from sensor_msgs.msg import Imu
 
@@ -64,15 +65,28 @@ def on_out(raw):  # raw CDR: 4-byte encapsulation, then header.stamp (int32 sec,
         raw = None if info is None else info[0]
 
 
+last_diag = {}
+
+
+def on_diag(msg):
+    for st in msg.status:
+        if st.name.startswith('fog_drift_compensator'):
+            last_diag.clear()
+            last_diag.update({kv.key: kv.value for kv in st.values})
+
+
 rclpy.init()
 node = rclpy.create_node('soak_subscriber')
 sub = node.create_subscription(Imu, '/imu/data_corrected', on_out, 1000, raw=True)
+node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 10)
 try:
     rclpy.spin(node)
 except (KeyboardInterrupt, ExternalShutdownException):
     pass
 finally:
     np.save(out_path, np.stack([sent[:n[0]], recv[:n[0]]]))
+    with open(out_path + '.diag.json', 'w') as f:
+        json.dump(last_diag, f)
     node.destroy_node()
     rclpy.try_shutdown()
 """
@@ -217,6 +231,10 @@ def soak(duration_s: float, rate_hz: float, warmup_s: float, env: dict, seed: in
         _stop(sub)
         _stop(target)
     stamps, recv = np.load(out)
+    diag_path = Path(str(out) + '.diag.json')
+    diag = json.loads(diag_path.read_text()) if diag_path.exists() else {}
+    node_received = int(diag['samples_received']) if 'samples_received' in diag else None
+    node_published = int(diag['samples_published']) if 'samples_published' in diag else None
     sel = (stamps >= first) & (stamps <= last)
     received = int(np.count_nonzero(sel))
     lat_ms = (recv[sel] - stamps[sel]) * 1e-6
@@ -241,6 +259,14 @@ def soak(duration_s: float, rate_hz: float, warmup_s: float, env: dict, seed: in
         'received': received,
         'drops': n_total - received,
         'drop_fraction': (n_total - received) / n_total,
+        # where the drops happen: node input (best-effort queue), core rejections, output
+        'node_samples_received': node_received,
+        'node_samples_published': node_published,
+        'drops_at_node_input': None if node_received is None else n_total - node_received,
+        'drops_after_node_output': (None if node_published is None
+                                    else node_published - received),
+        'node_rejected': {k: v for k, v in diag.items() if k.startswith('rejected_')},
+        'node_largest_batch': diag.get('largest_batch'),
         'duplicates': int(sel.sum() - np.unique(stamps[sel]).size),
         'latency_p50_ms': float(np.percentile(lat_ms, 50)) if received else None,
         'latency_p99_ms': p99(lat_ms),
