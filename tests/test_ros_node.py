@@ -818,7 +818,8 @@ def test_play_reads_every_bag_kind_as_cdr_in_log_time_order(tmp_path, kind):
     """``fogdc play``'s reader: stored payloads as ROS 2 CDR, merged in log-time order."""
     from rosbags.typesys import Stores, get_typestore
 
-    from fog_drift_compensator.commands.play import RawBag, message_class
+    from fog_drift_compensator.commands.play import RawBag
+    from fog_drift_compensator.ros.player import message_class
 
     ts = get_typestore(Stores.ROS2_JAZZY)
     Bool = ts.types['std_msgs/msg/Bool']

@@ -18,7 +18,6 @@ of bytes per message. ``io.reader.list_topics`` still validates the path (same e
 from __future__ import annotations
 
 import argparse
-import importlib
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -77,21 +76,12 @@ def _check_args(args) -> None:
         raise ConfigError(f'--delay must be >= 0, got {args.delay}')
 
 
-def _ros2_type_name(msgtype: str) -> str:
+def ros2_type_name(msgtype: str) -> str:
     """``sensor_msgs/Imu`` or ``sensor_msgs/msg/Imu`` -> ``sensor_msgs/msg/Imu``."""
     parts = msgtype.split('/')
     if len(parts) == 2:
         return f'{parts[0]}/msg/{parts[1]}'
     return msgtype
-
-
-def message_class(msgtype: str):
-    """The rclpy message class of a ROS 2 type name; None when not installed."""
-    pkg, _, name = _ros2_type_name(msgtype).partition('/msg/')
-    try:
-        return getattr(importlib.import_module(f'{pkg}.msg'), name)
-    except (ImportError, AttributeError, ValueError):
-        return None
 
 
 class RawBag:
@@ -116,7 +106,7 @@ class RawBag:
                     f'{", ".join(sorted(available)) or "no topics"}'
                 )
             available = {t: available[t] for t in topics}
-        self.topics = {t: _ros2_type_name(m) for t, m in available.items()}
+        self.topics = {t: ros2_type_name(m) for t, m in available.items()}
         if not self.topics:
             raise BagReadError(f'{self.path}: the bag has no topics to play')
 
@@ -158,7 +148,7 @@ class RawBag:
             for conn, log_ns, raw in r.messages(connections=conns):
                 if ros1:  # ROS 1 types differ (Header.seq): decode, map onto the Jazzy type
                     msg = _to_ros2(r.deserialize(raw, conn.msgtype), ros2)
-                    raw = ros2.serialize_cdr(msg, _ros2_type_name(conn.msgtype))
+                    raw = ros2.serialize_cdr(msg, ros2_type_name(conn.msgtype))
                 yield log_ns, conn.topic, bytes(raw)
 
 
@@ -171,7 +161,7 @@ def _to_ros2(msg, store):
         if isinstance(msg, list):
             return [_to_ros2(m, store) for m in msg]
         return msg
-    cls = store.types.get(_ros2_type_name(name))
+    cls = store.types.get(ros2_type_name(name))
     if cls is None:
         raise BagReadError(f'ROS 1 type {name} has no ROS 2 Jazzy counterpart to publish')
     return cls(

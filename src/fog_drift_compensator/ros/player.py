@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import sys
 import time
 from collections.abc import Iterable
@@ -11,6 +12,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from fog_drift_compensator.commands.play import ros2_type_name
 from fog_drift_compensator.errors import BagReadError
 
 #: Reliable publishers reach reliable and best-effort subscribers alike.
@@ -20,6 +22,15 @@ PLAY_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
+
+
+def message_class(msgtype: str):
+    """The rclpy message class of a ROS 2 type name; None when not installed."""
+    pkg, _, name = ros2_type_name(msgtype).partition('/msg/')
+    try:
+        return getattr(importlib.import_module(f'{pkg}.msg'), name)
+    except (ImportError, AttributeError, ValueError):
+        return None
 
 
 def play(
@@ -37,8 +48,6 @@ def play(
     bag's order. ``/clock`` is published before a message when at least ``1 / clock_hz`` of
     bag time has passed since the last one (so not during gaps between messages).
     """
-    from fog_drift_compensator.commands.play import message_class
-
     rclpy.init()
     node = rclpy.create_node('fogdc_play')
     log = node.get_logger()
