@@ -70,6 +70,7 @@ class _Term:
     gain: float = 0.0
     wald: float = 0.0
     p_value: float = 1.0
+    k: int = 0  # index of theta in the candidate grid (cache key)
 
 
 @dataclass
@@ -153,6 +154,7 @@ class _AxisSelector:
         self.folds = _Folds(self.nb, opts.n_chunks)
         self.cands = deterministic_candidates(pair, axis)
         self._cache: dict = {}
+        self._wc: dict = {}
 
     def design(self, cand: Candidate, k: int):
         key = (cand.key, k)
@@ -248,6 +250,78 @@ class _AxisSelector:
         wald, p = stats.wald_test(fit, idx)
         return float(gain), wald, p, fit
 
+    # ---- fast path: the fixed noise model, whitened designs cached per candidate and fold
+    # (whitening is linear and column-wise, so a joint design is the hstack of its parts)
+
+    def _w(self, key, xb):
+        if key not in self._wc:
+            noise = self.noise
+            full = stats.whiten_full(xb, noise)
+            trains = [stats.whiten(self.folds.split(xb, tr), noise, self.folds.rel[id(tr)])
+                      for tr, _ in self.folds.folds]
+            self._wc[key] = (full, trains)
+        return self._wc[key]
+
+    def _wx(self, terms):
+        if not terms:
+            z = np.zeros((self.nb, 0))
+            return z, [z[: len(self._w('y', self.y)[1][f])] for f in range(2)]
+        parts = [self._w((t.cand.key, t.k), t.xb) for t in terms]
+        return (np.hstack([p[0] for p in parts]),
+                [np.hstack([p[1][f] for p in parts]) for f in range(2)])
+
+    def _fast_base(self, x0w):
+        yw_full, yw_tr = self._w('y', self.y)
+        out = []
+        for f, (_, test) in enumerate(self.folds.folds):
+            xtr = x0w[1][f]
+            beta = (np.linalg.lstsq(xtr, yw_tr[f], rcond=None)[0] if xtr.shape[1]
+                    else np.zeros(0))
+            e = yw_full - (x0w[0] @ beta if beta.size else 0.0)
+            rows = self.folds.rows[id(test)]
+            rows = rows[rows >= self.noise.order + 1]
+            out.append((float(e[rows] @ e[rows]), int(rows.shape[0])))
+        return out
+
+    def _fast_score(self, x0w, xcw, base):
+        yw_full, yw_tr = self._w('y', self.y)
+        gain = 0.0
+        xf = np.hstack([x0w[0], xcw[0]])
+        for f, (_, test) in enumerate(self.folds.folds):
+            xtr = np.hstack([x0w[1][f], xcw[1][f]])
+            beta = np.linalg.lstsq(xtr, yw_tr[f], rcond=None)[0]
+            e = yw_full - xf @ beta
+            rows = self.folds.rows[id(test)]
+            rows = rows[rows >= self.noise.order + 1]
+            sse1 = float(e[rows] @ e[rows])
+            sse0, nt = base[f]
+            gain += 0.5 * nt * np.log(sse0 / max(sse1, 1e-300))
+        p0 = self.noise.order
+        xw, yw = xf[p0:], yw_full[p0:]
+        beta = np.linalg.lstsq(xw, yw, rcond=None)[0]
+        r = yw - xw @ beta
+        k = xw.shape[1]
+        cov = float(r @ r) / max(yw.shape[0] - k, 1) * np.linalg.pinv(xw.T @ xw)
+        fit = stats.GlsFit(beta, cov, float(r @ r), int(yw.shape[0]), self.noise, None)
+        wald, p = stats.wald_test(fit, np.arange(x0w[0].shape[1], k))
+        return float(gain), wald, p
+
+    def _fast_theta(self, cand, x0w):
+        yw_full, _ = self._w('y', self.y)
+        p0 = self.noise.order
+        best = None
+        for k in range(len(cand.grid)):
+            xc, _ = self.design(cand, k)
+            if xc.shape[1] == 0:
+                continue
+            xw = np.hstack([x0w[0], self._w((cand.key, k), xc)[0]])[p0:]
+            beta = np.linalg.lstsq(xw, yw_full[p0:], rcond=None)[0]
+            r = yw_full[p0:] - xw @ beta
+            sse = float(r @ r)
+            if best is None or sse < best[0]:
+                best = (sse, k)
+        return None if best is None else best[1]
+
     def best_theta(self, cand, x0, full_ar):
         best = None
         for k in range(len(cand.grid)):
@@ -270,16 +344,18 @@ class _AxisSelector:
             if len(selected) >= opts.max_terms:
                 break
             x0 = self._x(selected + nuisance)
-            base, full = self.base_models(x0)
+            x0w = self._wx(selected + nuisance)
+            base_fast = self._fast_base(x0w)
+            full = stats.gls(self.y, x0, ar=self.noise)
             scored = []
             for cand in self.cands:
                 if cand.key in done:
                     continue
-                k = self.best_theta(cand, x0, full.ar)
+                k = self._fast_theta(cand, x0w)
                 if k is None:
                     continue
                 xc, mask = self.design(cand, k)
-                gain, wald, p, _ = self.score(x0, xc, base, full.ar)
+                gain, wald, p = self._fast_score(x0w, self._w((cand.key, k), xc), base_fast)
                 if cand.effect in SLOW_GENERIC and gain >= opts.gain_min:
                     # generic slow shapes are scored under a second noise model too, fitted
                     # on the residual of the current terms plus this one (what is left of
@@ -291,7 +367,7 @@ class _AxisSelector:
                         gain = g2
                     if p2 > p:
                         wald, p = w2, p2
-                scored.append(_Term(cand, cand.grid[k], xc, mask, gain, wald, p))
+                scored.append(_Term(cand, cand.grid[k], xc, mask, gain, wald, p, k))
             if not scored:
                 break
             scored.sort(key=lambda s: -s.gain)
