@@ -65,7 +65,10 @@ class StreamingDenoiser:
 
     def reset(self) -> None:
         """Forget all samples."""
-        self._buf = np.zeros((0, self.channels))
+        # samples kept for the next window live in _store[:_len] (amortised appends: a push
+        # of one sample copies one row, not the whole window)
+        self._store = np.zeros((4 * self.window, self.channels))
+        self._len = 0
         self.n_seen = 0  # samples pushed so far (global index of the next one)
 
     @property
@@ -96,9 +99,17 @@ class StreamingDenoiser:
         n = x.shape[0]
         g0 = self.n_seen
         ends = self.hop_ends(g0, g0 + n)
-        buf_start = g0 - self._buf.shape[0]  # global index of _buf[0]
-        cat = np.concatenate([self._buf, x], axis=0)
         w, h, d = self.window, self.hop, self.lag
+        if self._len + n > self._store.shape[0]:  # compact: keep the last W - 1 samples
+            keep = min(self._len, w - 1)
+            cap = max(4 * w, 2 * (keep + n))
+            store = np.zeros((cap, self.channels))
+            store[:keep] = self._store[self._len - keep:self._len]
+            self._store, self._len = store, keep
+        self._store[self._len:self._len + n] = x
+        self._len += n
+        buf_start = g0 + n - self._len  # global index of _store[0]
+        cat = self._store[:self._len]
         if ends.size:
             starts = ends - (w - 1) - buf_start  # local index of each window's first sample
             # (C, n_samples) -> sliding windows (C, n_win_all, W); pick the hop ends
@@ -109,7 +120,5 @@ class StreamingDenoiser:
         else:
             value = np.zeros((0, h, self.channels))
             index = np.zeros((0, h), dtype=np.int64)
-        keep = min(cat.shape[0], w - 1)
-        self._buf = cat[cat.shape[0] - keep:].copy()
         self.n_seen = g0 + n
         return ends, index, value

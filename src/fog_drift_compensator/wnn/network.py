@@ -23,6 +23,7 @@ wavelons that couple the inputs (eq. 5 in its general form).
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from fog_drift_compensator.errors import ConfigError
 
@@ -39,6 +40,23 @@ def mexican_hat(t):
 def gaussian(t):
     """phi(t) = exp(-t^2/2), section 5."""
     return np.exp(-0.5 * t * t)
+
+
+@njit(cache=True)
+def _hidden_additive(x, owner, gain, bias, mexican, bias_unit):
+    """Compiled eq. (5) for the additive layout: t_l = gain_l x_owner(l) + bias_l."""
+    n = x.shape[0]
+    L = owner.shape[0]
+    h = np.empty((n, L + (1 if bias_unit else 0)))
+    for k in range(n):
+        for m in range(L):
+            t = x[k, owner[m]] * gain[m] + bias[m]
+            t2 = t * t
+            e = np.exp(-0.5 * t2)
+            h[k, m] = (1.0 - t2) * e if mexican else e
+        if bias_unit:
+            h[k, L] = 1.0
+    return h
 
 
 def _halton(n_points: int, dim: int) -> np.ndarray:
@@ -130,7 +148,8 @@ class WaveletNetwork:
         # input; fold the normalisation in (same values, no matrix product on the hot path)
         self._owner = None
         if layout == 'additive':
-            self._owner = np.argmax(a != 0.0, axis=1) if n > 1 else np.zeros(L, dtype=int)
+            self._owner = (np.argmax(a != 0.0, axis=1) if n > 1
+                           else np.zeros(L, dtype=np.int64)).astype(np.int64)
             a_own = a[np.arange(L), self._owner]
             self._gain = a_own * self._scale[self._owner]
             self._bias = a_own * self._offset[self._owner] - b
@@ -143,8 +162,10 @@ class WaveletNetwork:
     def hidden_output(self, x) -> np.ndarray:
         """h(k) of eq. (5) for inputs x (N, n) -> (N, n_units)."""
         if self._owner is not None:
-            x = np.asarray(x, dtype=np.float64).reshape(-1, self.n_inputs)
-            t = x[:, self._owner] * self._gain + self._bias  # sum_j a_lj x_j(k) - b_l
+            x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1, self.n_inputs)
+            # sum_j a_lj x_j(k) - b_l with one non-zero a_lj, then psi or phi (compiled)
+            return _hidden_additive(x, self._owner, self._gain, self._bias,
+                                    self.activation == 'mexican_hat', self.bias_unit)
         else:
             t = self.normalise(x) @ self.a.T - self.b  # sum_j a_lj x_j(k) - b_l
         h = mexican_hat(t) if self.activation == 'mexican_hat' else gaussian(t)
