@@ -20,6 +20,7 @@ before anything else and never touch the state.
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 from dataclasses import dataclass
@@ -550,18 +551,17 @@ class Compensator:
     @property
     def training_residual_radps(self) -> np.ndarray:
         """RMS of the DRLS a-priori errors (target - prediction) so far, per axis, rad/s."""
-        s, cnt = self._resid[:, 0], self._resid[:, 1]
-        out = np.full(3, np.nan)
-        have = cnt > 0
-        out[have] = np.sqrt(s[have] / cnt[have])
-        return out
+        r = self._resid
+        return np.array([math.sqrt(r[i, 0] / r[i, 1]) if r[i, 1] > 0 else math.nan
+                         for i in range(3)])
 
     @property
     def drift_std_radps(self) -> np.ndarray:
         """1-sigma uncertainty of the drift estimate per axis (training residual RMS; a
         large default before any training), rad/s."""
-        r = self.training_residual_radps
-        return np.where(np.isfinite(r), r, 1.0e-3)
+        r = self._resid
+        return np.array([math.sqrt(r[i, 0] / r[i, 1]) if r[i, 1] > 0 else 1.0e-3
+                         for i in range(3)])
 
     @property
     def state(self) -> str:
