@@ -267,9 +267,6 @@ def _flip_chunk_index_offset(raw: bytes) -> bytes:
     raise AssertionError('no ChunkIndex record')
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'io/reader.py ignores the summary CRC of the MCAP footer (read as _crc, never checked): '
-    'a flipped message-index offset in a ChunkIndex silently drops that chunk'))
 def test_summary_flip_is_detected(corpus, tmp_path):
     """A single flipped bit in the summary must not silently lose messages.
 

@@ -621,7 +621,7 @@ def _open_mcap_index(path: Path) -> _McapIndex:
                 f'{path}: truncated or corrupt MCAP file (no footer/end magic; an interrupted '
                 f'recording? `mcap recover` can rebuild it)'
             )
-        summary_start, _summary_offset_start, _crc = struct.unpack_from('<QQI', tail, 9)
+        summary_start, _summary_offset_start, summary_crc = struct.unpack_from('<QQI', tail, 9)
         index = _McapIndex(path, size)
         if summary_start == 0:
             raise _Unsupported('no summary section')
@@ -630,6 +630,12 @@ def _open_mcap_index(path: Path) -> _McapIndex:
             raise BagReadError(f'{path}: corrupt MCAP footer (summary offset out of range)')
         f.seek(summary_start)
         summary = f.read(footer_pos - summary_start)
+        if summary_crc:
+            # MCAP spec, Footer.summary_crc: CRC-32 of the summary (and summary offset)
+            # sections plus the footer up to (excluding) the CRC field itself
+            if zlib.crc32(tail[:1 + 8 + 8 + 8], zlib.crc32(summary)) != summary_crc:
+                raise BagReadError(f'{path}: corrupt MCAP summary section (summary CRC '
+                                   'mismatch)')
         metadata_offsets: list[int] = []
     pos = 0
     while pos < len(summary):
