@@ -169,9 +169,6 @@ def test_every_parameter_out_of_range_is_refused(ros_env, driver, node_log, rng,
         _kill(proc)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'ros/node.py: unknown keys of a --params-file are silently ignored by rclpy (the node '
-    'declares no undeclared-parameter handling and never lists them); fogdc replay warns'))
 def test_params_file_with_unknown_keys_is_warned(ros_env, driver, node_log, tmp_path):
     params = tmp_path / 'params.yaml'
     params.write_text(

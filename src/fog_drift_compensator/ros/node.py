@@ -88,6 +88,7 @@ class FogDriftCompensatorNode(Node):
         self._warn_next: dict[str, float] = {}
         self._warn_suppressed: dict[str, int] = {}
         self._declare_all()
+        self._warn_unknown_overrides()
 
         alg, _ = P.split(self._values())
         self._alg = alg
@@ -201,6 +202,17 @@ class FogDriftCompensatorNode(Node):
             else:
                 self.declare_parameter(name, value, d)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+
+    def _warn_unknown_overrides(self) -> None:
+        """rclpy silently drops overrides (params file, -p) of undeclared names: a typo in a
+        params file would go unnoticed. List them once, as fogdc replay does."""
+        known = set(P.all_specs()) | {'use_sim_time', 'start_type_description_service'}
+        unknown = sorted(n for n in self._parameter_overrides
+                         if n not in known and not n.startswith('qos_overrides.'))
+        if unknown:
+            self.get_logger().warning(
+                f'ignoring unknown parameter(s) (not declared by {NODE_NAME}): '
+                + ', '.join(unknown))
 
     def _values(self) -> dict:
         out = {}
