@@ -238,8 +238,8 @@ CONTRACT_FINDING = {'axis', 'effect', 'parameters', 'where', 'evidence', 'improv
 
 
 def test_cli_sim_bag_json_contract_and_report(tmp_path):
-    sim = _cfg(STATIC, BASE, RAMPS, duration_s=1440.0)
-    real = _cfg(STATIC, BASE, RAMPS, duration_s=1440.0,
+    sim = _cfg(STATIC, BASE, RAMPS, duration_s=960.0)
+    real = _cfg(STATIC, BASE, RAMPS, duration_s=960.0,
                 z={'thermal_gradient_bias': {'coef_dph_per_degC_per_min': 0.3}})
     _write_bag(tmp_path / 'real.mcap', real, 1)
     _write_bag(tmp_path / 'sim.mcap', sim, 2)

@@ -24,7 +24,6 @@ Per axis:
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import dataclass, field
 
@@ -373,10 +372,6 @@ class _AxisSelector:
             scored.sort(key=lambda s: -s.gain)
             leaders = sorted(scored[:3], key=lambda s: -s.gain)
             best = leaders[0]
-            if os.environ.get('DGDEBUG'):
-                print('round', self.axis, full.ar.describe(),
-                      [(s.cand.key, s.theta, round(s.gain, 1), round(s.wald, 1))
-                       for s in leaders])
             if best.gain < opts.gain_min or best.p_value > opts.p_max:
                 break
             rivals = [s for s in scored if s is not best and s.gain >= opts.gain_min
@@ -778,7 +773,7 @@ def _stochastic(pair, res, i, n_r, n_s, fs, opts):
     res.compare['adev_separated_tau_s'] = bands
     res.plots['adev_real'] = a_r
     res.plots['adev_sim'] = a_s
-    if not bands and not os.environ.get('DGDEBUG'):
+    if not bands:
         return
     tau = a_r.tau_s
     kh = min(h.tau_s.shape[0] for h in halves)
@@ -833,8 +828,6 @@ def _stochastic(pair, res, i, n_r, n_s, fs, opts):
             r1 = db - (np.stack(g0h + [gh], 1) @ c_a)
             r0 = db - (np.stack(g0h, 1) @ c_a0 if g0h else 0.0)
             gain += 0.5 * float(np.sum(r0 * r0 / vb) - np.sum(r1 * r1 / vb))
-        if os.environ.get("DGDEBUG"):
-            print("stoch", axis, cand.effect, th, fit(g0, d_full, v_full)[1], best[0], gain)
         if gain < opts.stoch_gain_min:
             break
         chosen.append((cand, th, g, gain))
