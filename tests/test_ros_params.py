@@ -134,7 +134,7 @@ def test_parameter_table_lists_every_parameter():
     table = P.parameter_table_markdown()
     for name in P.all_specs():
         assert f'| `{name}` |' in table
-    docs = ROOT / 'docs' / 'ros.md'
+    docs = ROOT / 'README.md'
     if docs.exists():
         for name in P.all_specs():
-            assert f'`{name}`' in docs.read_text(), f'{name} missing from docs/ros.md'
+            assert f'`{name}`' in docs.read_text(), f'{name} missing from README.md'
