@@ -331,7 +331,10 @@ def test_burst_of_10000_messages(ros_env, driver, node_log, rng, record_property
             if last is not None and d['samples_received'] == last['samples_received']:
                 break
             last = d
-        time.sleep(0.5)
+        n_prev = n_prev_drift = -1
+        while len(driver.out) != n_prev or len(driver.drift) != n_prev_drift:  # driver backlog
+            n_prev, n_prev_drift = len(driver.out), len(driver.drift)
+            time.sleep(1.0)
         received = int(d['samples_received'])
         published = int(d['samples_published'])
         got = len(driver.out)
@@ -348,11 +351,14 @@ def test_burst_of_10000_messages(ros_env, driver, node_log, rng, record_property
             out = np.array([o[:4] for o in driver.out], dtype=float)
         assert np.isfinite(out[:, 1:]).all()
         assert np.all(np.diff(out[:, 0]) > 0)
-        # recovered: a paced stream afterwards comes back complete
+        # recovered: a paced stream afterwards comes back complete (outputs and drift were
+        # lost independently in the burst: restart the driver's bookkeeping)
+        with driver.cond:
+            driver.out.clear()
+            driver.drift.clear()
         after = simulate_fog(rng, duration_s=1.0, t0_s=sim.t[-1] + 1.0 / FS_HZ)
-        n0 = len(driver.out)
         driver.stream(after)
-        assert len(driver.out) - n0 == len(after.t)
+        assert len(driver.out) == len(after.t)
         assert proc.poll() is None
         assert stop_node(proc) == 0
     finally:
