@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -251,6 +252,7 @@ def soak(duration_s: float, rate_hz: float, warmup_s: float, env: dict, seed: in
         return float(np.percentile(x, 99)) if x.size else None
 
     log_text = log.read_text(errors='replace')
+    shutil.rmtree(tmp_dir, ignore_errors=True)
     return {
         'duration_s': duration_s,
         'rate_hz': rate_hz,
