@@ -348,9 +348,6 @@ def test_stamps_allan_refuses_duplicates_and_resorts_swaps(corpus, tmp_path, cap
     assert (out / 'allan.json').exists()
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    'fogdc diagnose accepts duplicate header stamps silently (exit 0, nothing on stderr), '
-    'while allan refuses them and replay counts them'))
 def test_stamps_diagnose_reports_duplicates(corpus, tmp_path, capsys):
     bag = write_fog_bag(tmp_path / 'dup.mcap', _stamp_cases()['duplicates'][:N_IMU], seed=3)
     out = tmp_path / 'out'

@@ -14,6 +14,7 @@ time since the first real sample.
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -70,6 +71,10 @@ class _Channels:
         order = np.argsort(self.t, kind='stable')
         self.t = self.t[order]
         keep = np.concatenate(([True], np.diff(self.t) > 0))
+        n_dup = int(np.count_nonzero(~keep))
+        if n_dup:
+            warnings.warn(f'{imu_topic}: {n_dup} Imu messages with a duplicate header stamp '
+                          'dropped (the first of each stamp is kept)', stacklevel=2)
         sel = order[keep]
         self.t = self.t[keep]
         self.rate = imu.angular_velocity[sel] * RAD_S_TO_DPH

@@ -240,7 +240,7 @@ class _AxisSelector:
                 beta, _ = _fit_fixed(ytr, xtr, ar, rel_tr)
                 ar_c = ar
             sse1, _ = _test_sse(self.y, x, beta, ar_c, rows)
-            gain += 0.5 * nt * np.log(sse0 / max(sse1, 1e-300))
+            gain += 0.5 * nt * np.log(max(sse0, 1e-300) / max(sse1, 1e-300))
         if own_ar:
             fit = stats.gls(self.y, x, iterations=2)
         else:
@@ -294,7 +294,7 @@ class _AxisSelector:
             rows = rows[rows >= self.noise.order + 1]
             sse1 = float(e[rows] @ e[rows])
             sse0, nt = base[f]
-            gain += 0.5 * nt * np.log(sse0 / max(sse1, 1e-300))
+            gain += 0.5 * nt * np.log(max(sse0, 1e-300) / max(sse1, 1e-300))
         p0 = self.noise.order
         xw, yw = xf[p0:], yw_full[p0:]
         beta = np.linalg.lstsq(xw, yw, rcond=None)[0]
