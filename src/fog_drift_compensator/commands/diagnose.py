@@ -73,6 +73,9 @@ def write_json(path, obj) -> None:
         with os.fdopen(fd, 'w') as fh:
             json.dump(_json_safe(obj), fh, indent=1)
             fh.write('\n')
+        umask = os.umask(0)  # mkstemp creates 0600: give the file the usual mode
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -67,6 +67,9 @@ def write_model_out(path, pair: DiagnosisPair, findings: list[dict]) -> dict:
         with os.fdopen(fd, 'w') as fh:
             fh.write(header)
             yaml.safe_dump(_plain(config), fh, sort_keys=False)
+        umask = os.umask(0)  # mkstemp creates 0600: give the file the usual mode
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
