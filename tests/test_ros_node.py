@@ -677,9 +677,25 @@ def test_play_publishes_a_bag_through_the_node_with_its_timing(
         wall = time.monotonic() - t0
         assert play.returncode == 0, play.stderr
         assert f'played {n + n // 40 + n // 100} messages' in play.stderr
-        driver.wait_for(lambda: len(driver.out) >= n, 20.0, 'played samples')
+        # the node's Imu input is best effort (sensor-data QoS, as the issue asks): on a
+        # loaded host DDS may drop a sample between play and the node (seen: 799 of 800 in
+        # a full-suite run). Wait for all of them, or for the flow to stop; then every
+        # sample the node received must be corrected and published, in order, and what
+        # the transport lost is at most 1 %.
+        deadline = time.monotonic() + 20.0
+        last, still = -1, 0.0
+        while len(driver.out) < n and time.monotonic() < deadline and still < 2.0:
+            time.sleep(0.1)
+            still = still + 0.1 if len(driver.out) == last else 0.0
+            last = len(driver.out)
         out = _outputs(driver)
-        assert_allclose(out[:, 0], stamp, rtol=0, atol=0.5)  # every sample, in order
+        assert len(out) >= n - n // 100, f'only {len(out)} of {n} played samples arrived'
+        pos = np.searchsorted(stamp, out[:, 0] - 0.5)
+        assert_allclose(out[:, 0], stamp[pos], rtol=0, atol=0.5)  # bag samples, in order
+        assert np.all(np.diff(pos) > 0)
+        driver.wait_for(lambda: driver.diag and driver.diag[-1].get('samples_published')
+                        == driver.diag[-1].get('samples_received'), 10.0,
+                        'every received sample published')
         # timing: 2 s of bag at --rate 1.5 takes 1.33 s (+ discovery and start-up)
         assert wall >= (stamp[-1] - stamp[0]) * 1e-9 / 1.5
         driver.wait_for(lambda: len(flags) >= n // 100, 10.0, 'stationary flags')
