@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.fileio import atomic_write_text
 
 HELP = 'compare a real recording with its simulation and name the missing physics'
 DESCRIPTION = (
@@ -64,23 +63,7 @@ def _json_safe(x):
 
 def write_json(path, obj) -> None:
     """Write JSON atomically (temp file in the same directory, then ``os.replace``)."""
-    path = Path(path)
-    directory = path.parent if str(path.parent) else Path('.')
-    if not directory.is_dir():
-        raise ConfigError(f'output directory {directory} does not exist')
-    fd, tmp = tempfile.mkstemp(prefix='.' + path.name, suffix='.tmp', dir=directory)
-    try:
-        with os.fdopen(fd, 'w') as fh:
-            json.dump(_json_safe(obj), fh, indent=1)
-            fh.write('\n')
-        umask = os.umask(0)  # mkstemp creates 0600: give the file the usual mode
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write_text(path, json.dumps(_json_safe(obj), indent=1) + '\n')
 
 
 def run(args) -> int:

@@ -10,16 +10,13 @@ full re-simulation with the real errors.
 from __future__ import annotations
 
 import copy
-import os
-import tempfile
-from pathlib import Path
 
 import numpy as np
 
 from fog_drift_compensator.diagnose import stats
 from fog_drift_compensator.diagnose.bags import split_model
 from fog_drift_compensator.diagnose.pair import AXES, DiagnosisPair
-from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.fileio import atomic_write_text
 
 
 def updated_model(base: dict | None, findings: list[dict], key: str = 'parameters') -> dict:
@@ -56,25 +53,10 @@ def write_model_out(path, pair: DiagnosisPair, findings: list[dict]) -> dict:
     import yaml
 
     config = _config_with_model(pair.sim_config, updated_model(pair.sim_model, findings))
-    path = Path(path)
-    directory = path.parent if str(path.parent) else Path('.')
-    if not directory.is_dir():
-        raise ConfigError(f'--model-out directory {directory} does not exist')
     header = ('# fogdc diagnose --model-out: the simulation model with the terms the '
               'diagnosis found\n')
-    fd, tmp = tempfile.mkstemp(prefix='.' + path.name, suffix='.tmp', dir=directory)
-    try:
-        with os.fdopen(fd, 'w') as fh:
-            fh.write(header)
-            yaml.safe_dump(_plain(config), fh, sort_keys=False)
-        umask = os.umask(0)  # mkstemp creates 0600: give the file the usual mode
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write_text(path, header + yaml.safe_dump(_plain(config), sort_keys=False),
+                      what='--model-out')
     return config
 
 
