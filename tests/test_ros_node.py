@@ -605,7 +605,18 @@ def test_state_survives_kill_9_and_restart(ros_env, driver, node_log, tmp_path, 
             'restarted node with loaded state',
         )
         after = simulate_fog(rng, duration_s=0.5, t0_s=sim.t[-1] + 1.0 / FS_HZ)
-        driver.stream(after)
+        # after a kill -9 the dead node's endpoint can linger in discovery, so the first
+        # best-effort samples may go nowhere until the new subscription is matched: publish
+        # one sample at a time until the restarted node answers, then stream the rest
+        k = 0
+        while len(driver.out) == n0 and k < 150:
+            driver.publish(after.t[k], after.gyro[k], after.accel[k])
+            k += 1
+            with driver.cond:
+                driver.cond.wait(0.1)
+        assert len(driver.out) > n0, 'restarted node never answered'
+        driver.wait_for(lambda: len(driver.drift) > n0, 10.0, 'first drift after restart')
+        driver.stream(after, start=k)
         resumed = np.array(driver.drift[n0][1:])
         # the restarted node predicts with the saved model, not from scratch (zero)
         assert_allclose(resumed, trained, rtol=0.2, atol=5 * DPH)
