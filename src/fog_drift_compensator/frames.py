@@ -10,10 +10,15 @@ from __future__ import annotations
 
 import numpy as np
 
-#: Earth rotation rate, deg/h (PHYSICS.md) and rad/s.
+#: Earth rotation rate Omega_ie, deg/h (PHYSICS.md) and rad/s.
 EARTH_RATE_DPH = 15.041067
 EARTH_RATE_RADPS = np.deg2rad(EARTH_RATE_DPH) / 3600.0
+#: deg/h per rad/s.
 DPH_PER_RADPS = 180.0 / np.pi * 3600.0
+#: Standard gravity, m/s^2 (the simulator's and the diagnosis' g).
+G0 = 9.80665
+#: Sensor axes, in the order of every (N, 3) array.
+AXES = ('x', 'y', 'z')
 
 
 def rotate_to_sensor(q_xyzw, v_enu):
