@@ -62,7 +62,8 @@ def main() -> None:
         'ratio_allantools_over_ours': round(at_s / ours_s, 3),
         'max_rel_diff_vs_allantools': rel,
         'ours_includes': 'ADEV + lag-1 ACF noise id + Greenhall EDF + chi2 CI',
-        'machine': {'python': platform.python_version(), 'cpus': os.cpu_count()},
+        'machine': {'python': platform.python_version(), 'cpus': os.cpu_count(),
+                    'load_average_1min': round(os.getloadavg()[0], 2)},
     }, indent=1))
 
 

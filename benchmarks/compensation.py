@@ -63,7 +63,8 @@ from fog_drift_compensator.replay import load_params
 BROAD_DIR = '/work/shared/data/broad'
 
 #: Sensor-grade settings per group. Rest detectors must match the sensor: the defaults are
-#: FOG-grade (gyro std < 2e-3 rad/s, |mean| < 3e-4 rad/s = 62 deg/h). Simulated FOG (ARW 0.02 deg/sqrt(h): 12 deg/h per sample at 100 Hz):
+#: FOG-grade (gyro std < 2e-3 rad/s, |mean| < 3e-4 rad/s = 62 deg/h). Simulated FOG
+#: (ARW 0.02 deg/sqrt(h): 12 deg/h per sample at 100 Hz):
 #: std < 2e-4 rad/s, |mean| < 1e-4 rad/s (21 deg/h), for the compensator and the own
 #: rest-based baselines alike; the peers are run twice, at their defaults and with their
 #: rest thresholds scaled the same way (VQF restThGyr, Fusion stationary_threshold, deg/s).
@@ -425,6 +426,7 @@ def main(argv=None) -> int:
         axs[0, 0].legend(fontsize=7, ncol=4)
         fig.tight_layout()
         fig.savefig(args.plot, dpi=100)
+    out['load_average_1min'] = round(os.getloadavg()[0], 2)  # other work on the machine
     slim = json.loads(json.dumps(out))
     for group in ('simulated', 'broad'):
         for res in slim[group].values():

@@ -46,6 +46,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 import warnings
@@ -187,6 +188,7 @@ def main(argv=None) -> int:
     }
     if args.markdown:
         Path(args.markdown).write_text(markdown(out, argv), encoding='utf-8')
+    out['load_average_1min'] = round(os.getloadavg()[0], 2)  # other work on the machine
     json.dump(out, sys.stdout, indent=2)
     sys.stdout.write('\n')
     return 0

@@ -256,6 +256,7 @@ def soak(duration_s: float, rate_hz: float, warmup_s: float, env: dict, seed: in
     return {
         'duration_s': duration_s,
         'rate_hz': rate_hz,
+        'load_average_1min_end': round(os.getloadavg()[0], 2),
         'achieved_rate_hz': n_total / wall,
         'sent': n_total,
         'received': received,

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import resource
 import shutil
@@ -117,7 +118,8 @@ def check_output(out: Path) -> dict:
 
 
 def soak(duration_s: float, rate_hz: float, work: Path, extra: list[str]) -> dict:
-    result: dict = {'duration_s': duration_s, 'rate_hz': rate_hz, 'replay_args': extra}
+    result: dict = {'duration_s': duration_s, 'rate_hz': rate_hz, 'replay_args': extra,
+                    'load_average_1min_start': round(os.getloadavg()[0], 2)}
     runs = {}
     for label, dur in (('tenth', duration_s / 10.0), ('full', duration_s)):
         bag = work / f'soak_{label}.mcap'
