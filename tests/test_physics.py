@@ -8,8 +8,9 @@ from scipy.spatial.transform import Rotation
 from fog_drift_compensator.analysis.allan import allan_deviation
 from fog_drift_compensator.analysis.psd import detect_lines
 from fog_drift_compensator.errors import ConfigError
-from fog_drift_compensator.physics import BI_FLOOR, EFFECTS, OMEGA_IE_DPH, get_effect
-from fog_drift_compensator.sim.context import SimContext
+from fog_drift_compensator.frames import EARTH_RATE_DPH as OMEGA_IE_DPH
+from fog_drift_compensator.physics import BI_FLOOR, EFFECTS, get_effect
+from fog_drift_compensator.physics.context import SimContext
 from fog_drift_compensator.sim.scenarios import build_context
 from fog_drift_compensator.sim.temperature import temperature_profile
 

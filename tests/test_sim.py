@@ -9,7 +9,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 from scipy.spatial.transform import Rotation
 
 from fog_drift_compensator.errors import ConfigError
-from fog_drift_compensator.physics import OMEGA_IE_DPH
+from fog_drift_compensator.frames import EARTH_RATE_DPH as OMEGA_IE_DPH
 from fog_drift_compensator.sim import (
     SimContext,
     load_config,

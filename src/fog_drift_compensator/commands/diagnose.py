@@ -10,6 +10,7 @@ import numpy as np
 
 from fog_drift_compensator.errors import ConfigError
 from fog_drift_compensator.fileio import atomic_write_text
+from fog_drift_compensator.frames import AXES
 
 HELP = 'compare a real recording with its simulation and name the missing physics'
 DESCRIPTION = (
@@ -41,7 +42,7 @@ def add_parser(subparsers) -> None:
 
 def _axes(text: str) -> tuple[str, ...]:
     axes = tuple(a.strip() for a in text.split(',') if a.strip())
-    if not axes or any(a not in ('x', 'y', 'z') for a in axes) or len(set(axes)) != len(axes):
+    if not axes or any(a not in AXES for a in axes) or len(set(axes)) != len(axes):
         raise ConfigError(f'--axes must be a comma list of distinct x, y, z; got {text!r}')
     return axes
 

@@ -9,11 +9,10 @@ from pathlib import Path
 import numpy as np
 
 from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.frames import DPH_PER_RADPS, G0
 from fog_drift_compensator.io.types import ImuArrays, ScalarArrays, Vector3Arrays
 from fog_drift_compensator.io.writer import McapWriter
-from fog_drift_compensator.physics.effects import DPH_PER_RADPS
 from fog_drift_compensator.sim.config import load_config, simulate_config
-from fog_drift_compensator.sim.scenarios import G0
 
 DESCRIPTION = """\
 Simulate a fiber-optic gyro (3 axes) with the error effects of the physics catalog

@@ -20,7 +20,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import signal
 
-from fog_drift_compensator.diagnose.pair import AXES, DiagnosisPair
+from fog_drift_compensator.diagnose.pair import DiagnosisPair
+from fog_drift_compensator.frames import AXES
 
 #: Earth rotation rate, deg/h (shared PHYSICS.md).
 EARTH_RATE_DPH = 15.041067

@@ -36,8 +36,9 @@ from fog_drift_compensator.diagnose.candidates import (
     stochastic_candidates,
     stochastic_shape,
 )
-from fog_drift_compensator.diagnose.pair import AXES, DiagnosisPair
+from fog_drift_compensator.diagnose.pair import DiagnosisPair
 from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.frames import AXES
 
 #: Candidates without a channel of their own (generic slow shapes), kept out of the data the
 #: noise model is fitted on.

@@ -15,8 +15,9 @@ import numpy as np
 
 from fog_drift_compensator.diagnose import stats
 from fog_drift_compensator.diagnose.bags import split_model
-from fog_drift_compensator.diagnose.pair import AXES, DiagnosisPair
+from fog_drift_compensator.diagnose.pair import DiagnosisPair
 from fog_drift_compensator.fileio import atomic_write_text
+from fog_drift_compensator.frames import AXES
 
 
 def updated_model(base: dict | None, findings: list[dict], key: str = 'parameters') -> dict:

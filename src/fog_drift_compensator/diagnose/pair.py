@@ -12,8 +12,6 @@ import numpy as np
 
 from fog_drift_compensator.errors import ConfigError
 
-AXES = ('x', 'y', 'z')
-
 
 @dataclass
 class DiagnosisPair:

@@ -12,8 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from fog_drift_compensator.diagnose import stats
-from fog_drift_compensator.diagnose.pair import AXES, DiagnosisPair
+from fog_drift_compensator.diagnose.pair import DiagnosisPair
 from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.frames import AXES
 
 
 def _plt():

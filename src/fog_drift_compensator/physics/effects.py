@@ -11,7 +11,14 @@ Every effect is an :class:`Effect` with
   (exact for every deterministic effect except ``time_offset``, whose regressor is the
   first-order linearisation), and ``params_from_coefs`` for the way back;
 - effects with an Allan-variance signature: ``avar(tau_s, params)`` -> theoretical Allan
-  variance, (deg/h)^2 (IEEE Std 952-1997, Annex C, eq. C.14 terms).
+  variance, (deg/h)^2 (IEEE Std 952-1997, Annex C, eq. C.14 terms), ``magnitude`` the
+  parameter whose square scales it;
+- ``channels``: the :class:`SimContext` fields the regressor reads, ``channel`` the label of
+  the signature channel in diagnosis reports, and ``grid(span_s, include)``: the grid of
+  nonlinear parameters (lag times, time constants) an identification searches.
+
+The diagnosis (``diagnose/candidates.py``) fits these regressors and Allan-variance terms;
+it never rewrites them.
 
 Model of one axis (PHYSICS.md): ω̃ = (1 + s₀ + s_a·sign ω)·ω + Σ effects + white noise +
 quantization. ``quantization`` acts on the sum of everything else, so
@@ -26,12 +33,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fog_drift_compensator.errors import ConfigError
-from fog_drift_compensator.sim.context import AXES, SimContext
+from fog_drift_compensator.frames import AXES, DPH_PER_RADPS, EARTH_RATE_DPH
+from fog_drift_compensator.physics.context import SimContext, quat_to_matrix
 
-#: Earth rotation rate, deg/h (PHYSICS.md).
-OMEGA_IE_DPH = 15.041067
-#: deg/h per rad/s.
-DPH_PER_RADPS = 180.0 / np.pi * 3600.0
+__all__ = ['ALLAN_TERMS', 'BI_FLOOR', 'EFFECTS', 'NOISE_ONLY', 'TRUTH_EFFECTS', 'Effect',
+           'Parameter', 'SimContext', 'earth_rate_sensor_dph', 'first_order_lag',
+           'gauss_markov_avar', 'get_effect', 'model_avar', 'quat_to_matrix',
+           'temperature_rate_degC_per_min']
+
 #: sqrt(2 ln 2 / pi): ADEV floor of flicker noise per unit B (IEEE Std 952 eq. C.14).
 BI_FLOOR = float(np.sqrt(2.0 * np.log(2.0) / np.pi))
 
@@ -67,6 +76,14 @@ class Effect:
     linear: tuple[str, ...] = ()
     _avar: Callable | None = field(default=None, repr=False)
     regressor_exact: bool = True
+    #: SimContext fields the regressor (or the simulation) reads
+    channels: tuple[str, ...] = ()
+    #: label of the signature channel in diagnosis reports (None: no channel of its own)
+    channel: str | None = None
+    #: (span_s) -> list of nonlinear-parameter dicts an identification searches
+    _grid: Callable | None = field(default=None, repr=False)
+    #: the parameter whose square scales the Allan variance (stochastic effects)
+    magnitude: str = ''
 
     # -- parameters ---------------------------------------------------------------------
     def resolve(self, params: dict | None) -> dict:
@@ -147,6 +164,29 @@ class Effect:
         tau = np.asarray(tau_s, dtype=np.float64)
         return self._avar(tau, self.resolve(params))
 
+    @property
+    def has_avar(self) -> bool:
+        """True when the effect has a theoretical Allan variance (:meth:`avar`)."""
+        return self._avar is not None
+
+    def grid(self, span_s: float, include: dict | None = None) -> list[dict]:
+        """Nonlinear-parameter sets an identification searches, ``[{}]`` if none.
+
+        ``span_s``: the longest time scale the data resolves (record length for
+        deterministic effects, largest Allan τ for stochastic ones). ``include``: a set of
+        nonlinear parameters to add to the grid (e.g. the simulation's own lag); only the
+        swept names are taken from it.
+        """
+        if self._grid is None:
+            return [{}]
+        out = [dict(g) for g in self._grid(float(span_s))]
+        if include and out and out[0]:
+            extra = {k: float(include[k]) for k in out[0] if include.get(k) is not None}
+            if len(extra) == len(out[0]) and extra not in out:
+                out.append(extra)
+                out.sort(key=lambda g: tuple(g[k] for k in sorted(g)))
+        return out
+
 
 # ---------------------------------------------------------------------------------------------
 # helpers
@@ -158,42 +198,42 @@ def axis_index(axis: str | None, effect: str) -> int:
     return AXES.index(axis)
 
 
-def quat_to_matrix(q_xyzw: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) rotation matrices of unit quaternions [x, y, z, w] (sensor -> ENU)."""
-    q = np.asarray(q_xyzw, dtype=np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    r = np.empty(q.shape[:-1] + (3, 3))
-    r[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    r[..., 0, 1] = 2 * (x * y - z * w)
-    r[..., 0, 2] = 2 * (x * z + y * w)
-    r[..., 1, 0] = 2 * (x * y + z * w)
-    r[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    r[..., 1, 2] = 2 * (y * z - x * w)
-    r[..., 2, 0] = 2 * (x * z - y * w)
-    r[..., 2, 1] = 2 * (y * z + x * w)
-    r[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return r
-
-
 def earth_rate_sensor_dph(ctx: SimContext, latitude_deg: float) -> np.ndarray:
     """(N, 3) Earth rate in the sensor frame: R(q)^T · Ω_ie [0, cos φ, sin φ], deg/h."""
     phi = np.deg2rad(latitude_deg)
     r = ctx.rotation_matrices()
     # ENU components on sensor axes: row j of R^T is column j of R
-    return OMEGA_IE_DPH * (np.cos(phi) * r[:, 1, :] + np.sin(phi) * r[:, 2, :])
+    return EARTH_RATE_DPH * (np.cos(phi) * r[:, 1, :] + np.sin(phi) * r[:, 2, :])
 
 
 def first_order_lag(x: np.ndarray, t_s: np.ndarray, lag_s: float) -> np.ndarray:
-    """y' = (x - y)/lag, y(0) = x(0), exact for a piecewise-constant input at the mean step."""
+    """First-order lag y' = (x − y)/lag, y(0) = x(0), for an input held between samples.
+
+    Exact discretisation per step, y_k = a_k·y_{k−1} + (1 − a_k)·x_k with
+    a_k = exp(−Δt_k/lag): on a uniform time base (Δt constant to 1e-9) one recursive filter
+    with the common step, otherwise the per-step recursion (gaps and jitter of a real
+    recording are followed exactly).
+    """
+    x = np.asarray(x, dtype=np.float64)
     if lag_s <= 0:
         return x
-    from scipy.signal import lfilter  # lazy: keeps `fogdc --help` fast
-
+    t_s = np.asarray(t_s, dtype=np.float64)
+    dts = np.diff(t_s)
     dt = float((t_s[-1] - t_s[0]) / (len(t_s) - 1))
-    a = 1.0 - np.exp(-dt / lag_s)
-    y, _ = lfilter([a], [1.0, -(1.0 - a)], x, zi=np.array([(1.0 - a) * x[0]]))
-    return y
+    if np.ptp(dts) <= 1e-9 * dt:
+        from scipy.signal import lfilter  # lazy: keeps `fogdc --help` fast
+
+        a = 1.0 - np.exp(-dt / lag_s)
+        y, _ = lfilter([a], [1.0, -(1.0 - a)], x, zi=np.array([(1.0 - a) * x[0]]))
+        return np.asarray(y)
+    return _lag_steps(x, np.exp(-dts / lag_s))
+
+
+def _lag_steps(x: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """y_0 = x_0, y_k = a_k y_{k−1} + (1 − a_k) x_k (a: (N−1,) per-step factors)."""
+    from fog_drift_compensator.physics._kernels import lag_recursion
+
+    return lag_recursion(np.ascontiguousarray(x), np.ascontiguousarray(a))
 
 
 def _dt(ctx: SimContext) -> float:
@@ -320,15 +360,25 @@ def _gm_sim(ctx, p, rng, axis):
     return y
 
 
-def _gm_avar(tau, p):
+def gauss_markov_avar(tau_s, variance: float, tc_s: float) -> np.ndarray:
     """AVAR of a first-order Gauss-Markov process of variance σ², correlation time T.
 
-    σ²(τ) = (2σ²T/τ)·[1 − (T/2τ)(3 − 4e^{−τ/T} + e^{−2τ/T})]; → 2σ²τ/(3T) for τ ≪ T,
-    → 2σ²T/τ for τ ≫ T (IEEE Std 952 Annex C, correlated noise).
+    σ²(τ) = σ²·(2x − 3 + 4e^{−x} − e^{−2x})/x², x = τ/T, i.e.
+    (2σ²T/τ)·[1 − (T/2τ)(3 − 4e^{−τ/T} + e^{−2τ/T})]; → 2σ²τ/(3T) for τ ≪ T (series below
+    x = 1e-3, where the closed form cancels), → 2σ²T/τ for τ ≫ T (IEEE Std 952 Annex C,
+    correlated noise). Any consistent time unit (s, or samples).
     """
-    s2, t = p['sigma_dph'] ** 2, p['tau_s']
-    x = tau / t
-    return 2.0 * s2 * t / tau * (1.0 - (3.0 - 4.0 * np.exp(-x) + np.exp(-2.0 * x)) / (2.0 * x))
+    x = np.asarray(tau_s, dtype=np.float64) / float(tc_s)
+    g = np.empty_like(x)
+    small = x < 1e-3
+    xs = x[~small]
+    g[~small] = (2.0 * xs - 3.0 + 4.0 * np.exp(-xs) - np.exp(-2.0 * xs)) / xs ** 2
+    g[small] = (2.0 / 3.0) * x[small] - 0.5 * x[small] ** 2
+    return float(variance) * g
+
+
+def _gm_avar(tau, p):
+    return gauss_markov_avar(tau, p['sigma_dph'] ** 2, p['tau_s'])
 
 
 def _lagged_temp(ctx, p):
@@ -341,7 +391,12 @@ def _temp_reg(ctx, p, axis):
 
 
 def temperature_rate_degC_per_min(ctx: SimContext, lag_s: float = 0.0) -> np.ndarray:
-    """dT/dt of the (lagged) sensor temperature, degC/min."""
+    """dT/dt of the lagged sensor temperature, degC/min (Shupe, Appl. Opt. 19:654).
+
+    The Shupe bias follows the rate of change of the *coil* temperature, which trails the
+    measured one: the lag acts on T, then T is differentiated (PHYSICS.md
+    ``thermal_gradient_bias``).
+    """
     temp = first_order_lag(ctx.temperature_degC, ctx.t_s, lag_s)
     return np.gradient(temp, ctx.t_s) * 60.0
 
@@ -358,7 +413,7 @@ def _earth_reg(ctx, p, axis):
     """Columns: north and up Earth-rate components on the axis; coefs Ω·[cos φ, sin φ]/Ω."""
     i = axis_index(axis, 'earth_rate')
     r = ctx.rotation_matrices()
-    return OMEGA_IE_DPH * np.column_stack([r[:, 1, i], r[:, 2, i]])
+    return EARTH_RATE_DPH * np.column_stack([r[:, 1, i], r[:, 2, i]])
 
 
 def _rate(ctx, axis, effect):
@@ -448,41 +503,61 @@ _FROM_COEFS: dict[str, Callable] = {}
 
 
 def _add(effect_id, kind, description, params, simulate=None, regressor=None, linear=(),
-         coefs=None, from_coefs=None, avar=None, exact=True):
+         coefs=None, from_coefs=None, avar=None, exact=True, channels=(), channel=None,
+         grid=None, magnitude=''):
     if regressor is not None:
         _COEFS[effect_id] = coefs
         _FROM_COEFS[effect_id] = from_coefs
         if simulate is None:
             simulate = _linear_sim(effect_id, regressor)
     EFFECTS[effect_id] = Effect(effect_id, {x.name: x for x in params}, kind, description,
-                                simulate, regressor, tuple(linear), avar, exact)
+                                simulate, regressor, tuple(linear), avar, exact,
+                                tuple(channels), channel, grid, magnitude)
+
+
+def _warmup_grid(span_s):
+    """τ on a log grid up to a quarter of the record (the decay is < 2 % by its end)."""
+    hi = max(60.0, span_s / 4.0)
+    return [{'tau_s': float(v)} for v in np.geomspace(min(20.0, hi / 4.0), hi, 18)]
+
+
+def _gm_grid(span_s):
+    """Correlation times from 1 s to the longest Allan τ."""
+    return [{'tau_s': float(v)} for v in np.geomspace(1.0, max(10.0, span_s), 25)]
 
 
 _add('constant_bias', 'deterministic', 'b: mean offset; ADEV unaffected',
      [P('bias_dph', 'deg/h', -_BIG, _BIG)],
-     regressor=lambda ctx, p, axis: np.ones(len(ctx)), linear=('bias_dph',),
+     regressor=lambda ctx, p, axis: np.ones(len(ctx)), linear=('bias_dph',), channels=('t_s',),
      coefs=lambda p: [p['bias_dph']], from_coefs=lambda c: {'bias_dph': c[0]})
 _add('angle_random_walk', 'stochastic', 'white rate noise, σ per sample = 60·N·√fs deg/h',
-     [P('arw_deg_rt_h', 'deg/sqrt(h)', 0.0, 1e3)], simulate=_arw_sim, avar=_arw_avar)
+     [P('arw_deg_rt_h', 'deg/sqrt(h)', 0.0, 1e3)], simulate=_arw_sim, avar=_arw_avar,
+     magnitude='arw_deg_rt_h', channels=('t_s',))
 _add('bias_instability', 'stochastic', 'flicker (1/f) bias; ADEV floor ≈ 0.664·B',
-     [P('bi_dph', 'deg/h', 0.0, 1e4)], simulate=_bi_sim, avar=_bi_avar)
+     [P('bi_dph', 'deg/h', 0.0, 1e4)], simulate=_bi_sim, avar=_bi_avar, magnitude='bi_dph',
+     channels=('t_s',))
 _add('rate_random_walk', 'stochastic', 'integrated white noise; ADEV slope +1/2',
-     [P('rrw_dph_rt_h', '(deg/h)/sqrt(h)', 0.0, 1e4)], simulate=_rrw_sim, avar=_rrw_avar)
+     [P('rrw_dph_rt_h', '(deg/h)/sqrt(h)', 0.0, 1e4)], simulate=_rrw_sim, avar=_rrw_avar,
+     magnitude='rrw_dph_rt_h', channels=('t_s',))
 _add('rate_ramp', 'deterministic', 'R·t (t in h); ADEV slope +1',
      [P('ramp_dph_per_h', '(deg/h)/h', -_BIG, _BIG)],
-     regressor=_ramp_reg, linear=('ramp_dph_per_h',), avar=_ramp_avar,
+     regressor=_ramp_reg, linear=('ramp_dph_per_h',), avar=_ramp_avar, channels=('t_s',),
+     channel='time', magnitude='ramp_dph_per_h',
      coefs=lambda p: [p['ramp_dph_per_h']], from_coefs=lambda c: {'ramp_dph_per_h': c[0]})
 _add('quantization', 'stochastic', 'angle increments on a lattice S, Q = S/√12',
-     [P('q_urad', 'urad', 0.0, 1e6)], simulate=_quant_sim, avar=_quant_avar)
+     [P('q_urad', 'urad', 0.0, 1e6)], simulate=_quant_sim, avar=_quant_avar, magnitude='q_urad',
+     channels=('t_s', 'true_rate_dph'))
 _add('gauss_markov', 'stochastic', 'first-order Markov ḃ = −b/τ + w, stationary σ',
      [P('sigma_dph', 'deg/h', 0.0, 1e4), P('tau_s', 's', 1e-6, 1e9)],
-     simulate=_gm_sim, avar=_gm_avar)
+     simulate=_gm_sim, avar=_gm_avar, magnitude='sigma_dph', grid=_gm_grid, channels=('t_s',))
 _add('temperature_bias', 'deterministic',
      'c₁(T−T_ref) + c₂(T−T_ref)², T through a first-order lag',
      [P('coef_dph_per_degC', 'deg/h/degC', -_BIG, _BIG),
       P('coef2_dph_per_degC2', 'deg/h/degC^2', -_BIG, _BIG, 0.0),
       P('lag_s', 's', 0.0, 1e7, 0.0), P('t_ref_degC', 'degC', -273.15, 1e3, 25.0)],
      regressor=_temp_reg, linear=('coef_dph_per_degC', 'coef2_dph_per_degC2'),
+     channels=('t_s', 'temperature_degC'), channel='temperature',
+     grid=lambda span: [{'lag_s': v} for v in (0.0, 30.0, 120.0, 600.0)],
      coefs=lambda p: [p['coef_dph_per_degC'], p['coef2_dph_per_degC2']],
      from_coefs=lambda c: {'coef_dph_per_degC': c[0],
                            'coef2_dph_per_degC2': c[1] if c.size > 1 else 0.0})
@@ -490,51 +565,60 @@ _add('thermal_gradient_bias', 'deterministic', 'Shupe: k·dT/dt, dT/dt in degC/m
      [P('coef_dph_per_degC_per_min', 'deg/h/(degC/min)', -_BIG, _BIG),
       P('lag_s', 's', 0.0, 1e7, 0.0)],
      regressor=_shupe_reg, linear=('coef_dph_per_degC_per_min',),
+     channels=('t_s', 'temperature_degC'), channel='temperature_rate',
+     grid=lambda span: [{'lag_s': v} for v in (0.0, 60.0)],
      coefs=lambda p: [p['coef_dph_per_degC_per_min']],
      from_coefs=lambda c: {'coef_dph_per_degC_per_min': c[0]})
 _add('warmup_transient', 'deterministic', 'A·exp(−t/τ) from power-on',
      [P('amplitude_dph', 'deg/h', -_BIG, _BIG), P('tau_s', 's', 1e-6, 1e9)],
-     regressor=_warmup_reg, linear=('amplitude_dph',),
+     regressor=_warmup_reg, linear=('amplitude_dph',), channels=('t_s',), channel='time',
+     grid=_warmup_grid,
      coefs=lambda p: [p['amplitude_dph']], from_coefs=lambda c: {'amplitude_dph': c[0]})
 _add('earth_rate', 'deterministic', 'Ω_ie·[0, cos φ, sin φ] (ENU) rotated into the sensor',
      [P('latitude_deg', 'deg', -90.0, 90.0)],
-     regressor=_earth_reg, linear=('latitude_deg',),
+     regressor=_earth_reg, linear=('latitude_deg',), channels=('orientation_xyzw',),
+     channel='orientation',
      coefs=lambda p: [np.cos(np.deg2rad(p['latitude_deg'])),
                       np.sin(np.deg2rad(p['latitude_deg']))],
      from_coefs=lambda c: {'latitude_deg': float(np.rad2deg(np.arctan2(c[1], c[0])))})
 _add('scale_factor', 'deterministic', 's₀·ω (ω: true rate excluding Earth rate)',
      [P('sf_ppm', 'ppm', -_BIG, _BIG)],
-     regressor=_sf_reg, linear=('sf_ppm',),
+     regressor=_sf_reg, linear=('sf_ppm',), channels=('true_rate_dph',), channel='angular_rate',
      coefs=lambda p: [p['sf_ppm']], from_coefs=lambda c: {'sf_ppm': c[0]})
 _add('scale_factor_asymmetry', 'deterministic', 's_a·|ω|',
      [P('asym_ppm', 'ppm', -_BIG, _BIG)],
-     regressor=_asym_reg, linear=('asym_ppm',),
+     regressor=_asym_reg, linear=('asym_ppm',), channels=('true_rate_dph',),
+     channel='abs_angular_rate',
      coefs=lambda p: [p['asym_ppm']], from_coefs=lambda c: {'asym_ppm': c[0]})
 _add('g_sensitivity', 'deterministic', 'k·a along the axis (specific force, g)',
      [P('coef_dph_per_g', 'deg/h/g', -_BIG, _BIG)],
-     regressor=_g_reg, linear=('coef_dph_per_g',),
+     regressor=_g_reg, linear=('coef_dph_per_g',), channels=('accel_g',), channel='accel',
      coefs=lambda p: [p['coef_dph_per_g']], from_coefs=lambda c: {'coef_dph_per_g': c[0]})
 _add('sinusoidal', 'deterministic', 'A·sin(2πft + ϕ) (aliases if f > fs/2)',
      [P('amplitude_dph', 'deg/h', -_BIG, _BIG), P('frequency_hz', 'Hz', 0.0, 1e9),
       P('phase_rad', 'rad', -1e3, 1e3, 0.0, 'optional phase ϕ (extension, default 0)')],
      regressor=_sin_reg, linear=('amplitude_dph', 'phase_rad'), avar=_sin_avar,
+     channels=('t_s',), magnitude='amplitude_dph',
      coefs=lambda p: [p['amplitude_dph'] * np.cos(p['phase_rad']),
                       p['amplitude_dph'] * np.sin(p['phase_rad'])],
      from_coefs=lambda c: {'amplitude_dph': float(np.hypot(c[0], c[1])),
                            'phase_rad': float(np.arctan2(c[1], c[0]))})
 _add('magnetic_sensitivity', 'deterministic', 'k·B along the axis (gauss)',
      [P('coef_dph_per_gauss', 'deg/h/gauss', -_BIG, _BIG)],
-     regressor=_mag_reg, linear=('coef_dph_per_gauss',),
+     regressor=_mag_reg, linear=('coef_dph_per_gauss',), channels=('mag_gauss',),
+     channel='mag',
      coefs=lambda p: [p['coef_dph_per_gauss']],
      from_coefs=lambda c: {'coef_dph_per_gauss': c[0]})
 _add('misalignment', 'deterministic', "cross-coupling of another axis' rate",
      [P('angle_mrad', 'mrad', -1e3, 1e3),
       P('from_axis', '', 0, 0, choices=AXES)],
-     regressor=_mis_reg, linear=('angle_mrad',),
+     regressor=_mis_reg, linear=('angle_mrad',), channels=('true_rate_dph',),
+     channel='rate_{from_axis}',
      coefs=lambda p: [p['angle_mrad']], from_coefs=lambda c: {'angle_mrad': c[0]})
 _add('time_offset', 'deterministic', 'real(t) = sim(t − δ); residual ≈ −δ·ω̇',
      [P('offset_s', 's', -1e3, 1e3)], simulate=_toff_sim,
-     regressor=_toff_reg, linear=('offset_s',), exact=False,
+     regressor=_toff_reg, linear=('offset_s',), exact=False, channels=('true_rate_dph',),
+     channel='angular_acceleration',
      coefs=lambda p: [p['offset_s']], from_coefs=lambda c: {'offset_s': c[0]})
 
 #: Effects the sensor adds that are not part of "drift" (PHYSICS.md: white noise, quantization).

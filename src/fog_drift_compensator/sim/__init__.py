@@ -2,14 +2,14 @@
 
 ``simulate_model(model, ctx, rng)`` is the library entry (the diagnosis builds on it);
 ``load_config`` / ``validate_config`` / ``simulate_config`` run YAML configs
-(``config/sim/README.md``). Names are imported lazily (``physics`` imports
-``sim.context``, and ``sim.model`` imports ``physics``).
+(``config/sim/README.md``). ``SimContext`` and every effect live in ``physics``; ``sim``
+imports from there, never the other way. Names are imported lazily (fast CLI start).
 """
 
 from importlib import import_module
 
 _EXPORTS = {
-    'AXES': 'context', 'SimContext': 'context',
+    'AXES': 'context', 'SimContext': 'context',  # re-exported from physics.context
     'SimOutput': 'model', 'simulate_model': 'model',
     'load_config': 'config', 'simulate_config': 'config', 'validate_config': 'config',
 }

@@ -21,7 +21,7 @@ import numpy as np
 import yaml
 
 from fog_drift_compensator.errors import ConfigError
-from fog_drift_compensator.sim.context import AXES, SimContext
+from fog_drift_compensator.physics.context import AXES, SimContext
 from fog_drift_compensator.sim.model import (
     SimOutput,
     earth_rate_latitude,

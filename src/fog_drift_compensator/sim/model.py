@@ -18,13 +18,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.physics.context import AXES, SimContext
 from fog_drift_compensator.physics.effects import (
     EFFECTS,
     NOISE_ONLY,
     TRUTH_EFFECTS,
     get_effect,
 )
-from fog_drift_compensator.sim.context import AXES, SimContext
 
 #: catalog order, fixed: child generators are drawn per (axis, effect) in this order so that
 #: enabling one effect never changes the noise of another.

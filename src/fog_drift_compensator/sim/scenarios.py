@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 from fog_drift_compensator.errors import ConfigError
-from fog_drift_compensator.sim.context import AXES, SimContext
+from fog_drift_compensator.frames import G0
+from fog_drift_compensator.physics.context import AXES, SimContext
 
-G0 = 9.80665
 DPH_PER_DPS = 3600.0
 #: scenario type -> {key: default (None = required)}
 SCENARIO_KEYS: dict[str, dict] = {
@@ -57,7 +57,7 @@ def euler_rates_to_body(pitch, roll, dyaw, dpitch, droll) -> np.ndarray:
 
 
 def _matrix(q):
-    from fog_drift_compensator.physics.effects import quat_to_matrix
+    from fog_drift_compensator.physics.context import quat_to_matrix
 
     return quat_to_matrix(q)
 
