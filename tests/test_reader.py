@@ -17,7 +17,7 @@ from numpy.testing import assert_array_equal
 from rosbags.typesys import Stores, get_typestore
 
 from fog_drift_compensator.errors import BagReadError
-from fog_drift_compensator.io import reader
+from fog_drift_compensator.io import cdr, reader, rosbags_source
 from fog_drift_compensator.io.reader import iter_imu_chunks, list_topics, read_bag
 
 IMU = 'sensor_msgs/msg/Imu'
@@ -566,8 +566,8 @@ def test_mcap_fast_path_uses_no_generic_reader(tmp_path, rng, monkeypatch, fmt):
     def no_rosbags(*_a, **_k):
         raise AssertionError('rosbags reader used on the MCAP fast path')
 
-    monkeypatch.setattr(reader, '_any_reader', no_rosbags)
-    monkeypatch.setattr(reader, '_TYPESTORE', _NoGeneric())
+    monkeypatch.setattr(rosbags_source, '_any_reader', no_rosbags)
+    monkeypatch.setattr(cdr, '_TYPESTORE', _NoGeneric())
     check_contents(read_bag(bag), data)
     assert sum(len(p) for p in iter_imu_chunks(bag, '/imu/data')) == 200
 
@@ -575,7 +575,7 @@ def test_mcap_fast_path_uses_no_generic_reader(tmp_path, rng, monkeypatch, fmt):
 def test_sqlite3_vectorised_without_per_message_deserialiser(tmp_path, rng, monkeypatch):
     data = make_data(rng, n=150)
     bag = write_bag(tmp_path / 'bag', 'sqlite3', data)
-    monkeypatch.setattr(reader, '_TYPESTORE', _NoGeneric())
+    monkeypatch.setattr(cdr, '_TYPESTORE', _NoGeneric())
     check_contents(read_bag(bag), data)
 
 

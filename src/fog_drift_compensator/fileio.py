@@ -1,34 +1,121 @@
-"""Atomic output files: nothing half-written is ever left under the final name."""
+"""Atomic output files and strict JSON: nothing half-written is ever left under the final name.
+
+Every file the project writes goes through :func:`atomic_path` (a temp file in the same
+directory, ``os.replace`` onto the final name on success, the temp removed on failure, the
+usual mode 0666 & ~umask) — directly, or through :func:`atomic_write_text`,
+:func:`atomic_write_bytes` and :func:`write_json`. JSON is strict (RFC 8259: no NaN or
+Infinity): :func:`to_json_safe` maps non-finite numbers to ``null`` and numpy scalars and
+arrays to Python numbers and lists.
+"""
 
 from __future__ import annotations
 
+import json
+import math
 import os
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
-from fog_drift_compensator.errors import ConfigError
+import numpy as np
+
+from fog_drift_compensator.errors import ConfigError, FogDriftError
+
+__all__ = [
+    'atomic_path',
+    'atomic_write_bytes',
+    'atomic_write_text',
+    'to_json_safe',
+    'umask_mode',
+    'write_json',
+]
 
 
-def atomic_write_text(path, text: str, what: str = 'output') -> Path:
-    """Write ``text`` to ``path`` through a temp file in the same directory + os.replace.
+def umask_mode() -> int:
+    """Mode of a normal new file: 0666 & ~umask (``mkstemp`` alone would leave 0600)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
 
-    The file gets the usual mode (0666 & ~umask; mkstemp would leave 0600). A missing
-    directory raises ConfigError naming ``what``; on any failure the temp file is removed.
+
+@contextmanager
+def atomic_path(path: str | os.PathLike[str], what: str = 'output',
+                error: type[FogDriftError] = ConfigError) -> Iterator[Path]:
+    """Yield a temp path beside ``path``; on a clean exit it replaces ``path`` atomically.
+
+    The temp file exists (empty) when the block starts; the block writes it by name (e.g.
+    ``fig.savefig(tmp)``, ``open(tmp, 'wb')``). On success it gets mode 0666 & ~umask and
+    is moved onto ``path`` with ``os.replace``; on any exception it is removed and the
+    exception propagates. A missing directory or a failing ``mkstemp`` / ``os.replace``
+    raises ``error`` (a :class:`FogDriftError` subclass) naming ``what``.
     """
     path = Path(path)
     directory = path.parent if str(path.parent) else Path('.')
     if not directory.is_dir():
-        raise ConfigError(f'{what} directory {directory} does not exist')
-    fd, tmp = tempfile.mkstemp(prefix='.' + path.name, suffix='.tmp', dir=directory)
+        raise error(f'{what} directory {directory} does not exist')
     try:
-        with os.fdopen(fd, 'w') as fh:
-            fh.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
+        fd, name = tempfile.mkstemp(prefix='.' + path.name + '.', suffix='.tmp', dir=directory)
+    except OSError as err:
+        raise error(f'cannot write {what} {str(path)!r}: {err.strerror}') from err
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        yield tmp
+        os.chmod(tmp, umask_mode())
+        try:
+            os.replace(tmp, path)
+        except OSError as err:
+            raise error(f'cannot write {what} {str(path)!r}: {err.strerror}') from err
     except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        tmp.unlink(missing_ok=True)
         raise
-    return path
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes, what: str = 'output') -> Path:
+    """Write ``data`` to ``path`` atomically (:func:`atomic_path`); return the path."""
+    with atomic_path(path, what) as tmp:
+        tmp.write_bytes(data)
+    return Path(path)
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str, what: str = 'output') -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically (:func:`atomic_path`); return the path.
+
+    A missing directory raises ConfigError naming ``what``; on any failure the temp file is
+    removed.
+    """
+    return atomic_write_bytes(path, text.encode('utf-8'), what)
+
+
+def to_json_safe(obj: Any) -> Any:
+    """``obj`` with every value strict-JSON serialisable.
+
+    Non-finite floats (NaN, ±inf) become None; numpy scalars become Python ``int`` /
+    ``float`` / ``bool``; numpy arrays, tuples and lists become lists; dict keys become
+    ``str``. Other values are returned unchanged.
+    """
+    if isinstance(obj, bool | np.bool_):
+        return bool(obj)
+    if isinstance(obj, float | np.floating):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, int | np.integer):
+        return int(obj)
+    if isinstance(obj, dict):
+        return {str(k): to_json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [to_json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_json_safe(obj.tolist())
+    if isinstance(obj, np.generic):
+        return to_json_safe(obj.item())
+    return obj
+
+
+def write_json(path: str | os.PathLike[str], obj: Any, indent: int | None = 1,
+               what: str = 'output') -> Path:
+    """Write ``to_json_safe(obj)`` as strict JSON (plus a final newline) atomically."""
+    text = json.dumps(to_json_safe(obj), indent=indent, allow_nan=False) + '\n'
+    return atomic_write_text(path, text, what)

@@ -28,10 +28,10 @@ from numba import njit
 from scipy.special import binom, chdtri
 
 from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.frames import DPH_PER_RADPS
 
 #: 1-sigma two-sided confidence (Stable32 "Confidence Factor = 0.683").
 ONE_SIGMA = math.erf(1.0 / math.sqrt(2.0))
-DPH_PER_RADPS = 180.0 / math.pi * 3600.0
 _J_MAX = 100  # Greenhall & Riley's summation limit
 #: ADEV floor of flicker noise per unit B: sqrt(2 ln 2 / π) ≈ 0.664 (IEEE Std 952 eq. C.14)
 BI_FLOOR_FACTOR = math.sqrt(2.0 * math.log(2.0) / math.pi)
@@ -430,6 +430,31 @@ def allan_deviation(rate, rate_hz: float, taus='octave', confidence: float = ONE
     np.cumsum(y - y.mean(), out=x[1:])
     x /= float(rate_hz)
     return oadev_phase(x, rate_hz, taus, confidence)
+
+
+def allan_deviation_columns(x, rate_hz: float, taus='octave', confidence: float = ONE_SIGMA
+                            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`allan_deviation` of every column of ``x`` on one τ grid.
+
+    Parameters
+    ----------
+    x : (N,) or (N, k) rate samples, any unit.
+    rate_hz : sample rate, Hz.
+    taus, confidence : as :func:`allan_deviation`.
+
+    Returns
+    -------
+    (tau_s, adev, ci_low, ci_high) : (K,) s and (K, k) — or (K,) for a 1-D ``x`` — in the
+    units of ``x`` (chi-square intervals at ``confidence``).
+    """
+    x = np.asarray(x, dtype=np.float64)
+    cols = x.reshape(x.shape[0], -1)
+    res = [allan_deviation(cols[:, i], rate_hz, taus, confidence) for i in range(cols.shape[1])]
+    stack = [np.column_stack([getattr(r, f) for r in res])
+             for f in ('adev', 'ci_low', 'ci_high')]
+    if x.ndim == 1:
+        stack = [v[:, 0] for v in stack]
+    return res[0].tau_s, stack[0], stack[1], stack[2]
 
 
 class StreamingAllan:

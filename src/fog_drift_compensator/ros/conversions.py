@@ -10,7 +10,24 @@ objects, so they are tested without a ROS graph.
 from __future__ import annotations
 
 import math
-import struct
+
+# The serialised-Imu layout (raw subscription, no message objects) is io/cdr.py's, shared
+# with the bag reader; re-exported here for the node (``conv.imu_cdr_*``).
+from fog_drift_compensator.io.cdr import (  # noqa: F401
+    CDR_LE,
+    IMU_A,
+    IMU_ACOV,
+    IMU_DOUBLES,
+    IMU_Q,
+    IMU_QCOV,
+    IMU_W,
+    IMU_WCOV,
+    imu_cdr_frame_id,
+    imu_cdr_offset,
+    imu_cdr_unpack,
+    imu_cdr_with_rate,
+    vector3_stamped_cdr,
+)
 
 #: Step events reported by :class:`TimeBase`.
 EVENT_JUMP_BACKWARDS = 'time_jump_backwards'
@@ -168,62 +185,3 @@ def orientation_valid(d) -> bool:
     x, y, z, w = d[IMU_Q], d[IMU_Q + 1], d[IMU_Q + 2], d[IMU_Q + 3]
     n2 = x * x + y * y + z * z + w * w
     return d[IMU_QCOV] != -1.0 and 0.25 < n2 < 4.0  # also False for NaN
-
-
-# ---------------------------------------------------------------- serialised (CDR) Imu
-# The node subscribes raw: building rclpy message objects (Imu = Header + Quaternion +
-# 2 Vector3 + 3 numpy covariances) and serialising two outputs costs more per sample than
-# the rest of the node. ROS 2 CDR (XCDR1, little endian, encapsulation 00 01 00 00) aligns a
-# primitive of size s to a multiple of s relative to the payload start (after the 4-byte
-# encapsulation header). sensor_msgs/Imu is header.stamp (int32 sec, uint32 nanosec),
-# header.frame_id (uint32 length incl. NUL, bytes), then 37 float64 from the next multiple
-# of 8: orientation (4), orientation_covariance (9), angular_velocity (3),
-# angular_velocity_covariance (9), linear_acceleration (3), linear_acceleration_covariance
-# (9). Anything else (big endian, XCDR2) goes through rclpy's deserialiser instead.
-CDR_LE = b'\x00\x01\x00\x00'
-IMU_DOUBLES = 37
-IMU_Q, IMU_QCOV, IMU_W, IMU_WCOV, IMU_A, IMU_ACOV = 0, 4, 13, 16, 25, 28
-_HEAD = struct.Struct('<iII')
-_IMU = struct.Struct('<37d')
-_D3 = struct.Struct('<3d')
-_D12 = struct.Struct('<12d')
-_PAD = bytes(8)
-
-
-def imu_cdr_offset(raw: bytes) -> int:
-    """Byte offset of the 37 float64 of a little-endian CDR Imu; -1 if not that layout."""
-    if raw[:4] != CDR_LE or len(raw) < 16:
-        return -1
-    n = _HEAD.unpack_from(raw, 4)[2]
-    off = 12 + n
-    off += -off % 8
-    end = 4 + off + 8 * IMU_DOUBLES
-    return 4 + off if end <= len(raw) and end + 8 > len(raw) else -1
-
-
-def imu_cdr_frame_id(raw: bytes) -> str:
-    """header.frame_id of a little-endian CDR Imu (or any stamped message)."""
-    n = _HEAD.unpack_from(raw, 4)[2]
-    return raw[16 : 16 + max(n - 1, 0)].decode('utf-8', 'replace')
-
-
-def imu_cdr_unpack(raw: bytes, off: int) -> tuple[int, int, tuple]:
-    """(sec, nanosec, 37 doubles) of a CDR Imu whose doubles start at ``off``."""
-    sec, nsec, _n = _HEAD.unpack_from(raw, 4)
-    return sec, nsec, _IMU.unpack_from(raw, off)
-
-
-def imu_cdr_with_rate(raw: bytes, off: int, rate, cov) -> bytes:
-    """Copy of a CDR Imu with angular_velocity and its covariance replaced (no re-encoding)."""
-    w = off + 8 * IMU_W
-    return raw[:w] + _D12.pack(rate[0], rate[1], rate[2], *cov) + raw[w + 96 :]
-
-
-def vector3_stamped_cdr(raw_imu: bytes, off: int, x: float, y: float, z: float) -> bytes:
-    """CDR geometry_msgs/Vector3Stamped with the header of a CDR Imu (same layout rule).
-
-    The alignment padding after the frame id is written as zeros (the input's padding bytes
-    are whatever its serialiser left there).
-    """
-    end = 16 + _HEAD.unpack_from(raw_imu, 4)[2]
-    return raw_imu[:end] + _PAD[: off - end] + _D3.pack(x, y, z)

@@ -12,8 +12,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from fog_drift_compensator.commands.play import ros2_type_name
 from fog_drift_compensator.errors import BagReadError
+from fog_drift_compensator.io.msgtypes import ros2_type_name
 
 #: Reliable publishers reach reliable and best-effort subscribers alike.
 PLAY_QOS = QoSProfile(
