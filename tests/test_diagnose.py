@@ -17,7 +17,7 @@ import yaml
 from fog_drift_compensator.cli import main as fogdc
 from fog_drift_compensator.diagnose import stats
 from fog_drift_compensator.diagnose.bags import pair_from_sim_outputs
-from fog_drift_compensator.diagnose.candidates import gm_avar_shape
+from fog_drift_compensator.diagnose.candidates import stochastic_candidates
 from fog_drift_compensator.diagnose.engine import diagnose
 from fog_drift_compensator.io.types import ImuArrays, ScalarArrays, Vector3Arrays
 from fog_drift_compensator.io.writer import McapWriter
@@ -99,10 +99,19 @@ def test_oadev_white_slope_and_ci(rng):
 
 
 def test_gm_avar_matches_catalog():
+    """The diagnosis' Gauss-Markov term is the catalog's, with its two limits."""
     tau = np.geomspace(0.1, 1e4, 30)
     p = {'sigma_dph': 0.2, 'tau_s': 150.0}
-    np.testing.assert_allclose(0.04 * gm_avar_shape(tau, 150.0),
-                               get_effect('gauss_markov').avar(tau, p), rtol=1e-6)
+    gm = next(c for c in stochastic_candidates({}, 1e4) if c.effect == 'gauss_markov')
+    np.testing.assert_allclose(0.04 * gm.shape(tau, {'tau_s': 150.0}),
+                               get_effect('gauss_markov').avar(tau, p), rtol=1e-12)
+    np.testing.assert_allclose(stats._gm_shape(tau, 150.0), gm.shape(tau, {'tau_s': 150.0}),
+                               rtol=1e-12)
+    # 2 s^2 tau / (3 T) for tau << T, 2 s^2 T / tau for tau >> T (IEEE Std 952 Annex C)
+    np.testing.assert_allclose(gm.shape(np.array([1e-3]), {'tau_s': 150.0}),
+                               2.0 * 1e-3 / (3.0 * 150.0), rtol=1e-5)
+    np.testing.assert_allclose(gm.shape(np.array([1e7]), {'tau_s': 150.0}),
+                               2.0 * 150.0 / 1e7, rtol=1e-4)
 
 
 def test_gls_with_coloured_noise_does_not_fake_significance(rng):

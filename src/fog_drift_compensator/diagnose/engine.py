@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fog_drift_compensator.analysis.psd import welch_psd
 from fog_drift_compensator.diagnose import stats
 from fog_drift_compensator.diagnose.candidates import (
     Candidate,
@@ -39,6 +40,7 @@ from fog_drift_compensator.diagnose.candidates import (
 from fog_drift_compensator.diagnose.pair import DiagnosisPair
 from fog_drift_compensator.errors import ConfigError
 from fog_drift_compensator.frames import AXES
+from fog_drift_compensator.physics import get_effect
 
 #: Candidates without a channel of their own (generic slow shapes), kept out of the data the
 #: noise model is fitted on.
@@ -641,8 +643,6 @@ def _implausible(effect: str, params: dict) -> str | None:
             return (f'Earth-rate design fits, but with latitude {lat:.1f} deg and magnitude '
                     f'{mag if mag is None else round(mag, 2)} x Omega_ie: another '
                     'orientation-dependent error, not Earth rate')
-    from fog_drift_compensator.physics.effects import get_effect
-
     eff = get_effect(effect)
     for name, par in eff.parameters.items():
         v = params.get(name)
@@ -667,7 +667,9 @@ def _ramp_or_rrw(n_r, n_s, fs) -> str | None:
     d = a_r.adev ** 2 - a_s.adev ** 2
     v = (2 * a_r.rel_err * a_r.adev ** 2) ** 2 + (2 * a_s.rel_err * a_s.adev ** 2) ** 2
     out = {}
-    for name, g in (('ramp', (tau / 3600.0) ** 2 / 2.0), ('rrw', tau / (3.0 * 3600.0))):
+    shapes = (('ramp', get_effect('rate_ramp').avar(tau, {'ramp_dph_per_h': 1.0})),
+              ('rrw', get_effect('rate_random_walk').avar(tau, {'rrw_dph_rt_h': 1.0})))
+    for name, g in shapes:
         w = 1.0 / np.sqrt(v)
         c = float(np.linalg.lstsq((g * w)[:, None], d * w, rcond=None)[0][0])
         r = (d - c * g) * w
@@ -705,13 +707,14 @@ def _fit_line(pair, r, line, opts, axis):
             best = (pw, ff)
     f = best[1]
     x = np.stack([np.sin(2 * np.pi * f * t), np.cos(2 * np.pi * f * t)], 1)
-    # local noise level at f from the Hann periodogram background
-    win = np.hanning(n)
-    spec = np.abs(np.fft.rfft((r - r.mean()) * win)) ** 2
+    # local noise level at f from the background of the one-segment Hann PSD: a bin's
+    # |X|^2 = PSD fs sum(w^2) / 2, and the per-sample variance of the noise near f is
+    # median(|X|^2) / ln 2 / sum(w^2) = median(PSD) fs / (2 ln 2)
+    spec = welch_psd(r, pair.rate_hz, nperseg=n).psd
     k0 = int(round(f / df))
     lo, hi = max(1, k0 - 300), min(spec.shape[0], k0 + 300)
     nb = np.concatenate([spec[lo: max(lo, k0 - 5)], spec[k0 + 6: hi]])
-    sigma2_eff = float(np.median(nb) / np.log(2.0) / np.sum(win ** 2))
+    sigma2_eff = float(np.median(nb) * pair.rate_hz / (2.0 * np.log(2.0)))
     a_segs, b_segs = _segments(n, opts.n_chunks)
     num, var = 0.0, 0.0
     for train, test in ((a_segs, b_segs), (b_segs, a_segs)):

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fog_drift_compensator.diagnose import stats
+from fog_drift_compensator.analysis.psd import welch_psd
 from fog_drift_compensator.diagnose.pair import DiagnosisPair
 from fog_drift_compensator.errors import ConfigError
 from fog_drift_compensator.frames import AXES
@@ -100,8 +100,10 @@ def write_report(directory, result: dict, per_axis: dict, pair: DiagnosisPair,
         # PSD of the residual before / after
         e = pair.real_dph[:, i] - pair.ref_dph[:, i]
         after = e - diag.plots.get('det_full_dph', 0.0)
-        f1, p1 = stats.welch_psd(e, pair.rate_hz)
-        f2, p2 = stats.welch_psd(after, pair.rate_hz)
+        seg = int(min(e.shape[0], 2 ** int(np.log2(max(16, e.shape[0] // 8)))))
+        psd1 = welch_psd(e, pair.rate_hz, nperseg=seg)
+        psd2 = welch_psd(after, pair.rate_hz, nperseg=seg)
+        f1, p1, f2, p2 = psd1.freq_hz, psd1.psd, psd2.freq_hz, psd2.psd
         fig, ax = plt.subplots(figsize=(6, 4))
         ax.loglog(f1[1:], p1[1:], label='residual real − sim')
         ax.loglog(f2[1:], p2[1:], label='after the fitted terms', alpha=0.8)

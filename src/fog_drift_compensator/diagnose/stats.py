@@ -1,6 +1,9 @@
 """Statistics used by the mismatch diagnosis: blocks, AR noise models, GLS, ADEV, lines.
 
-Everything here works on plain numpy arrays and knows nothing about bags or effects.
+Everything here works on plain numpy arrays and knows nothing about bags. Allan deviations
+come from :mod:`fog_drift_compensator.analysis.allan` (overlapping estimator checked against
+Stable32, EDF by Greenhall & Riley), spectra from :mod:`fog_drift_compensator.analysis.psd`,
+and the Allan-variance shapes of the noise model from the physics catalog.
 
 The deterministic terms are fitted by generalised least squares with an autoregressive
 noise model fitted on the residual (prewhitening, iterated: the GMWMX idea of Cucci et
@@ -14,6 +17,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import linalg, signal, special
+
+from fog_drift_compensator.analysis import allan as _allan
+from fog_drift_compensator.analysis.psd import welch_psd
+from fog_drift_compensator.physics import gauss_markov_avar, get_effect
 
 #: Largest AR order tried by :func:`fit_ar`.
 AR_MAX_ORDER = 6
@@ -101,23 +108,31 @@ def _yule_walker(x: np.ndarray, max_order: int) -> tuple[np.ndarray, float, floa
 
 
 def _gm_shape(m: np.ndarray, tc: float) -> np.ndarray:
-    x = m / tc
-    out = np.empty_like(x)
-    small = x < 1e-3
-    xs = x[~small]
-    out[~small] = (2 * xs - 3 + 4 * np.exp(-xs) - np.exp(-2 * xs)) / xs ** 2
-    out[small] = (2.0 / 3.0) * x[small] - 0.5 * x[small] ** 2
-    return out
+    """Unit-variance Gauss-Markov Allan variance at cluster sizes m (catalog formula)."""
+    return gauss_markov_avar(m, 1.0, tc)
+
+
+def _white_shape(m: np.ndarray) -> np.ndarray:
+    """Unit white-noise Allan variance 1/m: the catalog's ARW term at N = 1/60 deg/sqrt(h)
+    with τ in samples (σ²(τ) = (60 N)²/τ)."""
+    return get_effect('angle_random_walk').avar(m, {'arw_deg_rt_h': 1.0 / 60.0})
+
+
+def _rw_shape(m: np.ndarray) -> np.ndarray:
+    """Unit random-walk Allan variance m/3: the catalog's RRW term at K = 60 (deg/h)/sqrt(h)
+    with τ in samples (σ²(τ) = (K/60)²·τ/3)."""
+    return get_effect('rate_random_walk').avar(m, {'rrw_dph_rt_h': 60.0})
 
 
 def _octave_avar(x: np.ndarray, max_frac: int = 2):
+    """Overlapping Allan variance of ``x`` (unit sample time) at octave cluster sizes up to
+    N/(2·max_frac), by :func:`fog_drift_compensator.analysis.allan.second_difference_sums`
+    (IEEE Std 952 eq. C.5); returns ``(m, avar)``."""
     n = x.shape[0]
     ms = 2 ** np.arange(0, max(1, int(np.log2(n // (2 * max_frac))) + 1))
     cum = np.concatenate(([0.0], np.cumsum(x - x.mean())))
-    av = np.empty(ms.shape[0])
-    for k, m in enumerate(ms):
-        d = cum[2 * m:] - 2 * cum[m:-m] + cum[: -2 * m]
-        av[k] = 0.5 * np.mean(d * d) / (m * m)
+    sums = _allan.second_difference_sums(cum, ms)
+    av = sums / (2.0 * ms.astype(np.float64) ** 2 * (cum.shape[0] - 2 * ms))
     return ms.astype(np.float64), av
 
 
@@ -131,12 +146,12 @@ def _long_memory(x: np.ndarray):
     n = x.shape[0]
     mf, av = _octave_avar(x)
     w = np.sqrt(np.maximum(n / mf - 1.0, 1.0)) / np.maximum(av, 1e-300)
-    white_only = nnls((1.0 / mf * w)[:, None], av * w)[1] ** 2
+    white_only = nnls((_white_shape(mf) * w)[:, None], av * w)[1] ** 2
     best = None
     tcs = np.geomspace(2.0, 4.0 * n, 14)
     for a in range(tcs.shape[0]):
         for b in range(a, tcs.shape[0]):
-            cols = [1.0 / mf, _gm_shape(mf, tcs[a]), mf / 3.0]
+            cols = [_white_shape(mf), _gm_shape(mf, tcs[a]), _rw_shape(mf)]
             if b > a:  # a second Gauss-Markov scale (sums of GMs stand in for flicker)
                 cols.append(_gm_shape(mf, tcs[b]))
             coef, res = nnls(np.stack(cols, 1) * w[:, None], av * w)
@@ -336,16 +351,22 @@ def r2_on(target: np.ndarray, others: np.ndarray) -> float:
 # --------------------------------------------------------------------------- Allan
 
 
+#: confidence of the ADEV intervals the diagnosis compares (two-sided)
+ADEV_CONFIDENCE = 0.95
+
+
 @dataclass
 class Adev:
-    """Overlapping Allan deviation with approximate confidence intervals."""
+    """Overlapping Allan deviation with chi-squared confidence intervals (a view of
+    :class:`fog_drift_compensator.analysis.allan.AllanResult`)."""
 
     tau_s: np.ndarray
     adev: np.ndarray
     ci_low: np.ndarray
     ci_high: np.ndarray
-    n: np.ndarray  # number of overlapping differences (IEEE Std 952, Annex C)
-    rel_err: np.ndarray  # 1-sigma relative error of the ADEV
+    n: np.ndarray  # number of overlapping second differences (IEEE Std 952, Annex C)
+    rel_err: np.ndarray  # 1-sigma relative error of the ADEV, 1/sqrt(2 edf)
+    edf: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def to_json(self) -> dict:
         return {'tau_s': self.tau_s.tolist(), 'adev_dph': self.adev.tolist(),
@@ -362,33 +383,25 @@ def adev_cluster_sizes(n_total: int, points_per_octave: int = 2,
 
 def oadev(x: np.ndarray, rate_hz: float, points_per_octave: int = 2,
           min_clusters: int = 3, ms: np.ndarray | None = None) -> Adev:
-    """Overlapping ADEV of a rate series (IEEE Std 952-1997 Annex C, eq. C.2 overlapping).
+    """Overlapping ADEV of a rate series by :func:`analysis.allan.allan_deviation`.
 
-    The 1-sigma relative error is ``1 / sqrt(2 (N/n - 1))`` (shared PHYSICS.md), the
-    interval is ``adev * (1 -+ 1.96 err)`` (floored at a tenth).
+    IEEE Std 952-1997 Annex C eq. C.5 (overlapping); equivalent degrees of freedom by
+    Greenhall & Riley (PTTI 2003) with the noise type identified per τ (lag-1 ACF), 95 %
+    chi-squared intervals (NIST SP 1065 eq. 45). The 1-sigma relative error of the ADEV is
+    ``1 / sqrt(2 edf)`` (for white noise about ``1 / sqrt(2 (N/n - 1))``, shared
+    PHYSICS.md), so the Allan *variance* has standard deviation ``2 rel_err AVAR``.
     """
     x = np.asarray(x, dtype=np.float64)
-    x = x - x.mean()  # ADEV is blind to the mean; this keeps the cumulative sum accurate
     n_total = x.shape[0]
-    dt = 1.0 / rate_hz
     if ms is None:
         ms = adev_cluster_sizes(n_total, points_per_octave, min_clusters)
-    theta = np.concatenate(([0.0], np.cumsum(x))) * dt
-    adevs, taus, ns = [], [], []
-    for m in ms:
-        if 2 * m >= theta.shape[0]:
-            continue
-        d = theta[2 * m:] - 2 * theta[m:-m] + theta[: -2 * m]
-        tau = m * dt
-        adevs.append(np.sqrt(0.5 * np.mean(d * d)) / tau)
-        taus.append(tau)
-        ns.append(n_total // m)
-    tau_arr = np.asarray(taus)
-    ad = np.asarray(adevs)
-    nc = np.asarray(ns, dtype=np.float64)
-    rel = 1.0 / np.sqrt(2.0 * np.maximum(nc - 1.0, 1.0))
-    return Adev(tau_arr, ad, ad * np.maximum(1 - 1.96 * rel, 0.1), ad * (1 + 1.96 * rel),
-                nc, rel)
+    ms = np.asarray(ms, dtype=np.int64)
+    ms = ms[2 * ms < n_total + 1]
+    r = _allan.allan_deviation(x, rate_hz, taus=ms, confidence=ADEV_CONFIDENCE)
+    edf = np.maximum(np.asarray(r.edf, dtype=np.float64), 1.0)
+    rel = 1.0 / np.sqrt(2.0 * edf)
+    return Adev(r.tau_s, r.adev, r.ci_low, r.ci_high, np.asarray(r.n, dtype=np.float64), rel,
+                edf)
 
 
 def separated_bands(a: Adev, b: Adev) -> list[list[float]]:
@@ -433,9 +446,10 @@ def periodogram_lines(x: np.ndarray, rate_hz: float, threshold: float = 30.0,
     """
     x = np.asarray(x, dtype=np.float64)
     n = x.shape[0]
-    win = signal.windows.hann(n, sym=False)
-    spec = np.abs(np.fft.rfft((x - x.mean()) * win)) ** 2
-    freqs = np.fft.rfftfreq(n, 1.0 / rate_hz)
+    # one Hann-windowed segment of the whole record: the finest resolution, so a line
+    # far below the per-sample noise still stands out (analysis.psd.welch_psd)
+    res = welch_psd(x, rate_hz, nperseg=n)
+    spec, freqs = res.psd, res.freq_hz
     bg = _local_median(spec, 101) / np.log(2.0)
     ratio = spec / np.maximum(bg, 1e-300)
     if f_min_hz is None:
@@ -472,14 +486,6 @@ def _local_median(x: np.ndarray, width: int) -> np.ndarray:
     half = width // 2
     meds = np.array([np.median(x[max(0, c - half): c + half + 1]) for c in centres])
     return np.interp(np.arange(n), centres, meds)
-
-
-def welch_psd(x: np.ndarray, rate_hz: float, nperseg: int | None = None):
-    """One-sided Welch PSD, (deg/h)^2/Hz for a rate in deg/h."""
-    x = np.asarray(x, dtype=np.float64)
-    if nperseg is None:
-        nperseg = int(min(x.shape[0], 2 ** int(np.log2(max(16, x.shape[0] // 8)))))
-    return signal.welch(x, fs=rate_hz, nperseg=nperseg)
 
 
 # --------------------------------------------------------------------------- changepoints
