@@ -1,7 +1,7 @@
 """End-to-end throughput of ``fogdc replay`` against rosbags' raw iteration, in the same run.
 
 Builds an MCAP bag of ``--n`` (default 10^6) ``sensor_msgs/Imu`` messages of a simulated
-static, heated FOG at 100 Hz (``commands.demo.simulate_fog``, so the compensator trains on
+static, heated FOG at 100 Hz (``commands.demo.simulate_recording``, so the compensator trains on
 almost every sample: its heaviest path) plus a 1 Hz temperature topic, in a temporary
 directory. Then, each the best of ``--repeat`` runs:
 
@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from fog_drift_compensator import compensator as comp_mod
-from fog_drift_compensator.commands.demo import simulate_fog
+from fog_drift_compensator.commands.demo import simulate_recording
 from fog_drift_compensator.compensator import Compensator
 from fog_drift_compensator.io.reader import iter_imu_chunks
 from fog_drift_compensator.io.types import ImuArrays, Vector3Arrays
@@ -56,7 +56,7 @@ def best_of(repeat: int, fn):
 
 
 def build(path: Path, n: int) -> None:
-    rec = simulate_fog('thermal_ramp', n / 100.0, 100.0, rng=np.random.default_rng(1))
+    rec = simulate_recording('thermal_ramp', n / 100.0, 100.0, seed=1)
     # only the two topics a live system would record (no truth topics)
     st = np.round((rec['t_s'] + 1.7e9) * 1e9).astype(np.int64)
     q = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))

@@ -3,7 +3,7 @@
 import numpy as np
 
 from fog_drift_compensator.cli import main
-from fog_drift_compensator.commands.demo import simulate_fog
+from fog_drift_compensator.commands.demo import simulate_recording
 
 
 def test_demo_runs_and_prints_summary(capsys):
@@ -22,7 +22,7 @@ def test_demo_bad_duration(capsys):
 
 
 def test_simulate_fog_model(rng):
-    rec = simulate_fog('vehicle', 600.0, 50.0, rng=rng)
+    rec = simulate_recording('vehicle', 600.0, 50.0, rng=rng)
     n = 30000
     assert rec['gyro_radps'].shape == (n, 3) and rec['temperature_degC'].shape == (n,)
     # measured = truth + drift + white noise: the residual is zero-mean white noise

@@ -8,7 +8,7 @@ import pytest
 from numpy.testing import assert_array_equal
 
 from fog_drift_compensator.cli import main
-from fog_drift_compensator.commands.demo import simulate_fog, write_fog_bag
+from fog_drift_compensator.commands.demo import simulate_recording, write_fog_bag
 from fog_drift_compensator.compensator import Compensator, CompensatorConfig
 from fog_drift_compensator.io.reader import read_bag
 from fog_drift_compensator.io.types import ImuArrays
@@ -26,7 +26,7 @@ SMALL = {'window_size': 96, 'window_hop': 16, 'window_lag': 32, 'stationary_wind
 
 @pytest.fixture
 def small_bag(tmp_path, rng):
-    rec = simulate_fog('thermal_ramp', 60.0, 50.0, rng=rng)
+    rec = simulate_recording('thermal_ramp', 60.0, 50.0, rng=rng)
     path = tmp_path / 'in.mcap'
     write_fog_bag(path, rec)
     return path, rec
@@ -319,7 +319,7 @@ def test_replay_other_formats_match_mcap(tmp_path, rng, fmt):
     """A rosbag2 sqlite3 directory or a ROS 1 bag replays to the same numbers as MCAP."""
     from rosbags.typesys import Stores, get_typestore
 
-    rec = simulate_fog('thermal_ramp', 12.0, 50.0, rng=rng)
+    rec = simulate_recording('thermal_ramp', 12.0, 50.0, rng=rng)
     mcap_path = tmp_path / 'ref.mcap'
     write_fog_bag(mcap_path, rec)
     b = read_bag(mcap_path, ['/imu/data_raw', '/imu/temperature'])

@@ -1,22 +1,18 @@
 """``fogdc demo``: simulate a FOG recording, replay it through the compensator, summarise.
 
-:func:`simulate_recording` uses the project's simulator (``sim.config.simulate_config``)
-on an embedded config per scenario (:func:`sim_config`, PHYSICS.md effect ids); if the
-simulator cannot be imported it falls back to a self-contained numpy FOG model,
-:func:`simulate_fog`:
-
-per axis, drift (deg/h) = turn-on bias b0 + warm-up transient A (1 - exp(-t / tau_w))
-+ temperature sensitivity k_T (T - 25 degC) + temperature-rate sensitivity
-k_dT dT/dt (degC/min) + bias instability (a slow first-order Gauss-Markov process);
-measured rate = true rate + drift + angle random walk (white rate noise of density
-N deg/sqrt(h), IEEE Std 952-1997 Annex C: sigma = N * 60 * sqrt(f_s) deg/h per sample),
-optionally quantised. Earth rate is not simulated (the true rate is the inertial rate).
+:func:`simulate_recording` runs the project's simulator (``sim.config.simulate_config``,
+the physics catalog of PHYSICS.md) on an embedded config per scenario (:func:`sim_config`);
+:func:`write_fog_bag` writes the recording as MCAP with its truth topics.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import numpy as np
 
 SCENARIOS = ('static', 'thermal_ramp', 'vehicle')
 
@@ -26,89 +22,6 @@ with a warm-up transient, temperature and temperature-rate sensitivities, bias i
 and angle random walk), write it to a temporary MCAP, replay it through the compensator
 exactly as `fogdc replay` does and print drift RMS error (deg/h) and heading error (deg),
 raw vs corrected. No arguments needed; nothing is written outside a temp directory."""
-
-
-def simulate_fog(scenario: str = 'thermal_ramp', duration_s: float = 1800.0,
-                 rate_hz: float = 100.0, rng=None, arw_deg_rt_h: float = 0.02,
-                 bias_dph=None, resolution_dps: float = 0.0, temperature_degC=None) -> dict:
-    """Self-contained FOG recording (see module docstring).
-
-    Parameters
-    ----------
-    scenario : 'static' (near-constant temperature), 'thermal_ramp' (static, 20 -> 45 degC
-        over the first two thirds, then held) or 'vehicle' (drives with stops, warming up).
-    duration_s, rate_hz : length, s, and sample rate, Hz.
-    rng : numpy Generator (default seed 0).
-    arw_deg_rt_h : angle random walk N, deg/sqrt(h).
-    bias_dph : (3,) turn-on bias, deg/h (default drawn in +-5 deg/h).
-    resolution_dps : output quantisation step, deg/s (0 = none; ECore2000: 0.01).
-    temperature_degC : optional (N,) temperature profile replacing the scenario's.
-
-    Returns
-    -------
-    dict with ``t_s`` (N,), ``gyro_radps``, ``truth_rate_radps``, ``truth_drift_radps``,
-    ``accel_mps2`` (N, 3), ``temperature_degC`` (N,), ``stationary`` (N,) bool, ``rate_hz``.
-    """
-    import numpy as np
-
-    from fog_drift_compensator.errors import ConfigError
-    from fog_drift_compensator.frames import DPH_PER_RADPS
-
-    if scenario not in SCENARIOS:
-        raise ConfigError(f'scenario must be one of {SCENARIOS}, got {scenario!r}')
-    rng = rng if rng is not None else np.random.default_rng(0)
-    n = int(round(duration_s * rate_hz))
-    t = np.arange(n) / rate_hz
-    if temperature_degC is not None:
-        T = np.asarray(temperature_degC, dtype=np.float64).reshape(n)
-    elif scenario == 'static':
-        T = 25.0 + 0.3 * np.sin(2 * np.pi * t / 900.0)
-    elif scenario == 'thermal_ramp':
-        T = 20.0 + 25.0 * np.clip(t / (2.0 * duration_s / 3.0), 0.0, 1.0)
-    else:
-        T = 20.0 + 15.0 * (1.0 - np.exp(-t / 900.0))
-    dTdt = np.gradient(T, t) * 60.0  # degC/min
-    b0 = (np.asarray(bias_dph, dtype=np.float64) if bias_dph is not None
-          else rng.uniform(-5.0, 5.0, 3))
-    k_T = rng.uniform(-0.3, 0.3, 3)  # deg/h / degC
-    k_dT = rng.uniform(-2.0, 2.0, 3)  # deg/h / (degC/min)
-    warm = rng.uniform(-3.0, 3.0, 3)
-    tau_w = 300.0
-    # bias instability: Gauss-Markov, correlation 300 s, 0.3 deg/h rms
-    beta = 1.0 / 300.0
-    a = np.exp(-beta / rate_hz)
-    drive = rng.normal(0.0, 0.3 * np.sqrt(1.0 - a * a), (n, 3))
-    from scipy.signal import lfilter
-
-    bi = lfilter([1.0], [1.0, -a], drive, axis=0)
-    drift_dph = (b0 + warm * (1.0 - np.exp(-t / tau_w))[:, None] + k_T * (T - 25.0)[:, None]
-                 + k_dT * dTdt[:, None] + bi)
-    true = np.zeros((n, 3))
-    accel = np.tile([0.0, 0.0, 9.80665], (n, 1)) + rng.normal(0.0, 0.003, (n, 3))
-    stationary = np.ones(n, dtype=bool)
-    if scenario == 'vehicle':
-        # alternate stops (30-90 s) and drives (60-180 s) with turns and vibration
-        k = int(60 * rate_hz)
-        moving = np.zeros(n, dtype=bool)
-        while k < n:
-            m = int(rng.uniform(60, 180) * rate_hz)
-            moving[k:k + m] = True
-            k += m + int(rng.uniform(30, 90) * rate_hz)
-        w = rng.normal(0.0, 1.0, (n, 3))
-        sm = lfilter([1.0 - 0.995], [1.0, -0.995], w, axis=0) * 10.0  # smooth turns
-        true = np.where(moving[:, None], np.deg2rad(sm * np.array([0.1, 0.1, 10.0])), 0.0)
-        accel = accel + np.where(moving[:, None], rng.normal(0.0, 0.5, (n, 3)), 0.0)
-        stationary = ~moving
-    noise_dph = rng.normal(0.0, arw_deg_rt_h * 60.0 * np.sqrt(rate_hz), (n, 3))
-    meas_dph = true * DPH_PER_RADPS + drift_dph + noise_dph
-    if resolution_dps > 0:
-        q = resolution_dps * 3600.0
-        meas_dph = np.round(meas_dph / q) * q
-    return {
-        't_s': t, 'gyro_radps': meas_dph / DPH_PER_RADPS, 'truth_rate_radps': true,
-        'truth_drift_radps': drift_dph / DPH_PER_RADPS, 'accel_mps2': accel,
-        'temperature_degC': T, 'stationary': stationary, 'rate_hz': float(rate_hz),
-    }
 
 
 def sim_config(scenario: str = 'thermal_ramp', duration_s: float = 1800.0,
@@ -157,26 +70,32 @@ def sim_config(scenario: str = 'thermal_ramp', duration_s: float = 1800.0,
 
 
 def simulate_recording(scenario: str = 'thermal_ramp', duration_s: float = 1800.0,
-                       rate_hz: float = 100.0, seed: int = 0) -> dict:
-    """A demo recording as :func:`simulate_fog`'s dict, from the project simulator when it
-    is importable (key ``'source'`` says which model made it)."""
+                       rate_hz: float = 100.0, seed: int = 0,
+                       rng: np.random.Generator | None = None) -> dict:
+    """A demo recording from the project simulator (:func:`sim_config` of ``scenario``).
+
+    ``rng`` given: the seed is drawn from it (reproducible with a seeded generator).
+
+    Returns
+    -------
+    dict with ``t_s`` (N,), ``gyro_radps``, ``truth_rate_radps``, ``truth_drift_radps``,
+    ``accel_mps2``, ``orientation_xyzw`` (N, 4), ``temperature_degC`` (N,), ``stationary``
+    (N,) bool, ``rate_hz`` and ``source``. measured = truth + drift + white noise.
+    """
     import numpy as np
 
-    try:
-        from fog_drift_compensator.sim.config import simulate_config
-    except ImportError:
-        rec = simulate_fog(scenario, duration_s, rate_hz, rng=np.random.default_rng(seed))
-        rec['source'] = 'commands.demo.simulate_fog (fallback)'
-        return rec
-    from fog_drift_compensator.frames import DPH_PER_RADPS
+    from fog_drift_compensator.frames import DPH_PER_RADPS, G0
+    from fog_drift_compensator.sim.config import simulate_config
 
+    if rng is not None:
+        seed = int(rng.integers(0, 2 ** 32))
     ctx, out = simulate_config(sim_config(scenario, duration_s, rate_hz, seed))
     still = ~np.any(ctx.true_rate_dph != 0.0, axis=1)
     return {
         't_s': ctx.t_s, 'gyro_radps': out.measured_dph / DPH_PER_RADPS,
         'truth_rate_radps': out.true_dph / DPH_PER_RADPS,
         'truth_drift_radps': out.drift_dph / DPH_PER_RADPS,
-        'accel_mps2': ctx.accel_g * 9.80665, 'temperature_degC': ctx.temperature_degC,
+        'accel_mps2': ctx.accel_g * G0, 'temperature_degC': ctx.temperature_degC,
         'orientation_xyzw': ctx.orientation_xyzw, 'stationary': still,
         'rate_hz': float(rate_hz), 'source': 'sim.config.simulate_config',
     }
@@ -184,7 +103,7 @@ def simulate_recording(scenario: str = 'thermal_ramp', duration_s: float = 1800.
 
 def write_fog_bag(path, rec: dict, t0_s: float = 1.7e9, temperature_rate_hz: float = 1.0,
                   frame_id: str = 'imu') -> None:
-    """Write a :func:`simulate_fog` recording as MCAP: ``/imu/data_raw``,
+    """Write a :func:`simulate_recording` recording as MCAP: ``/imu/data_raw``,
     ``/imu/temperature`` (at ``temperature_rate_hz``), ``/truth/angular_velocity`` and
     ``/truth/drift`` (Vector3Stamped, rad/s)."""
     import numpy as np
