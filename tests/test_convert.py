@@ -289,14 +289,14 @@ def test_cli_other_bad_inputs(tmp_path, capsys):
 
 def _integrate(omega, q0, dt):
     """q_{k+1} = q_k ⊗ exp(ω_k dt / 2), body-frame ω (the model quat_body_rate inverts)."""
-    from fog_drift_compensator.io.convert import _qmul
+    from fog_drift_compensator.frames import quat_multiply, wxyz_to_xyzw, xyzw_to_wxyz
 
     q = [np.asarray(q0, dtype=float)]
     for w in omega:
         ang = np.linalg.norm(w) * dt
         axis = w / np.linalg.norm(w) if ang > 0 else np.zeros(3)
         dq = np.concatenate([[math.cos(ang / 2)], axis * math.sin(ang / 2)])
-        q.append(_qmul(q[-1][None], dq[None])[0])
+        q.append(xyzw_to_wxyz(quat_multiply(wxyz_to_xyzw(q[-1]), wxyz_to_xyzw(dq))))
     return np.array(q)
 
 

@@ -41,6 +41,26 @@ from pathlib import Path
 import numpy as np
 
 from fog_drift_compensator.errors import BagWriteError, ConfigError
+from fog_drift_compensator.fileio import atomic_path
+from fog_drift_compensator.frames import (
+    DPH_PER_RADPS,
+    G0,
+    quat_conjugate,
+    quat_multiply,
+    quat_normalize,
+    wxyz_to_xyzw,
+)
+from fog_drift_compensator.io.mcap import (
+    _MAGIC,
+    _OP_DATA_END,
+    _OP_FOOTER,
+    _OP_METADATA,
+    _OP_METADATA_INDEX,
+    _OP_STATISTICS,
+    _OP_SUMMARY_OFFSET,
+    _record,
+    _s,
+)
 from fog_drift_compensator.io.types import ImuArrays, ScalarArrays, Vector3Arrays
 
 __all__ = [
@@ -60,8 +80,8 @@ __all__ = [
 
 #: Factors to ns / rad/s / m/s^2.
 TIME_UNITS = {'s': 1e9, 'ms': 1e6, 'us': 1e3, 'ns': 1.0}
-GYRO_UNITS = {'rad/s': 1.0, 'deg/s': math.pi / 180.0, 'deg/h': math.pi / 180.0 / 3600.0}
-ACCEL_UNITS = {'m/s2': 1.0, 'g': 9.80665}  # standard gravity (CGPM 1901)
+GYRO_UNITS = {'rad/s': 1.0, 'deg/s': math.pi / 180.0, 'deg/h': 1.0 / DPH_PER_RADPS}
+ACCEL_UNITS = {'m/s2': 1.0, 'g': G0}  # standard gravity (CGPM 1901)
 
 BROAD_ATTRIBUTION = {
     'dataset': 'BROAD - Berlin Robust Orientation Estimation Assessment Dataset',
@@ -279,7 +299,7 @@ def read_csv(
     ocov = np.zeros((n, 9))
     if mapping.quat_cols is not None:
         q = np.stack([column(c, 'quaternion') for c in mapping.quat_cols], axis=1)
-        quat = q[:, [1, 2, 3, 0]] if mapping.quat_order == 'wxyz' else q
+        quat = wxyz_to_xyzw(q) if mapping.quat_order == 'wxyz' else q
     else:
         quat = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
         ocov[:, 0] = -1.0  # REP 145: orientation not provided
@@ -302,21 +322,6 @@ def read_csv(
 # ------------------------------------------------------------------------------------------
 # Quaternions -> body rate
 # ------------------------------------------------------------------------------------------
-
-
-def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of (N, 4) ``[w, x, y, z]`` quaternions."""
-    w1, x1, y1, z1 = a.T
-    w2, x2, y2, z2 = b.T
-    return np.stack(
-        [
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        ],
-        axis=1,
-    )
 
 
 def quat_body_rate(q_wxyz: np.ndarray, rate_hz: float, half_width: int = 2) -> np.ndarray:
@@ -356,14 +361,13 @@ def quat_body_rate(q_wxyz: np.ndarray, rate_hz: float, half_width: int = 2) -> n
     out = np.full((n, 3), np.nan)
     if n <= 2 * h:
         return out
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    a = q[: n - 2 * h].copy()
-    a[:, 1:] *= -1.0  # conjugate = inverse of a unit quaternion
-    dq = _qmul(a, q[2 * h :])
-    dq *= np.where(dq[:, :1] < 0.0, -1.0, 1.0)
-    v = dq[:, 1:]
+    q = wxyz_to_xyzw(quat_normalize(q))
+    # conjugate = inverse of a unit quaternion
+    dq = quat_multiply(quat_conjugate(q[: n - 2 * h]), q[2 * h :])
+    dq *= np.where(dq[:, 3:] < 0.0, -1.0, 1.0)
+    v = dq[:, :3]
     sin_half = np.linalg.norm(v, axis=1)
-    theta = 2.0 * np.arctan2(sin_half, dq[:, 0])
+    theta = 2.0 * np.arctan2(sin_half, dq[:, 3])
     with np.errstate(invalid='ignore', divide='ignore'):
         # θ/sin(θ/2) -> 2 as θ -> 0: use the limit below 1e-12 to stay finite
         scale = np.where(sin_half > 1e-12, theta / np.where(sin_half > 0, sin_half, 1.0), 2.0)
@@ -429,7 +433,7 @@ def read_broad(path: str | os.PathLike[str], half_width: int = 2) -> BroadTrial:
     stamp = np.round(np.arange(n) * (1e9 / rate)).astype(np.int64)
     q = arrays['opt_quat']
     lost = ~np.isfinite(q).all(axis=1)
-    quat = q[:, [1, 2, 3, 0]].copy()
+    quat = wxyz_to_xyzw(q).copy()
     quat[lost] = [0.0, 0.0, 0.0, 1.0]
     ocov = np.zeros((n, 9))
     ocov[lost, 0] = -1.0  # REP 145: orientation unknown for this sample
@@ -484,20 +488,9 @@ def flag_at(stamp_ns: np.ndarray, changes: Vector3Arrays) -> np.ndarray:
 # Writing
 # ------------------------------------------------------------------------------------------
 
-_MAGIC = b'\x89MCAP0\r\n'
-
-
-def _s(text: str) -> bytes:
-    raw = text.encode('utf-8')
-    return struct.pack('<I', len(raw)) + raw
-
-
-def _rec(op: int, body: bytes) -> bytes:
-    return struct.pack('<BQ', op, len(body)) + body
-
-
 def add_mcap_metadata(src: Path, dst: Path, name: str, data: dict[str, str]) -> None:
-    """Copy the MCAP file ``src`` to ``dst`` with a Metadata record ``name`` added.
+    """Copy the MCAP file ``src`` to ``dst`` (may be ``src`` itself) with a Metadata record
+    ``name`` added; ``dst`` is written atomically (``fileio.atomic_path``).
 
     ``io.writer.McapWriter`` has no metadata call, so the record is spliced in: the data
     section is copied unchanged up to its DataEnd record, the Metadata record (op 0x0C)
@@ -509,14 +502,14 @@ def add_mcap_metadata(src: Path, dst: Path, name: str, data: dict[str, str]) -> 
     with src.open('rb') as f:
         f.seek(size - 8 - 29)
         tail = f.read(37)
-        if tail[-8:] != _MAGIC or tail[0] != 0x02:
+        if tail[-8:] != _MAGIC or tail[0] != _OP_FOOTER:
             raise BagWriteError(f'{src}: not a finished MCAP file')
         summary_start, summary_offset_start, _crc = struct.unpack_from('<QQI', tail, 9)
         if summary_start == 0:
             raise BagWriteError(f'{src}: MCAP without summary; cannot add metadata')
         f.seek(summary_start - 13)
         data_end = f.read(13)
-        if data_end[0] != 0x0F:
+        if data_end[0] != _OP_DATA_END:
             raise BagWriteError(f'{src}: unexpected MCAP layout (no DataEnd before summary)')
         end = summary_offset_start if summary_offset_start else size - 37
         f.seek(summary_start)
@@ -527,15 +520,16 @@ def add_mcap_metadata(src: Path, dst: Path, name: str, data: dict[str, str]) -> 
             op = summary[pos]
             (ln,) = struct.unpack_from('<Q', summary, pos + 1)
             body = bytearray(summary[pos + 9 : pos + 9 + ln])
-            if op == 0x0B and len(body) >= 22:  # Statistics: metadata_count u32 at 8+2+4+4
+            # Statistics: metadata_count u32 at 8+2+4+4
+            if op == _OP_STATISTICS and len(body) >= 22:
                 (count,) = struct.unpack_from('<I', body, 18)
                 struct.pack_into('<I', body, 18, count + 1)
             records.append((op, bytes(body)))
             pos += 9 + ln
         meta_map = b''.join(_s(k) + _s(v) for k, v in data.items())
-        meta_rec = _rec(0x0C, _s(name) + struct.pack('<I', len(meta_map)) + meta_map)
-        tmp = dst.with_name(f'.{dst.name}.meta.tmp')
-        try:
+        meta_rec = _record(_OP_METADATA, _s(name) + struct.pack('<I', len(meta_map)) + meta_map)
+        # written to a temp beside dst, moved onto it at the end (dst may be src itself)
+        with atomic_path(dst, 'output', BagWriteError) as tmp:
             with tmp.open('wb') as out:
                 f.seek(0)
                 remaining = summary_start - 13
@@ -549,11 +543,12 @@ def add_mcap_metadata(src: Path, dst: Path, name: str, data: dict[str, str]) -> 
                 out.write(meta_rec)
                 out.write(data_end)
                 new_summary_start = out.tell()
-                records.append((0x0D, struct.pack('<QQ', meta_pos, len(meta_rec)) + _s(name)))
+                index_body = struct.pack('<QQ', meta_pos, len(meta_rec)) + _s(name)
+                records.append((_OP_METADATA_INDEX, index_body))
                 crc = 0
                 groups: list[tuple[int, int, int]] = []
                 for op, body in records:
-                    blob = _rec(op, body)
+                    blob = _record(op, body)
                     if groups and groups[-1][0] == op:
                         g = groups[-1]
                         groups[-1] = (op, g[1], g[2] + len(blob))
@@ -562,16 +557,13 @@ def add_mcap_metadata(src: Path, dst: Path, name: str, data: dict[str, str]) -> 
                     crc = zlib.crc32(blob, crc)
                     out.write(blob)
                 new_offset_start = out.tell()
-                offs = b''.join(_rec(0x0E, struct.pack('<BQQ', *g)) for g in groups)
+                offs = b''.join(_record(_OP_SUMMARY_OFFSET, struct.pack('<BQQ', *g))
+                                for g in groups)
                 crc = zlib.crc32(offs, crc)
                 out.write(offs)
-                head = struct.pack('<BQQQ', 0x02, 20, new_summary_start, new_offset_start)
+                head = struct.pack('<BQQQ', _OP_FOOTER, 20, new_summary_start, new_offset_start)
                 crc = zlib.crc32(head, crc)
                 out.write(head + struct.pack('<I', crc) + _MAGIC)
-            os.replace(tmp, dst)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
 
 
 def _write(
@@ -587,20 +579,11 @@ def _write(
         raise ConfigError(f'{out}: the output must be an .mcap file')
     if not out.parent.exists():
         raise ConfigError(f'{out.parent}: output directory does not exist')
-    stage = out.with_name(f'.{out.name}.stage.mcap')
-    current = stage
-    try:
+    with atomic_path(out, 'output') as stage:
         with McapWriter(stage) as writer:
             write_fn(writer)
         for name, data in (metadata or {}).items():
-            nxt = current.with_name(f'{current.name}.m')
-            add_mcap_metadata(current, nxt, name, data)
-            current.unlink()
-            current = nxt
-        os.replace(current, out)
-    finally:
-        stage.unlink(missing_ok=True)
-        current.unlink(missing_ok=True)
+            add_mcap_metadata(stage, stage, name, data)
 
 
 def convert_csv(

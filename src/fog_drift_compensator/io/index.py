@@ -19,7 +19,9 @@ from fog_drift_compensator.io.mcap import (
     _OP_CHUNK_INDEX,
     _OP_FOOTER,
     _OP_METADATA,
+    _OP_METADATA_INDEX,
     _OP_SCHEMA,
+    _OP_STATISTICS,
     _ChunkInfo,
     _Cursor,
 )
@@ -120,9 +122,9 @@ def _open_mcap_index(path: Path) -> _McapIndex:
             if usize > _MAX_CHUNK or (comp == '' and usize != csize):
                 raise BagReadError(f'{path}: corrupt MCAP chunk index (implausible size)')
             index.chunks.append(_ChunkInfo(t0, t1, off, length, mi, mi_length, comp, csize, usize))
-        elif op == 0x0D:  # metadata index: offset, length, name
+        elif op == _OP_METADATA_INDEX:  # metadata index: offset, length, name
             metadata_offsets.append(c.u64())
-        elif op == 0x0B:  # statistics: message counts per channel (a capacity hint only)
+        elif op == _OP_STATISTICS:  # statistics: message counts per channel (a capacity hint only)
             c.raw(8 + 2 + 4 * 4 + 8 + 8)
             blen = c.u32()
             stop = c.pos + blen

@@ -19,12 +19,28 @@ import numpy as np
 from fog_drift_compensator.errors import BagReadError
 from fog_drift_compensator.io.cdr import _gather
 
-_MAGIC = b'\x89MCAP0\r\n'
-_OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x02, 0x03, 0x04, 0x05
-_OP_CHUNK, _OP_MESSAGE_INDEX, _OP_CHUNK_INDEX, _OP_METADATA = 0x06, 0x07, 0x08, 0x0C
+#: File magic, at the start and the end of every MCAP file.
+MAGIC = b'\x89MCAP0\r\n'
+_MAGIC = MAGIC
+#: Record opcodes (MCAP spec), shared by the reader, the writer and ``io.convert``.
+_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL = 0x01, 0x02, 0x03, 0x04
+_OP_MESSAGE, _OP_CHUNK, _OP_MESSAGE_INDEX, _OP_CHUNK_INDEX = 0x05, 0x06, 0x07, 0x08
+_OP_STATISTICS, _OP_METADATA, _OP_METADATA_INDEX = 0x0B, 0x0C, 0x0D
+_OP_SUMMARY_OFFSET, _OP_DATA_END = 0x0E, 0x0F
 
 
 _MSG_HEADER = 31  # opcode u8, length u64, channel u16, sequence u32, log_time u64, publish u64
+
+
+def _s(text: str) -> bytes:
+    """An MCAP string: uint32 byte length, then UTF-8 bytes."""
+    raw = text.encode('utf-8')
+    return struct.pack('<I', len(raw)) + raw
+
+
+def _record(opcode: int, body: bytes) -> bytes:
+    """An MCAP record: opcode u8, content length u64, content."""
+    return struct.pack('<BQ', opcode, len(body)) + body
 
 
 _MSG_HDR_DTYPE = np.dtype(

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import os
 import struct
-import tempfile
 import zlib
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -30,6 +29,23 @@ import numpy as np
 
 from fog_drift_compensator import __version__
 from fog_drift_compensator.errors import BagWriteError
+from fog_drift_compensator.fileio import atomic_path
+from fog_drift_compensator.io.mcap import (
+    _OP_CHANNEL,
+    _OP_CHUNK,
+    _OP_CHUNK_INDEX,
+    _OP_DATA_END,
+    _OP_FOOTER,
+    _OP_HEADER,
+    _OP_MESSAGE,
+    _OP_MESSAGE_INDEX,
+    _OP_SCHEMA,
+    _OP_STATISTICS,
+    _OP_SUMMARY_OFFSET,
+    MAGIC,
+    _record,
+    _s,
+)
 from fog_drift_compensator.io.types import ImuArrays, ScalarArrays, Vector3Arrays
 
 try:  # pragma: no cover - depends on the environment
@@ -42,19 +58,6 @@ except ImportError:  # pragma: no cover
     _lz4 = None
 
 __all__ = ['McapWriter', 'MAGIC', 'cdr_fixed_dtype', 'msgdef']
-
-MAGIC = b'\x89MCAP0\r\n'
-_OP_HEADER = 0x01
-_OP_FOOTER = 0x02
-_OP_SCHEMA = 0x03
-_OP_CHANNEL = 0x04
-_OP_MESSAGE = 0x05
-_OP_CHUNK = 0x06
-_OP_MESSAGE_INDEX = 0x07
-_OP_CHUNK_INDEX = 0x08
-_OP_STATISTICS = 0x0B
-_OP_SUMMARY_OFFSET = 0x0E
-_OP_DATA_END = 0x0F
 
 #: Message record header: opcode u8, length u64, channel_id u16, sequence u32,
 #: log_time u64, publish_time u64 (MCAP spec, "Message (op=0x05)").
@@ -91,15 +94,6 @@ def msgdef(msgtype: str) -> str:
     except Exception as err:  # rosbags raises its own TypesysError / KeyError
         raise BagWriteError(f'unknown message type {msgtype!r}: {err}') from err
     return text
-
-
-def _s(text: str) -> bytes:
-    raw = text.encode('utf-8')
-    return struct.pack('<I', len(raw)) + raw
-
-
-def _record(opcode: int, body: bytes) -> bytes:
-    return struct.pack('<BQ', opcode, len(body)) + body
 
 
 def cdr_fixed_dtype(frame_id: str, n_float64: int) -> tuple[np.dtype, int]:
@@ -180,17 +174,14 @@ class McapWriter:
         self._pool = ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1)))
         self._jobs: list = []
         self._max_jobs = 8
-        directory = self.path.parent if str(self.path.parent) else Path('.')
+        # fileio.atomic_path, held open from here to close() (commit) or abort() (discard)
+        self._atomic = atomic_path(self.path, 'bag', BagWriteError)
+        self._tmp = self._atomic.__enter__()
         try:
-            fd, tmp = tempfile.mkstemp(prefix=f'.{self.path.name}.', suffix='.tmp',
-                                       dir=directory)
+            self._fh = self._tmp.open('wb')
         except OSError as err:
+            self._atomic.__exit__(type(err), err, err.__traceback__)
             raise BagWriteError(f'cannot write {str(self.path)!r}: {err.strerror}') from err
-        self._tmp = Path(tmp)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(fd, 0o666 & ~umask)  # mkstemp creates 0600; a bag is a normal file
-        self._fh = os.fdopen(fd, 'wb')
         self._pos = 0
         self._closed = False
         self._schemas: dict[str, tuple[int, bytes]] = {}  # msgtype -> (id, record)
@@ -502,10 +493,10 @@ class McapWriter:
         self._closed = True
         try:
             self._fh.close()
-            os.replace(self._tmp, self.path)
         except OSError as err:
-            self._tmp.unlink(missing_ok=True)
+            self._atomic.__exit__(type(err), err, err.__traceback__)  # removes the temp file
             raise BagWriteError(f'cannot write {str(self.path)!r}: {err.strerror}') from err
+        self._atomic.__exit__(None, None, None)  # mode 0666 & ~umask, os.replace
 
     def abort(self) -> None:
         """Discard everything: close and delete the temporary file."""
@@ -517,4 +508,5 @@ class McapWriter:
             self._jobs.clear()
             self._fh.close()
         finally:
-            self._tmp.unlink(missing_ok=True)
+            err = BagWriteError('aborted')
+            self._atomic.__exit__(BagWriteError, err, None)  # removes the temp file
