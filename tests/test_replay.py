@@ -10,6 +10,7 @@ from numpy.testing import assert_array_equal
 from fog_drift_compensator.cli import main
 from fog_drift_compensator.commands.demo import simulate_recording, write_fog_bag
 from fog_drift_compensator.compensator import Compensator, CompensatorConfig
+from fog_drift_compensator.inputs import stamps_s
 from fog_drift_compensator.io.reader import read_bag
 from fog_drift_compensator.io.types import ImuArrays
 from fog_drift_compensator.io.writer import McapWriter
@@ -65,7 +66,7 @@ def test_replay_equals_sample_by_sample(small_bag, tmp_path, monkeypatch):
     corr = np.empty((len(imu), 3))
     for k in range(len(imu)):
         r = comp.process(
-            imu.stamp_ns[k : k + 1] * 1e-9,
+            stamps_s(imu.stamp_ns[k : k + 1]),  # sec + nanosec * 1e-9, as the node
             imu.angular_velocity[k : k + 1],
             accel_mps2=imu.linear_acceleration[k : k + 1],
             temperature_degC=T[k : k + 1],

@@ -11,15 +11,19 @@ Inputs the node would see, built the way the node builds them:
   :func:`~fog_drift_compensator.io.reader.iter_imu_chunks` (log-time order) and re-sorted by
   stamp through a bounded reorder buffer of ``reorder_window`` messages, so memory stays
   bounded; a message delayed by more than that is passed in arrival order and the
-  compensator rejects it as a non-increasing stamp, as the node would.
-- temperature: the last ``sensor_msgs/Temperature`` value at or before each Imu stamp
-  (causal hold), NaN when older than ``temperature_timeout_s`` or before the first one — the
-  node's ``temperature_timeout_s`` rule.
-- orientation when the message carries one (``orientation_covariance[0] != -1`` and a
-  non-degenerate quaternion), else the node's ``mounting`` parameter, else NaN (only used
-  for Earth-rate removal when ``latitude_deg`` is set).
-- a reference rate topic (``reference_topic`` node parameter; TwistStamped / Odometry /
-  Vector3Stamped) held causally with ``reference_timeout_s``.
+  compensator rejects it as a non-increasing stamp, as the node would. The re-sort never
+  crosses a clock jump (a stamp more than ``time_jump_threshold_s`` back in log-time order:
+  a bag loop, a clock reset).
+- the time the core sees: the node's time base (:class:`~fog_drift_compensator.inputs.
+  TimeBase`: a clock jump moves the offset so that time goes on), from the node's
+  ``time_jump_threshold_s`` and ``gap_factor``.
+- temperature and reference rate (``reference_topic``; TwistStamped / Odometry /
+  Vector3Stamped): the node's held inputs (:class:`~fog_drift_compensator.inputs.HeldInput`):
+  the last value stamped at or before each Imu stamp, of the same clock epoch, NaN when older
+  than ``temperature_timeout_s`` / ``reference_timeout_s`` or before the first one.
+- orientation: the node's rule (:func:`~fog_drift_compensator.inputs.orientation_rows`): the
+  message's quaternion when it carries one, else the ``mounting`` parameter, else NaN (only
+  used for Earth-rate removal when ``latitude_deg`` is set).
 
 Outputs per valid input sample (``CompensationResult.valid``): ``/imu/data_corrected``
 (input header and stamp, corrected angular_velocity, orientation / acceleration and their
@@ -32,7 +36,6 @@ Units: rates rad/s on the wire, deg/h in reports (FOG convention), stamps int64 
 
 from __future__ import annotations
 
-import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -44,11 +47,22 @@ from fog_drift_compensator.analysis.allan import allan_deviation_columns as alla
 from fog_drift_compensator.analysis.attitude import heading_error_deg, strapdown
 from fog_drift_compensator.compensator import Compensator, CompensatorConfig
 from fog_drift_compensator.errors import BagReadError, ConfigError
+from fog_drift_compensator.inputs import (
+    EVENT_GAP,
+    EVENT_JUMP_BACKWARDS,
+    EVENTS,
+    HeldInput,
+    TimeBase,
+    hold_last,
+    orientation_rows,
+    stamps_s,
+)
 from fog_drift_compensator.io.background import BackgroundWriter as _BackgroundWriter
 from fog_drift_compensator.io.index import message_count
 from fog_drift_compensator.io.reorder import stamp_ordered
 from fog_drift_compensator.io.reorder import take_imu as _take
 from fog_drift_compensator.io.types import ImuArrays, Vector3Arrays
+from fog_drift_compensator.node_params import NODE_NAME, NODE_PARAMETER_SPECS, node_defaults
 from fog_drift_compensator.report.progress import Progress
 from fog_drift_compensator.report.replay import (
     TRUTH_DRIFT_TOPIC,
@@ -81,33 +95,13 @@ __all__ = [
     'write_report',
 ]
 
-#: Node name whose ``ros__parameters`` section ``--params`` reads (``/**`` is accepted too).
-NODE_NAME = 'fog_drift_compensator'
+#: Parameters owned by the ROS layer (``node_params.NODE_PARAMETER_SPECS``): expected in a
+#: node parameter file and not warned about. ``NODE_NAME``: the node whose
+#: ``ros__parameters`` section ``--params`` reads (``/**`` is accepted too).
+NODE_PARAMETERS = frozenset(NODE_PARAMETER_SPECS)
 
-#: Parameters owned by the ROS layer (``ros/params.py`` NODE_PARAMETER_SPECS). Listed here so
-#: that replay runs without ROS message packages; a test checks the two lists agree. They are
-#: expected in a node parameter file and are not warned about.
-NODE_PARAMETERS = frozenset({
-    'imu_topic', 'temperature_topic', 'reference_topic', 'reference_type',
-    'stationary_topic', 'output_topic', 'drift_topic', 'output_reliability', 'state_file',
-    'save_period_s', 'mounting', 'reference_timeout_s', 'stationary_timeout_s',
-    'temperature_timeout_s', 'time_jump_threshold_s', 'gap_factor', 'imu_queue_depth',
-    'max_batch',
-})
-
-#: Node-parameter defaults replay uses (same values as ``ros/params.py``).
-NODE_DEFAULTS = {
-    'imu_topic': '/imu/data_raw',
-    'temperature_topic': '/imu/temperature',
-    'reference_topic': '',
-    'stationary_topic': '',
-    'output_topic': '/imu/data_corrected',
-    'drift_topic': '/imu/drift',
-    'mounting': None,
-    'reference_timeout_s': 0.1,
-    'temperature_timeout_s': 5.0,
-}
-
+#: Node-parameter defaults replay uses: the node's own table.
+NODE_DEFAULTS = node_defaults()
 
 
 # ------------------------------------------------------------------------------ parameters
@@ -187,47 +181,35 @@ def load_params(path: str | os.PathLike | None) -> ParamFile:
 
 
 # ------------------------------------------------------------------------------ helpers
-def hold_last(stamp_ns, value_stamp_ns, values, timeout_s: float = math.inf) -> np.ndarray:
-    """Causal zero-order hold: for each stamp, the last value stamped at or before it.
-
-    Parameters
-    ----------
-    stamp_ns : (N,) int64 query stamps.
-    value_stamp_ns : (M,) int64 stamps of the values, non-decreasing.
-    values : (M,) or (M, k) values.
-    timeout_s : a value older than this is not available (NaN).
-
-    Returns
-    -------
-    (N,) or (N, k) float64, NaN before the first value or past the timeout.
-    """
-    q = np.asarray(stamp_ns, dtype=np.int64)
-    vs = np.asarray(value_stamp_ns, dtype=np.int64)
-    v = np.asarray(values, dtype=np.float64)
-    out = np.full((q.shape[0],) + v.shape[1:], np.nan)
-    if vs.size == 0:
-        return out
-    i = np.searchsorted(vs, q, side='right') - 1
-    ok = i >= 0
-    if math.isfinite(timeout_s):
-        age = (q - vs[np.maximum(i, 0)]) * 1e-9
-        ok &= age <= timeout_s
-    out[ok] = v[i[ok]]
-    return out
+def _orientation_of(chunk: ImuArrays, mounting) -> np.ndarray | None:
+    """Orientation per message as the node takes it (:func:`inputs.orientation_rows`)."""
+    cov = chunk.orientation_covariance
+    return orientation_rows(chunk.orientation, None if cov is None else cov[:, 0], mounting)
 
 
-def _orientation_of(chunk: ImuArrays, mounting) -> np.ndarray:
-    """Orientation per message as the node takes it (``conversions.orientation_into``)."""
-    q = chunk.orientation
-    n2 = np.einsum('ij,ij->i', q, q)
-    has = (n2 > 0.25) & (n2 < 4.0)
-    if chunk.orientation_covariance is not None:
-        has &= chunk.orientation_covariance[:, 0] != -1.0
-    if np.all(has):
-        return q
-    fill = (np.asarray(mounting, dtype=np.float64) if mounting is not None
-            else np.full(4, np.nan))
-    return np.where(has[:, None], q, fill[None, :])
+def _epoch_pieces(chunks, jump_threshold_s: float):
+    """Split a log-time-ordered Imu stream at its clock jumps (as the node's TimeBase sees
+    them in arrival order): yields (epoch, piece) so that no re-sort crosses a jump."""
+    tb = TimeBase(jump_threshold_s)
+    for ch in chunks:
+        if len(ch) == 0:
+            continue
+        _, _, ep = tb.map(stamps_s(ch.stamp_ns))
+        if ep[0] == ep[-1]:
+            yield int(ep[0]), ch
+            continue
+        cuts = [0, *(np.flatnonzero(np.diff(ep)) + 1).tolist(), len(ch)]
+        for a, b in zip(cuts[:-1], cuts[1:], strict=False):
+            yield int(ep[a]), _take(ch, slice(a, b))
+
+
+def _epoch_ordered(chunks, jump_threshold_s: float, reorder_window: int, batch: int):
+    """:func:`stamp_ordered` within each clock epoch of the stream."""
+    import itertools
+
+    for _, group in itertools.groupby(_epoch_pieces(chunks, jump_threshold_s),
+                                      key=lambda p: p[0]):
+        yield from stamp_ordered((piece for _, piece in group), reorder_window, batch)
 
 
 # ------------------------------------------------------------------------------ replay
@@ -298,22 +280,21 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                            + ', '.join(f'{t} ({m})' for t, m in sorted(topics.items())))
     notes: list[str] = []
     uses_temp = any(i in cfg.inputs for i in ('temperature', 'temperature_rate'))
-    temp_st = np.zeros(0, dtype=np.int64)
-    temp_val = np.zeros(0)
+    jump_s = float(pf.node_value('time_jump_threshold_s'))
+    # side inputs held as the node holds them (read whole, in log-time = arrival order)
+    held_temp = HeldInput(1, float(pf.node_value('temperature_timeout_s')), jump_s)
     if temperature_topic:
         if temperature_topic in topics:
             tb = read_bag(in_path, [temperature_topic]).temperature.get(temperature_topic)
             if tb is None:
                 raise BagReadError(f'{in_path}: topic {temperature_topic!r} is '
                                    f'{topics[temperature_topic]}, not sensor_msgs/Temperature')
-            order = np.argsort(tb.stamp_ns, kind='stable')
-            temp_st, temp_val = tb.stamp_ns[order], tb.value[order]
+            held_temp.extend(tb.stamp_ns, tb.value)
         elif uses_temp:
             notes.append(f'no temperature topic {temperature_topic!r} in the bag: the '
                          'temperature inputs see NaN (held at mid-range)')
-    temp_timeout = float(pf.node_value('temperature_timeout_s'))
     ref_topic = pf.node_value('reference_topic') or ''
-    ref_st = ref_val = None
+    held_ref = None
     if ref_topic:
         if ref_topic not in topics:
             raise BagReadError(f'{in_path}: reference_topic {ref_topic!r} not in the bag')
@@ -321,17 +302,16 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
         if rv is None:
             raise BagReadError(f'{in_path}: reference_topic {ref_topic!r} is '
                                f'{topics[ref_topic]}, not a rate type')
-        order = np.argsort(rv.stamp_ns, kind='stable')
-        ref_st, ref_val = rv.stamp_ns[order], rv.xyz[order]
+        held_ref = HeldInput(3, float(pf.node_value('reference_timeout_s')), jump_s)
+        held_ref.extend(rv.stamp_ns, rv.xyz)
     if pf.node_value('stationary_topic'):
         notes.append('stationary_topic (std_msgs/Bool) is not read by replay: the '
                      "compensator's own detector decides")
-    ref_timeout = float(pf.node_value('reference_timeout_s'))
     mounting = pf.node_value('mounting')
+    timebase = TimeBase(jump_s, float(pf.node_value('gap_factor')))
+    events = dict.fromkeys(EVENTS, 0)
 
     comp = compensator if compensator is not None else Compensator(cfg)
-    # orientation is only used for Earth-rate removal, i.e. when a latitude is set
-    need_quat = math.isfinite(comp.config.latitude_deg)
     writer = None
     if out_path is not None:
         from fog_drift_compensator.io.writer import McapWriter
@@ -346,21 +326,21 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
     q_first = None
     t0 = time.perf_counter()
     try:
-        for ch in stamp_ordered(iter_imu_chunks(in_path, imu_topic, chunk_size),
-                                reorder_window, chunk_size):
+        for ch in _epoch_ordered(iter_imu_chunks(in_path, imu_topic, chunk_size), jump_s,
+                                 reorder_window, chunk_size):
             n = len(ch)
-            if n_in == 0:
-                q = _orientation_of(_take(ch, slice(0, 1)), mounting)[0]
-                q_first = q if np.all(np.isfinite(q)) else None
+            quat = _orientation_of(ch, mounting)
+            if n_in == 0 and quat is not None:
+                q_first = quat[0] if np.all(np.isfinite(quat[0])) else None
             n_in += n
             st = ch.stamp_ns
-            t_s = st * 1e-9
-            temp = hold_last(st, temp_st, temp_val, temp_timeout) if temperature_topic else None
-            ref = None if ref_st is None else hold_last(st, ref_st, ref_val, ref_timeout)
+            t_s, codes, epochs = timebase.map(stamps_s(st))
+            for c, k in zip(*np.unique(codes[codes > 0], return_counts=True), strict=True):
+                events[EVENTS[int(c) - 1]] += int(k)
+            temp = held_temp.lookup(st, epochs)[:, 0] if temperature_topic else None
+            ref = None if held_ref is None else held_ref.lookup(st, epochs)
             res = comp.process(t_s, ch.angular_velocity, accel_mps2=ch.linear_acceleration,
-                               temperature_degC=temp,
-                               orientation_xyzw=(_orientation_of(ch, mounting) if need_quat
-                                                 else None),
+                               temperature_degC=temp, orientation_xyzw=quat,
                                reference_radps=ref)
             v = res.valid
             allv = bool(v.all())
@@ -407,6 +387,11 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
         progress.close()
     if n_in == 0:
         raise BagReadError(f'{in_path}: topic {imu_topic!r} has no messages')
+    if events[EVENT_JUMP_BACKWARDS]:
+        notes.append(f'{events[EVENT_JUMP_BACKWARDS]} clock jump(s) back (bag loop or clock '
+                     'reset): the time base went on, the model was kept')
+    if events[EVENT_GAP]:
+        notes.append(f'{events[EVENT_GAP]} gap(s) in the Imu stamps')
     series = None
     if collect:
         series = {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in keep.items()}

@@ -55,6 +55,7 @@ from fog_drift_compensator.compensator import (
     CompensatorConfig,
 )
 from fog_drift_compensator.errors import ConfigError, FogDriftError, StateFileError
+from fog_drift_compensator.inputs import EVENTS, HeldInput, TimeBase
 from fog_drift_compensator.ros import conversions as conv
 from fog_drift_compensator.ros import params as P
 
@@ -100,8 +101,8 @@ class FogDriftCompensatorNode(Node):
         self._read_node_params()
         self._warm_up()
 
-        self._timebase = conv.TimeBase(self._jump_threshold_s, self._gap_factor)
-        self._events = dict.fromkeys(conv.EVENTS, 0)
+        self._timebase = TimeBase(self._jump_threshold_s, self._gap_factor)
+        self._events = dict.fromkeys(EVENTS, 0)
         self._events.update(non_finite_output=0, state_file_errors=0, core_errors=0)
         self._core_errors_at_last_diag = 0
         self._published = 0
@@ -117,20 +118,24 @@ class FogDriftCompensatorNode(Node):
         m = self._max_batch
         self._batch: list = []
         self._largest_batch = 0
-        self._t = np.zeros(m)
+        self._t_raw = np.zeros(m)
+        self._t_ns = np.zeros(m, dtype=np.int64)
         self._gyro = np.zeros((m, 3))
         self._accel = np.zeros((m, 3))
         self._quat = np.zeros((m, 4))
         self._temp = np.full(m, np.nan)
         self._ref = np.full((m, 3), np.nan)
         self._stat = np.zeros(m, dtype=bool)
-        self._temp_value = math.nan
-        self._temp_stamp = -math.inf
-        self._ref_value = (math.nan, math.nan, math.nan)
-        self._ref_stamp = -math.inf
-        self._stat_value = False
-        self._stat_imu_time = -math.inf
-        self._last_imu_stamp = -math.inf
+        self._stat_f = np.zeros((m, 1))
+        # Side inputs, held per Imu sample by stamp (the core's rule, shared with replay).
+        self._held_temp = HeldInput(1, self._temperature_timeout_s, self._jump_threshold_s)
+        self._held_ref = HeldInput(3, self._reference_timeout_s, self._jump_threshold_s)
+        # std_msgs/Bool has no stamp: a flag is stamped with the last Imu stamp at arrival
+        self._held_stat = HeldInput(
+            1, self._stationary_timeout_s, self._jump_threshold_s, own_clock=False
+        )
+        self._last_imu_ns: int | None = None
+        self._last_imu_epoch = 0
         self._offs: list[int] = []
         self._fields: list[tuple] = []
         self._cov = [0.0] * 9
@@ -187,6 +192,7 @@ class FogDriftCompensatorNode(Node):
                 )
                 k += size
         scratch.process(t[k:], gyro[k:], accel_mps2=accel[k:], temperature_degC=temp[k:])
+        TimeBase().map(t[:4])  # the compiled time-base kernel too
         self.get_logger().debug(f'core warmed up in {time.monotonic() - t_start:.2f} s')
 
     # ------------------------------------------------------------------ parameters
@@ -254,14 +260,22 @@ class FogDriftCompensatorNode(Node):
             self._mounting = None if m is None else np.asarray(m, dtype=float).reshape(4)
         if 'reference_timeout_s' in v:
             self._reference_timeout_s = float(v['reference_timeout_s'])
+            if hasattr(self, '_held_ref'):
+                self._held_ref.timeout_s = self._reference_timeout_s
         if 'stationary_timeout_s' in v:
             self._stationary_timeout_s = float(v['stationary_timeout_s'])
+            if hasattr(self, '_held_stat'):
+                self._held_stat.timeout_s = self._stationary_timeout_s
         if 'temperature_timeout_s' in v:
             self._temperature_timeout_s = float(v['temperature_timeout_s'])
+            if hasattr(self, '_held_temp'):
+                self._held_temp.timeout_s = self._temperature_timeout_s
         if 'time_jump_threshold_s' in v:
             self._jump_threshold_s = float(v['time_jump_threshold_s'])
             if hasattr(self, '_timebase'):
                 self._timebase.jump_threshold_s = self._jump_threshold_s
+                for held in (self._held_temp, self._held_ref, self._held_stat):
+                    held.jump_threshold_s = self._jump_threshold_s
         if 'gap_factor' in v:
             self._gap_factor = float(v['gap_factor'])
             if hasattr(self, '_timebase'):
@@ -353,23 +367,31 @@ class FogDriftCompensatorNode(Node):
         self.create_service(Trigger, '~/save_state', self._srv_save_state)
 
     # ------------------------------------------------------------------ inputs
+    # Side inputs are held by header stamp (``inputs.HeldInput``): each Imu sample gets the
+    # last value stamped at or before it, within the timeout, from the same clock epoch.
     def _on_temperature(self, msg: Temperature) -> None:
-        self._temp_value = msg.temperature
-        self._temp_stamp = conv.stamp_to_s(msg.header.stamp)
+        self._held_temp.add(
+            conv.stamp_to_ns(msg.header.stamp), msg.temperature, self._last_imu_epoch
+        )
 
     def _on_twist(self, msg: TwistStamped) -> None:
         a = msg.twist.angular
-        self._ref_value = (a.x, a.y, a.z)
-        self._ref_stamp = conv.stamp_to_s(msg.header.stamp)
+        self._held_ref.add(
+            conv.stamp_to_ns(msg.header.stamp), (a.x, a.y, a.z), self._last_imu_epoch
+        )
 
     def _on_odometry(self, msg: Odometry) -> None:
         a = msg.twist.twist.angular
-        self._ref_value = (a.x, a.y, a.z)
-        self._ref_stamp = conv.stamp_to_s(msg.header.stamp)
+        self._held_ref.add(
+            conv.stamp_to_ns(msg.header.stamp), (a.x, a.y, a.z), self._last_imu_epoch
+        )
 
     def _on_stationary(self, msg: Bool) -> None:
-        self._stat_value = bool(msg.data)
-        self._stat_imu_time = self._last_imu_stamp  # Bool has no stamp: age in IMU time
+        # Bool has no stamp: stamped with the last Imu stamp, so it ages in Imu time
+        if self._last_imu_ns is not None:
+            self._held_stat.add(
+                self._last_imu_ns, 1.0 if msg.data else 0.0, self._last_imu_epoch
+            )
 
     def _on_imu(self, raw: bytes) -> None:
         """Hot path: this Imu plus any already queued behind it, one core call, outputs.
@@ -401,8 +423,8 @@ class FogDriftCompensatorNode(Node):
         self._last_input_wall = time.monotonic()
         if n > self._largest_batch:
             self._largest_batch = n
-        tb = self._timebase
-        t, g, a, q = self._t, self._gyro, self._accel, self._quat
+        t_raw, t_ns = self._t_raw, self._t_ns
+        g, a, q = self._gyro, self._accel, self._quat
         temp = self._temp if self._temperature_topic else None
         ref = self._ref if self._reference_topic else None
         stat = self._stat if self._stationary_topic else None
@@ -424,12 +446,8 @@ class FogDriftCompensatorNode(Node):
             sec, nsec, d = conv.imu_cdr_unpack(raw, off)
             offs.append(off)
             fields.append(d)
-            t_raw = sec + nsec * 1e-9
-            t_core, event = tb.update(t_raw)
-            if event is not None:
-                self._on_stamp_event(event, t_raw)
-            self._last_imu_stamp = t_raw
-            t[k] = t_core
+            t_raw[k] = sec + nsec * 1e-9  # inputs.stamp_s
+            t_ns[k] = sec * 1_000_000_000 + nsec
             g[k, 0] = d[13]
             g[k, 1] = d[14]
             g[k, 2] = d[15]
@@ -447,24 +465,31 @@ class FogDriftCompensatorNode(Node):
                 any_quat = True
             else:
                 q[k] = math.nan
-            if temp is not None:
-                fresh = abs(t_raw - self._temp_stamp) <= self._temperature_timeout_s
-                temp[k] = self._temp_value if fresh else math.nan
-            if ref is not None:
-                if abs(t_raw - self._ref_stamp) <= self._reference_timeout_s:
-                    ref[k, 0], ref[k, 1], ref[k, 2] = self._ref_value
-                else:
-                    ref[k, 0] = ref[k, 1] = ref[k, 2] = math.nan
-            if stat is not None:
-                stat[k] = self._stat_value and (
-                    t_raw - self._stat_imu_time <= self._stationary_timeout_s
-                )
+        # time base (clock jumps, gaps, rate changes) and the held side inputs
+        t, codes, epochs = self._timebase.map(t_raw[:n])
+        if codes.any():
+            for k in np.flatnonzero(codes):
+                self._on_stamp_event(EVENTS[codes[k] - 1], float(t_raw[k]))
+        ns = t_ns[:n]
+        epoch = int(epochs[-1])
+        t_top = int(ns[epochs == epoch].max())
+        if temp is not None:
+            self._held_temp.lookup(ns, epochs, out=temp[:n])
+            self._held_temp.prune(t_top, epoch)
+        if ref is not None:
+            self._held_ref.lookup(ns, epochs, out=ref[:n])
+            self._held_ref.prune(t_top, epoch)
+        if stat is not None:
+            stat[:n] = self._held_stat.lookup(ns, epochs, out=self._stat_f[:n])[:, 0] == 1.0
+            self._held_stat.prune(t_top, epoch)
+        self._last_imu_ns = int(ns[-1])
+        self._last_imu_epoch = epoch
         if self._frame_id is None:
             self._frame_id = conv.imu_cdr_frame_id(batch[0])
 
         try:
             res = self._comp.process(
-                t[:n],
+                t,
                 g[:n],
                 accel_mps2=a[:n],
                 temperature_degC=None if temp is None else temp[:n],
