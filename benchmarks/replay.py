@@ -39,9 +39,9 @@ from fog_drift_compensator import compensator as comp_mod
 from fog_drift_compensator.commands.demo import simulate_recording
 from fog_drift_compensator.compensator import Compensator
 from fog_drift_compensator.io.reader import iter_imu_chunks
+from fog_drift_compensator.io.reorder import stamp_ordered
 from fog_drift_compensator.io.types import ImuArrays, Vector3Arrays
 from fog_drift_compensator.io.writer import McapWriter
-from fog_drift_compensator.replay import stamp_ordered
 
 CHUNK = 1 << 16
 

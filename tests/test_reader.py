@@ -716,3 +716,62 @@ def test_ros1_vectorised_without_per_message_deserialiser(tmp_path, rng, monkeyp
 
     monkeypatch.setattr(AnyReader, 'deserialize', no_deserialize)
     check_contents(read_bag(bag), data)
+
+
+# ------------------------------------------------------------------------------------------
+# Package structure: io/ is a DAG of modules
+# ------------------------------------------------------------------------------------------
+
+
+def _module_imports(path):
+    """Project modules a source file imports (module level and inside functions)."""
+    import ast
+
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            out.add(node.module)
+            out.update(f'{node.module}.{a.name}' for a in node.names)
+        elif isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+    return {m for m in out if m.startswith('fog_drift_compensator.')}
+
+
+def test_io_has_no_import_cycle():
+    from pathlib import Path
+
+    import fog_drift_compensator.io as io_pkg
+
+    root = Path(io_pkg.__file__).parent
+    mods = {f'fog_drift_compensator.io.{p.stem}': p for p in root.glob('*.py')
+            if p.stem != '__init__'}
+    graph = {m: _module_imports(p) & set(mods) for m, p in mods.items()}
+    state: dict[str, int] = {}
+
+    def visit(m, stack):
+        state[m] = 1
+        for n in graph[m]:
+            assert state.get(n) != 1, f'import cycle: {" -> ".join(stack + [m, n])}'
+            if n not in state:
+                visit(n, stack + [m])
+        state[m] = 2
+
+    for m in mods:
+        if m not in state:
+            visit(m, [])
+    assert len(mods) >= 10  # the reader is split along its seams
+    # the reader keeps its public names
+    for name in ('SUPPORTED_TYPES', 'iter_imu_chunks', 'list_topics', 'message_count',
+                 'normalize_msgtype', 'read_bag', 'read_metadata'):
+        assert hasattr(reader, name)
+
+
+def test_play_command_and_ros_player_do_not_import_each_other():
+    from pathlib import Path
+
+    import fog_drift_compensator as pkg
+
+    root = Path(pkg.__file__).parent
+    assert 'fog_drift_compensator.commands.play' not in _module_imports(root / 'ros/player.py')
+    assert not any(m.startswith('fog_drift_compensator.commands')
+                   for m in _module_imports(root / 'io/rawbag.py'))

@@ -8,7 +8,7 @@ __all__ = ['BackgroundWriter']
 
 
 class BackgroundWriter:
-    """Run the output writer's calls in one worker thread, overlapping them with the
+    """Run the output writer's calls in one background thread, overlapping them with the
     compensator (the writer packs records with numpy and compresses in its own pool, both
     mostly outside the GIL). At most ``depth`` batches wait; the first error is re-raised
     in the caller at the next submit or at close."""

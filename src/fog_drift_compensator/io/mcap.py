@@ -142,7 +142,7 @@ def _load_chunk(
 ) -> tuple[bytes, np.ndarray]:
     """Read (``os.pread``, thread-safe), decompress and CRC-check one chunk.
 
-    Runs in worker threads: zstandard, lz4 and zlib release the GIL on large buffers, so
+    Runs in pool threads: zstandard, lz4 and zlib release the GIL on large buffers, so
     chunks are decompressed in parallel with the decoding of earlier ones.
     """
     blob = os.pread(fd, chunk.length + chunk.mi_length, chunk.offset)

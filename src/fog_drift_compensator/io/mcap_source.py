@@ -48,7 +48,7 @@ def _mcap_topic_channels(index: _McapIndex, topic: str) -> tuple[str, list[int]]
 def _prefetch(
     fn: Callable[[Any], Any], items: list[Any], depth: int, workers: int = 2
 ) -> Iterator[Any]:
-    """``fn(item)`` for each item, computed ``depth`` ahead in two worker threads."""
+    """``fn(item)`` for each item, computed ``depth`` ahead in a thread pool."""
     from collections import deque
     from concurrent.futures import ThreadPoolExecutor
 

@@ -256,7 +256,7 @@ class McapWriter:
 
     def _write_chunk(self, cid: int, records: bytes, rec_offsets: np.ndarray,
                      times: np.ndarray) -> None:
-        """Queue one chunk of channel ``cid``; compression and CRC run in a worker thread."""
+        """Queue one chunk of channel ``cid``; compression and CRC run in the thread pool."""
         job = self._pool.submit(self._compress, records)
         self._jobs.append((cid, len(records), rec_offsets, times, job))
         if len(self._jobs) > self._max_jobs:

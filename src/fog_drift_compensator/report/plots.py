@@ -1,4 +1,4 @@
-"""Shared figure helpers: headless matplotlib, atomic PNG output, the axis colours."""
+"""Shared figure code: headless matplotlib, atomic PNG output, the axis colours."""
 
 from __future__ import annotations
 
