@@ -302,6 +302,32 @@ def test_strapdown_heading_error():
         np.testing.assert_allclose(h[-1], np.rad2deg(1e-3 * 9.99), rtol=1e-9)
 
 
+def test_write_report_strict_json_atomic_files(tmp_path):
+    """report/replay.py writes strict JSON (non-finite -> null) and the PNGs, no temp files."""
+    from fog_drift_compensator import replay
+    from fog_drift_compensator.report import replay as report
+
+    assert replay.write_report is report.write_report  # replay.py re-exports the report
+    t = np.linspace(0.0, 10.0, 50)
+    rep = {
+        'rate_hz': float('nan'),
+        'allan': {'of': 'measured', 'tau_s': [0.1, 1.0],
+                  'raw_adev_dph': [[1.0, 2.0, 3.0], [0.5, 1.0, 1.5]],
+                  'corrected_adev_dph': [[0.9, 1.8, 2.7], [0.4, np.float64('inf'), 1.2]]},
+        'heading_error': {'t_s': t.tolist(), 'raw_deg': t.tolist(), 'corrected_deg': t.tolist()},
+        '_plot': {'t_s': t, 'gyro': np.zeros((50, 3)), 'target': np.full((50, 3), np.nan),
+                  'drift': np.zeros((50, 3)), 'truth_drift': None},
+    }
+    files = report.write_report(rep, tmp_path / 'rep')
+    names = sorted(p.name for p in (tmp_path / 'rep').iterdir())
+    assert names == ['allan.png', 'heading_error.png', 'identification.png', 'report.json']
+    assert sorted(f.name for f in files) == names
+    text = (tmp_path / 'rep' / 'report.json').read_text()
+    assert 'NaN' not in text and 'Infinity' not in text and '_plot' not in text
+    body = json.loads(text)
+    assert body['rate_hz'] is None and body['allan']['corrected_adev_dph'][1][1] is None
+
+
 def test_stream_equals_read_bag_multi_topic(small_bag):
     """The streamed Imu topic of a multi-topic bag is complete and equals read_bag's."""
     from fog_drift_compensator.io.reader import iter_imu_chunks
