@@ -14,6 +14,7 @@ omega_s = R(q)^T omega_enu.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 #: Earth rotation rate Omega_ie, deg/h (PHYSICS.md) and rad/s.
 EARTH_RATE_DPH = 15.041067
@@ -39,7 +40,7 @@ def hamilton_product(ax, ay, az, aw, bx, by, bz, bw):
             aw * bw - ax * bx - ay * by - az * bz)
 
 
-def quat_multiply(a_xyzw, b_xyzw) -> np.ndarray:
+def quat_multiply(a_xyzw: ArrayLike, b_xyzw: ArrayLike) -> np.ndarray:
     """Hamilton product a (x) b of [x, y, z, w] quaternions, (..., 4), broadcast.
 
     Same convention as ``scipy.spatial.transform.Rotation``: ``R(a (x) b) = R(a) R(b)``.
@@ -50,33 +51,33 @@ def quat_multiply(a_xyzw, b_xyzw) -> np.ndarray:
                                      b[..., 0], b[..., 1], b[..., 2], b[..., 3]), axis=-1)
 
 
-def quat_conjugate(q_xyzw) -> np.ndarray:
+def quat_conjugate(q_xyzw: ArrayLike) -> np.ndarray:
     """Conjugate [-x, -y, -z, w] (the inverse of a unit quaternion), (..., 4)."""
     q = np.array(q_xyzw, dtype=np.float64)
     q[..., :3] *= -1.0
     return q
 
 
-def quat_normalize(q_xyzw) -> np.ndarray:
+def quat_normalize(q_xyzw: ArrayLike) -> np.ndarray:
     """Unit quaternions (..., 4); a zero or non-finite quaternion gives NaN."""
     q = np.asarray(q_xyzw, dtype=np.float64)
     with np.errstate(invalid='ignore', divide='ignore'):
         return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
-def wxyz_to_xyzw(q_wxyz) -> np.ndarray:
+def wxyz_to_xyzw(q_wxyz: ArrayLike) -> np.ndarray:
     """Scalar-first [w, x, y, z] (e.g. optical tracking, BROAD) -> message order [x, y, z, w]."""
     q = np.asarray(q_wxyz, dtype=np.float64)
     return q[..., [1, 2, 3, 0]]
 
 
-def xyzw_to_wxyz(q_xyzw) -> np.ndarray:
+def xyzw_to_wxyz(q_xyzw: ArrayLike) -> np.ndarray:
     """Message order [x, y, z, w] -> scalar-first [w, x, y, z]."""
     q = np.asarray(q_xyzw, dtype=np.float64)
     return q[..., [3, 0, 1, 2]]
 
 
-def quat_to_matrix(q_xyzw) -> np.ndarray:
+def quat_to_matrix(q_xyzw: ArrayLike) -> np.ndarray:
     """(..., 3, 3) rotation matrices R(q) of quaternions [x, y, z, w] (sensor -> ENU).
 
     The quaternion is normalised first (a zero or non-finite one gives NaN); equal to
@@ -99,7 +100,7 @@ def quat_to_matrix(q_xyzw) -> np.ndarray:
     return r
 
 
-def rotation_vector_to_quat(rotvec) -> np.ndarray:
+def rotation_vector_to_quat(rotvec: ArrayLike) -> np.ndarray:
     """exp(theta / 2): quaternion [x, y, z, w] of rotation vectors (..., 3), rad.
 
     ``sin(|theta|/2)/|theta|`` takes its limit 1/2 below 1e-12 rad (as the strapdown
@@ -113,7 +114,7 @@ def rotation_vector_to_quat(rotvec) -> np.ndarray:
     return np.concatenate([v * f, c], axis=-1)
 
 
-def yaw_twist_deg(q_xyzw) -> np.ndarray:
+def yaw_twist_deg(q_xyzw: ArrayLike) -> np.ndarray:
     """Twist about the navigation z axis (vertical) of quaternions [x, y, z, w]:
     2 atan2(q_z, q_w), wrapped to [-180, 180) deg (the sign of q does not matter)."""
     q = np.asarray(q_xyzw, dtype=np.float64)
@@ -121,7 +122,7 @@ def yaw_twist_deg(q_xyzw) -> np.ndarray:
     return (h + 180.0) % 360.0 - 180.0
 
 
-def rotate_to_sensor(q_xyzw, v_enu) -> np.ndarray:
+def rotate_to_sensor(q_xyzw: ArrayLike, v_enu: ArrayLike) -> np.ndarray:
     """Express ENU vectors in the sensor frame: R(q)^T v, q sensor->ENU [x, y, z, w].
 
     q_xyzw : (N, 4) or (4,), v_enu : (N, 3) or (3,). Quaternions are normalised; a zero or
@@ -150,7 +151,7 @@ def earth_rate_enu(latitude_deg: float) -> np.ndarray:
     return EARTH_RATE_RADPS * np.array([0.0, np.cos(lat), np.sin(lat)])
 
 
-def earth_rate_sensor(q_xyzw, latitude_deg: float) -> np.ndarray:
+def earth_rate_sensor(q_xyzw: ArrayLike, latitude_deg: float) -> np.ndarray:
     """Earth rate sensed on the sensor axes, rad/s, (N, 3)."""
     q = np.atleast_2d(np.asarray(q_xyzw, dtype=np.float64))
     return rotate_to_sensor(q, np.broadcast_to(earth_rate_enu(latitude_deg), (q.shape[0], 3)))

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from numpy.typing import ArrayLike
 
 from fog_drift_compensator.frames import (
     hamilton_product,
@@ -45,7 +46,7 @@ def _strapdown(q0, w, dt):  # pragma: no cover - compiled
     return q
 
 
-def strapdown(q0_xyzw, rate_radps, dt_s) -> np.ndarray:
+def strapdown(q0_xyzw: ArrayLike, rate_radps: ArrayLike, dt_s: ArrayLike) -> np.ndarray:
     """Gyro-only attitude integration q(k) = q(k-1) (x) exp(omega(k) dt(k) / 2).
 
     Parameters
@@ -63,13 +64,13 @@ def strapdown(q0_xyzw, rate_radps, dt_s) -> np.ndarray:
                       np.ascontiguousarray(dt_s, dtype=np.float64))
 
 
-def heading_error_deg(q_est_xyzw, q_true_xyzw) -> np.ndarray:
+def heading_error_deg(q_est_xyzw: ArrayLike, q_true_xyzw: ArrayLike) -> np.ndarray:
     """Heading error: the twist about the vertical (navigation z) of the error rotation
     q_est (x) q_true^-1, 2 atan2(q_z, q_w), wrapped to [-180, 180) deg."""
     return yaw_twist_deg(quat_multiply(q_est_xyzw, quat_conjugate(q_true_xyzw)))
 
 
-def rms(x, axis: int = 0) -> np.ndarray:
+def rms(x: ArrayLike, axis: int = 0) -> np.ndarray:
     """Root mean square along ``axis``."""
     return np.sqrt(np.mean(np.square(x), axis=axis))
 

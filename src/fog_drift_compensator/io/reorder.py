@@ -15,7 +15,7 @@ from fog_drift_compensator.io.types import ImuArrays
 __all__ = ['concat_imu', 'stamp_ordered', 'take_imu']
 
 
-def take_imu(chunk: ImuArrays, sel) -> ImuArrays:
+def take_imu(chunk: ImuArrays, sel: np.ndarray | slice) -> ImuArrays:
     """Rows ``sel`` (index array, mask or slice) of every array of ``chunk``."""
     def t(a):
         return None if a is None else a[sel]

@@ -35,7 +35,8 @@ TRUTH_DRIFT_TOPIC = '/truth/drift'
 DPI = 110
 
 
-def build_report(result: ReplayResult, in_path, truth: dict | None = None) -> dict:
+def build_report(result: ReplayResult, in_path: str | os.PathLike[str],
+                 truth: dict | None = None) -> dict:
     """Report dict (units in every key) from a ``collect=True`` replay.
 
     Identification error (seed paper section 5): d = the compensator's own training target
@@ -145,6 +146,7 @@ def build_report(result: ReplayResult, in_path, truth: dict | None = None) -> di
             h_raw = heading_error_deg(strapdown(q0, gyro, dts), q_true)
             h_cor = heading_error_deg(strapdown(q0, corr, dts), q_true)
         else:
+            assert truth_drift is not None  # (the enclosing test)
             how = 'integral of the z-axis drift error (z vertical, small angles)'
             h_raw = np.rad2deg(np.cumsum(truth_drift[:, 2] * dts))
             h_cor = np.rad2deg(np.cumsum((truth_drift[:, 2] - drift[:, 2]) * dts))
@@ -162,7 +164,7 @@ def build_report(result: ReplayResult, in_path, truth: dict | None = None) -> di
     return rep
 
 
-def read_truth(in_path, stamp_ns, topics: dict) -> dict:
+def read_truth(in_path: str | os.PathLike[str], stamp_ns: np.ndarray, topics: dict) -> dict:
     """Truth rate / drift topics interpolated onto the Imu stamps (linear), when present."""
     from fog_drift_compensator.io.reader import read_bag
 
