@@ -1,1 +1,2 @@
-"""analysis subpackage."""
+"""The analysis layer: ``allan`` (Allan deviation, IEEE 952 fit, Kalibr), ``psd`` (Welch PSD,
+spectral lines), ``attitude`` (strapdown, heading error)."""
