@@ -62,3 +62,11 @@ def test_to_json_safe_and_write_json(tmp_path):
     text = path.read_text()
     assert 'NaN' not in text and 'Infinity' not in text and text.endswith('\n')
     assert json.loads(text) == safe
+
+
+def test_to_plain_keeps_non_finite_for_yaml():
+    from fog_drift_compensator.fileio import to_plain
+
+    out = to_plain({'a': (np.float64(np.nan), np.int64(2)), 'b': np.array([1.5, np.inf])})
+    assert math.isnan(out['a'][0]) and out['a'][1] == 2 and type(out['a'][1]) is int
+    assert out['b'] == [1.5, math.inf] and type(out['b']) is list

@@ -28,6 +28,7 @@ __all__ = [
     'atomic_write_bytes',
     'atomic_write_text',
     'to_json_safe',
+    'to_plain',
     'umask_mode',
     'write_json',
 ]
@@ -89,29 +90,37 @@ def atomic_write_text(path: str | os.PathLike[str], text: str, what: str = 'outp
     return atomic_write_bytes(path, text.encode('utf-8'), what)
 
 
-def to_json_safe(obj: Any) -> Any:
-    """``obj`` with every value strict-JSON serialisable.
+def to_plain(obj: Any, nonfinite_as_none: bool = False) -> Any:
+    """``obj`` as plain Python: numpy scalars become ``int`` / ``float`` / ``bool``; numpy
+    arrays, tuples and lists become lists; dict keys become ``str``; with
+    ``nonfinite_as_none`` NaN and ±inf become None. Other values are returned unchanged.
 
-    Non-finite floats (NaN, ±inf) become None; numpy scalars become Python ``int`` /
-    ``float`` / ``bool``; numpy arrays, tuples and lists become lists; dict keys become
-    ``str``. Other values are returned unchanged.
+    Plain data is what YAML (``yaml.safe_dump``; NaN stays ``.nan``) and JSON need.
     """
     if isinstance(obj, bool | np.bool_):
         return bool(obj)
     if isinstance(obj, float | np.floating):
         v = float(obj)
-        return v if math.isfinite(v) else None
+        return None if nonfinite_as_none and not math.isfinite(v) else v
     if isinstance(obj, int | np.integer):
         return int(obj)
     if isinstance(obj, dict):
-        return {str(k): to_json_safe(v) for k, v in obj.items()}
+        return {str(k): to_plain(v, nonfinite_as_none) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
-        return [to_json_safe(v) for v in obj]
+        return [to_plain(v, nonfinite_as_none) for v in obj]
     if isinstance(obj, np.ndarray):
-        return to_json_safe(obj.tolist())
+        return to_plain(obj.tolist(), nonfinite_as_none)
     if isinstance(obj, np.generic):
-        return to_json_safe(obj.item())
+        return to_plain(obj.item(), nonfinite_as_none)
     return obj
+
+
+def to_json_safe(obj: Any) -> Any:
+    """``obj`` with every value strict-JSON serialisable (RFC 8259: no NaN / Infinity).
+
+    :func:`to_plain` with non-finite floats (NaN, ±inf) as None.
+    """
+    return to_plain(obj, nonfinite_as_none=True)
 
 
 def write_json(path: str | os.PathLike[str], obj: Any, indent: int | None = 1,
