@@ -7,7 +7,7 @@ from numba import njit
 
 
 @njit(cache=True, nogil=True)
-def _lag_recursion_nb(x, a):  # pragma: no cover - compiled
+def _lag_recursion_nb(x: np.ndarray, a: np.ndarray) -> np.ndarray:  # pragma: no cover
     y = np.empty(x.shape[0])
     y[0] = x[0]
     for k in range(1, x.shape[0]):

@@ -29,12 +29,17 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from fog_drift_compensator.errors import ConfigError
 from fog_drift_compensator.frames import AXES, DPH_PER_RADPS, EARTH_RATE_DPH
 from fog_drift_compensator.physics.context import SimContext, quat_to_matrix
+
+#: the random generator of a stochastic effect (Effect.simulate requires one)
+Gen = np.random.Generator
 
 __all__ = ['ALLAN_TERMS', 'BI_FLOOR', 'EFFECTS', 'NOISE_ONLY', 'TRUTH_EFFECTS', 'Effect',
            'Parameter', 'SimContext', 'earth_rate_sensor_dph', 'first_order_lag',
@@ -119,7 +124,7 @@ class Effect:
 
     # -- model --------------------------------------------------------------------------
     def simulate(self, ctx: SimContext, params: dict, rng: np.random.Generator | None = None,
-                 axis: str | None = None, **kwargs) -> np.ndarray:
+                 axis: str | None = None, **kwargs: Any) -> np.ndarray:
         """(N,) contribution of this effect to the measured rate of ``axis``, deg/h."""
         p = self.resolve(params)
         if self.kind == 'stochastic' and rng is None:
@@ -151,13 +156,13 @@ class Effect:
         p = self.resolve(params)
         return np.asarray(_COEFS[self.id](p), dtype=np.float64)
 
-    def params_from_coefs(self, coefs, nonlinear: dict | None = None) -> dict:
+    def params_from_coefs(self, coefs: ArrayLike, nonlinear: dict | None = None) -> dict:
         """PHYSICS.md parameters from fitted coefficients (inverse of :meth:`coefs`)."""
         out = dict(nonlinear or {})
         out.update(_FROM_COEFS[self.id](np.asarray(coefs, dtype=np.float64).reshape(-1)))
         return out
 
-    def avar(self, tau_s, params: dict) -> np.ndarray:
+    def avar(self, tau_s: ArrayLike, params: dict) -> np.ndarray:
         """Theoretical Allan variance of this effect, (deg/h)^2, at ``tau_s``."""
         if self._avar is None:
             raise ConfigError(f'{self.id} has no Allan-variance model')
@@ -240,7 +245,7 @@ def _dt(ctx: SimContext) -> float:
     return 1.0 / ctx.rate_hz
 
 
-def _white(rng, n):
+def _white(rng: np.random.Generator, n: int) -> np.ndarray:
     return rng.standard_normal(n)
 
 
@@ -278,42 +283,42 @@ def flicker_noise(n: int, rng: np.random.Generator) -> np.ndarray:
 # the effects: simulate / regressor / coefs / avar
 
 
-def _const_sim(ctx, p, rng, axis):
+def _const_sim(ctx: SimContext, p: dict, rng: object, axis: str | None) -> np.ndarray:
     return np.full(len(ctx), p['bias_dph'])
 
 
-def _arw_sim(ctx, p, rng, axis):
+def _arw_sim(ctx: SimContext, p: dict, rng: Gen, axis: str | None) -> np.ndarray:
     # σ per sample = 60·N·√fs deg/h (PHYSICS.md)
     return 60.0 * p['arw_deg_rt_h'] * np.sqrt(ctx.rate_hz) * _white(rng, len(ctx))
 
 
-def _arw_avar(tau, p):
+def _arw_avar(tau: np.ndarray, p: dict) -> np.ndarray:
     return (60.0 * p['arw_deg_rt_h']) ** 2 / tau  # N²/τ, N in deg/h·√s
 
 
-def _bi_sim(ctx, p, rng, axis):
+def _bi_sim(ctx: SimContext, p: dict, rng: Gen, axis: str | None) -> np.ndarray:
     return p['bi_dph'] * flicker_noise(len(ctx), rng)
 
 
-def _bi_avar(tau, p):
+def _bi_avar(tau: np.ndarray, p: dict) -> np.ndarray:
     return np.full_like(tau, 2.0 * np.log(2.0) / np.pi * p['bi_dph'] ** 2)
 
 
-def _rrw_sim(ctx, p, rng, axis):
+def _rrw_sim(ctx: SimContext, p: dict, rng: Gen, axis: str | None) -> np.ndarray:
     k_s = p['rrw_dph_rt_h'] / 60.0  # (deg/h)/√s
     steps = k_s * np.sqrt(_dt(ctx)) * _white(rng, len(ctx))
     return np.cumsum(steps)
 
 
-def _rrw_avar(tau, p):
+def _rrw_avar(tau: np.ndarray, p: dict) -> np.ndarray:
     return (p['rrw_dph_rt_h'] / 60.0) ** 2 * tau / 3.0
 
 
-def _ramp_reg(ctx, p, axis):
+def _ramp_reg(ctx: SimContext, p: dict, axis: str | None) -> np.ndarray:
     return ctx.t_s / 3600.0
 
 
-def _ramp_avar(tau, p):
+def _ramp_avar(tau: np.ndarray, p: dict) -> np.ndarray:
     return (p['ramp_dph_per_h'] / 3600.0) ** 2 * tau ** 2 / 2.0
 
 
@@ -322,7 +327,8 @@ def q_lattice_urad(q_urad: float) -> float:
     return q_urad * np.sqrt(12.0)
 
 
-def _quant_sim(ctx, p, rng, axis, rate_dph=None):
+def _quant_sim(ctx: SimContext, p: dict, rng: np.random.Generator, axis: str | None,
+               rate_dph: np.ndarray | None = None) -> np.ndarray:
     """Quantize the angle increments of ``rate_dph`` (default: the true rate of ``axis``).
 
     The accumulated angle θ_k = θ₀ + Σ ω dt (random θ₀ ∈ [0, S)) is floored to the lattice
@@ -343,12 +349,12 @@ def _quant_sim(ctx, p, rng, axis, rate_dph=None):
     return dcounts * s_rad * DPH_PER_RADPS / dt - rate_dph
 
 
-def _quant_avar(tau, p):
+def _quant_avar(tau: np.ndarray, p: dict) -> np.ndarray:
     q_dph_s = p['q_urad'] * 1e-6 * DPH_PER_RADPS  # Q in deg/h·s
     return 3.0 * q_dph_s ** 2 / tau ** 2
 
 
-def _gm_sim(ctx, p, rng, axis):
+def _gm_sim(ctx: SimContext, p: dict, rng: Gen, axis: str | None) -> np.ndarray:
     """ḃ = −b/T + w, exact discretisation φ = e^{−dt/T}, stationary start."""
     from scipy.signal import lfilter
 
@@ -360,7 +366,7 @@ def _gm_sim(ctx, p, rng, axis):
     return y
 
 
-def gauss_markov_avar(tau_s, variance: float, tc_s: float) -> np.ndarray:
+def gauss_markov_avar(tau_s: ArrayLike, variance: float, tc_s: float) -> np.ndarray:
     """AVAR of a first-order Gauss-Markov process of variance σ², correlation time T.
 
     σ²(τ) = σ²·(2x − 3 + 4e^{−x} − e^{−2x})/x², x = τ/T, i.e.
@@ -377,15 +383,15 @@ def gauss_markov_avar(tau_s, variance: float, tc_s: float) -> np.ndarray:
     return float(variance) * g
 
 
-def _gm_avar(tau, p):
+def _gm_avar(tau: np.ndarray, p: dict) -> np.ndarray:
     return gauss_markov_avar(tau, p['sigma_dph'] ** 2, p['tau_s'])
 
 
-def _lagged_temp(ctx, p):
+def _lagged_temp(ctx: SimContext, p: dict) -> np.ndarray:
     return first_order_lag(ctx.temperature_degC, ctx.t_s, p.get('lag_s') or 0.0)
 
 
-def _temp_reg(ctx, p, axis):
+def _temp_reg(ctx: SimContext, p: dict, axis: str | None) -> np.ndarray:
     d = _lagged_temp(ctx, p) - p['t_ref_degC']
     return np.column_stack([d, d * d])
 
@@ -401,56 +407,56 @@ def temperature_rate_degC_per_min(ctx: SimContext, lag_s: float = 0.0) -> np.nda
     return np.gradient(temp, ctx.t_s) * 60.0
 
 
-def _shupe_reg(ctx, p, axis):
+def _shupe_reg(ctx: SimContext, p: dict, axis: str | None) -> np.ndarray:
     return temperature_rate_degC_per_min(ctx, p['lag_s'])
 
 
-def _warmup_reg(ctx, p, axis):
+def _warmup_reg(ctx: SimContext, p: dict, axis: str | None) -> np.ndarray:
     return np.exp(-ctx.t_s / p['tau_s'])
 
 
-def _earth_reg(ctx, p, axis):
+def _earth_reg(ctx: SimContext, p: dict, axis: str | None) -> np.ndarray:
     """Columns: north and up Earth-rate components on the axis; coefs Ω·[cos φ, sin φ]/Ω."""
     i = axis_index(axis, 'earth_rate')
     r = ctx.rotation_matrices()
     return EARTH_RATE_DPH * np.column_stack([r[:, 1, i], r[:, 2, i]])
 
 
-def _rate(ctx, axis, effect):
+def _rate(ctx: SimContext, axis: str | None, effect: str) -> np.ndarray:
     return ctx.true_rate_dph[:, axis_index(axis, effect)]
 
 
-def _sf_reg(ctx, p, axis):
+def _sf_reg(ctx: SimContext, p: dict, axis: str | None) -> np.ndarray:
     return _rate(ctx, axis, 'scale_factor') * 1e-6
 
 
-def _asym_reg(ctx, p, axis):
+def _asym_reg(ctx: SimContext, p: dict, axis: str | None) -> np.ndarray:
     return np.abs(_rate(ctx, axis, 'scale_factor_asymmetry')) * 1e-6
 
 
-def _g_reg(ctx, p, axis):
+def _g_reg(ctx: SimContext, p: dict, axis: str | None) -> np.ndarray:
     return ctx.accel_g[:, axis_index(axis, 'g_sensitivity')]
 
 
-def _sin_reg(ctx, p, axis):
+def _sin_reg(ctx: SimContext, p: dict, axis: str | None) -> np.ndarray:
     arg = 2.0 * np.pi * p['frequency_hz'] * ctx.t_s
     return np.column_stack([np.sin(arg), np.cos(arg)])
 
 
-def _sin_avar(tau, p):
+def _sin_avar(tau: np.ndarray, p: dict) -> np.ndarray:
     """A² sin⁴(πfτ)/(πfτ)² (IEEE Std 952 eq. C.14, sinusoidal term)."""
     x = np.pi * p['frequency_hz'] * tau
     return p['amplitude_dph'] ** 2 * np.sin(x) ** 4 / np.maximum(x, 1e-300) ** 2
 
 
-def _mag_reg(ctx, p, axis):
+def _mag_reg(ctx: SimContext, p: dict, axis: str | None) -> np.ndarray:
     if ctx.mag_gauss is None:
         raise ConfigError('magnetic_sensitivity needs a magnetic field in the context '
                           '(scenario magnetometer: true)')
     return ctx.mag_gauss[:, axis_index(axis, 'magnetic_sensitivity')]
 
 
-def _mis_reg(ctx, p, axis):
+def _mis_reg(ctx: SimContext, p: dict, axis: str | None) -> np.ndarray:
     src = p['from_axis']
     if src == axis:
         raise ConfigError(f'misalignment.from_axis must differ from the axis ({axis})')
@@ -473,7 +479,7 @@ def hermite_interp(x_new: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarra
             + (-2 * s3 + 3 * s2) * y[j + 1] + (s3 - s2) * h * slope[j + 1])
 
 
-def _toff_sim(ctx, p, rng, axis):
+def _toff_sim(ctx: SimContext, p: dict, rng: object, axis: str | None) -> np.ndarray:
     """real(t) = sim(t − δ): the true rate seen δ late (cubic Hermite between samples),
     minus the true rate."""
     w = _rate(ctx, axis, 'time_offset')
@@ -482,14 +488,15 @@ def _toff_sim(ctx, p, rng, axis):
     return hermite_interp(ctx.t_s - p['offset_s'], ctx.t_s, w) - w
 
 
-def _toff_reg(ctx, p, axis):
+def _toff_reg(ctx: SimContext, p: dict, axis: str | None) -> np.ndarray:
     """First-order linearisation: ω(t − δ) − ω(t) ≈ −δ·ω̇(t)."""
     return -np.gradient(_rate(ctx, axis, 'time_offset'), ctx.t_s)
 
 
-def _linear_sim(effect_id, reg):
+def _linear_sim(effect_id: str, reg: Callable) -> Callable:
     """simulate = regressor @ coefs for the exactly linear deterministic effects."""
-    def sim(ctx, p, rng, axis):
+    def sim(ctx: SimContext, p: dict, rng: np.random.Generator | None,
+            axis: str | None) -> np.ndarray:
         cols = np.asarray(reg(ctx, p, axis), dtype=np.float64).reshape(len(ctx), -1)
         return cols @ np.asarray(_COEFS[effect_id](p), dtype=np.float64)
     return sim
@@ -502,26 +509,31 @@ _COEFS: dict[str, Callable] = {}
 _FROM_COEFS: dict[str, Callable] = {}
 
 
-def _add(effect_id, kind, description, params, simulate=None, regressor=None, linear=(),
-         coefs=None, from_coefs=None, avar=None, exact=True, channels=(), channel=None,
-         grid=None, magnitude=''):
+def _add(effect_id: str, kind: str, description: str, params: list[Parameter],
+         simulate: Callable | None = None, regressor: Callable | None = None,
+         linear: tuple[str, ...] = (), coefs: Callable | None = None,
+         from_coefs: Callable | None = None, avar: Callable | None = None, exact: bool = True,
+         channels: tuple[str, ...] = (), channel: str | None = None,
+         grid: Callable | None = None, magnitude: str = '') -> None:
     if regressor is not None:
+        assert coefs is not None and from_coefs is not None
         _COEFS[effect_id] = coefs
         _FROM_COEFS[effect_id] = from_coefs
         if simulate is None:
             simulate = _linear_sim(effect_id, regressor)
+    assert simulate is not None, effect_id
     EFFECTS[effect_id] = Effect(effect_id, {x.name: x for x in params}, kind, description,
                                 simulate, regressor, tuple(linear), avar, exact,
                                 tuple(channels), channel, grid, magnitude)
 
 
-def _warmup_grid(span_s):
+def _warmup_grid(span_s: float) -> list[dict]:
     """τ on a log grid up to a quarter of the record (the decay is < 2 % by its end)."""
     hi = max(60.0, span_s / 4.0)
     return [{'tau_s': float(v)} for v in np.geomspace(min(20.0, hi / 4.0), hi, 18)]
 
 
-def _gm_grid(span_s):
+def _gm_grid(span_s: float) -> list[dict]:
     """Correlation times from 1 s to the longest Allan τ."""
     return [{'tau_s': float(v)} for v in np.geomspace(1.0, max(10.0, span_s), 25)]
 
@@ -639,7 +651,7 @@ def get_effect(effect_id: str) -> Effect:
                           ) from None
 
 
-def model_avar(tau_s, effects: dict[str, dict]) -> np.ndarray:
+def model_avar(tau_s: ArrayLike, effects: dict[str, dict]) -> np.ndarray:
     """Sum of the theoretical Allan variances of ``effects`` ({id: params}) at ``tau_s``."""
     tau = np.asarray(tau_s, dtype=np.float64)
     total = np.zeros_like(tau)
