@@ -392,3 +392,58 @@ def test_rate_ramp_adev_slope_plus_one():
     assert_allclose(res.adev ** 2, eff.avar(res.tau_s, {'ramp_dph_per_h': 36.0}), rtol=1e-6)
     slope = np.polyfit(np.log(res.tau_s), np.log(res.adev), 1)[0]
     assert_allclose(slope, 1.0, atol=1e-6)
+
+
+def test_first_order_lag_exact_per_step_on_an_irregular_time_base(rng):
+    """One lag for simulator and diagnosis: exact discretisation per step, gaps included."""
+    from fog_drift_compensator.physics import first_order_lag
+
+    t = np.cumsum(rng.uniform(0.05, 0.15, 3000))
+    t[1500:] += 30.0  # a 30 s gap
+    x = np.sin(t / 40.0) + 0.1 * rng.standard_normal(t.shape[0])
+    lag = 20.0
+    y = first_order_lag(x, t, lag)
+    ref = np.empty_like(x)  # plain-loop twin of the compiled recursion
+    ref[0] = x[0]
+    for k in range(1, x.shape[0]):
+        a = np.exp(-(t[k] - t[k - 1]) / lag)
+        ref[k] = a * ref[k - 1] + (1.0 - a) * x[k]
+    assert_allclose(y, ref, rtol=1e-12, atol=1e-14)
+    # on a uniform base the fast path gives the same recursion
+    tu = np.arange(3000) * 0.1
+    yu = first_order_lag(x, tu, lag)
+    refu = np.empty_like(x)
+    refu[0] = x[0]
+    a = np.exp(-0.1 / lag)
+    for k in range(1, x.shape[0]):
+        refu[k] = a * refu[k - 1] + (1.0 - a) * x[k]
+    assert_allclose(yu, refu, rtol=1e-10, atol=1e-12)
+    assert np.array_equal(first_order_lag(x, t, 0.0), x)  # no lag: the input
+
+
+def test_shupe_regressor_is_lag_then_differentiate():
+    """thermal_gradient_bias: dT/dt of the lagged (coil) temperature, degC/min."""
+    from fog_drift_compensator.physics import first_order_lag
+
+    ctx = _static(n=6000, rate_hz=10.0, temp=lambda t: 20.0 + 5.0 * np.sin(t / 60.0))
+    col = EFFECTS['thermal_gradient_bias'].regressor(ctx, 'z', {'lag_s': 30.0})[:, 0]
+    want = np.gradient(first_order_lag(ctx.temperature_degC, ctx.t_s, 30.0), ctx.t_s) * 60.0
+    assert_allclose(col, want, rtol=1e-12)
+
+
+def test_grids_of_nonlinear_parameters_are_part_of_the_catalog():
+    warm = EFFECTS['warmup_transient'].grid(3600.0)
+    taus = [g['tau_s'] for g in warm]
+    assert set(warm[0]) == {'tau_s'} and len(taus) == 18 and max(taus) == 900.0
+    lags = EFFECTS['temperature_bias'].grid(3600.0, {'lag_s': 45.0})
+    assert [g['lag_s'] for g in lags] == [0.0, 30.0, 45.0, 120.0, 600.0]  # the sim's own lag
+    assert EFFECTS['constant_bias'].grid(3600.0) == [{}]
+    gm = EFFECTS['gauss_markov'].grid(900.0)
+    assert gm[0] == {'tau_s': 1.0} and gm[-1]['tau_s'] == pytest.approx(900.0)
+    for eff in EFFECTS.values():
+        if eff.kind == 'stochastic':
+            assert eff.magnitude in eff.parameters and eff.has_avar
+        else:
+            assert set(eff.channels) <= {'t_s', 'true_rate_dph', 'orientation_xyzw',
+                                         'temperature_degC', 'accel_g', 'mag_gauss'}
+            assert eff.channels

@@ -5,7 +5,7 @@
 (noise terms). :class:`~.context.SimContext` is what effects are simulated and fitted on.
 """
 
-from fog_drift_compensator.physics.context import SimContext, quat_to_matrix
+from fog_drift_compensator.physics.context import SimContext
 from fog_drift_compensator.physics.effects import (
     ALLAN_TERMS,
     BI_FLOOR,
@@ -24,5 +24,5 @@ from fog_drift_compensator.physics.effects import (
 
 __all__ = ['ALLAN_TERMS', 'BI_FLOOR', 'EFFECTS', 'NOISE_ONLY', 'TRUTH_EFFECTS', 'Effect',
            'Parameter', 'SimContext', 'earth_rate_sensor_dph', 'first_order_lag',
-           'gauss_markov_avar', 'get_effect', 'model_avar', 'quat_to_matrix',
+           'gauss_markov_avar', 'get_effect', 'model_avar',
            'temperature_rate_degC_per_min']

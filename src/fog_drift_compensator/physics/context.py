@@ -13,31 +13,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fog_drift_compensator.errors import ConfigError
-from fog_drift_compensator.frames import AXES
+from fog_drift_compensator.frames import AXES, quat_to_matrix
 
-__all__ = ['AXES', 'SimContext', 'quat_to_matrix']
-
-
-def quat_to_matrix(q_xyzw: np.ndarray) -> np.ndarray:
-    """(N, 3, 3) rotation matrices of unit quaternions [x, y, z, w] (sensor -> ENU).
-
-    Row j of R is the ENU axis j seen in the sensor frame (R^T e_j), so rows 1 and 2 carry
-    the north and up components of the Earth rate (PHYSICS.md, ``earth_rate``).
-    """
-    q = np.asarray(q_xyzw, dtype=np.float64)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    r = np.empty(q.shape[:-1] + (3, 3))
-    r[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    r[..., 0, 1] = 2 * (x * y - z * w)
-    r[..., 0, 2] = 2 * (x * z + y * w)
-    r[..., 1, 0] = 2 * (x * y + z * w)
-    r[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    r[..., 1, 2] = 2 * (y * z - x * w)
-    r[..., 2, 0] = 2 * (x * z - y * w)
-    r[..., 2, 1] = 2 * (y * z + x * w)
-    r[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return r
+__all__ = ['AXES', 'SimContext']
 
 
 @dataclass

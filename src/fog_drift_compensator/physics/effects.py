@@ -36,14 +36,14 @@ from numpy.typing import ArrayLike
 
 from fog_drift_compensator.errors import ConfigError
 from fog_drift_compensator.frames import AXES, DPH_PER_RADPS, EARTH_RATE_DPH
-from fog_drift_compensator.physics.context import SimContext, quat_to_matrix
+from fog_drift_compensator.physics.context import SimContext
 
 #: the random generator of a stochastic effect (Effect.simulate requires one)
 Gen = np.random.Generator
 
 __all__ = ['ALLAN_TERMS', 'BI_FLOOR', 'EFFECTS', 'NOISE_ONLY', 'TRUTH_EFFECTS', 'Effect',
            'Parameter', 'SimContext', 'earth_rate_sensor_dph', 'first_order_lag',
-           'gauss_markov_avar', 'get_effect', 'model_avar', 'quat_to_matrix',
+           'gauss_markov_avar', 'get_effect', 'model_avar',
            'temperature_rate_degC_per_min']
 
 #: sqrt(2 ln 2 / pi): ADEV floor of flicker noise per unit B (IEEE Std 952 eq. C.14).

@@ -57,7 +57,7 @@ def euler_rates_to_body(pitch, roll, dyaw, dpitch, droll) -> np.ndarray:
 
 
 def _matrix(q):
-    from fog_drift_compensator.physics.context import quat_to_matrix
+    from fog_drift_compensator.frames import quat_to_matrix
 
     return quat_to_matrix(q)
 
