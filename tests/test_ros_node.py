@@ -33,32 +33,7 @@ SRE = pytest.mark.filterwarnings('ignore:module .sre_(parse|constants). is depre
 
 
 # ---------------------------------------------------------------- unit tests (no graph)
-def test_timebase_classifies_steps_and_rebases_a_loop():
-    tb = conv.TimeBase(jump_threshold_s=1.0, gap_factor=5.0, confirm=5)
-    t = list(10.0 + np.arange(200) * 0.01)
-    mapped = [tb.update(x) for x in t]
-    assert all(e is None for _, e in mapped)
-    assert_allclose(tb.nominal_rate_hz, 100.0, rtol=1e-6)
-    assert tb.update(t[-1]) == (t[-1], conv.EVENT_DUPLICATE)
-    assert tb.update(t[-1] - 0.005)[1] == conv.EVENT_BACKWARDS
-    # bag loop: back to the first stamp -> mapped time continues one step after the last
-    t_core, event = tb.update(10.0)
-    assert event == conv.EVENT_JUMP_BACKWARDS
-    assert_allclose(t_core, t[-1] + 0.01, rtol=0, atol=1e-9)
-    t_core2, event = tb.update(10.01)
-    assert event is None and t_core2 > t_core
-    assert tb.update(10.21)[1] == conv.EVENT_GAP  # 20 steps > 5 nominal steps
-    events = [tb.update(10.21 + 0.02 * k)[1] for k in range(1, 8)]  # 50 Hz now
-    assert events.count(conv.EVENT_RATE_CHANGE) == 1
-    assert_allclose(tb.nominal_rate_hz, 50.0, rtol=1e-6)
-    assert tb.update(math.nan)[1] == conv.EVENT_NON_FINITE_STAMP
-
-
-def test_timebase_mapping_is_strictly_increasing_over_many_loops(rng):
-    tb = conv.TimeBase(jump_threshold_s=0.5)
-    loop = np.cumsum(rng.uniform(0.004, 0.006, 300))
-    mapped = [tb.update(float(x))[0] for _ in range(4) for x in loop]
-    assert np.all(np.diff(mapped) > 0)
+# The time base moved to the core with its tests: tests/test_inputs.py.
 
 
 def _random_imu(rng, frame_id):

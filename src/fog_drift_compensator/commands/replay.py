@@ -11,10 +11,12 @@ import sys
 
 DESCRIPTION = """\
 Replay the Imu messages of a bag (bare .mcap, rosbag2 directory with MCAP or sqlite3
-storage, ROS 1 .bag) through the same Compensator the ROS node runs, in header-stamp
-order, configured from the node's parameter YAML (section 'fog_drift_compensator:
-ros__parameters:' or '/**:'). Temperature comes from the temperature topic, held causally
-(last value at or before each Imu stamp; NaN after temperature_timeout_s, default 5 s).
+storage, ROS 1 .bag) through the same Compensator the ROS node runs, with the node's
+inputs: header-stamp order within each clock epoch, the node's time base (a clock reset or
+a bag loop goes on, gaps are counted), the temperature and reference topics held as the
+node holds them (last value stamped at or before each Imu stamp, NaN after the node's
+temperature_timeout_s / reference_timeout_s), configured from the node's parameter YAML
+(section 'fog_drift_compensator: ros__parameters:' or '/**:').
 
 Writes OUT.mcap (atomically) with /imu/data_corrected (sensor_msgs/Imu: input header and
 stamp, corrected angular_velocity in rad/s, other fields copied, angular_velocity_covariance
