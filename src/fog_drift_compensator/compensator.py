@@ -1,21 +1,31 @@
 """The online drift compensator: one object, driven sample by sample by the ROS node and by
 whole arrays in ``fogdc replay`` — the same arithmetic either way.
 
-Per gyro axis (DESIGN.md data flow):
+:meth:`Compensator.process` runs five named stages on every chunk of N samples, per gyro
+axis (DESIGN.md data flow):
 
-    training source s(k) = omega(k) - known(k)      known = reference rate when training
-                                                   against it, else Earth rate if latitude
-                                                   and orientation are known, else 0
-    StreamingDenoiser(W, H, D)  -> target d(j) = denoised s at j, ready at k in [j+D, j+D+H-1]
-    features x(k) from the inputs (time, temperature, dT/dt, rate) -> wavelons h(k) (eq. 5)
-    gate g(j) (training_mode; eroded by the denoiser support so that a target never mixes
-      in samples where training was not allowed)
-    at each hop end k: DRLS (eq. 15) on every gated (h(j), d(j)) that became ready
-    drift(k) = w . h(k) (eq. 4, current weights)   corrected(k) = omega(k) - drift(k)
+1. **validate** (:meth:`Compensator._validate`): non-finite, out-of-range, frozen samples and
+   stamps that do not increase are rejected before anything else and never touch the state.
+2. **gate** (:meth:`Compensator._gate`): raw training gate g(k) from ``training_mode``
+   (reference fresh, own or external rest detector) and the training source
+
+       s(k) = omega(k) - known(k)      known = reference rate when training against it,
+                                       else Earth rate if latitude and orientation are
+                                       known, else 0
+
+3. **targets** (:meth:`Compensator._targets`): StreamingDenoiser(W, H, D) gives the
+   denoising target d(j) = wavelet-thresholded s at j (eq. 1), ready at the hop end
+   k in [j+D, j+D+H-1]; the gate is eroded by the denoiser support so that a target never
+   mixes in samples where training was not allowed.
+4. **train/predict** (:meth:`Compensator._train_predict`): features x(k) from the inputs
+   (time, temperature, dT/dt, rate) give the wavelons h(k) (eq. 5); at each hop end the
+   axis' :class:`~fog_drift_compensator.wnn.drls.DRLS` estimator takes eq. (15) on every
+   gated (h(j), d(j)) that became ready, then drift(k) = w . h(k) (eq. 4, current weights).
+5. **carry** (:meth:`Compensator._carry`): the wavelons and gate of the last W samples are
+   kept for the targets of the next chunk; corrected(k) = omega(k) - drift(k).
 
 Causality: drift(k) uses only samples <= k (targets are ready only after their window is
-complete). Invalid samples (non-finite values, stamps that do not increase) are rejected
-before anything else and never touch the state.
+complete).
 """
 
 from __future__ import annotations
@@ -23,10 +33,11 @@ from __future__ import annotations
 import math
 import os
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
+from numpy.typing import ArrayLike
 
 from fog_drift_compensator.config import (
     PARAMETER_SPECS,
@@ -38,7 +49,7 @@ from fog_drift_compensator.denoise.streaming import StreamingDenoiser
 from fog_drift_compensator.denoise.wavelet import support_radius
 from fog_drift_compensator.errors import ConfigError, StateFileError
 from fog_drift_compensator.frames import DPH_PER_RADPS, earth_rate_sensor
-from fog_drift_compensator.wnn.drls import _drls_step
+from fog_drift_compensator.wnn.drls import DRLS
 from fog_drift_compensator.wnn.network import WaveletNetwork
 
 __all__ = [
@@ -65,132 +76,216 @@ class CompensationResult:
     drift_std_radps: np.ndarray  # (3,)
 
 
-@njit(cache=True)
-def _run_axis(Hc, off, tgt, gate, ends, lag, hop, w, U, lam, gain_limit, normalised,
-              drift_max, pred, resid):
-    """Predict and train one axis over a chunk (see module docstring).
+# ---------------------------------------------------------------------------- kernel state
 
-    Hc (M, L) hidden outputs of carried history + chunk; the chunk starts at row ``off``.
-    tgt (M,) targets (NaN = none), gate (M,) eroded training gate, ends (N,) hop-end flags.
-    resid (3,) accumulators: [sum e^2, count, last |e|]. Targets with |d| >= drift_max are
-    skipped.
+@dataclass
+class TemperatureFilterState:
+    """Causal smoothing of the temperature and of its rate (network inputs, eq. 5)."""
+
+    have: bool = False  # a finite temperature has been seen
+    T_filtered_degC: float = 0.0
+    rate_filtered_degC_per_min: float = 0.0
+    t_prev_s: float = 0.0
+    T_last_degC: float = math.nan  # last finite T, held over non-finite samples
+
+
+@dataclass
+class StationaryDetectorState:
+    """Rolling window of the rest detector (:func:`_stationary_kernel`) over m samples."""
+
+    ring_g: np.ndarray  # (m, 3) gyro, rad/s
+    ring_a: np.ndarray  # (m,) |accel|, m/s^2
+    sum_g: np.ndarray  # (3,) sum of the gyro samples in the ring
+    sum_gg: np.ndarray  # (3,) sum of their squares
+    sum_a: float = 0.0  # sum of |accel| in the ring
+    sum_aa: float = 0.0  # sum of its squares
+    pos: int = 0  # next ring slot
+    count: int = 0  # samples in the ring (<= m)
+    pushes: int = 0  # samples pushed so far (the sums are recomputed every m)
+    accel_seen: bool = False
+
+    @classmethod
+    def empty(cls, m: int) -> StationaryDetectorState:
+        return cls(np.zeros((m, 3)), np.zeros(m), np.zeros(3), np.zeros(3))
+
+    @property
+    def window(self) -> int:
+        return int(self.ring_a.shape[0])
+
+
+@dataclass
+class FrozenDetectorState:
+    """Run of bit-identical gyro triads (:func:`_frozen_kernel`)."""
+
+    last: np.ndarray = field(default_factory=lambda: np.zeros(3))  # previous accepted triad
+    run: int = 0  # repetitions of ``last`` so far
+    have_last: bool = False
+
+
+@dataclass
+class CarriedHistory:
+    """Rows of the last ``cap`` valid samples, kept for targets that become ready later."""
+
+    H: np.ndarray  # (R, n, L) wavelons h (R = 3 with per-axis features, else 1)
+    gate: np.ndarray  # (n,) raw training gate
+    cap: int  # = window_size W
+
+
+@dataclass
+class StreamState:
+    """Time base of the valid input stream."""
+
+    t0_s: float | None = None  # stamp of the first valid sample (origin of the time input)
+    t_last_s: float = -math.inf  # stamp of the last valid sample
+    dt_ema_s: float = math.nan  # smoothed sample interval
+    last_train_index: int = -1  # global index of the last hop end that trained
+    degraded: bool = False
+    drift_last: np.ndarray = field(default_factory=lambda: np.zeros(3))  # of the last valid
+
+
+@dataclass
+class _Inputs:
+    """The N samples of one :meth:`Compensator.process` call (optional channels None)."""
+
+    t: np.ndarray  # (N,) s
+    gyro: np.ndarray  # (N, 3) rad/s
+    accel: np.ndarray | None  # (N, 3) m/s^2
+    temperature: np.ndarray | None  # (N,) degC, NaN = not available
+    orientation: np.ndarray | None  # (N, 4) xyzw, sensor -> ENU
+    reference: np.ndarray | None  # (N, 3) rad/s, NaN rows = not fresh
+    stationary: np.ndarray | None  # (N,) bool, external zero-velocity flag
+
+    @property
+    def n(self) -> int:
+        return int(self.t.shape[0])
+
+    def take(self, rows: np.ndarray) -> _Inputs:
+        def pick(a: np.ndarray | None) -> np.ndarray | None:
+            return None if a is None else a[rows]
+        return _Inputs(self.t[rows], self.gyro[rows], pick(self.accel),
+                       pick(self.temperature), pick(self.orientation), pick(self.reference),
+                       pick(self.stationary))
+
+
+@dataclass
+class _Targets:
+    """Training targets that became ready in this chunk, in the order they are trained.
+
+    Rows index the carried history followed by the chunk (row ``n_hist`` = first sample of
+    the chunk).
     """
-    n = ends.shape[0]
-    L = w.shape[0]
-    for i in range(n):
-        loc = off + i
-        if ends[i]:
-            lo = loc - lag - hop + 1
-            for j in range(lo, loc - lag + 1):
-                if j >= 0 and gate[j]:
-                    dj = tgt[j]
-                    # a denoised target beyond any plausible drift is motion or a fault
-                    if np.isfinite(dj) and abs(dj) < drift_max:
-                        e = _drls_step(w, U, Hc[j], dj, lam, gain_limit, normalised)
-                        if np.isfinite(e):
-                            resid[0] += e * e
-                            resid[1] += 1.0
-        y = 0.0
-        for m in range(L):
-            y += w[m] * Hc[loc, m]
-        pred[i] = y
 
+    rows: np.ndarray  # (M,) row of sample j
+    at: np.ndarray  # (M,) chunk index of the hop end at which d(j) is ready
+    d: np.ndarray  # (M, 3) denoised training source d(j) (eq. 1)
+    gated: np.ndarray  # (M,) eroded training gate at j
+    gate_all: np.ndarray  # (n_hist + n,) raw gate of history + chunk
+    n_hist: int
+
+
+# ---------------------------------------------------------------------------- compiled kernels
 
 @njit(cache=True)
-def _stationary_kernel(g, an, ring_g, ring_a, sums, ist, std_g, max_g, std_a, out):
+def _stationary_kernel(g, an, ring_g, ring_a, sum_g, sum_gg, sum_a, sum_aa, pos, count,
+                       pushes, accel_seen, std_g, max_g, std_a, out):
     """Rolling rest detector over the last m = len(ring_a) samples (causal).
 
     g (n, 3) gyro, an (n,) |accel| (NaN = not available: the last value is held).
-    sums = [sum g (3), sum g^2 (3), sum a, sum a^2]; ist = [pos, count, pushes, acc_seen].
     out[k] = every axis std < std_g and |mean| < max_g (and, once an accelerometer has been
     seen, std |a| < std_a), over a full window. Sums are recomputed exactly from the ring
-    every m pushes to bound rounding drift.
+    every m pushes to bound rounding drift. Returns the scalar state
+    (sum_a, sum_aa, pos, count, pushes, accel_seen); the arrays change in place.
     """
     m = ring_a.shape[0]
     for k in range(g.shape[0]):
-        pos = ist[0]
         a = an[k]
         if np.isfinite(a):
-            ist[3] = 1
+            accel_seen = True
         else:
-            a = ring_a[(pos - 1) % m] if ist[1] > 0 else 0.0
-        if ist[1] == m:
+            a = ring_a[(pos - 1) % m] if count > 0 else 0.0
+        if count == m:
             for j in range(3):
                 old = ring_g[pos, j]
-                sums[j] -= old
-                sums[3 + j] -= old * old
+                sum_g[j] -= old
+                sum_gg[j] -= old * old
             olda = ring_a[pos]
-            sums[6] -= olda
-            sums[7] -= olda * olda
+            sum_a -= olda
+            sum_aa -= olda * olda
         for j in range(3):
             v = g[k, j]
             ring_g[pos, j] = v
-            sums[j] += v
-            sums[3 + j] += v * v
+            sum_g[j] += v
+            sum_gg[j] += v * v
         ring_a[pos] = a
-        sums[6] += a
-        sums[7] += a * a
-        ist[0] = (pos + 1) % m
-        if ist[1] < m:
-            ist[1] += 1
-        ist[2] += 1
-        if ist[2] % m == 0:  # exact refresh
-            for j in range(8):
-                sums[j] = 0.0
-            for i in range(ist[1]):
+        sum_a += a
+        sum_aa += a * a
+        pos = (pos + 1) % m
+        if count < m:
+            count += 1
+        pushes += 1
+        if pushes % m == 0:  # exact refresh
+            for j in range(3):
+                sum_g[j] = 0.0
+                sum_gg[j] = 0.0
+            sum_a = 0.0
+            sum_aa = 0.0
+            for i in range(count):
                 for j in range(3):
                     v = ring_g[i, j]
-                    sums[j] += v
-                    sums[3 + j] += v * v
-                sums[6] += ring_a[i]
-                sums[7] += ring_a[i] * ring_a[i]
-        ok = ist[1] == m
+                    sum_g[j] += v
+                    sum_gg[j] += v * v
+                sum_a += ring_a[i]
+                sum_aa += ring_a[i] * ring_a[i]
+        ok = count == m
         if ok:
             for j in range(3):
-                mean = sums[j] / m
-                var = sums[3 + j] / m - mean * mean
+                mean = sum_g[j] / m
+                var = sum_gg[j] / m - mean * mean
                 if var < 0.0:
                     var = 0.0
                 if not (np.sqrt(var) < std_g and abs(mean) < max_g):
                     ok = False
-            if ok and ist[3] == 1:
-                ma = sums[6] / m
-                va = sums[7] / m - ma * ma
+            if ok and accel_seen:
+                ma = sum_a / m
+                va = sum_aa / m - ma * ma
                 if va < 0.0:
                     va = 0.0
                 ok = np.sqrt(va) < std_a
         out[k] = ok
+    return sum_a, sum_aa, pos, count, pushes, accel_seen
 
 
 @njit(cache=True)
-def _frozen_kernel(g, ok, last, ist, lim, out):
+def _frozen_kernel(g, ok, last, run, have_last, lim, out):
     """out[k] = sample k repeats the previous accepted gyro triad bit for bit, from the
-    lim-th repetition on. last (3,) previous triad; ist = [run, have_last]."""
+    lim-th repetition on. last (3,) previous triad (in place); returns (run, have_last)."""
     for k in range(g.shape[0]):
         if not ok[k]:
             continue
-        same = ist[1] == 1
+        same = have_last
         if same:
             for j in range(3):
                 if g[k, j] != last[j]:
                     same = False
                     break
         if same:
-            ist[0] += 1
+            run += 1
         else:
-            ist[0] = 0
+            run = 0
             for j in range(3):
                 last[j] = g[k, j]
-            ist[1] = 1
-        out[k] = ist[0] >= lim
+            have_last = True
+        out[k] = run >= lim
+    return run, have_last
 
 
 @njit(cache=True)
-def _temperature_features(t, T, tau, state):
+def _temperature_features(t, T, tau, have, T_f, rate_f, t_prev, T_last):
     """Causal smoothed temperature and its rate (degC/min).
 
-    state = [have, T_filtered, rate_filtered, t_prev, T_last_valid].
-    A non-finite T holds the last valid value.
+    First-order lag T_f(k) = T_f + a (T(k) - T_f), a = 1 - exp(-dt / tau), and the same lag
+    on its rate (T_f(k) - T_f(k-1)) / dt. A non-finite T holds the last valid value.
+    Returns (temp, rate) and the new scalar state (have, T_f, rate_f, t_prev, T_last).
     """
     n = t.shape[0]
     temp = np.empty(n)
@@ -198,28 +293,30 @@ def _temperature_features(t, T, tau, state):
     for k in range(n):
         Tk = T[k]
         if not np.isfinite(Tk):
-            Tk = state[4]
+            Tk = T_last
         else:
-            state[4] = Tk
-        if state[0] == 0.0:
+            T_last = Tk
+        if not have:
             if np.isfinite(Tk):
-                state[0] = 1.0
-                state[1] = Tk
-                state[2] = 0.0
-            state[3] = t[k]
+                have = True
+                T_f = Tk
+                rate_f = 0.0
+            t_prev = t[k]
         else:
-            dt = t[k] - state[3]
-            state[3] = t[k]
+            dt = t[k] - t_prev
+            t_prev = t[k]
             if dt > 0.0 and np.isfinite(Tk):
                 a = 1.0 - np.exp(-dt / tau)
-                tf_new = state[1] + a * (Tk - state[1])
-                r = (tf_new - state[1]) / dt * 60.0
-                state[1] = tf_new
-                state[2] += a * (r - state[2])
-        temp[k] = state[1] if state[0] != 0.0 else np.nan
-        rate[k] = state[2]
-    return temp, rate
+                tf_new = T_f + a * (Tk - T_f)
+                r = (tf_new - T_f) / dt * 60.0
+                T_f = tf_new
+                rate_f += a * (r - rate_f)
+        temp[k] = T_f if have else np.nan
+        rate[k] = rate_f
+    return temp, rate, have, T_f, rate_f, t_prev, T_last
 
+
+# ---------------------------------------------------------------------------- the compensator
 
 class Compensator:
     """Online FOG drift identification and compensation (seed paper method, eqs. 1, 4-5, 15).
@@ -231,29 +328,36 @@ class Compensator:
 
     Attributes
     ----------
-    net : WaveletNetwork shared by all axes (fixed a, b).
-    w : (3, L') output weights per axis (rows of axes not compensated stay 0).
-    U : (3, L') DRLS gains per axis.
+    net : WaveletNetwork shared by all axes (fixed a, b; eq. 5).
+    drls : DRLS estimator of the output weights, one output per gyro axis (eq. 15).
+    w : (3, L') output weights per axis (``drls.w``; rows of axes not compensated stay 0).
+    U : (3, L') DRLS gains per axis (``drls.U``).
+    samples_seen, samples_trained, gaps : counters; rejected : count per rejection reason.
     """
 
-    def __init__(self, config: CompensatorConfig | None = None):
+    def __init__(self, config: CompensatorConfig | None = None) -> None:
         self.config = config if config is not None else CompensatorConfig()
         self._build()
 
     # ------------------------------------------------------------------ set-up and state
     def _build(self) -> None:
         c = self.config
-        lo, hi = [], []
+        lo: list[float] = []
+        hi: list[float] = []
         for name in c.inputs:
             if name == 'time':
-                lo.append(0.0), hi.append(c.time_horizon_s)
+                lo.append(0.0)
+                hi.append(c.time_horizon_s)
             elif name == 'temperature':
-                lo.append(c.temperature_min_degC), hi.append(c.temperature_max_degC)
+                lo.append(c.temperature_min_degC)
+                hi.append(c.temperature_max_degC)
             elif name == 'temperature_rate':
                 r = c.temperature_rate_max_degC_per_min
-                lo.append(-r), hi.append(r)
+                lo.append(-r)
+                hi.append(r)
             else:  # rate, deg/h
-                lo.append(-c.rate_max_dph), hi.append(c.rate_max_dph)
+                lo.append(-c.rate_max_dph)
+                hi.append(c.rate_max_dph)
         self.net = WaveletNetwork(lo, hi, c.hidden_neurons, c.activation, c.layout,
                                   c.bias_unit)
         self.denoiser = StreamingDenoiser(c.window_size, c.window_hop, c.window_lag, 3,
@@ -261,99 +365,55 @@ class Compensator:
         self.erosion = support_radius(c.wavelet, c.decomposition_level)
         self.axis_idx = np.array([_AXIS_INDEX[a] for a in c.axes], dtype=np.int64)
         self._per_axis_features = 'rate' in c.inputs
+        self.drls = DRLS(self.net.n_units, lam=c.forgetting_factor,
+                         initial_gain=c.initial_gain, gain_limit=c.gain_limit,
+                         normalised=c.drls_normalised, n_outputs=3)
         self.reset()
 
     def reset(self) -> None:
         """Forget everything learned and seen (weights, gains, buffers, statistics)."""
         c = self.config
-        L = self.net.n_units
-        self.w = np.zeros((3, L))
-        self.U = np.full((3, L), c.initial_gain)
+        self.drls.reset()
         self.denoiser.reset()
-        W = c.window_size
-        self._hist_H = np.zeros((3 if self._per_axis_features else 1, 0, L))
-        self._hist_gate = np.zeros(0, dtype=bool)
-        self._hist_cap = W
-        self._t0 = None
-        self._t_last = -np.inf
-        self._temp_state = np.zeros(5)
-        self._temp_state[4] = np.nan
-        self._resid = np.zeros((3, 3))
-        self._resid_ema = np.full(3, np.nan)
-        self._drift_last = np.zeros(3)
+        rows = 3 if self._per_axis_features else 1
+        self._history = CarriedHistory(np.zeros((rows, 0, self.net.n_units)),
+                                       np.zeros(0, dtype=bool), c.window_size)
+        self._stream = StreamState()
+        self._temperature = TemperatureFilterState()
+        self._rest = StationaryDetectorState.empty(c.stationary_window)
+        self._frozen_state = FrozenDetectorState()
         self.samples_seen = 0
         self.samples_trained = 0
         self.rejected: dict[str, int] = {}
         self.gaps = 0
-        self._rate_ema = np.nan
-        self._last_train_index = -1
-        self._degraded = False
-        self._frozen_last = np.zeros(3)
-        self._frozen_ist = np.zeros(2, dtype=np.int64)
-        self._init_detector(c.stationary_window)
 
-    def set_runtime(self, **changes) -> None:
+    @property
+    def w(self) -> np.ndarray:
+        """(3, L') output weights per axis (the DRLS estimator's ``w``)."""
+        return self.drls.w
+
+    @property
+    def U(self) -> np.ndarray:
+        """(3, L') DRLS gains per axis (the DRLS estimator's ``U``)."""
+        return self.drls.U
+
+    def set_runtime(self, **changes: object) -> None:
         """Change runtime-tunable parameters; they apply from the next sample."""
         bad = [k for k in changes if k not in RUNTIME_PARAMETERS]
         if bad:
             raise ConfigError(f'not runtime-tunable (structural): {", ".join(sorted(bad))}; '
                               'build a new Compensator to change them')
-        self.config = self.config.replace(**changes)
-
-    # ------------------------------------------------------------------ features and gates
-    def _features(self, t, gyro, temperature):
-        c = self.config
-        cols = []
-        temp = rate = None
-        if 'temperature' in c.inputs or 'temperature_rate' in c.inputs:
-            T = np.full(t.shape[0], np.nan) if temperature is None else temperature
-            temp, rate = _temperature_features(t, np.ascontiguousarray(T, dtype=np.float64),
-                                               c.temperature_rate_tau_s, self._temp_state)
-            mid = 0.5 * (c.temperature_min_degC + c.temperature_max_degC)
-            temp = np.where(np.isfinite(temp), temp, mid)
-        feats = []
-        for name in c.inputs:
-            if name == 'time':
-                cols.append(t - self._t0)
-            elif name == 'temperature':
-                cols.append(temp)
-            elif name == 'temperature_rate':
-                cols.append(rate)
-            else:
-                cols.append(None)  # per axis
-        if not self._per_axis_features:
-            feats.append(np.column_stack(cols))
-        else:
-            for ax in range(3):
-                feats.append(np.column_stack(
-                    [col if col is not None else gyro[:, ax] * DPH_PER_RADPS for col in cols]))
-        return feats
-
-    def _stationary(self, gyro, accel):
-        """Own rest detector (see :func:`_stationary_kernel`); always keeps its window
-        current so that a change of ``training_mode`` finds it ready."""
-        c = self.config
-        m = c.stationary_window
-        if self._ring_a.shape[0] != m:
-            self._init_detector(m)
-        an = (np.full(gyro.shape[0], np.nan) if accel is None
-              else np.sqrt(np.einsum('ij,ij->i', accel, accel)))
-        out = np.empty(gyro.shape[0], dtype=np.bool_)
-        _stationary_kernel(np.ascontiguousarray(gyro), an, self._ring_g, self._ring_a,
-                           self._det_sums, self._det_ist, c.stationary_gyro_std_radps,
-                           c.stationary_gyro_max_radps, c.stationary_accel_std_mps2, out)
-        return out
-
-    def _init_detector(self, m: int) -> None:
-        self._ring_g = np.zeros((m, 3))
-        self._ring_a = np.zeros(m)
-        self._det_sums = np.zeros(8)
-        self._det_ist = np.zeros(4, dtype=np.int64)
+        self.config = c = self.config.replace(**changes)
+        self.drls.set_parameters(lam=c.forgetting_factor, gain_limit=c.gain_limit,
+                                 normalised=c.drls_normalised)
 
     # ------------------------------------------------------------------ main entry
-    def process(self, t_s, gyro_radps, *, accel_mps2=None, temperature_degC=None,
-                orientation_xyzw=None, reference_radps=None, stationary=None
-                ) -> CompensationResult:
+    def process(self, t_s: ArrayLike, gyro_radps: ArrayLike, *,
+                accel_mps2: ArrayLike | None = None,
+                temperature_degC: ArrayLike | None = None,
+                orientation_xyzw: ArrayLike | None = None,
+                reference_radps: ArrayLike | None = None,
+                stationary: ArrayLike | None = None) -> CompensationResult:
         """Compensate N samples (N >= 1) in stamp order; see the module docstring.
 
         Parameters are arrays of N samples: ``t_s`` (N,) s, ``gyro_radps`` (N, 3) rad/s,
@@ -361,33 +421,65 @@ class Compensator:
         ``orientation_xyzw`` (N, 4) sensor->ENU, ``reference_radps`` (N, 3) true rate from
         the INS stack (NaN rows = not fresh), ``stationary`` (N,) external zero-velocity flag.
         """
-        t = np.atleast_1d(np.asarray(t_s, dtype=np.float64))
-        n_in = t.shape[0]
-        gyro = np.asarray(gyro_radps, dtype=np.float64).reshape(n_in, 3)
-        accel = None if accel_mps2 is None else np.asarray(accel_mps2, float).reshape(n_in, 3)
-        temp = (None if temperature_degC is None
-                else np.asarray(temperature_degC, float).reshape(n_in))
-        quat = (None if orientation_xyzw is None
-                else np.asarray(orientation_xyzw, float).reshape(n_in, 4))
-        ref = (None if reference_radps is None
-               else np.asarray(reference_radps, float).reshape(n_in, 3))
-        stat_ext = None if stationary is None else np.asarray(stationary, bool).reshape(n_in)
+        x = self._as_inputs(t_s, gyro_radps, accel_mps2, temperature_degC, orientation_xyzw,
+                            reference_radps, stationary)
+        valid = self._validate(x)  # 1. validate
+        sel = np.flatnonzero(valid)
+        drift = np.empty((x.n, 3))
+        training = np.zeros(x.n, dtype=bool)
+        if sel.size:
+            v = x if sel.size == x.n else x.take(sel)
+            self._track_time(v.t)
+            gate, source = self._gate(v)  # 2. gate and training source
+            training[sel] = gate
+            H = [self.net.hidden_output(f) for f in self._features(v)]  # eq. (5)
+            g0 = self.denoiser.n_seen
+            tg = self._targets(source, gate)  # 3. targets (eq. 1)
+            Hcat = [np.concatenate([self._history.H[r], H[r]], axis=0) for r in range(len(H))]
+            drift_v = self._train_predict(H, Hcat, tg, g0)  # 4. train (eq. 15) / predict (4)
+            self._carry(Hcat, tg.gate_all)  # 5. carry
+            self.samples_seen += sel.size
+            drift[sel] = drift_v
+            self._stream.drift_last = drift_v[-1]
+        self._hold_invalid(drift, valid, sel)
+        corrected = np.where(valid[:, None], x.gyro - drift, np.nan)
+        corrected = np.where(np.isfinite(corrected), corrected, 0.0)
+        return CompensationResult(drift, corrected, valid, training, self.drift_std_radps)
 
-        # ---- validity: finite, in range, not frozen, strictly increasing stamps
+    # ------------------------------------------------------------------ 1. validate
+    @staticmethod
+    def _as_inputs(t_s: ArrayLike, gyro_radps: ArrayLike, accel_mps2: ArrayLike | None,
+                   temperature_degC: ArrayLike | None, orientation_xyzw: ArrayLike | None,
+                   reference_radps: ArrayLike | None, stationary: ArrayLike | None
+                   ) -> _Inputs:
+        t = np.atleast_1d(np.asarray(t_s, dtype=np.float64))
+        n = t.shape[0]
+
+        def rows(a: ArrayLike | None, shape: tuple[int, ...], dtype: type = float
+                 ) -> np.ndarray | None:
+            return None if a is None else np.asarray(a, dtype).reshape(shape)
+
+        gyro = np.asarray(gyro_radps, dtype=np.float64).reshape(n, 3)
+        return _Inputs(t, gyro, rows(accel_mps2, (n, 3)), rows(temperature_degC, (n,)),
+                       rows(orientation_xyzw, (n, 4)), rows(reference_radps, (n, 3)),
+                       rows(stationary, (n,), bool))
+
+    def _validate(self, x: _Inputs) -> np.ndarray:
+        """Valid samples: finite, in range, not frozen, strictly increasing stamps; the
+        others are counted in :attr:`rejected` (once, under the first reason that applies)."""
         c = self.config
-        finite = np.isfinite(t) & np.all(np.isfinite(gyro), axis=1)
-        if accel is not None:
-            finite &= np.all(np.isfinite(accel), axis=1)
+        finite = np.isfinite(x.t) & np.all(np.isfinite(x.gyro), axis=1)
+        if x.accel is not None:
+            finite &= np.all(np.isfinite(x.accel), axis=1)
         # NaN compares False (counted as non-finite below, not as out of range)
-        in_range = np.all(np.abs(gyro) < c.max_rate_radps, axis=1)  # saturation too
-        if accel is not None:
-            in_range &= np.all(np.abs(accel) < c.max_accel_mps2, axis=1)
+        in_range = np.all(np.abs(x.gyro) < c.max_rate_radps, axis=1)  # saturation too
+        if x.accel is not None:
+            in_range &= np.all(np.abs(x.accel) < c.max_accel_mps2, axis=1)
         in_range |= ~finite  # counted once, as non-finite
-        frozen = self._frozen(gyro, finite & in_range)
+        frozen = self._frozen(x.gyro, finite & in_range)
         valid = finite & in_range & ~frozen
-        prev = self._t_last
-        tv = np.where(valid, t, -np.inf)
-        run_max = np.maximum.accumulate(np.concatenate([[prev], tv]))[:-1]
+        tv = np.where(valid, x.t, -np.inf)
+        run_max = np.maximum.accumulate(np.concatenate([[self._stream.t_last_s], tv]))[:-1]
         increasing = tv > run_max
         order_bad = valid & ~increasing
         valid &= increasing
@@ -396,186 +488,237 @@ class Compensator:
             cnt = int(np.count_nonzero(mask))
             if cnt:
                 self.rejected[reason] = self.rejected.get(reason, 0) + cnt
+        return valid
 
-        drift_out = np.empty((n_in, 3))
-        train_out = np.zeros(n_in, dtype=bool)
-        sel = np.flatnonzero(valid)
-        n = sel.size
-        if n:
-            tt = t[sel]
-            g = gyro[sel]
-            if self._t0 is None:
-                self._t0 = tt[0]
-            # input rate and gaps
-            dts = np.diff(np.concatenate([[self._t_last], tt])) if np.isfinite(
-                self._t_last) else np.diff(tt)
-            if dts.size:
-                med = float(np.median(dts)) if dts.size > 2 else float(dts.mean())
-                if not np.isfinite(self._rate_ema):
-                    self._rate_ema = med
-                if med > 0:
-                    self.gaps += int(np.count_nonzero(dts > 5.0 * self._rate_ema))
-                    self._rate_ema += min(1.0, dts.size / 200.0) * (med - self._rate_ema)
-            self._t_last = tt[-1]
-
-            # ---- training gate per sample (raw) and the known part of the source
-            mode = c.training_mode
-            acc_sel = None if accel is None else accel[sel]
-            need_stat = mode in ('auto', 'stationary')
-            own = self._stationary(g, acc_sel)  # always run: keeps its window current
-            if need_stat:
-                stat = stat_ext[sel] if stat_ext is not None else own
-            else:
-                stat = np.zeros(n, dtype=bool)
-            ref_ok = (np.zeros(n, dtype=bool) if ref is None
-                      else np.all(np.isfinite(ref[sel]), axis=1))
-            if mode == 'always':
-                gate = np.ones(n, dtype=bool)
-            elif mode == 'never':
-                gate = np.zeros(n, dtype=bool)
-            elif mode == 'stationary':
-                gate = stat
-            elif mode == 'reference':
-                gate = ref_ok
-            else:
-                gate = ref_ok | stat
-            known = np.zeros((n, 3))
-            if np.isfinite(c.latitude_deg) and quat is not None:
-                er = earth_rate_sensor(quat[sel], c.latitude_deg)
-                known = np.where(np.isfinite(er), er, 0.0)
-            if ref is not None and mode in ('auto', 'reference'):
-                known = np.where(ref_ok[:, None], ref[sel], known)
-            source = g - known
-            train_out[sel] = gate
-
-            # ---- features and wavelons for the chunk
-            feats = self._features(tt, g, temp[sel] if temp is not None else None)
-            Hs = [self.net.hidden_output(f) for f in feats]
-
-            # ---- denoiser: targets that become ready in this chunk
-            g0 = self.denoiser.n_seen
-            ends_g, idx, val = self.denoiser.push(source)
-            cap = self._hist_cap
-            n_hist = self._hist_gate.shape[0]
-            base = g0 - n_hist
-            gate_cat = np.concatenate([self._hist_gate, gate])
-            # erosion: train at j only if the raw gate holds on [j - E, j + E]
-            E = self.erosion
-            if mode == 'always':
-                ge = gate_cat.copy()
-            else:
-                cs = np.concatenate([[0], np.cumsum(~gate_cat)])
-                jj = np.arange(gate_cat.shape[0])
-                lo = np.maximum(jj - E, 0)
-                hi = np.minimum(jj + E + 1, gate_cat.shape[0])
-                ge = gate_cat & ((cs[hi] - cs[lo]) == 0) & (jj - E >= 0) & (
-                    jj + E < gate_cat.shape[0])
-            tgt = np.full((gate_cat.shape[0], 3), np.nan)
-            if idx.size:
-                flat = idx.reshape(-1) - base
-                ok = (flat >= 0) & (flat < tgt.shape[0])
-                tgt[flat[ok]] = val.reshape(-1, 3)[ok]
-            ends = np.zeros(n, dtype=bool)
-            if ends_g.size:
-                ends[ends_g - g0] = True
-            lag, hop = c.window_lag, c.window_hop
-            lam = c.forgetting_factor
-            drift = np.zeros((n, 3))
-            Hcat_shared = None
-            for ax in self.axis_idx:
-                hrow = 0 if not self._per_axis_features else ax
-                if Hcat_shared is None or self._per_axis_features:
-                    Hcat = np.ascontiguousarray(
-                        np.concatenate([self._hist_H[hrow], Hs[hrow]], axis=0))
-                    Hcat_shared = Hcat
-                else:
-                    Hcat = Hcat_shared
-                pred = np.empty(n)
-                before = self._resid[ax, 1]
-                _run_axis(Hcat, n_hist, np.ascontiguousarray(tgt[:, ax]), ge, ends, lag, hop,
-                          self.w[ax], self.U[ax], lam, c.gain_limit, c.drls_normalised,
-                          c.drift_max_radps, pred, self._resid[ax])
-                trained = int(self._resid[ax, 1] - before)
-                if not (np.all(np.isfinite(self.w[ax])) and np.all(np.isfinite(pred))):
-                    # cannot happen with finite inputs and bounded gains; never emit NaN
-                    self._degraded = True
-                    self.w[ax] = 0.0
-                    self.U[ax] = c.initial_gain
-                    pred = np.zeros(n)
-                drift[:, ax] = pred
-                if ax == self.axis_idx[0]:
-                    self.samples_trained += trained
-                    if trained and ends_g.size:
-                        # last hop end of this chunk at which some gated target was used
-                        usable = ge & (np.abs(tgt[:, ax]) < c.drift_max_radps)
-                        for k_end in ends_g[::-1]:
-                            j_hi = k_end - lag - base
-                            j_lo = max(j_hi - hop + 1, 0)
-                            if usable[j_lo:j_hi + 1].any():
-                                self._last_train_index = int(k_end)
-                                break
-            # ---- history carried to the next chunk
-            Hh = np.stack([np.concatenate([self._hist_H[r], Hs[r]], axis=0)[-cap:]
-                           for r in range(len(Hs))])
-            self._hist_H = Hh
-            self._hist_gate = gate_cat[-cap:]
-            self.samples_seen += n
-            drift_out[sel] = drift
-            self._drift_last = drift[-1]
-        # invalid rows: hold the last drift (finite), flagged invalid
-        inval = np.flatnonzero(~valid)
-        if inval.size:
-            # value of the last valid sample before each invalid one (or the previous chunk's)
-            pos = np.searchsorted(sel, inval) - 1
-            held = np.where(pos[:, None] >= 0, drift_out[sel[np.maximum(pos, 0)]]
-                            if n else 0.0, self._drift_prev_chunk())
-            drift_out[inval] = held
-        corrected = np.where(valid[:, None], gyro - drift_out, np.nan)
-        corrected = np.where(np.isfinite(corrected), corrected, 0.0)
-        return CompensationResult(drift_out, corrected, valid, train_out, self.drift_std_radps)
-
-    def _frozen(self, gyro, ok):
+    def _frozen(self, gyro: np.ndarray, ok: np.ndarray) -> np.ndarray:
         """Samples that repeat the previous gyro triad bit for bit, from the
         ``frozen_samples``-th repetition on (a stuck sensor or a stale driver buffer)."""
         lim = self.config.frozen_samples
         out = np.zeros(gyro.shape[0], dtype=np.bool_)
         if lim > 0 and gyro.shape[0]:
-            _frozen_kernel(np.ascontiguousarray(gyro), ok, self._frozen_last, self._frozen_ist,
-                           lim, out)
+            s = self._frozen_state
+            s.run, s.have_last = _frozen_kernel(np.ascontiguousarray(gyro), ok, s.last,
+                                                s.run, s.have_last, lim, out)
         return out
 
-    def _drift_prev_chunk(self):
-        return self._drift_last
+    def _track_time(self, t: np.ndarray) -> None:
+        """Origin of the time input, input rate (smoothed interval) and gaps (> 5 intervals)
+        of the valid samples ``t``."""
+        s = self._stream
+        if s.t0_s is None:
+            s.t0_s = t[0]
+        dts = (np.diff(np.concatenate([[s.t_last_s], t])) if np.isfinite(s.t_last_s)
+               else np.diff(t))
+        if dts.size:
+            med = float(np.median(dts)) if dts.size > 2 else float(dts.mean())
+            if not np.isfinite(s.dt_ema_s):
+                s.dt_ema_s = med
+            if med > 0:
+                self.gaps += int(np.count_nonzero(dts > 5.0 * s.dt_ema_s))
+                s.dt_ema_s += min(1.0, dts.size / 200.0) * (med - s.dt_ema_s)
+        s.t_last_s = t[-1]
+
+    # ------------------------------------------------------------------ 2. gate
+    def _gate(self, v: _Inputs) -> tuple[np.ndarray, np.ndarray]:
+        """Raw training gate g(k) per valid sample and the training source
+        s(k) = omega(k) - known(k) (module docstring)."""
+        c = self.config
+        mode = c.training_mode
+        n = v.n
+        own = self._stationary(v.gyro, v.accel)  # always run: keeps its window current
+        if mode in ('auto', 'stationary'):
+            stat = v.stationary if v.stationary is not None else own
+        else:
+            stat = np.zeros(n, dtype=bool)
+        ref_ok = (np.zeros(n, dtype=bool) if v.reference is None
+                  else np.all(np.isfinite(v.reference), axis=1))
+        if mode == 'always':
+            gate = np.ones(n, dtype=bool)
+        elif mode == 'never':
+            gate = np.zeros(n, dtype=bool)
+        elif mode == 'stationary':
+            gate = stat
+        elif mode == 'reference':
+            gate = ref_ok
+        else:  # auto
+            gate = ref_ok | stat
+        known = np.zeros((n, 3))
+        if np.isfinite(c.latitude_deg) and v.orientation is not None:
+            er = earth_rate_sensor(v.orientation, c.latitude_deg)
+            known = np.where(np.isfinite(er), er, 0.0)
+        if v.reference is not None and mode in ('auto', 'reference'):
+            known = np.where(ref_ok[:, None], v.reference, known)
+        return gate, v.gyro - known
+
+    def _stationary(self, gyro: np.ndarray, accel: np.ndarray | None) -> np.ndarray:
+        """Own rest detector (see :func:`_stationary_kernel`); always keeps its window
+        current so that a change of ``training_mode`` finds it ready."""
+        c = self.config
+        if self._rest.window != c.stationary_window:
+            self._rest = StationaryDetectorState.empty(c.stationary_window)
+        s = self._rest
+        an = (np.full(gyro.shape[0], np.nan) if accel is None
+              else np.sqrt(np.einsum('ij,ij->i', accel, accel)))
+        out = np.empty(gyro.shape[0], dtype=np.bool_)
+        (s.sum_a, s.sum_aa, s.pos, s.count, s.pushes, s.accel_seen) = _stationary_kernel(
+            np.ascontiguousarray(gyro), an, s.ring_g, s.ring_a, s.sum_g, s.sum_gg, s.sum_a,
+            s.sum_aa, s.pos, s.count, s.pushes, s.accel_seen, c.stationary_gyro_std_radps,
+            c.stationary_gyro_max_radps, c.stationary_accel_std_mps2, out)
+        return out
+
+    # ------------------------------------------------------------------ network inputs
+    def _features(self, v: _Inputs) -> list[np.ndarray]:
+        """Network inputs x(k) (N, n) of eq. (5): one matrix shared by all axes, or one per
+        axis when the gyro rate itself is an input."""
+        c = self.config
+        t = v.t
+        temp = rate = None
+        if 'temperature' in c.inputs or 'temperature_rate' in c.inputs:
+            T = np.full(t.shape[0], np.nan) if v.temperature is None else v.temperature
+            s = self._temperature
+            (temp, rate, s.have, s.T_filtered_degC, s.rate_filtered_degC_per_min, s.t_prev_s,
+             s.T_last_degC) = _temperature_features(
+                t, np.ascontiguousarray(T, dtype=np.float64), c.temperature_rate_tau_s,
+                s.have, s.T_filtered_degC, s.rate_filtered_degC_per_min, s.t_prev_s,
+                s.T_last_degC)
+            mid = 0.5 * (c.temperature_min_degC + c.temperature_max_degC)
+            temp = np.where(np.isfinite(temp), temp, mid)
+        t0 = self._stream.t0_s
+        cols: list[np.ndarray | None] = []
+        for name in c.inputs:
+            if name == 'time':
+                cols.append(t - t0)
+            elif name == 'temperature':
+                cols.append(temp)
+            elif name == 'temperature_rate':
+                cols.append(rate)
+            else:
+                cols.append(None)  # per axis
+        if not self._per_axis_features:
+            return [np.column_stack(cols)]
+        return [np.column_stack([col if col is not None else v.gyro[:, ax] * DPH_PER_RADPS
+                                 for col in cols]) for ax in range(3)]
+
+    # ------------------------------------------------------------------ 3. targets
+    def _targets(self, source: np.ndarray, gate: np.ndarray) -> _Targets:
+        """Push the training source into the streaming denoiser; the targets d(j) (eq. 1)
+        that become ready at the hop ends of this chunk, with the eroded gate at j."""
+        g0 = self.denoiser.n_seen
+        ends_g, idx, val = self.denoiser.push(source)
+        n_hist = self._history.gate.shape[0]
+        base = g0 - n_hist  # global index of row 0 (history, then chunk)
+        gate_all = np.concatenate([self._history.gate, gate])
+        if not ends_g.size:
+            e = np.zeros(0, dtype=np.int64)
+            return _Targets(e, e, np.zeros((0, 3)), np.zeros(0, dtype=bool), gate_all, n_hist)
+        rows = idx.reshape(-1) - base
+        ok = (rows >= 0) & (rows < gate_all.shape[0])
+        at = np.repeat(ends_g - g0, idx.shape[1])
+        rows = rows[ok]
+        return _Targets(rows, at[ok], val.reshape(-1, 3)[ok],
+                        self._eroded_gate(gate_all, rows), gate_all, n_hist)
+
+    def _eroded_gate(self, gate_all: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Gate at ``rows`` eroded by the denoiser support E: train at j only if the raw gate
+        holds on [j - E, j + E] (not eroded in ``training_mode='always'``)."""
+        if self.config.training_mode == 'always':
+            return gate_all[rows]
+        E = self.erosion
+        m = gate_all.shape[0]
+        cs = np.concatenate([[0], np.cumsum(~gate_all)])
+        lo = np.maximum(rows - E, 0)
+        hi = np.minimum(rows + E + 1, m)
+        return gate_all[rows] & ((cs[hi] - cs[lo]) == 0) & (rows - E >= 0) & (rows + E < m)
+
+    # ------------------------------------------------------------------ 4. train / predict
+    def _train_predict(self, H: list[np.ndarray], Hcat: list[np.ndarray], tg: _Targets,
+                       g0: int) -> np.ndarray:
+        """DRLS (eq. 15) on every gated target at the hop end where it became ready, and
+        drift(k) = w . h(k) (eq. 4) with the weights as they are at k; (n, 3) rad/s.
+
+        A denoised target with |d| >= ``drift_max_radps`` is beyond any plausible drift
+        (motion or a fault) and never trained on.
+        """
+        c = self.config
+        n = H[0].shape[0]
+        drift = np.zeros((n, 3))
+        first = self.axis_idx[0] if self.axis_idx.size else -1
+        # (M, 3) targets trained on: gated, finite and plausible
+        usable = (tg.gated[:, None] & np.isfinite(tg.d)
+                  & (np.abs(tg.d) < c.drift_max_radps))
+        for ax in self.axis_idx:
+            r = ax if self._per_axis_features else 0
+            rows, d_upd, at = tg.rows, tg.d[:, ax], tg.at
+            use = usable[:, ax]
+            if not use.all():
+                rows, d_upd, at = rows[use], d_upd[use], at[use]
+            before = self.drls.n_errors[ax]
+            pred, _ = self.drls.update_predict(Hcat[r], d_upd, at, Hcat[r][tg.n_hist:], output=ax,
+                                               rows=rows)
+            trained = int(self.drls.n_errors[ax] - before)
+            if not (np.all(np.isfinite(self.drls.w[ax])) and np.all(np.isfinite(pred))):
+                # cannot happen with finite inputs and bounded gains; never emit NaN
+                self._stream.degraded = True
+                self.drls.restart(output=ax)
+                pred = np.zeros(n)
+            drift[:, ax] = pred
+            if ax == first:
+                self.samples_trained += trained
+                if trained:  # last hop end of this chunk at which a gated target was used
+                    self._stream.last_train_index = int(g0 + at[-1])
+        return drift
+
+    # ------------------------------------------------------------------ 5. carry
+    def _carry(self, Hcat: list[np.ndarray], gate_all: np.ndarray) -> None:
+        """Keep the wavelons and raw gate of the last W samples for the next chunk."""
+        h = self._history
+        h.H = np.stack([Hr[-h.cap:] for Hr in Hcat])
+        h.gate = gate_all[-h.cap:]
+
+    def _hold_invalid(self, drift: np.ndarray, valid: np.ndarray, sel: np.ndarray) -> None:
+        """Invalid rows hold the drift of the last valid sample before them (finite), in
+        place; they are flagged invalid in the result."""
+        inval = np.flatnonzero(~valid)
+        if inval.size:
+            pos = np.searchsorted(sel, inval) - 1
+            held = np.where(pos[:, None] >= 0, drift[sel[np.maximum(pos, 0)]]
+                            if sel.size else 0.0, self._stream.drift_last)
+            drift[inval] = held
 
     # ------------------------------------------------------------------ reporting
     @property
     def training_residual_radps(self) -> np.ndarray:
         """RMS of the DRLS a-priori errors (target - prediction) so far, per axis, rad/s."""
-        r = self._resid
-        return np.array([math.sqrt(r[i, 0] / r[i, 1]) if r[i, 1] > 0 else math.nan
+        sse, n = self.drls.sse, self.drls.n_errors
+        return np.array([math.sqrt(sse[i] / n[i]) if n[i] > 0 else math.nan
                          for i in range(3)])
 
     @property
     def drift_std_radps(self) -> np.ndarray:
         """1-sigma uncertainty of the drift estimate per axis (training residual RMS; a
         large default before any training), rad/s."""
-        r = self._resid
-        return np.array([math.sqrt(r[i, 0] / r[i, 1]) if r[i, 1] > 0 else 1.0e-3
+        sse, n = self.drls.sse, self.drls.n_errors
+        return np.array([math.sqrt(sse[i] / n[i]) if n[i] > 0 else 1.0e-3
                          for i in range(3)])
 
     @property
     def state(self) -> str:
-        if self._degraded:
+        """'degraded', 'warming_up' (never trained), 'training' (trained within the last
+        hop + 1 s) or 'predicting'."""
+        s = self._stream
+        if s.degraded:
             return 'degraded'
         if self.samples_trained == 0:
             return 'warming_up'
-        rate = self._rate_ema if np.isfinite(self._rate_ema) and self._rate_ema > 0 else 0.01
-        recent = self.samples_seen - 1 - self._last_train_index
+        rate = s.dt_ema_s if np.isfinite(s.dt_ema_s) and s.dt_ema_s > 0 else 0.01
+        recent = self.samples_seen - 1 - s.last_train_index
         window = self.config.window_hop + max(1, int(1.0 / rate))
         return 'training' if recent <= window else 'predicting'
 
     @property
     def stats(self) -> dict:
+        """Counters and state for diagnostics (JSON-ready)."""
+        dt = self._stream.dt_ema_s
         return {
             'state': self.state,
             'samples_seen': int(self.samples_seen),
@@ -583,21 +726,28 @@ class Compensator:
             'rejected': dict(self.rejected),
             'gaps': int(self.gaps),
             'training_residual_radps': self.training_residual_radps.tolist(),
-            'input_rate_hz': (float(1.0 / self._rate_ema)
-                              if np.isfinite(self._rate_ema) and self._rate_ema > 0 else 0.0),
+            'input_rate_hz': float(1.0 / dt) if np.isfinite(dt) and dt > 0 else 0.0,
         }
 
     # ------------------------------------------------------------------ persistence
-    def save_state(self, path) -> None:
-        """Write the learned state atomically (temp file in the same directory + rename)."""
+    def _config_key(self) -> str:
+        return repr(sorted(self.config.structural_key().items()))
+
+    def save_state(self, path: str | os.PathLike[str]) -> None:
+        """Write the learned state atomically (temp file in the same directory + rename).
+
+        File (npz, version 1): version, config (structural key), w (3, L'), U (3, L'),
+        resid (3, 3) = per axis [sum e^2, count, 0], samples_trained.
+        """
         path = os.fspath(path)
         d = os.path.dirname(os.path.abspath(path))
+        st = self.drls.get_state()
+        resid = np.column_stack([st.sse, st.n_errors, np.zeros(3)])
         fd, tmp = tempfile.mkstemp(prefix='.fogdc-state-', suffix='.npz', dir=d)
         try:
             with os.fdopen(fd, 'wb') as fh:
                 np.savez(fh, version=np.int64(STATE_VERSION),
-                         config=np.array(repr(sorted(self.config.structural_key().items()))),
-                         w=self.w, U=self.U, resid=self._resid,
+                         config=np.array(self._config_key()), w=st.w, U=st.U, resid=resid,
                          samples_trained=np.int64(self.samples_trained))
                 fh.flush()
                 os.fsync(fh.fileno())
@@ -607,7 +757,7 @@ class Compensator:
                 os.unlink(tmp)
             raise
 
-    def load_state(self, path) -> None:
+    def load_state(self, path: str | os.PathLike[str]) -> None:
         """Load weights and gains saved by :meth:`save_state`.
 
         Raises StateFileError (state untouched) for a missing, corrupt or incompatible file.
@@ -626,12 +776,14 @@ class Compensator:
         if version != STATE_VERSION:
             raise StateFileError(f'state file {path} has version {version}, '
                                  f'expected {STATE_VERSION}')
-        if cfg != repr(sorted(self.config.structural_key().items())):
+        if cfg != self._config_key():
             raise StateFileError(f'state file {path} was saved with other structural '
                                  'parameters (network/denoiser settings differ)')
-        if w.shape != self.w.shape or U.shape != self.U.shape or not (
-                np.all(np.isfinite(w)) and np.all(np.isfinite(U)) and np.all(U > 0)):
-            raise StateFileError(f'state file {path} holds invalid weights or gains')
-        self.w, self.U = w.astype(np.float64).copy(), U.astype(np.float64).copy()
-        self._resid = resid.astype(np.float64).copy()
+        if resid.shape != (3, 3):
+            raise StateFileError(f'state file {path} holds invalid residual statistics')
+        try:
+            self.drls.set_state(w, U, sse=resid[:, 0], n_errors=resid[:, 1])
+        except ConfigError as err:
+            raise StateFileError(f'state file {path} holds invalid weights or gains: '
+                                 f'{err}') from err
         self.samples_trained = trained

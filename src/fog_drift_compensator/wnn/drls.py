@@ -26,12 +26,18 @@ divided by max(1, s(k)), which leaves eq. (15) untouched whenever s <= 1 and gua
 
 Two implementations: ``*_reference`` in plain numpy (the readable twin) and numba-compiled
 kernels ``drls_run`` / ``train_batch``; a test checks they agree to 1e-12.
+
+:class:`DRLS` is the estimator object (state ``w``, ``U``, ``lam``; ``update``, ``predict``,
+``update_predict``, ``get_state`` / ``set_state``) that the online compensator holds.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numba import njit
+from numpy.typing import ArrayLike
 
 from fog_drift_compensator.errors import ConfigError
 
@@ -179,23 +185,93 @@ def train_batch(H, d, w=None, U=None, lam=0.63, initial_gain=1.0e3,
     return w, U, hist
 
 
+@njit(cache=True)
+def _update_predict(w, U, H_src, rows, d_upd, at, H_pred, lam, gain_limit, normalised, y, e,
+                    sse, n_errors):
+    """Compiled core of :meth:`DRLS.update_predict` for one output: w, U (L,) in place;
+    returns the new (sse, n_errors) of the finite a-priori errors, summed in order."""
+    m = at.shape[0]
+    n = H_pred.shape[0]
+    L = w.shape[0]
+    u = 0
+    for i in range(n):
+        while u < m and at[u] <= i:  # the updates due before prediction i
+            eu = _drls_step(w, U, H_src[rows[u]], d_upd[u], lam, gain_limit, normalised)  # (15)
+            e[u] = eu
+            if np.isfinite(eu):
+                sse += eu * eu
+                n_errors += 1.0
+            u += 1
+        acc = 0.0
+        for a in range(L):
+            acc += w[a] * H_pred[i, a]  # (4): y(i) = sum_a w_a h_a(i)
+        y[i] = acc
+    while u < m:  # the updates due after the last prediction
+        eu = _drls_step(w, U, H_src[rows[u]], d_upd[u], lam, gain_limit, normalised)
+        e[u] = eu
+        if np.isfinite(eu):
+            sse += eu * eu
+            n_errors += 1.0
+        u += 1
+    return sse, n_errors
+
+
+@dataclass
+class DRLSState:
+    """Copy of the estimator state (shapes as the :class:`DRLS` attributes)."""
+
+    w: np.ndarray
+    U: np.ndarray
+    sse: np.ndarray
+    n_errors: np.ndarray
+
+
 class DRLS:
-    """Recursive estimator of the output weights of one wavelet network output (eq. 15).
+    """Recursive estimator of the output weights of the wavelet network (eq. 15).
+
+    The shape of a recursive estimator (as filterpy's, with ``w`` / ``U`` in the place of
+    ``x`` / ``P``): the state is named after the paper, :meth:`update` applies eq. (15) to
+    (h, d) samples, :meth:`predict` evaluates eq. (4), :meth:`update_predict` interleaves
+    the two as an online compensator needs, :meth:`get_state` / :meth:`set_state` copy the
+    state out and in.
+
+    Parameters
+    ----------
+    n_units : int
+        Length L of the wavelon vector h (and of every weight vector).
+    lam, initial_gain, gain_limit, normalised
+        Forgetting factor lambda in (0, 1], U_a(0), bound of every U_a, step normalisation
+        (module docstring).
+    n_outputs : int, optional
+        None (default): one network output, ``w`` and ``U`` have shape (L,). An integer m:
+        m independent outputs i (eq. 15's w_ia, e.g. one per gyro axis), ``w`` and ``U``
+        have shape (m, L) and every per-output method takes ``output=i``.
 
     Attributes
     ----------
-    w : (L,) output weights.
-    U : (L,) per-weight gains U_a = S_a^-1.
-    lam : forgetting factor lambda in (0, 1].
+    w : (L,) or (m, L) output weights w_a (w_ia).
+    U : (L,) or (m, L) per-weight gains U_a = S_a^-1 (15b); one row per output, since the
+        outputs may be trained on different samples.
+    sse : () or (m,) sum of the squared a-priori errors e (15c) of every update so far
+        (non-finite samples, which are skipped, not counted).
+    n_errors : () or (m,) number of those errors (float64).
+    lam : forgetting factor lambda.
+    gain_limit : upper bound of every U_a.
+    normalised : step divided by max(1, sum_a U_a h_a^2).
     """
 
     def __init__(self, n_units: int, lam: float = 0.999, initial_gain: float = 1.0e3,
-                 gain_limit: float = DEFAULT_GAIN_LIMIT, normalised: bool = False):
+                 gain_limit: float = DEFAULT_GAIN_LIMIT, normalised: bool = False,
+                 n_outputs: int | None = None) -> None:
         if not isinstance(n_units, (int, np.integer)) or n_units < 1:
             raise ConfigError(f'hidden_neurons (L) must be an integer >= 1, got {n_units!r}')
+        if n_outputs is not None and (not isinstance(n_outputs, (int, np.integer))
+                                      or n_outputs < 1):
+            raise ConfigError(f'n_outputs must be None or an integer >= 1, got {n_outputs!r}')
         self.n_units = int(n_units)
-        self.lam = check_forgetting_factor(lam)
+        self.n_outputs = None if n_outputs is None else int(n_outputs)
         self.initial_gain = check_gain('initial_gain', initial_gain)
+        self.lam = check_forgetting_factor(lam)
         self.gain_limit = check_gain('gain_limit', gain_limit)
         self.normalised = bool(normalised)
         if self.initial_gain > self.gain_limit:
@@ -203,17 +279,153 @@ class DRLS:
                 f'initial_gain ({self.initial_gain}) must not exceed '
                 f'gain_limit ({self.gain_limit})'
             )
+        self.w: np.ndarray
+        self.U: np.ndarray
+        self.sse: np.ndarray
+        self.n_errors: np.ndarray
         self.reset()
 
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """Shape of ``w`` and ``U``: (L,) or (m, L)."""
+        L = self.n_units
+        return (L,) if self.n_outputs is None else (self.n_outputs, L)
+
     def reset(self) -> None:
-        self.w = np.zeros(self.n_units)
-        self.U = np.full(self.n_units, self.initial_gain)
+        """A fresh estimator: w = 0, U = initial_gain, no errors counted."""
+        self.w = np.zeros(self.shape)
+        self.U = np.full(self.shape, self.initial_gain)
+        self.sse = np.zeros(self.shape[:-1])
+        self.n_errors = np.zeros(self.shape[:-1])
 
-    def update(self, H, d) -> np.ndarray:
-        """Train on samples H (N, L), d (N,) in order; returns the a-priori errors."""
+    def restart(self, output: int | None = None) -> None:
+        """w = 0, U = initial_gain for one output (all if None), e.g. after a divergence;
+        the error sums are kept (they describe the updates made so far)."""
+        w, U = self._row(output) if output is not None else (self.w, self.U)
+        w[...] = 0.0
+        U[...] = self.initial_gain
+
+    def set_parameters(self, *, lam: float | None = None, gain_limit: float | None = None,
+                       normalised: bool | None = None) -> None:
+        """Change lambda, the gain bound or the normalisation; they apply to the next update.
+
+        Validated before anything changes (ConfigError names the parameter).
+        """
+        new_lam = self.lam if lam is None else check_forgetting_factor(lam)
+        new_limit = (self.gain_limit if gain_limit is None
+                     else check_gain('gain_limit', gain_limit))
+        self.lam, self.gain_limit = new_lam, new_limit
+        if normalised is not None:
+            self.normalised = bool(normalised)
+
+    def _index(self, output: int | None) -> tuple[int, ...] | int:
+        """Index of one output's row: () for a single-output estimator."""
+        if self.n_outputs is None:
+            if output not in (None, 0):
+                raise IndexError(f'single-output DRLS has no output {output!r}')
+            return ()
+        if output is None:
+            raise TypeError('a multi-output DRLS needs output=i for this operation')
+        if not -self.n_outputs <= output < self.n_outputs:
+            raise IndexError(f'DRLS has {self.n_outputs} outputs, no output {output!r}')
+        return int(output)
+
+    def _row(self, output: int | None) -> tuple[np.ndarray, np.ndarray]:
+        """Views (w, U) of one output: the whole state for a single-output estimator."""
+        i = self._index(output)
+        return self.w[i], self.U[i]
+
+    def update(self, H: ArrayLike, d: ArrayLike, output: int | None = None) -> np.ndarray:
+        """Train on samples H (N, L), d (N,) in order (eq. 15); returns the a-priori errors
+        e (N,) (15c). A non-finite sample leaves the state untouched and gives e = NaN."""
         H = np.ascontiguousarray(np.atleast_2d(H), dtype=np.float64)
-        d = np.ascontiguousarray(np.atleast_1d(d), dtype=np.float64)
-        return drls_run(H, d, self.w, self.U, self.lam, self.gain_limit, self.normalised)
+        d = np.atleast_1d(d)
+        _, e = self.update_predict(H, d, np.zeros(d.shape[0], dtype=np.int64),
+                                   np.zeros((0, self.n_units)), output=output)
+        return e
 
-    def predict(self, H) -> np.ndarray:
-        return np.atleast_2d(H) @ self.w
+    def predict(self, H: ArrayLike, output: int | None = None) -> np.ndarray:
+        """Network output y = sum_a w_a h_a (eq. 4 without e) for H (N, L) -> (N,); a
+        multi-output estimator without ``output`` gives (N, m)."""
+        H = np.atleast_2d(np.asarray(H, dtype=np.float64))
+        if self.n_outputs is not None and output is None:
+            return H @ self.w.T
+        w, _ = self._row(output)
+        return H @ w
+
+    def update_predict(self, H_upd: ArrayLike, d_upd: ArrayLike, at: ArrayLike,
+                       H_pred: ArrayLike, output: int | None = None,
+                       rows: ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Updates interleaved with predictions, in one compiled pass.
+
+        For every prediction row i = 0 .. N-1: first every update u with ``at[u] <= i`` not
+        applied yet, in order (eq. 15 on h = H_upd[u], d = d_upd[u]), then
+        y(i) = w . H_pred[i] (eq. 4) with the weights as they are then; updates with
+        ``at[u] >= N`` are applied after the last prediction. ``at`` must not decrease.
+        With ``rows`` (M,), update u uses h = H_upd[rows[u]] (no copy of the rows).
+        Sums run left to right, so the result does not depend on how a stream is cut into
+        calls.
+
+        Returns
+        -------
+        y : (N,) predictions.
+        e : (M,) a-priori errors of the updates (15c; NaN where a non-finite sample was
+            skipped); :attr:`sse` and :attr:`n_errors` count the finite ones.
+        """
+        L = self.n_units
+        H_src = np.ascontiguousarray(H_upd, dtype=np.float64)
+        Hp = np.ascontiguousarray(H_pred, dtype=np.float64)
+        if H_src.ndim != 2 or H_src.shape[1] != L or Hp.ndim != 2 or Hp.shape[1] != L:
+            raise ValueError(f'update_predict needs H_upd and H_pred of shape (., {L}), got '
+                             f'{H_src.shape} and {Hp.shape}')
+        du = np.ascontiguousarray(d_upd, dtype=np.float64).reshape(-1)
+        au = np.ascontiguousarray(at, dtype=np.int64).reshape(-1)
+        if rows is None:
+            ru = np.arange(du.shape[0], dtype=np.int64)
+            if H_src.shape[0] != du.shape[0]:
+                raise ValueError('update_predict needs H_upd (M, L) and d_upd (M,)')
+        else:
+            ru = np.ascontiguousarray(rows, dtype=np.int64).reshape(-1)
+            if ru.size and (ru.min() < 0 or ru.max() >= H_src.shape[0]):
+                raise ValueError('update_predict: rows out of range of H_upd')
+        if not (ru.shape[0] == du.shape[0] == au.shape[0]):
+            raise ValueError('update_predict needs d_upd (M,), at (M,) and rows (M,)')
+        if au.size > 1 and np.any(au[1:] < au[:-1]):
+            raise ValueError('update_predict needs a non-decreasing at')
+        i = self._index(output)
+        y = np.empty(Hp.shape[0])
+        e = np.empty(au.shape[0])
+        self.sse[i], self.n_errors[i] = _update_predict(
+            self.w[i], self.U[i], H_src, ru, du, au, Hp, self.lam, self.gain_limit,
+            self.normalised, y, e, float(self.sse[i]), float(self.n_errors[i]))
+        return y, e
+
+    def get_state(self) -> DRLSState:
+        """A copy of the state."""
+        return DRLSState(self.w.copy(), self.U.copy(), self.sse.copy(), self.n_errors.copy())
+
+    def set_state(self, w: ArrayLike, U: ArrayLike, sse: ArrayLike | None = None,
+                  n_errors: ArrayLike | None = None) -> None:
+        """Replace the state by copies of the given arrays (e.g. from a state file); error
+        sums not given start at 0.
+
+        Raises ConfigError (state untouched) unless every array has its attribute's shape,
+        is finite, every gain is > 0 and the error sums are >= 0.
+        """
+        w_new = np.array(w, dtype=np.float64)
+        U_new = np.array(U, dtype=np.float64)
+        zero = np.zeros(self.shape[:-1])
+        s_new = zero.copy() if sse is None else np.array(sse, dtype=np.float64)
+        n_new = zero.copy() if n_errors is None else np.array(n_errors, dtype=np.float64)
+        if (w_new.shape != self.shape or U_new.shape != self.shape
+                or s_new.shape != zero.shape or n_new.shape != zero.shape):
+            raise ConfigError(f'DRLS state must have w, U of shape {self.shape} and error '
+                              f'sums of shape {zero.shape}, got w {w_new.shape}, U '
+                              f'{U_new.shape}, sse {s_new.shape}, n_errors {n_new.shape}')
+        if not (np.all(np.isfinite(w_new)) and np.all(np.isfinite(U_new))
+                and np.all(U_new > 0.0)):
+            raise ConfigError('DRLS state needs finite weights and finite gains > 0')
+        if not (np.all(np.isfinite(s_new)) and np.all(s_new >= 0.0)
+                and np.all(np.isfinite(n_new)) and np.all(n_new >= 0.0)):
+            raise ConfigError('DRLS error sums must be finite and >= 0')
+        self.w, self.U, self.sse, self.n_errors = w_new, U_new, s_new, n_new
