@@ -200,3 +200,100 @@ def test_bad_network_arguments(kwargs, match):
         WaveletNetwork([1.0], [0.0])
     with pytest.raises(ConfigError, match='hidden_neurons'):
         DRLS(0)
+
+
+def _left_to_right(H, w):
+    """w . h(k) per row, summed left to right (as the compiled kernels do)."""
+    return np.array([np.cumsum(w * h)[-1] for h in H])
+
+
+def test_update_predict_interleaves_eq15_and_eq4_bit_for_bit(rng):
+    """update_predict = updates due at each row (eq. 15), then the prediction (eq. 4)."""
+    net = WaveletNetwork([-1.0, -1.0], [1.0, 1.0], hidden=6, bias_unit=True)
+    H = net.hidden_output(rng.uniform(-1, 1, (400, 2)))
+    d = rng.standard_normal(400)
+    rows = np.arange(0, 300)  # sample j is trained at prediction row at = j + 50
+    at = rows + 50
+    est = DRLS(H.shape[1], lam=0.99, initial_gain=1.0, gain_limit=10.0, normalised=True)
+    y, e = est.update_predict(H, d[rows], at, H, rows=rows)
+    w, U = np.zeros(H.shape[1]), np.ones(H.shape[1])
+    y_ref, e_ref = np.empty(400), np.empty(300)
+    for i in range(400):
+        for u in np.flatnonzero(at == i):
+            e_ref[u] = drls_run(H[rows[u]][None], d[rows[u]][None], w, U, 0.99, 10.0, True)[0]
+        y_ref[i] = _left_to_right(H[i][None], w)[0]
+    assert np.array_equal(y, y_ref) and np.array_equal(e, e_ref)
+    assert np.array_equal(est.w, w) and np.array_equal(est.U, U)
+    assert est.n_errors == 300 and est.sse == pytest.approx(np.sum(e_ref ** 2), rel=1e-12)
+    # the same stream cut into calls gives the same numbers
+    cut = DRLS(H.shape[1], lam=0.99, initial_gain=1.0, gain_limit=10.0, normalised=True)
+    ys = []
+    for lo, hi in ((0, 1), (1, 77), (77, 400)):
+        sel = (at >= lo) & (at < hi)
+        ys.append(cut.update_predict(H, d[rows[sel]], at[sel] - lo, H[lo:hi],
+                                     rows=rows[sel])[0])
+    assert np.array_equal(np.concatenate(ys), y) and np.array_equal(cut.w, est.w)
+    assert cut.sse == est.sse  # summed in the order of the updates
+    # updates due after the last prediction are applied too
+    tail = DRLS(H.shape[1], lam=0.99, initial_gain=1.0, gain_limit=10.0, normalised=True)
+    y2, _ = tail.update_predict(H[:300], d[:300], np.full(300, 10), H[:5])
+    assert np.array_equal(y2, np.zeros(5))  # predicted with w(0) = 0
+    assert tail.n_errors == 300 and np.any(tail.w != 0.0)
+    with pytest.raises(ValueError, match='non-decreasing'):
+        tail.update_predict(H[:2], d[:2], np.array([3, 1]), H[:5])
+
+
+def test_multi_output_estimator_keeps_outputs_apart(rng):
+    L = 4
+    H = rng.standard_normal((500, L))
+    D = H @ rng.standard_normal((L, 3))  # three outputs with their own weights
+    est = DRLS(L, lam=0.999, initial_gain=1.0, gain_limit=10.0, normalised=True, n_outputs=3)
+    assert est.w.shape == est.U.shape == (3, L) and est.sse.shape == (3,)
+    for i in range(3):
+        one = DRLS(L, lam=0.999, initial_gain=1.0, gain_limit=10.0, normalised=True)
+        assert np.array_equal(est.update(H, D[:, i], output=i), one.update(H, D[:, i]))
+        assert np.array_equal(est.w[i], one.w) and np.array_equal(est.U[i], one.U)
+    assert est.predict(H[:3]).shape == (3, 3)
+    assert_allclose(est.predict(H[:3], output=1), H[:3] @ est.w[1])
+    with pytest.raises(TypeError, match='output'):
+        est.update(H, D[:, 0])
+    with pytest.raises(IndexError):
+        est.predict(H, output=3)
+    # restart: one output back to w = 0, U = U(0); its error sums are kept
+    sse = est.sse.copy()
+    est.restart(output=2)
+    assert np.all(est.w[2] == 0.0) and np.all(est.U[2] == 1.0) and np.any(est.w[1] != 0.0)
+    assert np.array_equal(est.sse, sse)
+    est.reset()
+    assert np.all(est.w == 0.0) and np.all(est.sse == 0.0) and np.all(est.n_errors == 0.0)
+
+
+def test_state_copy_out_and_in_and_bad_states_refused(rng):
+    est = DRLS(3, lam=0.99, initial_gain=1.0, gain_limit=10.0, n_outputs=2)
+    H = rng.standard_normal((50, 3))
+    est.update(H, H @ [1.0, 2.0, 3.0], output=0)
+    st = est.get_state()
+    other = DRLS(3, lam=0.99, initial_gain=1.0, gain_limit=10.0, n_outputs=2)
+    other.set_state(st.w, st.U, sse=st.sse, n_errors=st.n_errors)
+    assert np.array_equal(other.w, est.w) and np.array_equal(other.U, est.U)
+    assert np.array_equal(other.sse, est.sse) and np.array_equal(other.n_errors, est.n_errors)
+    st.w[0, 0] = 99.0  # a copy: the estimator is not changed through it
+    assert est.w[0, 0] != 99.0
+    for w, U in ((np.zeros(3), np.ones(3)), (np.full((2, 3), np.nan), np.ones((2, 3))),
+                 (np.zeros((2, 3)), np.zeros((2, 3)))):
+        with pytest.raises(ConfigError, match='DRLS state'):
+            other.set_state(w, U)
+        assert np.array_equal(other.w, est.w)  # untouched
+    with pytest.raises(ConfigError, match='error sums'):
+        other.set_state(st.U, st.U, sse=[-1.0, 0.0])
+
+
+def test_runtime_parameters_validated_before_they_change():
+    est = DRLS(3, lam=0.99, initial_gain=1.0, gain_limit=10.0)
+    est.set_parameters(lam=0.9, gain_limit=5.0, normalised=True)
+    assert (est.lam, est.gain_limit, est.normalised) == (0.9, 5.0, True)
+    with pytest.raises(ConfigError, match='forgetting_factor'):
+        est.set_parameters(lam=1.5, gain_limit=7.0)
+    with pytest.raises(ConfigError, match='gain_limit'):
+        est.set_parameters(lam=0.8, gain_limit=-1.0)
+    assert (est.lam, est.gain_limit) == (0.9, 5.0)
