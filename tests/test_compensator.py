@@ -300,3 +300,46 @@ def test_uncompensated_axes_pass_through(rng):
     res = Compensator(CompensatorConfig(training_mode='always', axes=('z',))).process(t, gyro)
     assert np.all(res.drift_radps[:, :2] == 0.0)
     assert_array_equal(res.corrected_radps[:, :2], gyro[:, :2])
+
+
+def test_state_file_layout_v1_loads(rng, tmp_path):
+    """A state file in the version-1 layout (npz: version, config, w, U, resid (3, 3) =
+    [sum e^2, count, 0] per axis, samples_trained) keeps loading."""
+    cfg = CompensatorConfig(training_mode='always')
+    comp = Compensator(cfg)
+    L = comp.net.n_units
+    w = rng.standard_normal((3, L)) * 1e-6
+    U = np.full((3, L), 0.5)
+    resid = np.array([[4e-12, 4.0, 0.0], [9e-12, 1.0, 0.0], [0.0, 0.0, 0.0]])
+    path = tmp_path / 'v1.npz'
+    np.savez(path, version=np.int64(1),
+             config=np.array(repr(sorted(cfg.structural_key().items()))),
+             w=w, U=U, resid=resid, samples_trained=np.int64(5))
+    comp.load_state(path)
+    assert_array_equal(comp.w, w) and assert_array_equal(comp.U, U)
+    assert comp.samples_trained == 5
+    assert_allclose(comp.training_residual_radps[:2], [1e-6, 3e-6], rtol=1e-12)
+    assert np.isnan(comp.training_residual_radps[2])
+    comp.save_state(tmp_path / 'again.npz')  # written back in the same layout
+    with np.load(tmp_path / 'again.npz') as z:
+        assert sorted(z.files) == sorted(['version', 'config', 'w', 'U', 'resid',
+                                          'samples_trained'])
+        assert_array_equal(z['resid'], resid) and int(z['version']) == 1
+
+
+def test_invalid_sample_holds_the_drift_of_the_sample_before_it(rng):
+    """An invalid sample's output is the drift of the last valid sample before it, also
+    when it opens a chunk (causal: never the drift of a later sample)."""
+    t, gyro, temp = _signal(rng, 3000)
+    g = gyro.copy()
+    g[[0, 1000, 2000, 2001]] = np.nan
+    cfg = CompensatorConfig(training_mode='always')
+    whole = Compensator(cfg).process(t, g, temperature_degC=temp)
+    comp = Compensator(cfg)
+    parts = [comp.process(t[a:b], g[a:b], temperature_degC=temp[a:b])
+             for a, b in ((0, 1000), (1000, 2000), (2000, 3000))]
+    drift = np.concatenate([p.drift_radps for p in parts])
+    assert_array_equal(drift, whole.drift_radps)
+    assert_array_equal(drift[0], [0.0, 0.0, 0.0])
+    assert_array_equal(drift[1000], drift[999])
+    assert_array_equal(drift[2000], drift[1999]) and assert_array_equal(drift[2001], drift[1999])

@@ -440,8 +440,9 @@ class Compensator:
             self._carry(Hcat, tg.gate_all)  # 5. carry
             self.samples_seen += sel.size
             drift[sel] = drift_v
-            self._stream.drift_last = drift_v[-1]
-        self._hold_invalid(drift, valid, sel)
+        self._hold_invalid(drift, valid, sel)  # before drift_last moves on to this chunk
+        if sel.size:
+            self._stream.drift_last = drift[sel[-1]].copy()
         corrected = np.where(valid[:, None], x.gyro - drift, np.nan)
         corrected = np.where(np.isfinite(corrected), corrected, 0.0)
         return CompensationResult(drift, corrected, valid, training, self.drift_std_radps)
