@@ -34,6 +34,7 @@ import math
 import os
 import tempfile
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -595,8 +596,8 @@ class Compensator:
                 cols.append(rate)
             else:
                 cols.append(None)  # per axis
-        if not self._per_axis_features:
-            return [np.column_stack(cols)]
+        if not self._per_axis_features:  # no None among the columns
+            return [np.column_stack([col for col in cols if col is not None])]
         return [np.column_stack([col if col is not None else v.gyro[:, ax] * DPH_PER_RADPS
                                  for col in cols]) for ax in range(3)]
 
@@ -717,7 +718,7 @@ class Compensator:
         return 'training' if recent <= window else 'predicting'
 
     @property
-    def stats(self) -> dict:
+    def stats(self) -> dict[str, Any]:
         """Counters and state for diagnostics (JSON-ready)."""
         dt = self._stream.dt_ema_s
         return {

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
+from numpy.typing import ArrayLike
 
 from fog_drift_compensator.denoise.wavelet import denoise, support_radius, validate_wavelet
 from fog_drift_compensator.errors import ConfigError
@@ -39,7 +40,7 @@ class StreamingDenoiser:
 
     def __init__(self, window: int = 512, hop: int = 64, lag: int = 64, channels: int = 1,
                  wavelet: str = 'db4', level: int = 3, mode: str = 'soft',
-                 boundary: str = 'symmetric', sigma=None):
+                 boundary: str = 'symmetric', sigma: ArrayLike | None = None) -> None:
         for name, val in (('window_size', window), ('window_hop', hop), ('window_lag', lag)):
             if not isinstance(val, (int, np.integer)) or val < 1:
                 raise ConfigError(f'{name} must be an integer >= 1, got {val!r}')
@@ -83,7 +84,7 @@ class StreamingDenoiser:
         k0 = first + (-(first - (w - 1))) % h
         return np.arange(k0, stop, h, dtype=np.int64)
 
-    def push(self, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def push(self, x: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Append samples ``x`` (N, C) and denoise every window completed by them.
 
         Returns

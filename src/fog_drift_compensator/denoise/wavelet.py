@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 import pywt
+from numpy.typing import ArrayLike
 
 from fog_drift_compensator.errors import ConfigError
 
@@ -25,27 +26,27 @@ MAD_TO_SIGMA = 0.6744897501960817
 THRESHOLD_MODES = ('soft', 'hard')
 
 
-def soft_threshold(x, mu):
+def soft_threshold(x: ArrayLike, mu: float | np.ndarray) -> np.ndarray:
     """Soft threshold, eq. (1): sign(x) * max(|x| - mu, 0)."""
     x = np.asarray(x, dtype=np.float64)
     # x - clip(x, -mu, mu) == sign(x) max(|x| - mu, 0) exactly in IEEE arithmetic, one pass
     return x - np.clip(x, -mu, mu)
 
 
-def hard_threshold(x, mu):
+def hard_threshold(x: ArrayLike, mu: float | np.ndarray) -> np.ndarray:
     """Hard threshold: x where |x| >= mu, else 0."""
     x = np.asarray(x, dtype=np.float64)
     return np.where(np.abs(x) >= mu, x, 0.0)
 
 
-def universal_threshold(sigma, n):
+def universal_threshold(sigma: ArrayLike, n: int) -> np.ndarray:
     """Universal threshold mu = sigma * sqrt(2 ln U) of the paper (U = signal length)."""
     if n < 2:
         raise ConfigError(f'signal length U must be >= 2 for the universal threshold, got {n}')
     return np.asarray(sigma, dtype=np.float64) * np.sqrt(2.0 * np.log(n))
 
 
-def estimate_sigma(finest_detail, axis=-1):
+def estimate_sigma(finest_detail: ArrayLike, axis: int = -1) -> np.ndarray:
     """Robust noise standard deviation from the finest detail coefficients (MAD / 0.6745)."""
     d = np.asarray(finest_detail, dtype=np.float64)
     return np.median(np.abs(d), axis=axis) / MAD_TO_SIGMA
@@ -84,8 +85,8 @@ def support_radius(wavelet: str, level: int) -> int:
     return int(np.ceil((wav.dec_len - 1) * (2**level - 1) / 2.0)) + 1
 
 
-def denoise(x, wavelet: str = 'db4', level: int = 3, mode: str = 'soft', sigma=None,
-            boundary: str = 'symmetric'):
+def denoise(x: ArrayLike, wavelet: str = 'db4', level: int = 3, mode: str = 'soft',
+            sigma: ArrayLike | None = None, boundary: str = 'symmetric') -> np.ndarray:
     """Wavelet threshold denoising of the paper, section 3, along the last axis.
 
     Parameters

@@ -87,7 +87,9 @@ def drls_update_reference(w: np.ndarray, U: np.ndarray, h: np.ndarray, d: float,
     return e
 
 
-def drls_run_reference(H, d, w, U, lam, gain_limit=DEFAULT_GAIN_LIMIT, normalised=False):
+def drls_run_reference(H: ArrayLike, d: ArrayLike, w: np.ndarray, U: np.ndarray, lam: float,
+                       gain_limit: float = DEFAULT_GAIN_LIMIT,
+                       normalised: bool = False) -> np.ndarray:
     """Run eq. (15) over samples H (N, L), d (N,); updates w, U in place; returns e (N,)."""
     H = np.asarray(H, dtype=np.float64)
     d = np.asarray(d, dtype=np.float64)
@@ -162,8 +164,11 @@ def _train_epochs(H, d, w, U, lam, gain_limit, tol, max_epochs, d_rms, normalise
     return hist
 
 
-def train_batch(H, d, w=None, U=None, lam=0.63, initial_gain=1.0e3,
-                gain_limit=DEFAULT_GAIN_LIMIT, tolerance=1e-3, max_epochs=50, normalised=False):
+def train_batch(H: ArrayLike, d: ArrayLike, w: ArrayLike | None = None,
+                U: ArrayLike | None = None, lam: float = 0.63, initial_gain: float = 1.0e3,
+                gain_limit: float = DEFAULT_GAIN_LIMIT, tolerance: float = 1e-3,
+                max_epochs: int = 50, normalised: bool = False
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Batch training (paper section 5): epochs of eq. (15) until the training error
     RMS(e)/RMS(d) over an epoch is <= ``tolerance`` (paper: 0.001) or ``max_epochs``.
 

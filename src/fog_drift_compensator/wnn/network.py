@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from numpy.typing import ArrayLike
 
 from fog_drift_compensator.errors import ConfigError
 
@@ -31,13 +32,13 @@ ACTIVATIONS = ('mexican_hat', 'gaussian')
 LAYOUTS = ('additive', 'ridge')
 
 
-def mexican_hat(t):
+def mexican_hat(t: np.ndarray) -> np.ndarray:
     """psi(t) = (1 - t^2) exp(-t^2/2), section 5."""
     t2 = t * t
     return (1.0 - t2) * np.exp(-0.5 * t2)
 
 
-def gaussian(t):
+def gaussian(t: np.ndarray) -> np.ndarray:
     """phi(t) = exp(-t^2/2), section 5."""
     return np.exp(-0.5 * t * t)
 
@@ -95,9 +96,9 @@ class WaveletNetwork:
     n_units : L (+1 with the bias unit): length of ``h`` and of the weight vector.
     """
 
-    def __init__(self, input_low, input_high, hidden: int = 30,
+    def __init__(self, input_low: ArrayLike, input_high: ArrayLike, hidden: int = 30,
                  activation: str = 'mexican_hat', layout: str = 'additive',
-                 bias_unit: bool = False):
+                 bias_unit: bool = False) -> None:
         lo = np.atleast_1d(np.asarray(input_low, dtype=np.float64))
         hi = np.atleast_1d(np.asarray(input_high, dtype=np.float64))
         if lo.shape != hi.shape or lo.ndim != 1 or lo.size < 1:
@@ -154,12 +155,12 @@ class WaveletNetwork:
             self._gain = a_own * self._scale[self._owner]
             self._bias = a_own * self._offset[self._owner] - b
 
-    def normalise(self, x) -> np.ndarray:
+    def normalise(self, x: ArrayLike) -> np.ndarray:
         """Map inputs (N, n) onto [-1, 1] per input."""
         x = np.asarray(x, dtype=np.float64).reshape(-1, self.n_inputs)
         return x * self._scale + self._offset
 
-    def hidden_output(self, x) -> np.ndarray:
+    def hidden_output(self, x: ArrayLike) -> np.ndarray:
         """h(k) of eq. (5) for inputs x (N, n) -> (N, n_units)."""
         if self._owner is not None:
             x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1, self.n_inputs)
@@ -173,11 +174,12 @@ class WaveletNetwork:
             h = np.concatenate([h, np.ones((h.shape[0], 1))], axis=1)
         return h
 
-    def predict(self, x, w) -> np.ndarray:
+    def predict(self, x: ArrayLike, w: ArrayLike) -> np.ndarray:
         """Network output y(k) = sum_l w_l h_l(k), eq. (4) without e."""
         return self.hidden_output(x) @ np.asarray(w, dtype=np.float64)
 
-    def init_weights_from_data(self, x, d, ridge: float = 1e-6) -> np.ndarray:
+    def init_weights_from_data(self, x: ArrayLike, d: ArrayLike, ridge: float = 1e-6
+                               ) -> np.ndarray:
         """Initial weights from measured data (paper section 5): ridge least squares of d on h.
 
         Returns the weight vector (n_units,). The paper initialises with measured data so the
