@@ -3,8 +3,11 @@
 The node converts messages, owns the parameters and calls the core
 :class:`~fog_drift_compensator.compensator.Compensator` one sample at a time; the drift
 model, the training gate (``training_mode``), the stationary detector and the Earth-rate
-removal all live in the core, so ``fogdc replay`` on a recorded bag gives the numbers this
-node gives live (DESIGN.md: one pipeline, two drivers).
+removal all live in the core, and so do the Compensator's inputs (``inputs``: the time base
+over clock jumps and gaps, the side inputs held by stamp with a look-back-only timeout, the
+orientation rule) and the parameter table (``node_params``), so ``fogdc replay`` on a
+recorded bag gives the numbers this node gives live (DESIGN.md: one pipeline, two drivers;
+``tests/test_node_replay_equivalence.py``).
 
 Topics (names are parameters): ``imu_topic`` (sensor_msgs/Imu, sensor-data QoS) ->
 ``output_topic`` (sensor_msgs/Imu, input header, corrected angular_velocity, covariance =
