@@ -343,3 +343,17 @@ def test_invalid_sample_holds_the_drift_of_the_sample_before_it(rng):
     assert_array_equal(drift[0], [0.0, 0.0, 0.0])
     assert_array_equal(drift[1000], drift[999])
     assert_array_equal(drift[2000], drift[1999]) and assert_array_equal(drift[2001], drift[1999])
+
+
+def test_state_file_written_atomically_with_the_usual_mode(rng, tmp_path):
+    import os
+    import stat
+
+    from fog_drift_compensator.fileio import umask_mode
+    comp = Compensator(CompensatorConfig(training_mode='always'))
+    path = tmp_path / 'state.npz'
+    comp.save_state(path)
+    assert stat.S_IMODE(os.stat(path).st_mode) == umask_mode()
+    with pytest.raises(StateFileError, match='state file directory'):
+        comp.save_state(tmp_path / 'missing' / 'state.npz')
+    assert list(tmp_path.iterdir()) == [path]

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -49,6 +48,7 @@ from fog_drift_compensator.config import (
 from fog_drift_compensator.denoise.streaming import StreamingDenoiser
 from fog_drift_compensator.denoise.wavelet import support_radius
 from fog_drift_compensator.errors import ConfigError, StateFileError
+from fog_drift_compensator.fileio import atomic_path
 from fog_drift_compensator.frames import DPH_PER_RADPS, earth_rate_sensor
 from fog_drift_compensator.wnn.drls import DRLS
 from fog_drift_compensator.wnn.network import WaveletNetwork
@@ -736,28 +736,22 @@ class Compensator:
         return repr(sorted(self.config.structural_key().items()))
 
     def save_state(self, path: str | os.PathLike[str]) -> None:
-        """Write the learned state atomically (temp file in the same directory + rename).
+        """Write the learned state atomically (:func:`fileio.atomic_path`: a temp file in the
+        same directory, synced, then renamed; mode 0666 & ~umask). A missing directory or a
+        failed rename raises StateFileError.
 
         File (npz, version 1): version, config (structural key), w (3, L'), U (3, L'),
         resid (3, 3) = per axis [sum e^2, count, 0], samples_trained.
         """
-        path = os.fspath(path)
-        d = os.path.dirname(os.path.abspath(path))
         st = self.drls.get_state()
         resid = np.column_stack([st.sse, st.n_errors, np.zeros(3)])
-        fd, tmp = tempfile.mkstemp(prefix='.fogdc-state-', suffix='.npz', dir=d)
-        try:
-            with os.fdopen(fd, 'wb') as fh:
-                np.savez(fh, version=np.int64(STATE_VERSION),
-                         config=np.array(self._config_key()), w=st.w, U=st.U, resid=resid,
-                         samples_trained=np.int64(self.samples_trained))
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        with atomic_path(path, 'state file', error=StateFileError) as tmp, \
+                open(tmp, 'wb') as fh:
+            np.savez(fh, version=np.int64(STATE_VERSION),
+                     config=np.array(self._config_key()), w=st.w, U=st.U, resid=resid,
+                     samples_trained=np.int64(self.samples_trained))
+            fh.flush()
+            os.fsync(fh.fileno())
 
     def load_state(self, path: str | os.PathLike[str]) -> None:
         """Load weights and gains saved by :meth:`save_state`.
