@@ -4,11 +4,13 @@
 Measures in the same run, on the same data:
 - eq. (15) DRLS training over precomputed wavelon outputs, L = 30, 2 inputs: the plain
   numpy reference (per-sample loop) and the numba kernel, ns per sample per axis, and their
-  ratio;
+  ratio; the same training through the estimator object (``DRLS.update``);
 - the whole Compensator over arrays (denoise + features + train + compensate), 3 axes:
   samples per second per axis.
 
-Prints one JSON object. Usage: python benchmarks/kernel.py [--samples N] [--repeat R]
+Prints one JSON object, with the machine's load average before and after the run (the
+figures are only comparable under similar load). Usage:
+python benchmarks/kernel.py [--samples N] [--repeat R]
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import time
 import numpy as np
 
 from fog_drift_compensator.compensator import Compensator, CompensatorConfig
-from fog_drift_compensator.wnn.drls import drls_run, drls_run_reference
+from fog_drift_compensator.wnn.drls import DRLS, drls_run, drls_run_reference
 from fog_drift_compensator.wnn.network import WaveletNetwork
 
 
@@ -42,6 +44,7 @@ def main() -> None:
                     help='samples for the (slow) numpy reference')
     ap.add_argument('--repeat', type=int, default=3, help='best of R runs')
     args = ap.parse_args()
+    load_before = os.getloadavg()
     rng = np.random.default_rng(0)
     n = args.samples
     t = np.arange(n) / 100.0
@@ -59,7 +62,12 @@ def main() -> None:
     def ref():
         drls_run_reference(H[:m], d[:m], np.zeros(30), np.ones(30), lam, gl, True)
 
+    def estimator():
+        DRLS(30, lam=lam, initial_gain=1.0, gain_limit=gl, normalised=True).update(H, d)
+
+    estimator()  # JIT warm-up
     t_fast = best_of(fast, args.repeat) / n * 1e9
+    t_est = best_of(estimator, args.repeat) / n * 1e9
     t_ref = best_of(ref, 1) / m * 1e9
 
     # whole compensator, 3 axes, default configuration, 'always' training
@@ -77,11 +85,14 @@ def main() -> None:
     t_comp = best_of(comp, args.repeat)
     out = {
         'machine': {'cpus': os.cpu_count(), 'python': platform.python_version(),
-                    'processor': platform.processor() or platform.machine()},
+                    'processor': platform.processor() or platform.machine(),
+                    'load_average_1_5_15_min_before': [round(x, 2) for x in load_before],
+                    'load_average_1_5_15_min_after': [round(x, 2) for x in os.getloadavg()]},
         'kernel': {
             'hidden_neurons': 30, 'inputs': 2, 'samples': n,
             'numpy_reference_ns_per_sample_per_axis': round(t_ref, 1),
             'numba_kernel_ns_per_sample_per_axis': round(t_fast, 1),
+            'drls_estimator_update_ns_per_sample_per_axis': round(t_est, 1),
             'speedup_ratio': round(t_ref / t_fast, 1),
             'target_ns_per_sample_per_axis': 200.0,
             'target_speedup_ratio': 50.0,

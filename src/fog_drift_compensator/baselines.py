@@ -48,6 +48,7 @@ import numpy as np
 from numba import njit
 
 from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.frames import DPH_PER_RADPS
 
 __all__ = [
     'BASELINES',
@@ -214,7 +215,7 @@ def kalman_random_walk(gyro_radps, rate_hz, accel_mps2=None, t_s=None,
     """
     g, a = _inputs(gyro_radps, accel_mps2)
     n = g.shape[0]
-    d2r = np.deg2rad(1.0) / 3600.0
+    d2r = 1.0 / DPH_PER_RADPS  # rad/s per deg/h
     stat = (stationary_mask(g, accel_mps2, max(2, int(round(rate_hz))), **(detector or {}))
             if stationary is None else np.asarray(stationary, bool))
     if arw_deg_rt_h is None:
