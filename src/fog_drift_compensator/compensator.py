@@ -19,8 +19,9 @@ axis (DESIGN.md data flow):
    mixes in samples where training was not allowed.
 4. **train/predict** (:meth:`Compensator._train_predict`): features x(k) from the inputs
    (time, temperature, dT/dt, rate) give the wavelons h(k) (eq. 5); at each hop end the
-   axis' :class:`~fog_drift_compensator.wnn.drls.DRLS` estimator takes eq. (15) on every
-   gated (h(j), d(j)) that became ready, then drift(k) = w . h(k) (eq. 4, current weights).
+   :class:`~fog_drift_compensator.wnn.drls.DRLS` estimator (one output per axis) takes
+   eq. (15) on every gated (h(j), d(j)) that became ready, then drift(k) = w . h(k)
+   (eq. 4, current weights).
 5. **carry** (:meth:`Compensator._carry`): the wavelons and gate of the last W samples are
    kept for the targets of the next chunk; corrected(k) = omega(k) - drift(k).
 
@@ -603,8 +604,14 @@ class Compensator:
 
     # ------------------------------------------------------------------ 3. targets
     def _targets(self, source: np.ndarray, gate: np.ndarray) -> _Targets:
-        """Push the training source into the streaming denoiser; the targets d(j) (eq. 1)
-        that become ready at the hop ends of this chunk, with the eroded gate at j."""
+        """Push the training source into the streaming denoiser; the targets that become
+        ready at the hop ends of this chunk, with the eroded gate at j.
+
+            d(j) = IDWT(v_N, threshold(delta_1..N, mu))(j),  mu = sigma sqrt(2 ln W)  (eq. 1)
+
+        the N-level DWT of the last W samples of s with its approximation v_N kept and its
+        details delta thresholded (soft: eq. 1), at j at least D from the window's end.
+        """
         g0 = self.denoiser.n_seen
         ends_g, idx, val = self.denoiser.push(source)
         n_hist = self._history.gate.shape[0]
@@ -635,8 +642,16 @@ class Compensator:
     # ------------------------------------------------------------------ 4. train / predict
     def _train_predict(self, H: list[np.ndarray], Hcat: list[np.ndarray], tg: _Targets,
                        g0: int) -> np.ndarray:
-        """DRLS (eq. 15) on every gated target at the hop end where it became ready, and
-        drift(k) = w . h(k) (eq. 4) with the weights as they are at k; (n, 3) rad/s.
+        """DRLS on every gated target at the hop end where it became ready, then the drift
+        with the weights as they are at k; (n, 3) rad/s. Per axis:
+
+            e(j)     = d(j) - sum_a w_a h_a(j)                       (15c)
+            U_a      = U_a/lam / (1 + U_a/lam h_a(j)^2)              (15b)
+            w_a      = w_a + U_a h_a(j) e(j)                         (15a)
+            drift(k) = sum_a w_a h_a(k)                              (4)
+
+        h from eq. (5), h_l(k) = phi(sum_i a_li x_i(k) - b_l); the bound and normalisation
+        of the step are in :mod:`fog_drift_compensator.wnn.drls`.
 
         A denoised target with |d| >= ``drift_max_radps`` is beyond any plausible drift
         (motion or a fault) and never trained on.
