@@ -21,6 +21,8 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import os
+import platform
 import sys
 import time
 
@@ -377,6 +379,16 @@ def write_figures(out: dict, directory) -> list[str]:
     return files
 
 
+def _load() -> float:
+    return round(os.getloadavg()[0], 2)
+
+
+def _machine(load_start: float) -> dict:
+    """The machine the run measured on: CPUs and the 1-min load average at start and end."""
+    return {'python': platform.python_version(), 'cpus': os.cpu_count(),
+            'load_average_1min_start': load_start, 'load_average_1min_end': _load()}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--cases', help='comma list of case names (default: all)')
@@ -389,8 +401,12 @@ def main(argv=None) -> int:
     ap.add_argument('--broad-report', metavar='DIR', help='with --broad: reports per trial')
     ap.add_argument('--figures', metavar='DIR', help='summary PNGs of the suite')
     args = ap.parse_args(argv)
+    load_start = _load()
     if args.broad:
-        text = json.dumps(run_broad(args.broad, args.broad_report), indent=1, default=float)
+        res = run_broad(args.broad, args.broad_report)
+        if isinstance(res, dict):
+            res['machine'] = _machine(load_start)
+        text = json.dumps(res, indent=1, default=float)
         print(text)
         if args.out:
             with open(args.out, 'w') as fh:
@@ -427,7 +443,8 @@ def main(argv=None) -> int:
             (r['runtime_s'] for r in per_case.values() if r['samples_per_axis'] == 360000),
             default=None),
     }
-    out = {'benchmark': 'concealed_effects', 'summary': summary, 'cases': per_case}
+    out = {'benchmark': 'concealed_effects', 'summary': summary, 'cases': per_case,
+           'machine': _machine(load_start)}
     if args.bags:
         name = 'two_at_once_sf_and_shupe' if 'two_at_once_sf_and_shupe' in allc else names[0]
         out['cli_case'] = {name: run_cli_case(args.bags, name, *allc[name][:2])}
