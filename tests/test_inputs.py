@@ -152,3 +152,17 @@ def test_orientation_rows_is_the_scalar_rule():
     nan_rows = inputs.orientation_rows(q, cov0, None)
     assert np.all(np.isnan(nan_rows[1:])) and np.all(nan_rows[0] == q[0])
     assert inputs.orientation_rows(q[1:], cov0[1:], None) is None
+
+
+def test_imu_clock_stamps_after_the_last_imu_logged_before():
+    clock = inputs.ImuClock()
+    has, _, _ = clock.stamp([5])
+    assert not has.any()  # before any Imu sample: dropped (the node ignores it too)
+    clock.advance([10, 20, 30], [100, 200, 300], [0, 0, 1])
+    has, st, ep = clock.stamp([9, 10, 25, 30, 99])
+    assert_array_equal(has, [False, True, True, True, True])
+    assert_array_equal(st[1:], [101, 201, 301, 301])  # 1 ns after: serves the next samples
+    assert_array_equal(ep[1:], [0, 0, 1, 1])
+    clock.advance([40], [400], 1)
+    has, st, ep = clock.stamp([35, 40])
+    assert has.all() and list(st) == [301, 401] and list(ep) == [1, 1]

@@ -403,3 +403,52 @@ def test_replay_other_formats_match_mcap(tmp_path, rng, fmt):
     assert got.n_valid == ref.n_valid == len(imu)
     assert_array_equal(got.series['drift_radps'], ref.series['drift_radps'])
     assert len(read_bag(tmp_path / 'out.mcap').imu['/imu/data_corrected']) == len(imu)
+
+
+def test_stationary_flag_held_as_the_node_holds_it(small_bag, tmp_path):
+    """std_msgs/Bool has no stamp: replay stamps each flag with the last Imu stamp logged
+    before it, as the node does on arrival; the result equals a one-by-one node loop."""
+    from fog_drift_compensator.inputs import EVENTS, HeldInput, TimeBase
+
+    path, _ = small_bag
+    b = read_bag(path)
+    imu = b.imu['/imu/data_raw']
+    temp = b.temperature['/imu/temperature']
+    flag_log = imu.stamp_ns[5::50] + 1  # logged just after an Imu message
+    flags = (np.arange(flag_log.size) // 4) % 2 == 0  # stationary 4 flags of 8 (2 s of 4)
+    bag = tmp_path / 'flags.mcap'
+    with McapWriter(bag) as w:
+        w.write_imu('/imu/data_raw', imu)
+        w.write_temperature('/imu/temperature', temp)
+        w.write_raw('/zupt', 'std_msgs/msg/Bool', flag_log,
+                    [b'\x00\x01\x00\x00' + bytes([int(f)]) + bytes(3) for f in flags])
+    extra = {'stationary_topic': '/zupt', 'training_mode': 'stationary',
+             'stationary_timeout_s': 1.5}
+    pf = load_params(_params_file(tmp_path, extra))
+    res = replay_bag(bag, None, params=pf, collect=True, chunk_size=333)
+    assert res.stats['samples_trained'] > 0
+
+    # the node: Imu one by one; a flag arriving after Imu k is stamped 1 ns after Imu k
+    comp = Compensator(pf.config)
+    tb = TimeBase(1.0, 5.0)
+    held_t = HeldInput(1, 5.0, 1.0)
+    held_t.extend(temp.stamp_ns, temp.value)
+    held_s = HeldInput(1, 1.5, 1.0, own_clock=False)
+    j = 0
+    drift = np.empty((len(imu), 3))
+    training = np.empty(len(imu), dtype=bool)
+    for k in range(len(imu)):
+        st = imu.stamp_ns[k : k + 1]
+        while j < flag_log.size and flag_log[j] < st[0]:
+            held_s.add(int(imu.stamp_ns[k - 1]) + 1, float(flags[j]), 0)
+            j += 1
+        t, codes, ep = tb.map(stamps_s(st))
+        assert not codes.any() or EVENTS[codes[0] - 1] != 'time_jump_backwards'
+        r = comp.process(t, imu.angular_velocity[k : k + 1],
+                         accel_mps2=imu.linear_acceleration[k : k + 1],
+                         temperature_degC=held_t.lookup(st, ep)[:, 0],
+                         stationary=held_s.lookup(st, ep)[:, 0] == 1.0)
+        drift[k], training[k] = r.drift_radps[0], r.training[0]
+    assert_array_equal(res.series['training'], training)
+    assert 0 < training.mean() < 1
+    assert_array_equal(res.series['drift_radps'], drift)

@@ -46,6 +46,7 @@ __all__ = [
     'EVENT_NON_FINITE_STAMP',
     'EVENT_RATE_CHANGE',
     'HeldInput',
+    'ImuClock',
     'TimeBase',
     'hold_last',
     'orientation_ok',
@@ -405,6 +406,45 @@ class HeldInput:
         if cut:
             self._stamps[epoch] = vs[cut:]
             self._values[epoch] = self._values[epoch][cut:]
+
+
+class ImuClock:
+    """Stamps for a side input without a header (``std_msgs/Bool``), the node's way.
+
+    The node stamps such a value 1 ns after the stamp (in the clock epoch) of the last Imu
+    sample it processed before the value arrived, so that it serves the samples after that
+    one. For a bag, "before" is the log time: feed the Imu stream in log-time order with
+    :meth:`advance`, then :meth:`stamp` the values whose log times fall up to the end of
+    what was fed (in log-time order too).
+    """
+
+    def __init__(self) -> None:
+        self._log: np.ndarray = np.zeros(0, dtype=np.int64)
+        self._stamp: np.ndarray = np.zeros(0, dtype=np.int64)
+        self._epoch: np.ndarray = np.zeros(0, dtype=np.int64)
+        self._last: tuple[int, int] | None = None  # (stamp, epoch) before self._log[0]
+
+    def advance(self, log_ns, stamp_ns, epoch) -> None:
+        """The next Imu samples in log-time order: log times, header stamps, clock epochs."""
+        if self._log.shape[0]:
+            self._last = (int(self._stamp[-1]), int(self._epoch[-1]))
+        self._log = np.asarray(log_ns, dtype=np.int64).reshape(-1)
+        self._stamp = np.asarray(stamp_ns, dtype=np.int64).reshape(-1)
+        self._epoch = np.broadcast_to(np.asarray(epoch, dtype=np.int64), self._log.shape)
+
+    def stamp(self, log_ns) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(has, stamp_ns, epoch) for values logged at ``log_ns`` (after the samples fed
+        before the last :meth:`advance`); ``has`` is False before the first Imu sample."""
+        lt = np.asarray(log_ns, dtype=np.int64).reshape(-1)
+        k = np.searchsorted(self._log, lt, side='right') - 1  # an Imu at the same time: first
+        has = k >= 0
+        st = np.where(has, self._stamp[np.maximum(k, 0)] if self._log.shape[0] else 0, 0)
+        ep = np.where(has, self._epoch[np.maximum(k, 0)] if self._log.shape[0] else 0, 0)
+        if self._last is not None:
+            st = np.where(has, st, self._last[0])
+            ep = np.where(has, ep, self._last[1])
+            has = np.ones_like(has)
+        return has, st.astype(np.int64) + 1, ep.astype(np.int64)
 
 
 def hold_last(stamp_ns, value_stamp_ns, values, timeout_s: float = math.inf) -> np.ndarray:

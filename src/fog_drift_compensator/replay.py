@@ -21,6 +21,9 @@ Inputs the node would see, built the way the node builds them:
   Vector3Stamped): the node's held inputs (:class:`~fog_drift_compensator.inputs.HeldInput`):
   the last value stamped at or before each Imu stamp, of the same clock epoch, NaN when older
   than ``temperature_timeout_s`` / ``reference_timeout_s`` or before the first one.
+- the external stationary flag (``stationary_topic``, std_msgs/Bool, no stamp): stamped as
+  the node stamps it, with the last Imu stamp logged before it, held with
+  ``stationary_timeout_s`` (False when stale or absent).
 - orientation: the node's rule (:func:`~fog_drift_compensator.inputs.orientation_rows`): the
   message's quaternion when it carries one, else the ``mounting`` parameter, else NaN (only
   used for Earth-rate removal when ``latitude_deg`` is set).
@@ -52,6 +55,7 @@ from fog_drift_compensator.inputs import (
     EVENT_JUMP_BACKWARDS,
     EVENTS,
     HeldInput,
+    ImuClock,
     TimeBase,
     hold_last,
     orientation_rows,
@@ -212,6 +216,46 @@ def _epoch_ordered(chunks, jump_threshold_s: float, reorder_window: int, batch: 
         yield from stamp_ordered((piece for _, piece in group), reorder_window, batch)
 
 
+def _stationary_flags(held: HeldInput, in_path, topic: str, msgtype: str, imu_topic: str,
+                      chunk_size: int, jump_s: float) -> None:
+    """Fill ``held`` with the std_msgs/Bool flags of ``topic``, stamped the node's way: with
+    the stamp and clock epoch of the last Imu message logged at or before each flag
+    (:class:`~fog_drift_compensator.inputs.ImuClock`); flags before the first Imu dropped."""
+    from fog_drift_compensator.io.msgtypes import normalize_msgtype
+    from fog_drift_compensator.io.rawbag import RawBag
+    from fog_drift_compensator.io.reader import iter_imu_chunks
+
+    if normalize_msgtype(msgtype) != 'std_msgs/msg/Bool':
+        raise BagReadError(f'{in_path}: stationary_topic {topic!r} is {msgtype}, not '
+                           'std_msgs/msg/Bool')
+    log_l, val_l = [], []
+    for t, _, payload in RawBag(in_path, [topic]):  # CDR: 4-byte header, then the bool
+        log_l.append(t)
+        val_l.append(1.0 if len(payload) > 4 and payload[4] else 0.0)
+    log = np.asarray(log_l, dtype=np.int64)
+    val = np.asarray(val_l, dtype=np.float64)
+    clock, tb = ImuClock(), TimeBase(jump_s)
+
+    def stamp(a: int, b: int) -> None:
+        has, st, ep = clock.stamp(log[a:b])
+        for e in np.unique(ep[has]).tolist():
+            sel = has & (ep == e)
+            held.extend(st[sel], val[a:b][sel], epoch=int(e))
+
+    j = 0
+    for ch in iter_imu_chunks(in_path, imu_topic, chunk_size):
+        if len(ch) == 0 or ch.log_time_ns is None:
+            continue
+        b = int(np.searchsorted(log, ch.log_time_ns[0], side='left'))
+        if b > j:  # logged before this piece: after the Imu messages fed so far
+            stamp(j, b)
+            j = b
+        _, _, ep = tb.map(stamps_s(ch.stamp_ns))
+        clock.advance(ch.log_time_ns, ch.stamp_ns, ep)
+    if j < log.shape[0]:
+        stamp(j, log.shape[0])
+
+
 # ------------------------------------------------------------------------------ replay
 @dataclass
 class ReplayResult:
@@ -304,9 +348,17 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                                f'{topics[ref_topic]}, not a rate type')
         held_ref = HeldInput(3, float(pf.node_value('reference_timeout_s')), jump_s)
         held_ref.extend(rv.stamp_ns, rv.xyz)
-    if pf.node_value('stationary_topic'):
-        notes.append('stationary_topic (std_msgs/Bool) is not read by replay: the '
-                     "compensator's own detector decides")
+    stat_topic = pf.node_value('stationary_topic') or ''
+    held_stat = None
+    if stat_topic:
+        held_stat = HeldInput(1, float(pf.node_value('stationary_timeout_s')), jump_s,
+                              own_clock=False)
+        if stat_topic in topics:
+            _stationary_flags(held_stat, in_path, stat_topic, topics[stat_topic], imu_topic,
+                              chunk_size, jump_s)
+        else:
+            notes.append(f'no stationary topic {stat_topic!r} in the bag: the external '
+                         'stationary flag is False throughout, as live without messages')
     mounting = pf.node_value('mounting')
     timebase = TimeBase(jump_s, float(pf.node_value('gap_factor')))
     events = dict.fromkeys(EVENTS, 0)
@@ -339,9 +391,10 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                 events[EVENTS[int(c) - 1]] += int(k)
             temp = held_temp.lookup(st, epochs)[:, 0] if temperature_topic else None
             ref = None if held_ref is None else held_ref.lookup(st, epochs)
+            stat = None if held_stat is None else held_stat.lookup(st, epochs)[:, 0] == 1.0
             res = comp.process(t_s, ch.angular_velocity, accel_mps2=ch.linear_acceleration,
                                temperature_degC=temp, orientation_xyzw=quat,
-                               reference_radps=ref)
+                               reference_radps=ref, stationary=stat)
             v = res.valid
             allv = bool(v.all())
             sub = ch if allv else _take(ch, v)

@@ -390,10 +390,11 @@ class FogDriftCompensatorNode(Node):
         )
 
     def _on_stationary(self, msg: Bool) -> None:
-        # Bool has no stamp: stamped with the last Imu stamp, so it ages in Imu time
+        # Bool has no stamp: stamped just after the last Imu sample processed (it serves the
+        # next ones), so it ages in Imu time (inputs.ImuClock, replay's twin)
         if self._last_imu_ns is not None:
             self._held_stat.add(
-                self._last_imu_ns, 1.0 if msg.data else 0.0, self._last_imu_epoch
+                self._last_imu_ns + 1, 1.0 if msg.data else 0.0, self._last_imu_epoch
             )
 
     def _on_imu(self, raw: bytes) -> None:
