@@ -44,8 +44,11 @@ not about the detector.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 from numba import njit
+from numpy.typing import ArrayLike
 
 from fog_drift_compensator.errors import ConfigError
 from fog_drift_compensator.frames import DPH_PER_RADPS
@@ -72,7 +75,8 @@ IMU_TOOLS_DELTA_ANGULAR_VELOCITY_THRESHOLD = 0.01
 IMU_TOOLS_BIAS_ALPHA = 0.01
 
 
-def _inputs(gyro_radps, accel_mps2=None):
+def _inputs(gyro_radps: ArrayLike, accel_mps2: ArrayLike | None = None
+            ) -> tuple[np.ndarray, np.ndarray]:
     g = np.ascontiguousarray(gyro_radps, dtype=np.float64)
     if g.ndim != 2 or g.shape[1] != 3:
         raise ConfigError(f'gyro must be (N, 3) rad/s, got shape {g.shape}')
@@ -85,13 +89,15 @@ def _inputs(gyro_radps, accel_mps2=None):
     return g, a
 
 
-def no_compensation(gyro_radps, rate_hz, accel_mps2=None):
+def no_compensation(gyro_radps: ArrayLike, rate_hz: float, accel_mps2: ArrayLike | None = None
+                    ) -> np.ndarray:
     """b = 0."""
     g, _ = _inputs(gyro_radps, accel_mps2)
     return np.zeros_like(g)
 
 
-def startup_bias(gyro_radps, rate_hz, accel_mps2=None, duration_s: float = 10.0):
+def startup_bias(gyro_radps: ArrayLike, rate_hz: float, accel_mps2: ArrayLike | None = None,
+                 duration_s: float = 10.0) -> np.ndarray:
     """Mean of the first ``duration_s`` seconds, held afterwards (running mean before)."""
     g, _ = _inputs(gyro_radps, accel_mps2)
     m = max(1, min(g.shape[0], int(round(duration_s * rate_hz))))
@@ -126,8 +132,9 @@ def _imu_tools(g, a, alpha, th_w, th_a, th_dw, grav):
     return out
 
 
-def imu_tools_steady_state(gyro_radps, rate_hz, accel_mps2=None,
-                           bias_alpha: float = IMU_TOOLS_BIAS_ALPHA):
+def imu_tools_steady_state(gyro_radps: ArrayLike, rate_hz: float,
+                           accel_mps2: ArrayLike | None = None,
+                           bias_alpha: float = IMU_TOOLS_BIAS_ALPHA) -> np.ndarray:
     """imu_tools complementary filter bias estimator (see module docstring)."""
     if not 0.0 <= bias_alpha <= 1.0:
         raise ConfigError(f'bias_alpha must be in [0, 1], got {bias_alpha}')
@@ -137,7 +144,7 @@ def imu_tools_steady_state(gyro_radps, rate_hz, accel_mps2=None,
                       IMU_TOOLS_DELTA_ANGULAR_VELOCITY_THRESHOLD, IMU_TOOLS_GRAVITY)
 
 
-def _rolling(x, m):
+def _rolling(x: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Trailing-window mean and std over the last m samples (fewer at the start)."""
     cs = np.concatenate([np.zeros((1,) + x.shape[1:]), np.cumsum(x, axis=0)])
     cs2 = np.concatenate([np.zeros((1,) + x.shape[1:]), np.cumsum(x * x, axis=0)])
@@ -149,9 +156,9 @@ def _rolling(x, m):
     return mean, np.sqrt(var), idx - start
 
 
-def stationary_mask(gyro_radps, accel_mps2=None, window: int = 100,
-                    gyro_std_radps: float = 0.01, gyro_max_radps: float = 0.02,
-                    accel_std_mps2: float = 0.1):
+def stationary_mask(gyro_radps: ArrayLike, accel_mps2: ArrayLike | None = None,
+                    window: int = 100, gyro_std_radps: float = 0.01,
+                    gyro_max_radps: float = 0.02, accel_std_mps2: float = 0.1) -> np.ndarray:
     """Causal rest detector (the compensator's rule and default thresholds).
 
     True at k when the trailing ``window`` samples have every gyro axis std below
@@ -168,8 +175,10 @@ def stationary_mask(gyro_radps, accel_mps2=None, window: int = 100,
     return ok
 
 
-def last_stationary_window(gyro_radps, rate_hz, accel_mps2=None, window_s: float = 1.0,
-                           stationary=None, detector: dict | None = None):
+def last_stationary_window(gyro_radps: ArrayLike, rate_hz: float,
+                           accel_mps2: ArrayLike | None = None, window_s: float = 1.0,
+                           stationary: ArrayLike | None = None,
+                           detector: dict[str, float] | None = None) -> np.ndarray:
     """Bias = mean gyro of the last trailing window accepted by the rest detector, held.
 
     ``detector``: thresholds for :func:`stationary_mask` (``gyro_std_radps``,
@@ -203,10 +212,11 @@ def _kalman(g, stat, dt, q, r, p0):
     return out
 
 
-def kalman_random_walk(gyro_radps, rate_hz, accel_mps2=None, t_s=None,
-                       bias_instability_dph: float = 1.0, bias_tau_s: float = 100.0,
-                       arw_deg_rt_h: float | None = None, initial_sigma_dph: float = 1.0e4,
-                       stationary=None, detector: dict | None = None):
+def kalman_random_walk(gyro_radps: ArrayLike, rate_hz: float, accel_mps2: ArrayLike | None = None,
+                       t_s: ArrayLike | None = None, bias_instability_dph: float = 1.0,
+                       bias_tau_s: float = 100.0, arw_deg_rt_h: float | None = None,
+                       initial_sigma_dph: float = 1.0e4, stationary: ArrayLike | None = None,
+                       detector: dict[str, float] | None = None) -> np.ndarray:
     """Per-axis Kalman filter, random-walk bias, measured at rest (see module docstring).
 
     q = B^2 / tau (rad/s)^2/s, the random walk that reaches the bias instability B over
@@ -231,7 +241,8 @@ def kalman_random_walk(gyro_radps, rate_hz, accel_mps2=None, t_s=None,
     return _kalman(g, stat, np.ascontiguousarray(dt), q, r, (initial_sigma_dph * d2r) ** 2)
 
 
-def vqf_bias(gyro_radps, rate_hz, accel_mps2=None, **params):
+def vqf_bias(gyro_radps: ArrayLike, rate_hz: float, accel_mps2: ArrayLike | None = None,
+             **params: float) -> np.ndarray:
     """VQF online bias estimate, ``vqf.VQF(1/rate).updateBatch(gyr, acc)['bias']``."""
     import vqf
 
@@ -240,8 +251,9 @@ def vqf_bias(gyro_radps, rate_hz, accel_mps2=None, **params):
     return np.asarray(f.updateBatch(g, a)['bias'], dtype=np.float64)
 
 
-def fusion_bias(gyro_radps, rate_hz, accel_mps2=None, stationary_threshold_dps: float = 3.0,
-                stationary_period_s: float = 3.0):
+def fusion_bias(gyro_radps: ArrayLike, rate_hz: float, accel_mps2: ArrayLike | None = None,
+                stationary_threshold_dps: float = 3.0,
+                stationary_period_s: float = 3.0) -> np.ndarray:
     """x-io Fusion gyroscope offset, ``imufusion.Bias`` (deg/s inside), per sample."""
     import imufusion
 
@@ -258,20 +270,21 @@ def fusion_bias(gyro_radps, rate_hz, accel_mps2=None, stationary_threshold_dps: 
 
 
 #: name -> function(gyro_radps, rate_hz, accel_mps2) -> (N, 3) bias, rad/s
-BASELINES = {
+BASELINES: dict[str, Callable[..., np.ndarray]] = {
     'none': no_compensation,
     'startup_bias_10s': startup_bias,
     'imu_tools_steady_state': imu_tools_steady_state,
     'last_stationary_window': last_stationary_window,
     'kalman_random_walk': kalman_random_walk,
 }
-PEERS = {
+PEERS: dict[str, Callable[..., np.ndarray]] = {
     'vqf': vqf_bias,
     'imufusion_bias': fusion_bias,
 }
 
 
-def run_all(gyro_radps, rate_hz, accel_mps2=None, include_peers: bool = True) -> dict:
+def run_all(gyro_radps: ArrayLike, rate_hz: float, accel_mps2: ArrayLike | None = None,
+            include_peers: bool = True) -> dict[str, np.ndarray]:
     """Every baseline (and peer) on one recording: name -> (N, 3) bias estimate, rad/s."""
     out = {name: fn(gyro_radps, rate_hz, accel_mps2) for name, fn in BASELINES.items()}
     if include_peers:

@@ -137,7 +137,8 @@ def _drls_step(w, U, h, d, lam, gain_limit, normalised):
 
 
 @njit(cache=True)
-def drls_run(H, d, w, U, lam, gain_limit, normalised=False):
+def drls_run(H: np.ndarray, d: np.ndarray, w: np.ndarray, U: np.ndarray, lam: float,
+             gain_limit: float, normalised: bool = False) -> np.ndarray:
     """Compiled twin of :func:`drls_run_reference`."""
     n = H.shape[0]
     e = np.empty(n)
