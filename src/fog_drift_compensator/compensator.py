@@ -135,7 +135,7 @@ class CarriedHistory:
 
 @dataclass
 class StreamState:
-    """Time base of the valid input stream."""
+    """Bookkeeping of the valid input stream: time base, last training, health, held drift."""
 
     t0_s: float | None = None  # stamp of the first valid sample (origin of the time input)
     t_last_s: float = -math.inf  # stamp of the last valid sample
