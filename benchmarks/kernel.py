@@ -8,7 +8,7 @@ Measures in the same run, on the same data:
 - the whole Compensator over arrays (denoise + features + train + compensate), 3 axes:
   samples per second per axis.
 
-Prints one JSON object, with the machine's load average before and after the run (the
+Prints one JSON object, with the machine's 1-min load average at start and end (the
 figures are only comparable under similar load). Usage:
 python benchmarks/kernel.py [--samples N] [--repeat R]
 """
@@ -44,7 +44,7 @@ def main() -> None:
                     help='samples for the (slow) numpy reference')
     ap.add_argument('--repeat', type=int, default=3, help='best of R runs')
     args = ap.parse_args()
-    load_before = os.getloadavg()
+    load_start = os.getloadavg()[0]  # other work on the machine
     rng = np.random.default_rng(0)
     n = args.samples
     t = np.arange(n) / 100.0
@@ -86,8 +86,8 @@ def main() -> None:
     out = {
         'machine': {'cpus': os.cpu_count(), 'python': platform.python_version(),
                     'processor': platform.processor() or platform.machine(),
-                    'load_average_1_5_15_min_before': [round(x, 2) for x in load_before],
-                    'load_average_1_5_15_min_after': [round(x, 2) for x in os.getloadavg()]},
+                    'load_average_1min_start': round(load_start, 2),
+                    'load_average_1min_end': round(os.getloadavg()[0], 2)},
         'kernel': {
             'hidden_neurons': 30, 'inputs': 2, 'samples': n,
             'numpy_reference_ns_per_sample_per_axis': round(t_ref, 1),
