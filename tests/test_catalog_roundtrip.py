@@ -27,24 +27,10 @@ from fog_drift_compensator.diagnose.engine import diagnose
 from fog_drift_compensator.physics import EFFECTS
 from fog_drift_compensator.sim import simulate_model, validate_config
 from fog_drift_compensator.sim.config import build_sim_context
+from test_diagnose import BASE, HEADINGS, RAMPS, STATIC, TABLE  # tests/ is on sys.path
 
 RATE_HZ = 20.0
-BASE = {'constant_bias': {'bias_dph': 0.3}, 'angle_random_walk': {'arw_deg_rt_h': 0.01},
-        'earth_rate': {'latitude_deg': 45.0}}
-STATIC = {'type': 'static', 'yaw_deg': 30.0}
-RAMPS = {'type': 'ramps', 'start_degC': 20.0, 'repeat': True, 'segments': [
-    {'rate_degC_per_min': 0.0, 'duration_s': 120.0},
-    {'rate_degC_per_min': 1.0, 'duration_s': 240.0},
-    {'rate_degC_per_min': 0.0, 'duration_s': 120.0},
-    {'rate_degC_per_min': -1.0, 'duration_s': 240.0}]}
 SINE_T = {'type': 'sinusoid', 'mean_degC': 25.0, 'amplitude_degC': 6.0, 'period_s': 900.0}
-TABLE = {'type': 'rate_table', 'axis': 'z', 'profile': 'steps', 'ramp_s': 2.0,
-         'repeat': True, 'steps': [
-             {'rate_dps': 0.0, 'duration_s': 40.0}, {'rate_dps': 30.0, 'duration_s': 20.0},
-             {'rate_dps': 0.0, 'duration_s': 40.0}, {'rate_dps': -60.0, 'duration_s': 20.0}]}
-HEADINGS = {'type': 'multi_position', 'transition_s': 10.0, 'repeat': True, 'positions': [
-    {'yaw_deg': 0.0, 'dwell_s': 140.0}, {'yaw_deg': 90.0, 'dwell_s': 140.0},
-    {'yaw_deg': 180.0, 'dwell_s': 140.0}, {'yaw_deg': 270.0, 'dwell_s': 140.0}]}
 #: g-sensitivity needs non-gravitational specific force: on static positions the gravity
 #: projection on an axis is the up row of the rotation, i.e. the Earth-rate design's column
 VEHICLE = {'type': 'vehicle'}
