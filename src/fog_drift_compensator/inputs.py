@@ -320,8 +320,19 @@ class HeldInput:
     def add(self, stamp_ns: int, value, epoch: int = 0) -> None:
         """Add one value (arrival order). ``epoch``: the Imu epoch now (used for the first
         value of an input with its own clock, and for every value of one without)."""
-        self.extend(np.array([stamp_ns], dtype=np.int64),
-                    np.asarray(value, dtype=np.float64).reshape(1, self.width), epoch)
+        s = int(stamp_ns)
+        v = np.asarray(value, dtype=np.float64).reshape(1, self.width)
+        if not self.own_clock:
+            e = int(epoch)
+        else:  # one value: the rule of _epoch_starts without the arrays
+            if self._epoch is None:
+                self._epoch = int(epoch)
+            elif self._run_ns is not None and s - self._run_ns < -self._jump_ns:
+                self._epoch += 1
+                self._run_ns = None
+            self._run_ns = s if self._run_ns is None else max(self._run_ns, s)
+            e = self._epoch
+        self._append(e, np.array([s], dtype=np.int64), v)
 
     def extend(self, stamp_ns, values, epoch: int = 0) -> None:
         """Add values in arrival order (replay: a whole topic at once)."""
@@ -368,25 +379,44 @@ class HeldInput:
         if out is None:
             out = np.empty((n, self.width))
         out = out.reshape(n, self.width)
-        out.fill(np.nan)
-        ep = np.broadcast_to(np.asarray(epoch, dtype=np.int64), (n,))
-        if n == 0 or not self._stamps:
+        ep = np.asarray(epoch, dtype=np.int64)
+        if n == 0:
+            return out
+        if ep.ndim == 0:
+            self._lookup_epoch(int(ep), t, out)
             return out
         first = int(ep[0])
-        groups = [first] if np.all(ep == first) else np.unique(ep).tolist()
-        for e in groups:
-            vs = self._stamps.get(int(e))
-            if vs is None or vs.shape[0] == 0:
-                continue
-            sel = slice(None) if len(groups) == 1 else np.flatnonzero(ep == e)
-            q = t[sel]
-            i = np.searchsorted(vs, q, side='right') - 1
-            ok = i >= 0
-            if self._timeout_ns is not None:
-                ok &= (q - vs[np.maximum(i, 0)]) <= self._timeout_ns
-            rows = np.where(ok[:, None], self._values[int(e)][np.maximum(i, 0)], np.nan)
-            out[sel] = rows
+        if int(ep[-1]) == first and (n < 3 or bool(np.all(ep == first))):
+            self._lookup_epoch(first, t, out)  # the usual case: one epoch
+            return out
+        for e in np.unique(ep).tolist():
+            sel = np.flatnonzero(ep == e)
+            part = np.empty((sel.shape[0], self.width))
+            self._lookup_epoch(int(e), t[sel], part)
+            out[sel] = part
         return out
+
+    def _lookup_epoch(self, e: int, t: np.ndarray, out: np.ndarray) -> None:
+        vs = self._stamps.get(e)
+        if vs is None or vs.shape[0] == 0:
+            out.fill(np.nan)
+            return
+        vals = self._values[e]
+        timeout = self._timeout_ns
+        i = np.searchsorted(vs, t, side='right') - 1
+        if t.shape[0] == 1:  # the node's one-sample batches: no temporary arrays
+            k = int(i[0])
+            if k >= 0 and (timeout is None or int(t[0]) - int(vs[k]) <= timeout):
+                out[0] = vals[k]
+            else:
+                out.fill(np.nan)
+            return
+        ok = i >= 0
+        i = np.maximum(i, 0)
+        if timeout is not None:
+            ok &= (t - vs[i]) <= timeout
+        out[:] = vals[i]
+        out[~ok] = np.nan
 
     def prune(self, t_ns: int, epoch: int) -> None:
         """Drop what no later sample (stamp >= ``t_ns``, epoch >= ``epoch``) can use.
