@@ -103,7 +103,8 @@ def test_held_clock_epochs_match_the_imu_epochs():
     h.extend(np.array([100, 101], dtype=np.int64) * S, [10.0, 20.0])  # clock reset
     q = np.array([101, 101], dtype=np.int64) * S + S // 2
     assert_array_equal(h.lookup(q, [0, 1])[:, 0], [2.0, 20.0])
-    assert np.isnan(h.lookup(q[:1], 2)[0, 0])
+    assert h.lookup(q[:1], 2)[0, 0] == 20.0  # no epoch 2 of its own: its newest serves
+    assert np.isnan(h.lookup(q[:1] - 10 * S, 1)[0, 0])  # before the epoch's first value
 
 
 def test_held_streaming_with_prune_equals_batch(rng):
@@ -166,3 +167,15 @@ def test_imu_clock_stamps_after_the_last_imu_logged_before():
     clock.advance([40], [400], 1)
     has, st, ep = clock.stamp([35, 40])
     assert has.all() and list(st) == [301, 401] and list(ep) == [1, 1]
+
+
+def test_held_input_silent_across_a_reset_serves_the_new_epoch():
+    """A side input that saw no reset (it resumed with later stamps) is not lost."""
+    h = HeldInput(1, timeout_s=1.0, jump_threshold_s=1.0)
+    h.add(10 * S, 1.0, 0)  # then silent while the Imu clock jumps 10 -> 5 s (epoch 1)
+    assert np.isnan(h.lookup([5 * S], 1)[0, 0])  # the old value is "in the future"
+    h.add(12 * S, 2.0, 1)  # resumes at 12 s: later than 10 s, so no reset of its own
+    out = h.lookup(np.array([11, 12, 12] , dtype=np.int64) * S + S // 2, 1)[:, 0]
+    assert np.isnan(out[0]) and out[1] == 2.0
+    h.prune(12 * S + S // 2, 1)
+    assert h.lookup([12 * S + S // 2], 1)[0, 0] == 2.0

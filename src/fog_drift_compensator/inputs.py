@@ -19,10 +19,14 @@ imports rclpy.
 Clock epochs. A stamp more than ``jump_threshold_s`` before the previous one starts a new
 clock epoch (a bag loop, a clock reset): the Imu stream's epochs are counted by its
 :class:`TimeBase`, each side input counts its own from its own stamps. Epoch k of a side
-input serves epoch k of the Imu stream only, so a value from before a reset is never held
-into the samples after it, and a value stamped after the reset that arrives early is kept
-for them; the result does not depend on how the streams interleave. A side input's first
-value belongs to the Imu epoch in which it arrives (replay: the first epoch).
+input serves epoch k of the Imu stream, so a value from before a reset is not held into the
+samples after it once the input has reset too, and a value stamped after the reset that
+arrives early is kept for them. An input that saw no reset (silent across it, then resuming
+with later stamps) serves the new Imu epochs from its newest epoch, by stamp as always. A
+side input's first value belongs to the Imu epoch in which it arrives (replay: the first
+epoch). The result does not depend on how the streams interleave as long as each value
+arrives before the Imu samples stamped after it (a bag played in log-time order, values
+logged no later than their stamps), which is what makes replay equal the node.
 
 Stamps of held values are compared in integer nanoseconds (exact, the same in both drivers);
 the time base works in float seconds ``sec + nanosec * 1e-9`` (:func:`stamp_s`), the value a
@@ -266,7 +270,8 @@ class HeldInput:
     For a sample stamped ``t`` (in clock epoch ``e``) the held value is the value of epoch
     ``e`` with the largest stamp ``s <= t`` (of equal stamps, the last one added), if
     ``t - s <= timeout_s``; otherwise NaN ("not available"). See the module docstring for
-    the clock epochs.
+    the clock epochs; an input with no epoch ``e`` (yet) serves it from its newest older
+    epoch.
 
     Parameters
     ----------
@@ -396,12 +401,21 @@ class HeldInput:
             out[sel] = part
         return out
 
+    def _serving(self, e: int) -> int | None:
+        """The epoch of this input that serves Imu epoch ``e``: ``e``, else the newest one
+        before it (an input that saw no reset, e.g. silent across it)."""
+        if e in self._stamps:
+            return e
+        older = [k for k in self._stamps if k < e]
+        return max(older) if older else None
+
     def _lookup_epoch(self, e: int, t: np.ndarray, out: np.ndarray) -> None:
-        vs = self._stamps.get(e)
+        se = self._serving(e)
+        vs = None if se is None else self._stamps[se]
         if vs is None or vs.shape[0] == 0:
             out.fill(np.nan)
             return
-        vals = self._values[e]
+        vals = self._values[se]
         timeout = self._timeout_ns
         i = np.searchsorted(vs, t, side='right') - 1
         if t.shape[0] == 1:  # the node's one-sample batches: no temporary arrays
@@ -424,11 +438,15 @@ class HeldInput:
         The node calls it after each batch to keep the memory bounded; the results of
         later lookups are unchanged (a dropped value would be older than the timeout).
         """
-        for e in [e for e in self._stamps if e < epoch]:
+        se = self._serving(int(epoch))
+        if se is None:
+            return
+        for e in [e for e in self._stamps if e < se]:
             del self._stamps[e]
             del self._values[e]
-        vs = self._stamps.get(int(epoch))
-        if vs is None or self._timeout_ns is None:
+        epoch = se
+        vs = self._stamps[se]
+        if self._timeout_ns is None:
             return
         cut = int(np.searchsorted(vs, t_ns - self._timeout_ns, side='left'))
         # keep the last value before the cut too: a timeout raised later may use it
