@@ -162,7 +162,7 @@ def test_slopes_white_and_random_walk(rng):
 
 
 def _sim(rng, n, rate_hz, q_urad=0.0, arw=0.0, bi=0.0, rrw=0.0, ramp=0.0):
-    from fog_drift_compensator.sim.context import SimContext
+    from fog_drift_compensator.physics.context import SimContext
     from fog_drift_compensator.sim.model import simulate_model
 
     t = np.arange(n) / rate_hz

@@ -21,10 +21,10 @@ import numpy as np
 
 from fog_drift_compensator.diagnose.pair import DiagnosisPair
 from fog_drift_compensator.errors import BagReadError, ConfigError
-from fog_drift_compensator.io.types import BagContents
+from fog_drift_compensator.frames import DPH_PER_RADPS, G0
+from fog_drift_compensator.inputs import orientation_rows
+from fog_drift_compensator.io.types import BagContents, ImuArrays
 
-RAD_S_TO_DPH = 180.0 / np.pi * 3600.0
-G0 = 9.80665
 TESLA_TO_GAUSS = 1e4
 STOCHASTIC = ('angle_random_walk', 'bias_instability', 'rate_random_walk', 'quantization',
               'gauss_markov')
@@ -77,15 +77,14 @@ class _Channels:
                           'dropped (the first of each stamp is kept)', stacklevel=2)
         sel = order[keep]
         self.t = self.t[keep]
-        self.rate = imu.angular_velocity[sel] * RAD_S_TO_DPH
+        self.rate = imu.angular_velocity[sel] * DPH_PER_RADPS
         self.accel = imu.linear_acceleration[sel] / G0
-        q = imu.orientation[sel]
-        self.quat = q if np.all(np.isfinite(q)) and np.any(q != 0) else None
+        self.quat = _orientation(imu, sel)
         self.temp = self._series(bag.temperature, t0_ns, ('temp',), scalar=True)
         self.mag = self._series(bag.magnetic_field, t0_ns, ('mag',), scale=TESLA_TO_GAUSS)
         self.truth = self._series(bag.vector3, t0_ns, ('truth', 'true', 'reference', 'ref'),
-                                  scale=RAD_S_TO_DPH, exclude=('drift', 'movement'))
-        self.drift = self._series(bag.vector3, t0_ns, ('drift',), scale=RAD_S_TO_DPH)
+                                  scale=DPH_PER_RADPS, exclude=('drift', 'movement'))
+        self.drift = self._series(bag.vector3, t0_ns, ('drift',), scale=DPH_PER_RADPS)
 
     def _series(self, d, t0_ns, words, scalar=False, scale=1.0, exclude=()):
         name = _pick(d, words, exclude) or (_pick(d, (), exclude) if scalar or words == ('mag',)
@@ -101,6 +100,29 @@ class _Channels:
         if keep.sum() < 2:
             return None
         return t[keep], v[keep]
+
+
+def _orientation(imu: ImuArrays, sel: np.ndarray) -> np.ndarray | None:
+    """Orientation per kept sample by the node's rule (:func:`inputs.orientation_rows`).
+
+    Messages without one (``orientation_covariance[0] == -1``, a zero or non-unit
+    quaternion) between messages that have one take the nearest earlier valid orientation
+    (the first valid one before it): orientation changes slowly against the sample rate, and
+    a few filler messages must not cost the record its Earth-rate and gravity regressors.
+    None when no message carries an orientation.
+    """
+    cov = imu.orientation_covariance
+    q = orientation_rows(imu.orientation[sel], None if cov is None else cov[sel, 0])
+    if q is None:
+        return None
+    bad = ~np.isfinite(q[:, 0])
+    if not np.any(bad):
+        return q
+    idx = np.where(bad, 0, np.arange(q.shape[0]))
+    np.maximum.accumulate(idx, out=idx)  # last valid row at or before each row
+    first = int(np.argmax(~bad))
+    idx[:first] = first
+    return q[idx]
 
 
 def _interp(t_new, series):
@@ -176,7 +198,7 @@ def context_from_bag(real_path, imu_topic: str | None = None):
     Returns ``(ctx, real_rate_dph, has_truth)``. Without a true-rate topic the measured rate
     stands in for the true rate (its errors then enter the motion regressors).
     """
-    from fog_drift_compensator.sim.context import SimContext
+    from fog_drift_compensator.physics.context import SimContext
 
     real = _read(real_path)
     rt = _imu_topic(real, imu_topic, real_path)
