@@ -2,14 +2,10 @@
 
 from __future__ import annotations
 
-import json
-import math
 from pathlib import Path
 
-import numpy as np
-
 from fog_drift_compensator.errors import ConfigError
-from fog_drift_compensator.fileio import atomic_write_text
+from fog_drift_compensator.fileio import write_json
 from fog_drift_compensator.frames import AXES
 
 HELP = 'compare a real recording with its simulation and name the missing physics'
@@ -47,26 +43,6 @@ def _axes(text: str) -> tuple[str, ...]:
     return axes
 
 
-def _json_safe(x):
-    if isinstance(x, dict):
-        return {str(k): _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        v = float(x)
-        return v if math.isfinite(v) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    if isinstance(x, np.ndarray):
-        return _json_safe(x.tolist())
-    return x
-
-
-def write_json(path, obj) -> None:
-    """Write JSON atomically (temp file in the same directory, then ``os.replace``)."""
-    atomic_write_text(path, json.dumps(_json_safe(obj), indent=1) + '\n')
-
-
 def run(args) -> int:
     from fog_drift_compensator.diagnose import bags
     from fog_drift_compensator.diagnose.engine import diagnose
@@ -95,7 +71,7 @@ def run(args) -> int:
 
         page = write_report(args.report, result, per_axis, pair)
         result['report'] = str(page)
-    write_json(args.json, result)
+    write_json(args.json, result, what='--json')
     n = len(result['findings'])
     print(f'verdict: {result["verdict"]} ({n} finding{"s" if n != 1 else ""}, '
           f'{len(result["not_identifiable"])} not identifiable) -> {args.json}')

@@ -16,7 +16,7 @@ import numpy as np
 from fog_drift_compensator.diagnose import stats
 from fog_drift_compensator.diagnose.bags import split_model
 from fog_drift_compensator.diagnose.pair import DiagnosisPair
-from fog_drift_compensator.fileio import atomic_write_text
+from fog_drift_compensator.fileio import atomic_write_text, to_plain
 from fog_drift_compensator.frames import AXES
 
 
@@ -56,21 +56,9 @@ def write_model_out(path, pair: DiagnosisPair, findings: list[dict]) -> dict:
     config = _config_with_model(pair.sim_config, updated_model(pair.sim_model, findings))
     header = ('# fogdc diagnose --model-out: the simulation model with the terms the '
               'diagnosis found\n')
-    atomic_write_text(path, header + yaml.safe_dump(_plain(config), sort_keys=False),
+    atomic_write_text(path, header + yaml.safe_dump(to_plain(config), sort_keys=False),
                       what='--model-out')
     return config
-
-
-def _plain(x):
-    if isinstance(x, dict):
-        return {str(k): _plain(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    if isinstance(x, np.generic):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    return x
 
 
 def resimulate(pair: DiagnosisPair, per_axis: dict, ctx, seed: int = 1) -> dict:
