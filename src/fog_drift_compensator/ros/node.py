@@ -58,6 +58,7 @@ from fog_drift_compensator.compensator import (
     CompensatorConfig,
 )
 from fog_drift_compensator.errors import ConfigError, FogDriftError, StateFileError
+from fog_drift_compensator.frames import G0
 from fog_drift_compensator.inputs import EVENTS, HeldInput, TimeBase
 from fog_drift_compensator.ros import conversions as conv
 from fog_drift_compensator.ros import params as P
@@ -175,7 +176,7 @@ class FogDriftCompensatorNode(Node):
         n = max(2 * self._cfg.window_size, 2 * self._max_batch)
         t = np.arange(n) * 1e-3
         gyro = np.zeros((n, 3))
-        accel = np.tile([0.0, 0.0, 9.80665], (n, 1))
+        accel = np.tile([0.0, 0.0, G0], (n, 1))
         temp = np.full(n, 20.0)
         quat = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
         k = 0
