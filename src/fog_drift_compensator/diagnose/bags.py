@@ -82,8 +82,10 @@ class _Channels:
         self.quat = _orientation(imu, sel)
         self.temp = self._series(bag.temperature, t0_ns, ('temp',), scalar=True)
         self.mag = self._series(bag.magnetic_field, t0_ns, ('mag',), scale=TESLA_TO_GAUSS)
-        self.truth = self._series(bag.vector3, t0_ns, ('truth', 'true', 'reference', 'ref'),
-                                  scale=DPH_PER_RADPS, exclude=('drift', 'movement'))
+        name = truth_topic(bag.vector3)
+        self.truth_topic = name
+        self.truth = (self._series({name: bag.vector3[name]}, t0_ns, (),
+                                   scale=DPH_PER_RADPS) if name is not None else None)
         self.drift = self._series(bag.vector3, t0_ns, ('drift',), scale=DPH_PER_RADPS)
 
     def _series(self, d, t0_ns, words, scalar=False, scale=1.0, exclude=()):
@@ -100,6 +102,82 @@ class _Channels:
         if keep.sum() < 2:
             return None
         return t[keep], v[keep]
+
+
+#: Name tokens of a true-rate topic (``geometry_msgs/Vector3Stamped``, or the angular rate of
+#: ``TwistStamped`` / ``Odometry``): ``/truth/*``, ``*ground_truth*``, ``*reference*``,
+#: ``/odom``, motion-capture rates.
+TRUTH_TOKENS = ('truth', 'true', 'groundtruth', 'ground_truth', 'gt', 'reference', 'ref',
+                'odom', 'odometry', 'twist', 'mocap', 'vicon', 'optitrack', 'nominal')
+#: Tokens that make a vector topic something other than the true rate.
+NOT_TRUTH_TOKENS = ('drift', 'movement', 'error', 'bias', 'mag', 'magnetic', 'accel',
+                    'acceleration', 'linear', 'gravity')
+
+
+def truth_topic(vector3: dict) -> str | None:
+    """The true-rate topic among the vector topics of a bag, or None.
+
+    A name matches when one of its ``/``-, ``_``- or ``-``-separated tokens (or the whole
+    name) holds a :data:`TRUTH_TOKENS` word and none of :data:`NOT_TRUTH_TOKENS`; the first
+    match in sorted order wins, names with ``truth`` first.
+    """
+    import re
+
+    hits = []
+    for name in sorted(vector3):
+        low = name.lower()
+        toks = [t for t in re.split(r'[/_\-.]+', low) if t]
+        if any(any(b in t for b in NOT_TRUTH_TOKENS) for t in toks):
+            continue
+        if ('ground_truth' in low or any(t in TRUTH_TOKENS for t in toks)
+                or any(t.startswith(('truth', 'reference', 'odom')) for t in toks)):
+            hits.append((0 if 'truth' in low else 1, name))
+    return min(hits)[1] if hits else None
+
+
+#: A motion axis without a true-rate topic: the variance of the motion estimate must exceed
+#: this many times its own noise variance (var(real - sim) / 4), else the axis is static.
+STATIC_VARIANCE_RATIO = 4.0
+#: Smoothing window of the static test, s (the noise of the rate averages out over it).
+STATIC_SMOOTH_S = 1.0
+#: ... and its standard deviation must exceed this, deg/h (0.01 deg/s): heading changes of a
+#: static multi-position test (Earth rate, +-15 deg/h) are not motion.
+MIN_MOTION_STD_DPH = 36.0
+
+
+def motion_estimate(t: np.ndarray, real_rate: np.ndarray, sim_rate: np.ndarray
+                    ) -> tuple[np.ndarray, list[str], list[str]]:
+    """A motion regressor free of errors-in-variables when no true-rate topic exists.
+
+    The mean ``(real + sim) / 2`` carries the noise ``(n_r + n_s) / 2``, uncorrelated with
+    the residual's ``n_r - n_s`` when the two noise levels match (cov = (σ_r² − σ_s²) / 2),
+    so a scale factor fitted on it is unbiased; the simulated rate alone would carry
+    ``-n_s`` into the residual and a fit would find "-100 % scale factor" in pure noise.
+    An axis whose smoothed estimate varies less than :data:`STATIC_VARIANCE_RATIO` times
+    the smoothed noise is static: its motion regressor is set to 0 (constant, so the
+    scale factor, asymmetry and time-offset candidates, which equal a bias there, drop).
+
+    Returns ``(motion (N, 3) deg/h, moving axes, static axes)``.
+    """
+    from fog_drift_compensator.diagnose.candidates import moving_average
+
+    mean = 0.5 * (real_rate + sim_rate)
+    diff = real_rate - sim_rate
+    dt = float(np.median(np.diff(t)))
+    w = max(1, int(round(STATIC_SMOOTH_S / dt)))
+    out = mean.copy()
+    moving, static = [], []
+    for j, axis in enumerate('xyz'):
+        ms = moving_average(mean[:, j], w)[::w]
+        ds = moving_average(diff[:, j], w)[::w]
+        noise_var = float(np.var(ds - moving_average(ds, 31))) / 4.0
+        var = float(np.var(ms))
+        if var > STATIC_VARIANCE_RATIO * noise_var and var > MIN_MOTION_STD_DPH ** 2:
+            moving.append(axis)
+        else:
+            static.append(axis)
+            out[:, j] = 0.0
+    return out, moving, static
 
 
 def _orientation(imu: ImuArrays, sel: np.ndarray) -> np.ndarray | None:
@@ -169,16 +247,29 @@ def pair_from_bags(real_path, sim_path, imu_topic: str | None = None) -> Diagnos
     real_rate = _interp(t, (rc.t, rc.rate))
     sim_rate = _interp(t, (sc.t, sc.rate))
     truth = _interp(t, sc.truth) if sc.truth is not None else _interp(t, rc.truth)
-    sim_err = None
+    sim_err = real_err = None
     if truth is not None:
+        src = sc if sc.truth is not None else rc
+        which = 'sim' if src is sc else 'real'
+        notes.append(f'motion source: true-rate topic {src.truth_topic!r} of the {which} bag')
         sim_err = sim_rate - truth  # all errors, white noise and quantization included
-    elif sc.drift is not None:
-        sim_err = _interp(t, sc.drift)
-        notes.append('sim errors from its drift topic (may exclude white noise)')
-    real_err = real_rate - truth if truth is not None else None
-    if truth is None:
-        notes.append('no true-rate topic: motion regressors use the simulated rate, and the '
-                     'noise statistics (ADEV) comparison is skipped')
+        real_err = real_rate - truth
+    else:
+        truth, moving, static = motion_estimate(t, real_rate, sim_rate)
+        notes.append('motion source: no true-rate topic; mean of the real and simulated rates '
+                     '(its noise is uncorrelated with their difference when the noise levels '
+                     f'match); moving axes: {",".join(moving) or "none"}; static axes '
+                     f'(motion regressors dropped): {",".join(static) or "none"}')
+        if not moving:
+            # static record: the true rate is a constant, and the Allan deviation ignores
+            # constants, so the measured rates stand for the errors
+            real_err = real_rate - real_rate.mean(axis=0)
+            sim_err = sim_rate - sim_rate.mean(axis=0)
+            notes.append('static record: noise statistics (ADEV) compared on the measured '
+                         'rates (the true rate is constant)')
+        else:
+            notes.append('record in motion without a true-rate topic: noise statistics '
+                         '(ADEV) comparison skipped')
     temp = _interp(t, rc.temp) if rc.temp is not None else _interp(t, sc.temp)
     mag = _interp(t, rc.mag) if rc.mag is not None else None
     quat_src = rc if rc.quat is not None else sc

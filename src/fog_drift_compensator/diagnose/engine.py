@@ -634,8 +634,26 @@ def diagnose_axis(pair: DiagnosisPair, axis: str, opts: DiagnoseOptions) -> Axis
     return res
 
 
+#: Physical range of a FOG (|value| at most), tighter than the catalog's numeric bounds: a
+#: fit beyond it is another error that the candidate's regressor happens to absorb (a "-100 %
+#: scale factor" is the simulated rate's own noise in the residual, errors-in-variables).
+PHYSICAL_LIMITS = {
+    'scale_factor': {'sf_ppm': 1e4},
+    'scale_factor_asymmetry': {'asym_ppm': 1e4},
+    'misalignment': {'angle_mrad': 50.0},
+    'time_offset': {'offset_s': 1.0},
+    'g_sensitivity': {'coef_dph_per_g': 100.0},
+}
+
+
 def _implausible(effect: str, params: dict) -> str | None:
-    """A significant fit whose parameters the catalog cannot hold is not that effect."""
+    """A significant fit whose parameters the catalog (or :data:`PHYSICAL_LIMITS`) cannot
+    hold is not that effect."""
+    for name, lim in PHYSICAL_LIMITS.get(effect, {}).items():
+        v = params.get(name)
+        if isinstance(v, float) and abs(v) > lim:
+            return f'{name} = {v:.4g} beyond the physical range of a FOG (|{name}| <= {lim:g})'
+
     if effect == 'earth_rate':
         mag = params.get('_magnitude')
         lat = params['latitude_deg']

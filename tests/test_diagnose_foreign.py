@@ -1,0 +1,97 @@
+"""fogdc diagnose on simulations it did not make (issue 11).
+
+The pairs come from ``benchmarks/foreign_generator.py``: numpy only, written from the
+PHYSICS.md formulas, sharing no code with ``physics/``; the bags carry only Imu and
+Temperature topics (no true rate), or the true rate under a name other than
+``/truth/angular_velocity``. Records are short (15-20 min at 50 Hz).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+from fog_drift_compensator.diagnose.bags import motion_estimate, pair_from_bags, truth_topic
+from fog_drift_compensator.diagnose.engine import diagnose
+
+_GEN = Path(__file__).resolve().parents[1] / 'benchmarks' / 'foreign_generator.py'
+_spec = importlib.util.spec_from_file_location('foreign_generator', _GEN)
+gen = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(gen)
+
+BASE = {'bias_dph': 0.3, 'arw_deg_rt_h': 0.01}
+TABLE = {'type': 'table', 'steps_dps': [0.0, 30.0, 0.0, -30.0, 0.0, 90.0, 0.0, -90.0],
+         'step_s': [40.0, 20.0, 40.0, 20.0, 40.0, 10.0, 40.0, 10.0]}
+
+
+def _spec_of(motion, extra_z=None, duration_s=1200.0, temperature=None):
+    axes = {'all': dict(BASE)}
+    if extra_z:
+        axes['z'] = dict(extra_z)
+    return {'rate_hz': 50.0, 'duration_s': duration_s, 'motion': motion,
+            'temperature': temperature, 'latitude_deg': 45.0, 'axes': axes}
+
+
+def _bags(tmp_path, real_spec, sim_spec, truth=None):
+    gen.write_bag(tmp_path / 'real.mcap', gen.generate(real_spec, 101))
+    gen.write_bag(tmp_path / 'sim.mcap', gen.generate(sim_spec, 202), truth_topic=truth)
+    return pair_from_bags(tmp_path / 'real.mcap', tmp_path / 'sim.mcap')
+
+
+def test_truth_topic_common_names():
+    assert truth_topic({'/ground_truth/imu_rate': 0, '/imu/mag': 0}) == '/ground_truth/imu_rate'
+    assert truth_topic({'/reference/gyro': 0}) == '/reference/gyro'
+    assert truth_topic({'/odom': 0}) == '/odom'
+    assert truth_topic({'/truth/angular_velocity': 0, '/truth/drift': 0}) == (
+        '/truth/angular_velocity')
+    assert truth_topic({'/truth/drift': 0, '/imu/mag': 0, '/movement': 0}) is None
+
+
+def test_motion_estimate_drops_static_axes(rng):
+    import numpy as np
+
+    t = np.arange(20000) / 50.0
+    real = rng.standard_normal((20000, 3)) * 6.0
+    sim = rng.standard_normal((20000, 3)) * 6.0
+    real[:, 2] += 3600.0 * 30 * np.sin(t / 20)
+    sim[:, 2] += 3600.0 * 30 * np.sin(t / 20)
+    m, moving, static = motion_estimate(t, real, sim)
+    assert moving == ['z'] and static == ['x', 'y']
+    assert np.ptp(m[:, :2]) == 0.0
+
+
+@pytest.mark.parametrize('motion,temperature', [
+    ({'type': 'static', 'yaw_deg': 30.0}, None),
+    (TABLE, None),
+    ({'type': 'static', 'yaw_deg': 30.0}, {'type': 'sinusoid', 'mean_degC': 25.0,
+                                           'amplitude_degC': 5.0, 'period_s': 600.0}),
+])
+def test_foreign_null_pair_without_truth_has_no_findings(tmp_path, motion, temperature):
+    spec = _spec_of(motion, duration_s=900.0, temperature=temperature)
+    pair = _bags(tmp_path, spec, spec)
+    result, _ = diagnose(pair)
+    assert result['findings'] == [], result['findings']
+    assert result['not_identifiable'] == []
+    assert result['verdict'] == 'consistent'
+    assert any('motion source: no true-rate topic' in n for n in result['notes'])
+
+
+def test_foreign_scale_factor_in_motion_found_without_truth(tmp_path):
+    pair = _bags(tmp_path, _spec_of(TABLE, {'sf_ppm': 150.0}), _spec_of(TABLE))
+    result, _ = diagnose(pair, ('z',))
+    f = result['findings'][0]
+    assert (f['axis'], f['effect']) == ('z', 'scale_factor')
+    assert f['parameters']['sf_ppm'] == pytest.approx(150.0, rel=0.25)
+    assert any('moving axes: z' in n for n in result['notes'])
+
+
+def test_foreign_truth_topic_under_another_name(tmp_path):
+    pair = _bags(tmp_path, _spec_of(TABLE, {'sf_ppm': 150.0}), _spec_of(TABLE),
+                 truth='/ground_truth/angular_velocity')
+    assert any("'/ground_truth/angular_velocity'" in n for n in pair.notes)
+    result, _ = diagnose(pair, ('z',))
+    f = result['findings'][0]
+    assert (f['axis'], f['effect']) == ('z', 'scale_factor')
+    assert f['parameters']['sf_ppm'] == pytest.approx(150.0, rel=0.25)
