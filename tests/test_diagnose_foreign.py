@@ -95,3 +95,17 @@ def test_foreign_truth_topic_under_another_name(tmp_path):
     f = result['findings'][0]
     assert (f['axis'], f['effect']) == ('z', 'scale_factor')
     assert f['parameters']['sf_ppm'] == pytest.approx(150.0, rel=0.25)
+
+
+def test_fit_beyond_physical_range_rejected(tmp_path):
+    """The simulated rate as motion regressor (errors-in-variables): the "-100 % scale
+    factor" fitted on its own noise is rejected, not reported."""
+    spec = _spec_of({'type': 'static', 'yaw_deg': 30.0}, duration_s=900.0)
+    pair = _bags(tmp_path, spec, spec)
+    pair.true_rate_dph = pair.ref_dph.copy()
+    pair.real_error_dph = pair.sim_error_dph = None
+    result, _ = diagnose(pair, ('z',))
+    assert result['findings'] == [] and result['not_identifiable'] == []
+    rej = result['compare']['z']['rejected']
+    assert rej[0]['effect'] == 'scale_factor'
+    assert rej[0]['parameters']['sf_ppm'] == pytest.approx(-1e6, rel=0.05)

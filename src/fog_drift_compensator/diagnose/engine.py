@@ -157,6 +157,7 @@ class _AxisSelector:
         self.cands = deterministic_candidates(pair, axis)
         self._cache: dict = {}
         self._wc: dict = {}
+        self.exclude: set[str] = set()  # candidate keys rejected as implausible
 
     def design(self, cand: Candidate, k: int):
         key = (cand.key, k)
@@ -340,7 +341,7 @@ class _AxisSelector:
         selected: list[_Term] = []
         nuisance: list[_Term] = []
         not_ident: list[dict] = []
-        done: set[str] = set()
+        done: set[str] = set(self.exclude)
         self.noise = self.noise_model()
         for _ in range(opts.max_terms + 3):
             if len(selected) >= opts.max_terms:
@@ -519,6 +520,19 @@ def diagnose_axis(pair: DiagnosisPair, axis: str, opts: DiagnoseOptions) -> Axis
 
     # ---- deterministic selection
     selected, nuisance, not_ident = sel.run()
+    rejected = []
+    for _ in range(6):
+        # a selected term whose joint fit lies outside the physical range is not that effect:
+        # it is dropped from the candidates and the selection is run again without it
+        bad = _implausible_terms(sel, selected + nuisance)
+        if not bad:
+            break
+        rejected.extend(bad)
+        sel.exclude.update(r['_key'] for r in bad)
+        selected, nuisance, not_ident = sel.run()
+    if rejected:
+        res.compare['rejected'] = [{k: v for k, v in r.items() if not k.startswith('_')}
+                                   for r in rejected]
     ramp = next((t for t in selected if t.cand.effect == 'rate_ramp'), None)
     if ramp is not None and pair.real_error_dph is not None and pair.sim_error_dph is not None:
         why = _ramp_or_rrw(pair.real_error_dph[:, i], pair.sim_error_dph[:, i], fs)
@@ -667,6 +681,29 @@ def _implausible(effect: str, params: dict) -> str | None:
         if isinstance(v, float) and not par.choices and not par.low <= v <= par.high:
             return f'{name} = {v:.4g} outside the catalog bounds [{par.low}, {par.high}]'
     return None
+
+
+def _implausible_terms(sel: _AxisSelector, terms: list[_Term]) -> list[dict]:
+    """Terms (selected, or leading a not-identifiable group) whose joint GLS fit lies
+    outside :data:`PHYSICAL_LIMITS`."""
+    if not terms:
+        return []
+    fit = stats.gls(sel.y, sel._x(terms), iterations=2)
+    out, col = [], 0
+    for term in terms:
+        k = term.xb.shape[1]
+        beta = fit.beta[col: col + k]
+        col += k
+        if term.cand.effect not in PHYSICAL_LIMITS:
+            continue
+        full_beta = np.zeros(term.mask.shape[0])
+        full_beta[term.mask] = beta
+        params = term.cand.params(full_beta, term.theta)
+        why = _implausible(term.cand.effect, params)
+        if why:
+            out.append({'effect': term.cand.effect, 'parameters': params, 'why': why,
+                        '_key': term.cand.key})
+    return out
 
 
 def _ramp_or_rrw(n_r, n_s, fs) -> str | None:
