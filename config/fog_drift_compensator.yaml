@@ -58,14 +58,19 @@ fog_drift_compensator:
     training_mode: 'auto'
     # Samples of the stationary detector window. [integer, read-only]
     stationary_window: 100
-    # Stationary if every gyro axis std over the window is below this, rad/s (FOG-grade default;
-    # a MEMS IMU needs about 0.01). [double, runtime]
-    stationary_gyro_std_radps: 0.002
-    # Stationary only if |mean gyro| of every axis is below this, rad/s (62 deg/h: above FOG bias
-    # + Earth rate; a MEMS IMU needs about 0.02). [double, runtime]
-    stationary_gyro_max_radps: 0.0003
-    # Stationary if the std of |accel| over the window is below this, m/s^2. [double, runtime]
-    stationary_accel_std_mps2: 0.05
+    # Rest-detector presets: auto (thresholds from the sensor's own measured noise, chi-square
+    # test of the window variance; grade inferred from the angle random walk), fog, tactical or
+    # mems (fixed thresholds, GRADE_PRESETS). [string, runtime]
+    sensor_grade: 'auto'
+    # Override: stationary if every gyro axis std over the window is below this, rad/s (0 = from
+    # sensor_grade). [double, runtime]
+    stationary_gyro_std_radps: 0.0
+    # Override: stationary only if |mean gyro| of every axis is below this, rad/s (0 = from
+    # sensor_grade: fog 3e-4 = 62 deg/h, tactical 5e-3, mems 0.02). [double, runtime]
+    stationary_gyro_max_radps: 0.0
+    # Override: stationary if the std of |accel| over the window is below this, m/s^2 (0 = from
+    # sensor_grade). [double, runtime]
+    stationary_accel_std_mps2: 0.0
     # Samples with |gyro| at or above this (rad/s; 35 = 2000 deg/s: set the sensor range, so
     # saturated samples count) are rejected as out of range. [double, read-only]
     max_rate_radps: 35.0

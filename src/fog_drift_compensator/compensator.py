@@ -41,8 +41,10 @@ from numba import njit
 from numpy.typing import ArrayLike
 
 from fog_drift_compensator.config import (
+    GRADE_PRESETS,
     PARAMETER_SPECS,
     RUNTIME_PARAMETERS,
+    SENSOR_GRADES,
     CompensatorConfig,
     ParamSpec,
 )
@@ -65,6 +67,34 @@ __all__ = [
 
 _AXIS_INDEX = {'x': 0, 'y': 1, 'z': 2}
 STATE_VERSION = 1
+
+#: Growth of the rest detector's noise floor per completed window (it doubles in ~350
+#: windows without a quieter one), so that it follows a sensor that becomes noisier.
+FLOOR_RISE = 1.002
+#: Preset table in the kernel's layout (grades in SENSOR_GRADES order, 'auto' excluded).
+_GRADES = [g for g in SENSOR_GRADES if g != 'auto']
+_GRADE_ARW = np.array([GRADE_PRESETS[g]['arw_below_deg_rt_h'] for g in _GRADES])
+_GRADE_STD = np.array([GRADE_PRESETS[g]['gyro_std_radps'] for g in _GRADES])
+_GRADE_MAX = np.array([GRADE_PRESETS[g]['gyro_max_radps'] for g in _GRADES])
+_GRADE_ACC = np.array([GRADE_PRESETS[g]['accel_std_mps2'] for g in _GRADES])
+
+
+def _explicit(v: float) -> float:
+    """An explicit rest threshold (> 0), or NaN for 0 = from ``sensor_grade``."""
+    return float(v) if v > 0.0 else math.nan
+
+
+def chi2_window_factor(m: int, z: float = 3.09) -> float:
+    """Variance ratio s^2 / sigma_floor^2 below which a window of m samples is at rest.
+
+    The chi-square quantile chi2_{m-1}(1 - alpha) / (m - 1) (Wilson-Hilferty, z = 3.09:
+    alpha = 1e-3) of the window variance of white noise, divided by the expected smallest
+    ratio over many windows, 1 - 2.5 sqrt(2 / (m - 1)) (at least 0.3), since the floor
+    sigma_floor^2 is the smallest window variance seen. m = 100: 2.32 (std ratio 1.52).
+    """
+    nu = max(int(m) - 1, 1)
+    q = (1.0 - 2.0 / (9.0 * nu) + z * math.sqrt(2.0 / (9.0 * nu))) ** 3
+    return q / max(0.3, 1.0 - 2.5 * math.sqrt(2.0 / nu))
 
 
 @dataclass
@@ -93,26 +123,45 @@ class TemperatureFilterState:
 
 @dataclass
 class StationaryDetectorState:
-    """Rolling window of the rest detector (:func:`_stationary_kernel`) over m samples."""
+    """Rolling window of the rest detector (:func:`_stationary_kernel`) over m samples, with
+    the sensor's own noise floor tracked over completed windows (self-calibration)."""
 
     ring_g: np.ndarray  # (m, 3) gyro, rad/s
     ring_a: np.ndarray  # (m,) |accel|, m/s^2
     sum_g: np.ndarray  # (3,) sum of the gyro samples in the ring
     sum_gg: np.ndarray  # (3,) sum of their squares
+    floor_g: np.ndarray  # (3,) noise floor: smallest window variance per gyro axis, (rad/s)^2
+    best: np.ndarray  # (4,) closest approach to rest: [max ratio, std, |mean|, accel ratios]
     sum_a: float = 0.0  # sum of |accel| in the ring
     sum_aa: float = 0.0  # sum of its squares
     pos: int = 0  # next ring slot
     count: int = 0  # samples in the ring (<= m)
     pushes: int = 0  # samples pushed so far (the sums are recomputed every m)
     accel_seen: bool = False
+    floor_a: float = math.inf  # noise floor of |accel| (smallest window variance), (m/s^2)^2
+    have_floor: bool = False
+    t_mark_s: float = math.nan  # stamp of the sample after the last completed window
+    dt_s: float = math.nan  # sample interval measured over the last completed window
+    grade: int = -1  # inferred grade, index into _GRADES (-1 = not yet known)
 
     @classmethod
     def empty(cls, m: int) -> StationaryDetectorState:
-        return cls(np.zeros((m, 3)), np.zeros(m), np.zeros(3), np.zeros(3))
+        best = np.array([math.inf, math.inf, math.inf, math.inf])
+        return cls(np.zeros((m, 3)), np.zeros(m), np.zeros(3), np.zeros(3),
+                   np.full(3, math.inf), best)
 
     @property
     def window(self) -> int:
         return int(self.ring_a.shape[0])
+
+    @property
+    def arw_deg_rt_h(self) -> float:
+        """Angle random walk of the quietest gyro axis from the noise floor, deg/sqrt(h)
+        (NaN before the first window)."""
+        if not (self.have_floor and np.isfinite(self.dt_s) and self.dt_s > 0):
+            return math.nan
+        return float(math.sqrt(float(np.min(self.floor_g)) * self.dt_s)
+                     * DPH_PER_RADPS / 60.0)
 
 
 @dataclass
@@ -188,18 +237,35 @@ class _Targets:
 # ---------------------------------------------------------------------------- compiled kernels
 
 @njit(cache=True)
-def _stationary_kernel(g, an, ring_g, ring_a, sum_g, sum_gg, sum_a, sum_aa, pos, count,
-                       pushes, accel_seen, std_g, max_g, std_a, out):
+def _stationary_kernel(t, g, an, ring_g, ring_a, sum_g, sum_gg, floor_g, best, sum_a, sum_aa,
+                       pos, count, pushes, accel_seen, floor_a, have_floor, t_mark, dt_w,
+                       grade, std_g, max_g, std_a, fixed_grade, chi2_factor, floor_rise,
+                       grade_arw, grade_std, grade_max, grade_acc, out):
     """Rolling rest detector over the last m = len(ring_a) samples (causal).
 
-    g (n, 3) gyro, an (n,) |accel| (NaN = not available: the last value is held).
-    out[k] = every axis std < std_g and |mean| < max_g (and, once an accelerometer has been
-    seen, std |a| < std_a), over a full window. Sums are recomputed exactly from the ring
-    every m pushes to bound rounding drift. Returns the scalar state
-    (sum_a, sum_aa, pos, count, pushes, accel_seen); the arrays change in place.
+    t (n,) stamps, g (n, 3) gyro, an (n,) |accel| (NaN = not available: the last value is
+    held). out[k] = over a full window, every axis std_j < T_std_j and |mean_j| < T_max
+    (and, once an accelerometer has been seen, std |a| < T_acc). Thresholds: an explicit
+    value (std_g, max_g, std_a finite) wins; otherwise the preset of the grade (fixed_grade
+    >= 0, else the grade inferred from the measured noise). For the std tests the preset is
+    only a cap: the test is a chi-square test of the window variance against the sensor's
+    own white-noise level,
+
+        s_j^2 / sigma_j^2 < chi2_factor   (chi2_{m-1} quantile / (m-1), corrected for the
+                                           floor being a minimum over windows)
+
+    with sigma_j^2 the noise floor: the smallest variance of a completed window (every m
+    pushes), rising by floor_rise per window so that it follows a noisier sensor. The grade
+    is inferred from the angle random walk sqrt(min_j sigma_j^2 dt): the first of
+    grade_arw (deg/sqrt(h)) that it is below. Sums are recomputed exactly from the ring every
+    m pushes. best[:] keeps the closest approach to the thresholds (largest of the three
+    ratios, then each ratio at that sample). Returns the scalar state.
     """
     m = ring_a.shape[0]
+    ngr = grade_arw.shape[0]
     for k in range(g.shape[0]):
+        if not np.isfinite(t_mark):
+            t_mark = t[k]
         a = an[k]
         if np.isfinite(a):
             accel_seen = True
@@ -225,7 +291,7 @@ def _stationary_kernel(g, an, ring_g, ring_a, sum_g, sum_gg, sum_a, sum_aa, pos,
         if count < m:
             count += 1
         pushes += 1
-        if pushes % m == 0:  # exact refresh
+        if pushes % m == 0:  # exact refresh; a completed window updates the noise floor
             for j in range(3):
                 sum_g[j] = 0.0
                 sum_gg[j] = 0.0
@@ -238,23 +304,72 @@ def _stationary_kernel(g, an, ring_g, ring_a, sum_g, sum_gg, sum_a, sum_aa, pos,
                     sum_gg[j] += v * v
                 sum_a += ring_a[i]
                 sum_aa += ring_a[i] * ring_a[i]
-        ok = count == m
+            if count == m:
+                for j in range(3):
+                    mean = sum_g[j] / m
+                    var = max(sum_gg[j] / m - mean * mean, 1e-30)
+                    floor_g[j] = min(floor_g[j] * floor_rise, var) if have_floor else var
+                ma = sum_a / m
+                va = max(sum_aa / m - ma * ma, 1e-30)
+                if accel_seen:
+                    floor_a = min(floor_a * floor_rise, va) if np.isfinite(floor_a) else va
+                have_floor = True
+                if t[k] > t_mark:
+                    dt_w = (t[k] - t_mark) / (m - 1)
+                t_mark = np.inf  # the next sample starts the next window
+                if np.isfinite(dt_w) and dt_w > 0.0:
+                    fl = floor_g[0]
+                    for j in range(1, 3):
+                        fl = min(fl, floor_g[j])
+                    arw = np.sqrt(fl * dt_w) * (180.0 / np.pi) * 60.0
+                    grade = ngr - 1
+                    for i in range(ngr - 1):
+                        if arw < grade_arw[i]:
+                            grade = i
+                            break
+        gi = fixed_grade if fixed_grade >= 0 else grade
+        ok = count == m and (gi >= 0 or (np.isfinite(std_g) and np.isfinite(max_g)))
         if ok:
+            r_std = 0.0
+            r_mean = 0.0
+            tmax = max_g if np.isfinite(max_g) else grade_max[gi]
             for j in range(3):
                 mean = sum_g[j] / m
                 var = sum_gg[j] / m - mean * mean
                 if var < 0.0:
                     var = 0.0
-                if not (np.sqrt(var) < std_g and abs(mean) < max_g):
-                    ok = False
-            if ok and accel_seen:
+                if np.isfinite(std_g):
+                    tv = std_g * std_g
+                elif fixed_grade < 0:
+                    tv = min(chi2_factor * floor_g[j], grade_std[gi] * grade_std[gi])
+                else:
+                    tv = grade_std[gi] * grade_std[gi]
+                r = var / tv if tv > 0.0 else np.inf
+                r_std = max(r_std, np.sqrt(r))
+                r_mean = max(r_mean, abs(mean) / tmax if tmax > 0.0 else np.inf)
+            r_acc = 0.0
+            if accel_seen:
                 ma = sum_a / m
                 va = sum_aa / m - ma * ma
                 if va < 0.0:
                     va = 0.0
-                ok = np.sqrt(va) < std_a
+                if np.isfinite(std_a):
+                    ta = std_a * std_a
+                elif fixed_grade < 0 and np.isfinite(floor_a):
+                    ta = min(chi2_factor * floor_a, grade_acc[gi] * grade_acc[gi])
+                else:
+                    ta = grade_acc[gi] * grade_acc[gi]
+                r_acc = np.sqrt(va / ta) if ta > 0.0 else np.inf
+            worst = max(r_std, max(r_mean, r_acc))
+            if worst < best[0]:
+                best[0] = worst
+                best[1] = r_std
+                best[2] = r_mean
+                best[3] = r_acc
+            ok = worst < 1.0
         out[k] = ok
-    return sum_a, sum_aa, pos, count, pushes, accel_seen
+    return (sum_a, sum_aa, pos, count, pushes, accel_seen, floor_a, have_floor, t_mark,
+            dt_w, grade)
 
 
 @njit(cache=True)
@@ -528,7 +643,7 @@ class Compensator:
         c = self.config
         mode = c.training_mode
         n = v.n
-        own = self._stationary(v.gyro, v.accel)  # always run: keeps its window current
+        own = self._stationary(v.t, v.gyro, v.accel)  # always run: keeps its window current
         if mode in ('auto', 'stationary'):
             stat = v.stationary if v.stationary is not None else own
         else:
@@ -553,7 +668,8 @@ class Compensator:
             known = np.where(ref_ok[:, None], v.reference, known)
         return gate, v.gyro - known
 
-    def _stationary(self, gyro: np.ndarray, accel: np.ndarray | None) -> np.ndarray:
+    def _stationary(self, t: np.ndarray, gyro: np.ndarray, accel: np.ndarray | None
+                    ) -> np.ndarray:
         """Own rest detector (see :func:`_stationary_kernel`); always keeps its window
         current so that a change of ``training_mode`` finds it ready."""
         c = self.config
@@ -563,11 +679,55 @@ class Compensator:
         an = (np.full(gyro.shape[0], np.nan) if accel is None
               else np.sqrt(np.einsum('ij,ij->i', accel, accel)))
         out = np.empty(gyro.shape[0], dtype=np.bool_)
-        (s.sum_a, s.sum_aa, s.pos, s.count, s.pushes, s.accel_seen) = _stationary_kernel(
-            np.ascontiguousarray(gyro), an, s.ring_g, s.ring_a, s.sum_g, s.sum_gg, s.sum_a,
-            s.sum_aa, s.pos, s.count, s.pushes, s.accel_seen, c.stationary_gyro_std_radps,
-            c.stationary_gyro_max_radps, c.stationary_accel_std_mps2, out)
+        fixed = -1 if c.sensor_grade == 'auto' else _GRADES.index(c.sensor_grade)
+        (s.sum_a, s.sum_aa, s.pos, s.count, s.pushes, s.accel_seen, s.floor_a, s.have_floor,
+         s.t_mark_s, s.dt_s, s.grade) = _stationary_kernel(
+            t, np.ascontiguousarray(gyro), an, s.ring_g, s.ring_a, s.sum_g, s.sum_gg,
+            s.floor_g, s.best, s.sum_a, s.sum_aa, s.pos, s.count, s.pushes, s.accel_seen,
+            s.floor_a, s.have_floor, s.t_mark_s, s.dt_s, s.grade,
+            _explicit(c.stationary_gyro_std_radps), _explicit(c.stationary_gyro_max_radps),
+            _explicit(c.stationary_accel_std_mps2), fixed, chi2_window_factor(c.stationary_window),
+            FLOOR_RISE, _GRADE_ARW, _GRADE_STD, _GRADE_MAX, _GRADE_ACC, out)
         return out
+
+    def rest_thresholds(self) -> dict[str, float | str]:
+        """The rest detector's grade and thresholds as they stand (explicit, preset or
+        self-calibrated), with the measured noise (JSON-ready)."""
+        c = self.config
+        s = self._rest
+        fixed = c.sensor_grade != 'auto'
+        gi = _GRADES.index(c.sensor_grade) if fixed else s.grade
+        grade = _GRADES[gi] if gi >= 0 else 'unknown'
+        preset = GRADE_PRESETS.get(grade, {})
+        f = chi2_window_factor(c.stationary_window)
+
+        def std_thr(explicit: float, floor: np.ndarray | float, cap: float | None) -> float:
+            if np.isfinite(explicit):
+                return float(explicit)
+            if cap is None:
+                return math.nan
+            if fixed or not s.have_floor:
+                return float(cap)
+            return float(min(math.sqrt(f * float(np.max(floor))), cap))
+
+        gmax = _explicit(c.stationary_gyro_max_radps)
+
+        return {
+            'grade': grade,
+            'arw_deg_rt_h': s.arw_deg_rt_h,
+            'gyro_noise_radps': (float(math.sqrt(float(np.min(s.floor_g))))
+                                 if s.have_floor else math.nan),
+            'gyro_std_threshold_radps': std_thr(_explicit(c.stationary_gyro_std_radps),
+                                                s.floor_g, preset.get('gyro_std_radps')),
+            'gyro_max_threshold_radps': (gmax if np.isfinite(gmax)
+                                         else float(preset.get('gyro_max_radps', math.nan))),
+            'accel_std_threshold_mps2': std_thr(_explicit(c.stationary_accel_std_mps2),
+                                                s.floor_a, preset.get('accel_std_mps2')),
+            'closest_to_rest_ratio': float(s.best[0]),
+            'closest_std_ratio': float(s.best[1]),
+            'closest_mean_ratio': float(s.best[2]),
+            'closest_accel_ratio': float(s.best[3]),
+        }
 
     # ------------------------------------------------------------------ network inputs
     def _features(self, v: _Inputs) -> list[np.ndarray]:

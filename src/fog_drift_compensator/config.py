@@ -18,6 +18,21 @@ from fog_drift_compensator.errors import ConfigError
 INPUT_CHOICES = ('time', 'temperature', 'temperature_rate', 'rate')
 TRAINING_MODES = ('auto', 'always', 'never', 'stationary', 'reference')
 AXIS_CHOICES = ('x', 'y', 'z')
+SENSOR_GRADES = ('auto', 'fog', 'tactical', 'mems')
+
+#: Rest-detector presets per sensor grade. ``gyro_max_radps`` bounds |mean rate| at rest
+#: (bias + Earth rate of the grade); ``gyro_std_radps`` / ``accel_std_mps2`` are the window
+#: std thresholds of a fixed grade and the caps of the self-calibrated chi-square test in
+#: ``sensor_grade: auto``, which infers the grade from the measured angle random walk: the
+#: first grade whose ``arw_below_deg_rt_h`` it is below.
+GRADE_PRESETS: dict[str, dict[str, float]] = {
+    'fog': {'arw_below_deg_rt_h': 0.08, 'gyro_std_radps': 2e-3, 'gyro_max_radps': 3e-4,
+            'accel_std_mps2': 0.05},
+    'tactical': {'arw_below_deg_rt_h': 0.25, 'gyro_std_radps': 5e-3, 'gyro_max_radps': 5e-3,
+                 'accel_std_mps2': 0.1},
+    'mems': {'arw_below_deg_rt_h': float('inf'), 'gyro_std_radps': 0.01,
+             'gyro_max_radps': 0.02, 'accel_std_mps2': 0.15},
+}
 
 
 @dataclass(frozen=True)
@@ -83,15 +98,21 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
        'stationary, reference.', choices=TRAINING_MODES, runtime=True),
     _S('stationary_window', 100, 'integer',
        'Samples of the stationary detector window.', 2, 1 << 20),
-    _S('stationary_gyro_std_radps', 2e-3, 'double',
-       'Stationary if every gyro axis std over the window is below this, rad/s (FOG-grade '
-       'default; a MEMS IMU needs about 0.01).', 0.0, 10.0, runtime=True),
-    _S('stationary_gyro_max_radps', 3e-4, 'double',
-       'Stationary only if |mean gyro| of every axis is below this, rad/s (62 deg/h: above '
-       'FOG bias + Earth rate; a MEMS IMU needs about 0.02).', 0.0, 10.0, runtime=True),
-    _S('stationary_accel_std_mps2', 0.05, 'double',
-       'Stationary if the std of |accel| over the window is below this, m/s^2.', 0.0, 100.0,
+    _S('sensor_grade', 'auto', 'string',
+       'Rest-detector presets: auto (thresholds from the sensor\'s own measured noise, '
+       'chi-square test of the window variance; grade inferred from the angle random walk), '
+       'fog, tactical or mems (fixed thresholds, GRADE_PRESETS).', choices=SENSOR_GRADES,
        runtime=True),
+    _S('stationary_gyro_std_radps', 0.0, 'double',
+       'Override: stationary if every gyro axis std over the window is below this, rad/s '
+       '(0 = from sensor_grade).', 0.0, 10.0, runtime=True),
+    _S('stationary_gyro_max_radps', 0.0, 'double',
+       'Override: stationary only if |mean gyro| of every axis is below this, rad/s '
+       '(0 = from sensor_grade: fog 3e-4 = 62 deg/h, tactical 5e-3, mems 0.02).',
+       0.0, 10.0, runtime=True),
+    _S('stationary_accel_std_mps2', 0.0, 'double',
+       'Override: stationary if the std of |accel| over the window is below this, m/s^2 '
+       '(0 = from sensor_grade).', 0.0, 100.0, runtime=True),
     _S('max_rate_radps', 35.0, 'double',
        'Samples with |gyro| at or above this (rad/s; 35 = 2000 deg/s: set the sensor range, so '
        'saturated samples count) are rejected as out of range.',
@@ -145,9 +166,10 @@ class CompensatorConfig:
     axes: tuple = ('x', 'y', 'z')
     training_mode: str = 'auto'
     stationary_window: int = 100
-    stationary_gyro_std_radps: float = 2e-3
-    stationary_gyro_max_radps: float = 3e-4
-    stationary_accel_std_mps2: float = 0.05
+    sensor_grade: str = 'auto'
+    stationary_gyro_std_radps: float = 0.0
+    stationary_gyro_max_radps: float = 0.0
+    stationary_accel_std_mps2: float = 0.0
     max_rate_radps: float = 35.0
     max_accel_mps2: float = 2000.0
     frozen_samples: int = 50
