@@ -166,7 +166,7 @@ def write_bag(path, rec: dict, truth_topic: str | None = None, imu_topic: str = 
     from fog_drift_compensator.io.types import ImuArrays, ScalarArrays, Vector3Arrays
     from fog_drift_compensator.io.writer import McapWriter
 
-    ns = (t0_ns + np.round(rec['t_s'] * 1e9)).astype(np.int64)
+    ns = np.int64(t0_ns) + np.round(rec['t_s'] * 1e9).astype(np.int64)
     with McapWriter(path) as w:
         w.write_imu(imu_topic, ImuArrays(ns, rec['quat_xyzw'], rec['rate_dph'] / DPH_PER_RADPS,
                                          rec['accel_mps2'], frame_id='imu'))

@@ -109,3 +109,34 @@ def test_fit_beyond_physical_range_rejected(tmp_path):
     rej = result['compare']['z']['rejected']
     assert rej[0]['effect'] == 'scale_factor'
     assert rej[0]['parameters']['sf_ppm'] == pytest.approx(-1e6, rel=0.05)
+
+
+def test_significant_but_negligible_noise_difference(tmp_path):
+    """ARW 4 % over the sim's on an hour at 100 Hz: significant (a finding with
+    ``--min-relative 0``), practically nothing by default (the ``negligible`` list; the
+    verdict stays consistent)."""
+    import json
+
+    from fog_drift_compensator.cli import main as fogdc
+
+    def spec(arw):
+        return {'rate_hz': 100.0, 'duration_s': 3600.0,
+                'motion': {'type': 'static', 'yaw_deg': 30.0}, 'latitude_deg': 45.0,
+                'axes': {'all': dict(BASE), 'z': {'arw_deg_rt_h': arw}}}
+
+    gen.write_bag(tmp_path / 'real.mcap', gen.generate(spec(0.0104), 101))
+    gen.write_bag(tmp_path / 'sim.mcap', gen.generate(spec(0.01), 202))
+    base = ['diagnose', '--real', str(tmp_path / 'real.mcap'), '--sim',
+            str(tmp_path / 'sim.mcap'), '--axes', 'z']
+    assert fogdc(base + ['--json', str(tmp_path / 'a.json')]) == 0
+    res = json.loads((tmp_path / 'a.json').read_text())
+    assert res['verdict'] == 'consistent' and res['findings'] == []
+    (neg,) = res['negligible']
+    assert neg['effect'] == 'angle_random_walk'
+    assert neg['size']['relative'] == pytest.approx(0.04, abs=0.02)
+    assert neg['parameters']['arw_deg_rt_h'] == pytest.approx(0.0104, rel=0.05)
+    assert fogdc(base + ['--json', str(tmp_path / 'b.json'), '--min-relative', '0']) == 0
+    res = json.loads((tmp_path / 'b.json').read_text())
+    assert res['verdict'] == 'mismatch'
+    assert [f['effect'] for f in res['findings']] == ['angle_random_walk']
+    assert res['negligible'] == []

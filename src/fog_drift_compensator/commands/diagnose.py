@@ -33,6 +33,14 @@ def add_parser(subparsers) -> None:
                    help='write the sim config with the found terms added')
     p.add_argument('--imu-topic', default=None, help='sensor_msgs/Imu topic (default: auto)')
     p.add_argument('--seed', type=int, default=0, help='seed of the simulations (default 0)')
+    p.add_argument('--min-relative', type=float, default=0.05, metavar='FRACTION',
+                   help='noise terms changing the sim\'s Allan deviation by less than this '
+                        '(at every tau) are listed as negligible, not as findings '
+                        '(default 0.05)')
+    p.add_argument('--min-relative-det', type=float, default=0.02, metavar='FRACTION',
+                   help='deterministic terms whose RMS is below this fraction of the block '
+                        'residual\'s RMS (spectral lines: of the full-rate residual\'s RMS, '
+                        'at half this value) are negligible (default 0.02)')
     p.set_defaults(func=run)
 
 
@@ -45,7 +53,7 @@ def _axes(text: str) -> tuple[str, ...]:
 
 def run(args) -> int:
     from fog_drift_compensator.diagnose import bags
-    from fog_drift_compensator.diagnose.engine import diagnose
+    from fog_drift_compensator.diagnose.engine import DiagnoseOptions, diagnose
     from fog_drift_compensator.diagnose.model import resimulate, write_model_out
 
     axes = _axes(args.axes)
@@ -59,7 +67,14 @@ def run(args) -> int:
         pair = bags.pair_from_config(args.real, args.sim_config, imu_topic=args.imu_topic,
                                      seed=args.seed)
         ctx, _, _ = bags.context_from_bag(args.real, imu_topic=args.imu_topic)
-    result, per_axis = diagnose(pair, axes)
+    for name in ('min_relative', 'min_relative_det'):
+        v = getattr(args, name)
+        if not 0.0 <= v < 1e3:
+            raise ConfigError(f'--{name.replace("_", "-")} must be >= 0, got {v}')
+    opts = DiagnoseOptions(min_relative_noise=args.min_relative,
+                           min_relative_det=args.min_relative_det,
+                           min_relative_line=0.5 * args.min_relative_det)
+    result, per_axis = diagnose(pair, axes, opts)
     if args.model_out:
         raw = [f for a in per_axis.values() for f in a.findings]
         write_model_out(args.model_out, pair, raw)
@@ -74,11 +89,15 @@ def run(args) -> int:
     write_json(args.json, result, what='--json')
     n = len(result['findings'])
     print(f'verdict: {result["verdict"]} ({n} finding{"s" if n != 1 else ""}, '
-          f'{len(result["not_identifiable"])} not identifiable) -> {args.json}')
+          f'{len(result["not_identifiable"])} not identifiable, '
+          f'{len(result["negligible"])} negligible) -> {args.json}')
     for f in result['findings']:
         par = ', '.join(f'{k}={v:.4g}' if isinstance(v, float) else f'{k}={v}'
                         for k, v in f['parameters'].items())
         print(f'  {f["axis"]}: {f["effect"]} ({par})')
     for d in result['not_identifiable']:
         print(f'  {d["axis"]}: not identifiable: {", ".join(d["effects"])}')
+    for f in result['negligible']:
+        print(f'  {f["axis"]}: negligible: {f["effect"]} '
+              f'({100 * f["size"]["relative"]:+.1f} %, {f["size"]["basis"]})')
     return 0

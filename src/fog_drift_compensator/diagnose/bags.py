@@ -224,9 +224,24 @@ def _grid(t_real, t_other):
     hi = min(t_real[-1], t_other[-1])
     if hi <= lo:
         raise ConfigError('real and simulated recordings do not overlap in time')
-    dt = float(np.median(np.diff(t_real)))
-    n = int(np.floor((hi - lo) / dt)) + 1
+    dt = sample_step(t_real)
+    n = int(np.floor((hi - lo) / dt + 1e-6)) + 1
     return lo + dt * np.arange(n)
+
+
+def sample_step(t: np.ndarray) -> float:
+    """The recording's sample step: the mean step when the stamps are uniform up to jitter,
+    else the median step (robust to gaps).
+
+    The median of jittered stamps (e.g. nanosecond stamps rounded through float64, +-128 ns)
+    can miss the mean step by 1e-5 relative; a grid with that step drifts by a sample over an
+    hour, and the linear interpolation onto it then averages neighbouring samples (white
+    noise looks 30 % smaller at the shortest tau).
+    """
+    d = np.diff(t)
+    med = float(np.median(d))
+    mean = float((t[-1] - t[0]) / (t.shape[0] - 1))
+    return mean if abs(mean - med) < 1e-3 * med else med
 
 
 def pair_from_bags(real_path, sim_path, imu_topic: str | None = None) -> DiagnosisPair:
@@ -295,8 +310,8 @@ def context_from_bag(real_path, imu_topic: str | None = None):
     rt = _imu_topic(real, imu_topic, real_path)
     t0 = int(real.imu[rt].stamp_ns.min())
     rc = _Channels(real, rt, t0)
-    dt = float(np.median(np.diff(rc.t)))
-    t = rc.t[0] + dt * np.arange(int(np.floor((rc.t[-1] - rc.t[0]) / dt)) + 1)
+    dt = sample_step(rc.t)
+    t = rc.t[0] + dt * np.arange(int(np.floor((rc.t[-1] - rc.t[0]) / dt + 1e-6)) + 1)
     rate = _interp(t, (rc.t, rc.rate))
     truth = _interp(t, rc.truth)
     temp = _interp(t, rc.temp)

@@ -34,6 +34,7 @@ from fog_drift_compensator.diagnose import stats
 from fog_drift_compensator.diagnose.candidates import (
     Candidate,
     deterministic_candidates,
+    sim_params,
     stochastic_candidates,
     stochastic_shape,
 )
@@ -61,6 +62,11 @@ class DiagnoseOptions:
     line_z_min: float = 5.0  # held-out z of a line
     stoch_gain_min: float = 20.0  # held-out chi2/2 gain of a stochastic term
     stoch_max_terms: int = 3
+    # practical size (issue 11): a significant finding smaller than these goes to the
+    # ``negligible`` list and does not flip the verdict
+    min_relative_noise: float = 0.05  # ADEV change over the sim's, at the worst tau
+    min_relative_det: float = 0.02  # term RMS / block-residual RMS
+    min_relative_line: float = 0.01  # line RMS / full-rate residual RMS
 
 
 @dataclass
@@ -610,6 +616,8 @@ def diagnose_axis(pair: DiagnosisPair, axis: str, opts: DiagnoseOptions) -> Axis
                 'before': rms_before, 'after': rms_all, 'held_out': True,
                 'block_s': block_s,
             },
+            'size': _det_size(pair, axis, term.cand.effect, params, contrib, y_after,
+                              block_s, opts.min_relative_det),
             '_strength': term.gain,
             '_params_fold_a': params_a,
         })
@@ -681,6 +689,37 @@ def _implausible(effect: str, params: dict) -> str | None:
         if isinstance(v, float) and not par.choices and not par.low <= v <= par.high:
             return f'{name} = {v:.4g} outside the catalog bounds [{par.low}, {par.high}]'
     return None
+
+
+def _det_size(pair, axis, effect, params, contrib, y_after, block_s, threshold) -> dict:
+    """Practical size of a deterministic term: its RMS over the block residual's RMS after
+    the fit (``relative``), and, where the sim has the effect, each parameter's change
+    relative to the sim's value (``relative_to_sim``)."""
+    rms = float(np.sqrt(np.mean(contrib ** 2)))
+    noise = float(np.sqrt(np.mean((y_after - y_after.mean()) ** 2)))
+    out = {'relative': rms / max(noise, 1e-300), 'threshold': threshold,
+           'basis': f'term RMS / block-residual RMS ({block_s:.3g} s blocks)',
+           'term_rms_dph': rms, 'block_residual_rms_dph': noise}
+    sim = sim_params(pair, axis, effect)
+    rel = {k: (float(v) - float(sim[k])) / abs(float(sim[k])) for k, v in params.items()
+           if isinstance(v, float) and isinstance(sim.get(k), int | float) and sim[k]}
+    if rel:
+        out['relative_to_sim'] = rel
+    return out
+
+
+def _noise_size(c0: float, c: float, g: np.ndarray, av_s: np.ndarray, threshold: float
+                ) -> dict:
+    """Practical size of a stochastic term: the largest relative change of the sim's Allan
+    deviation it makes over the tau range (``relative``, e.g. +0.012: ARW 1.2 % over the
+    sim's), and its magnitude relative to the sim's own term when the sim has one."""
+    ratio = np.sqrt(np.maximum(av_s + c * g, 0.0) / np.maximum(av_s, 1e-300))
+    k = int(np.argmax(np.abs(ratio - 1.0)))
+    out = {'relative': float(ratio[k] - 1.0), 'threshold': threshold,
+           'basis': 'largest relative change of the sim ADEV over tau'}
+    if c0 > 0:
+        out['relative_to_sim'] = float(np.sqrt(max(c0 + c, 0.0) / c0) - 1.0)
+    return out
 
 
 def _implausible_terms(sel: _AxisSelector, terms: list[_Term]) -> list[dict]:
@@ -797,6 +836,9 @@ def _fit_line(pair, r, line, opts, axis):
         'improvement': {'metric': 'held_out_line_z', 'before': float(z), 'after': 0.0,
                         'held_out': True, 'residual_rms_dph_before': before,
                         'residual_rms_dph_after': float(np.sqrt(np.mean((r - s_full) ** 2)))},
+        'size': {'relative': float(amp / np.sqrt(2.0) / before), 'threshold':
+                 opts.min_relative_line, 'basis': 'line RMS / full-rate residual RMS',
+                 'line_rms_dph': float(amp / np.sqrt(2.0)), 'residual_rms_dph': before},
         '_strength': 0.5 * float(z) ** 2,
     }
     return finding, s_full
@@ -851,6 +893,14 @@ def _stochastic(pair, res, i, n_r, n_s, fs, opts):
         'angle_random_walk', 'rate_random_walk', 'bias_instability', 'quantization',
         'gauss_markov'))
     sim_c = None if sim_known else _nnls_sim_coeffs(a_s)
+    # the sim's Allan variance as a smooth sum of IEEE 952 terms: the reference of the
+    # practical size (the empirical curve is noisy at long tau)
+    ref_c = sim_c or _nnls_sim_coeffs(a_s)
+    av_ref = np.zeros_like(tau)
+    for c_ref in stochastic_candidates({}, float(tau[-1])):
+        if c_ref.effect in ref_c:
+            av_ref += ref_c[c_ref.effect] * c_ref.shape(tau)
+    av_ref = np.where(av_ref > 0, av_ref, av_s)
     cands = stochastic_candidates(sim_model, float(tau[-1]))
     chosen: list[tuple] = []
 
@@ -923,6 +973,7 @@ def _stochastic(pair, res, i, n_r, n_s, fs, opts):
                          'sim_term_squared': float(c0), 'fitted_delta_squared': float(c)},
             'improvement': {'metric': 'adev_log_rms_error', 'before': before,
                             'after': after, 'held_out': True},
+            'size': _noise_size(c0, float(c), g, av_ref, opts.min_relative_noise),
             '_strength': float(gain),
             '_params_fold_a': cand.params(c0 + float(ch1), th) or params,
         })
@@ -948,16 +999,19 @@ def diagnose(pair: DiagnosisPair, axes: tuple[str, ...] = AXES,
         per_axis[axis] = diagnose_axis(pair, axis, opts)
     raw = [f for a in per_axis.values() for f in a.findings]
     raw.sort(key=lambda f: -f['_strength'])
-    findings = []
+    findings, negligible = [], []
     for f in raw:
         clean = {k: v for k, v in f.items() if not k.startswith('_')}
         clean['evidence'] = dict(f['evidence'], strength_nats=f['_strength'])
-        findings.append(clean)
+        size = clean.get('size')
+        small = size is not None and abs(size['relative']) < size['threshold']
+        (negligible if small else findings).append(clean)
     nid = [d for a in per_axis.values() for d in a.not_identifiable]
     out = {
         'verdict': 'mismatch' if (findings or nid) else 'consistent',
         'findings': findings,
         'not_identifiable': nid,
+        'negligible': negligible,
         'compare': {a: per_axis[a].compare for a in axes},
         'notes': list(pair.notes),
         'runtime_s': time.perf_counter() - t0,
