@@ -140,3 +140,21 @@ def test_significant_but_negligible_noise_difference(tmp_path):
     assert res['verdict'] == 'mismatch'
     assert [f['effect'] for f in res['findings']] == ['angle_random_walk']
     assert res['negligible'] == []
+
+
+def test_overlapping_temperature_bias_and_warmup_two_findings(tmp_path):
+    """A temperature-following bias under a warm-up of many block-noise sigmas on one axis:
+    two findings (the noise model is re-fitted once the warm-up is taken out), never
+    ``consistent``."""
+    temp = {'type': 'sinusoid', 'mean_degC': 25.0, 'amplitude_degC': 6.0, 'period_s': 1500.0}
+    real = _spec_of({'type': 'static', 'yaw_deg': 30.0}, {
+        'temp_coef_dph_per_degC': 0.05, 'warmup_amplitude_dph': 6.0, 'warmup_tau_s': 300.0},
+        duration_s=3000.0, temperature=temp)
+    sim = _spec_of({'type': 'static', 'yaw_deg': 30.0}, duration_s=3000.0, temperature=temp)
+    result, _ = diagnose(_bags(tmp_path, real, sim), ('z',))
+    assert result['verdict'] == 'mismatch'
+    got = {f['effect']: f['parameters'] for f in result['findings']}
+    assert set(got) == {'warmup_transient', 'temperature_bias'}, result['findings']
+    assert got['warmup_transient']['amplitude_dph'] == pytest.approx(6.0, rel=0.25)
+    assert got['warmup_transient']['tau_s'] == pytest.approx(300.0, rel=0.35)
+    assert got['temperature_bias']['coef_dph_per_degC'] == pytest.approx(0.05, rel=0.25)

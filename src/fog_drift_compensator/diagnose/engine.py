@@ -178,7 +178,7 @@ class _AxisSelector:
 
     # ------------------------------------------------------------------ selection
 
-    def noise_model(self) -> stats.ArModel:
+    def noise_model(self, extra: list[np.ndarray] | None = None) -> stats.ArModel:
         """The noise model, fitted once on the residual of the *largest* model.
 
         Every candidate (each at its best nonlinear parameter by least squares) is fitted
@@ -211,7 +211,7 @@ class _AxisSelector:
             if best is not None and stats.r2_on(best[1], ones) < 0.95:
                 cols.append(best[1])
         # the mean is always taken out: left in, an offset would hide in the noise model
-        x_big = np.hstack([ones] + cols)
+        x_big = np.hstack([ones] + cols + list(extra or []))
         return stats.gls(self.y, x_big, iterations=2).ar
 
     def base_models(self, x0, noise=None):
@@ -342,13 +342,42 @@ class _AxisSelector:
                 best = (sse, k)
         return None if best is None else best[1]
 
-    def run(self) -> tuple[list[_Term], list[_Term], list[dict]]:
+    def run(self, max_rounds: int = 3) -> tuple[list[_Term], list[_Term], list[dict]]:
+        """Selection alternated with the noise model (GMWMX-style, Cucci et al. 2023).
+
+        Round 0 fits the noise model with the slow generic shapes left in its data (a
+        conservative model: long-memory noise is not taken for a trend). Each later round
+        re-fits the noise model on the residual of the terms chosen so far (selected and
+        not-identifiable leaders, e.g. a warm-up) together with the other candidates, and
+        selects again, until the chosen set is stable: a large warm-up left in the noise
+        model's data would make it a random walk that absorbs a temperature term too (two
+        overlapping effects reported as one, or as consistent). A null pair selects nothing
+        in round 0 and is therefore unchanged.
+        """
+        self.noise = self.noise_model()
+        self._wc = {}
+        out = self._select()
+        for _ in range(max_rounds - 1):
+            chosen = out[0] + out[1]
+            if not chosen:
+                break
+            self.noise = self.noise_model([t.xb for t in chosen])
+            self._wc = {}
+            new = self._select()
+            same = ({t.cand.key for t in new[0] + new[1]}
+                    == {t.cand.key for t in chosen})
+            out = new
+            if same:
+                break
+        self.rounds_noise = self.noise.describe()
+        return out
+
+    def _select(self) -> tuple[list[_Term], list[_Term], list[dict]]:
         opts = self.opts
         selected: list[_Term] = []
         nuisance: list[_Term] = []
         not_ident: list[dict] = []
         done: set[str] = set(self.exclude)
-        self.noise = self.noise_model()
         for _ in range(opts.max_terms + 3):
             if len(selected) >= opts.max_terms:
                 break
