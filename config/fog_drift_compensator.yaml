@@ -30,6 +30,10 @@ fog_drift_compensator:
     # Network inputs: any of time, temperature, temperature_rate, rate (paper: rate, time).
     # [string_array, read-only]
     inputs: ['time', 'temperature', 'temperature_rate']
+    # Prediction outside the inputs seen while training: clamp (each input clipped to its range
+    # over the samples with the training gate open: the drift falls back to the last well-
+    # supported estimate) or extrapolate (eqs. 4-5 as they are; paper). [string, read-only]
+    input_support: 'clamp'
     # Time input range [0, horizon] mapped onto the wavelons, s. [double, read-only]
     time_horizon_s: 3600.0
     # Low end of the temperature input range, degC. [double, read-only]
@@ -51,6 +55,12 @@ fog_drift_compensator:
     # Divide the eq. (15) step by max(1, sum U h^2) (stability guard; paper: false). [bool,
     # runtime]
     drls_normalised: true
+    # With drls_normalised: also divide the step by the number of weights sharing the error (per-
+    # weight gains each take the whole error; paper: false). [bool, runtime]
+    drls_shared_step: true
+    # Do no harm: shrink the drift estimate toward zero (the raw rate) by its own uncertainty
+    # (DRLS residual over the evidence trained on; a Wiener gain). Paper: false. [bool, runtime]
+    evidence_shrink: true
     # Gyro axes to compensate (others pass through). [string_array, read-only]
     axes: ['x', 'y', 'z']
     # When to train: auto (reference if fresh, else while stationary), always, never, stationary,

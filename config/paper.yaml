@@ -23,4 +23,7 @@ fog_drift_compensator:
     rate_max_dph: 360000.0        # +-100 deg/s (ECore2000)
     forgetting_factor: 0.63       # lambda = 0.63
     drls_normalised: false        # eq. (15) exactly
+    drls_shared_step: false
+    input_support: 'extrapolate'  # eqs. (4)-(5) evaluated as they are, outside the training range too
+    evidence_shrink: false        # the network output as it is
     training_mode: 'auto'

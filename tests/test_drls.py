@@ -34,7 +34,7 @@ def test_two_hand_computed_steps_of_eq15():
     assert_allclose(U2, U, rtol=1e-14)
 
 
-@pytest.mark.parametrize('normalised', [False, True])
+@pytest.mark.parametrize('normalised', [False, True, 2])  # 2: shared step
 def test_compiled_kernel_agrees_with_numpy_reference_over_1e5_samples(rng, normalised):
     n = 100_000
     t = np.arange(n) / 100.0
@@ -297,3 +297,21 @@ def test_runtime_parameters_validated_before_they_change():
     with pytest.raises(ConfigError, match='gain_limit'):
         est.set_parameters(lam=0.8, gain_limit=-1.0)
     assert (est.lam, est.gain_limit) == (0.9, 5.0)
+
+
+def test_shared_step_lowers_the_estimation_noise(rng):
+    """Shared step: smaller estimation noise on a noisy constant (every weight sees the
+    same excitation), the same mean."""
+    L = 6
+    H = np.ones((20_000, L)) + 0.05 * rng.standard_normal((20_000, L))
+    d = 1.0 + 0.5 * rng.standard_normal(20_000)
+    outs = {}
+    for shared in (False, True):
+        est = DRLS(L, lam=1.0, initial_gain=1.0, gain_limit=10.0, normalised=True,
+                   shared_step=shared)
+        assert est.step_mode == (2 if shared else 1)
+        est.update(H, d)
+        y = est.predict(H[-1000:])
+        outs[shared] = y
+        assert abs(float(np.mean(y)) - 1.0) < 0.05
+    assert np.std(outs[True]) < np.std(outs[False])

@@ -192,6 +192,25 @@ class StreamState:
     last_train_index: int = -1  # global index of the last hop end that trained
     degraded: bool = False
     drift_last: np.ndarray = field(default_factory=lambda: np.zeros(3))  # of the last valid
+    # training support: range of the network inputs over the samples with the gate open,
+    # per feature matrix (R, n_inputs); +inf / -inf before any
+    support_lo: np.ndarray | None = None
+    support_hi: np.ndarray | None = None
+
+
+@dataclass
+class TrainingEvidence:
+    """What the training gate saw (sums over the stream: the same for arrays and samples);
+    :meth:`Compensator.warnings` reads it."""
+
+    gate_open: int = 0  # samples with the raw training gate open
+    gate_run: int = 0  # current run of open-gate samples
+    gate_run_max: int = 0  # longest run of open-gate samples
+    reference_seen: int = 0  # samples that came with a reference input
+    reference_fresh: int = 0  # ... of which fresh (finite)
+    targets_gated: int = 0  # denoised targets inside the eroded gate (finite)
+    targets_implausible: int = 0  # ... of which |d| >= drift_max_radps on some axis
+    implausible_max_radps: float = 0.0  # the largest such |d|
 
 
 @dataclass
@@ -484,7 +503,8 @@ class Compensator:
         self._per_axis_features = 'rate' in c.inputs
         self.drls = DRLS(self.net.n_units, lam=c.forgetting_factor,
                          initial_gain=c.initial_gain, gain_limit=c.gain_limit,
-                         normalised=c.drls_normalised, n_outputs=3)
+                         normalised=c.drls_normalised, n_outputs=3,
+                         shared_step=c.drls_shared_step)
         self.reset()
 
     def reset(self) -> None:
@@ -499,6 +519,7 @@ class Compensator:
         self._temperature = TemperatureFilterState()
         self._rest = StationaryDetectorState.empty(c.stationary_window)
         self._frozen_state = FrozenDetectorState()
+        self._evidence = TrainingEvidence()
         self.samples_seen = 0
         self.samples_trained = 0
         self.rejected: dict[str, int] = {}
@@ -522,7 +543,8 @@ class Compensator:
                               'build a new Compensator to change them')
         self.config = c = self.config.replace(**changes)
         self.drls.set_parameters(lam=c.forgetting_factor, gain_limit=c.gain_limit,
-                                 normalised=c.drls_normalised)
+                                 normalised=c.drls_normalised,
+                                 shared_step=c.drls_shared_step)
 
     # ------------------------------------------------------------------ main entry
     def process(self, t_s: ArrayLike, gyro_radps: ArrayLike, *,
@@ -549,11 +571,13 @@ class Compensator:
             self._track_time(v.t)
             gate, source = self._gate(v)  # 2. gate and training source
             training[sel] = gate
-            H = [self.net.hidden_output(f) for f in self._features(v)]  # eq. (5)
+            X = self._features(v)
+            H = [self.net.hidden_output(f) for f in X]  # eq. (5)
+            Hp = self._supported(X, H, gate)  # predict inside the training support
             g0 = self.denoiser.n_seen
             tg = self._targets(source, gate)  # 3. targets (eq. 1)
             Hcat = [np.concatenate([self._history.H[r], H[r]], axis=0) for r in range(len(H))]
-            drift_v = self._train_predict(H, Hcat, tg, g0)  # 4. train (eq. 15) / predict (4)
+            drift_v = self._train_predict(Hp, Hcat, tg, g0)  # 4. train (eq. 15) / predict (4)
             self._carry(Hcat, tg.gate_all)  # 5. carry
             self.samples_seen += sel.size
             drift[sel] = drift_v
@@ -666,6 +690,21 @@ class Compensator:
             known = np.where(np.isfinite(er), er, 0.0)
         if v.reference is not None and mode in ('auto', 'reference'):
             known = np.where(ref_ok[:, None], v.reference, known)
+        ev = self._evidence
+        ev.gate_open += int(np.count_nonzero(gate))
+        if v.reference is not None:
+            ev.reference_seen += n
+            ev.reference_fresh += int(np.count_nonzero(ref_ok))
+        if n:  # longest run of open-gate samples, across chunks
+            closed = np.flatnonzero(~gate)
+            if closed.size == 0:
+                ev.gate_run += n
+            else:
+                first_run = ev.gate_run + int(closed[0])
+                inner = int(np.max(np.diff(closed)) - 1) if closed.size > 1 else 0
+                ev.gate_run_max = max(ev.gate_run_max, first_run, inner)
+                ev.gate_run = n - 1 - int(closed[-1])
+            ev.gate_run_max = max(ev.gate_run_max, ev.gate_run)
         return gate, v.gyro - known
 
     def _stationary(self, t: np.ndarray, gyro: np.ndarray, accel: np.ndarray | None
@@ -800,7 +839,47 @@ class Compensator:
         return gate_all[rows] & ((cs[hi] - cs[lo]) == 0) & (rows - E >= 0) & (rows + E < m)
 
     # ------------------------------------------------------------------ 4. train / predict
-    def _train_predict(self, H: list[np.ndarray], Hcat: list[np.ndarray], tg: _Targets,
+    def _supported(self, X: list[np.ndarray], H: list[np.ndarray], gate: np.ndarray
+                   ) -> list[np.ndarray]:
+        """Wavelons for the prediction: with ``input_support: clamp`` every network input is
+        clipped to the range it had over the samples so far with the training gate open
+        (including k), so that the drift falls back to the last well-supported estimate
+        instead of extrapolating eqs. (4)-(5) in time, temperature or rate; unchanged rows
+        keep h(k). Training always uses the unclipped h."""
+        s = self._stream
+        R, nin = len(X), X[0].shape[1]
+        if s.support_lo is None or s.support_lo.shape != (R, nin):
+            s.support_lo = np.full((R, nin), np.inf)
+            s.support_hi = np.full((R, nin), -np.inf)
+        assert s.support_hi is not None
+        out = []
+        for r in range(R):
+            Xg = X[r][gate]
+            if Xg.shape[0]:
+                lo = np.minimum.accumulate(np.where(gate[:, None], X[r], np.inf), axis=0)
+                hi = np.maximum.accumulate(np.where(gate[:, None], X[r], -np.inf), axis=0)
+                lo = np.minimum(lo, s.support_lo[r])
+                hi = np.maximum(hi, s.support_hi[r])
+            else:
+                lo = np.broadcast_to(s.support_lo[r], X[r].shape)
+                hi = np.broadcast_to(s.support_hi[r], X[r].shape)
+            if self.config.input_support == 'clamp':
+                have = np.isfinite(lo) & np.isfinite(hi)
+                Xc = np.where(have, np.minimum(np.maximum(X[r], lo), hi), X[r])
+                changed = np.any(Xc != X[r], axis=1)
+                if changed.any():
+                    Hr = H[r].copy()
+                    Hr[changed] = self.net.hidden_output(Xc[changed])
+                    out.append(Hr)
+                else:
+                    out.append(H[r])
+            else:
+                out.append(H[r])
+            s.support_lo[r] = lo[-1]
+            s.support_hi[r] = hi[-1]
+        return out
+
+    def _train_predict(self, Hp: list[np.ndarray], Hcat: list[np.ndarray], tg: _Targets,
                        g0: int) -> np.ndarray:
         """DRLS on every gated target at the hop end where it became ready, then the drift
         with the weights as they are at k; (n, 3) rad/s. Per axis:
@@ -817,12 +896,22 @@ class Compensator:
         (motion or a fault) and never trained on.
         """
         c = self.config
-        n = H[0].shape[0]
+        n = Hp[0].shape[0]
         drift = np.zeros((n, 3))
         first = self.axis_idx[0] if self.axis_idx.size else -1
         # (M, 3) targets trained on: gated, finite and plausible
         usable = (tg.gated[:, None] & np.isfinite(tg.d)
                   & (np.abs(tg.d) < c.drift_max_radps))
+        if tg.gated.any():
+            ax_d = tg.d[tg.gated][:, self.axis_idx]
+            fin = np.all(np.isfinite(ax_d), axis=1)
+            big = fin & np.any(np.abs(ax_d) >= c.drift_max_radps, axis=1)
+            ev = self._evidence
+            ev.targets_gated += int(np.count_nonzero(fin))
+            ev.targets_implausible += int(np.count_nonzero(big))
+            if big.any():
+                ev.implausible_max_radps = max(ev.implausible_max_radps,
+                                               float(np.max(np.abs(ax_d[big]))))
         for ax in self.axis_idx:
             r = ax if self._per_axis_features else 0
             rows, d_upd, at = tg.rows, tg.d[:, ax], tg.at
@@ -830,9 +919,12 @@ class Compensator:
             if not use.all():
                 rows, d_upd, at = rows[use], d_upd[use], at[use]
             before = self.drls.n_errors[ax]
-            pred, _ = self.drls.update_predict(Hcat[r], d_upd, at, Hcat[r][tg.n_hist:], output=ax,
+            sse0 = float(self.drls.sse[ax])
+            pred, e = self.drls.update_predict(Hcat[r], d_upd, at, Hp[r], output=ax,
                                                rows=rows)
             trained = int(self.drls.n_errors[ax] - before)
+            if c.evidence_shrink:
+                pred = self._shrink(pred, e, at, sse0, float(before))
             if not (np.all(np.isfinite(self.drls.w[ax])) and np.all(np.isfinite(pred))):
                 # cannot happen with finite inputs and bounded gains; never emit NaN
                 self._stream.degraded = True
@@ -844,6 +936,41 @@ class Compensator:
                 if trained:  # last hop end of this chunk at which a gated target was used
                     self._stream.last_train_index = int(g0 + at[-1])
         return drift
+
+    def _shrink(self, pred: np.ndarray, e: np.ndarray, at: np.ndarray, sse0: float,
+                n0: float) -> np.ndarray:
+        """Do no harm: the drift estimate y(k) shrunk toward 0 (the raw rate) by its own
+        uncertainty, y'(k) = y(k) y(k)^2 / (y(k)^2 + s_b^2(k)) (a Wiener gain), with
+
+            s_b^2(k) = kappa sigma_e^2(k) / n(k),   kappa = 2^N L'
+
+        sigma_e^2(k) the mean squared DRLS a-priori error (15c) of the n(k) targets trained
+        before k (n capped at 1/(1 - lambda), the memory of the forgetting factor), kappa the
+        correlation length of the denoised targets (2^N samples) times the number L' of
+        weights (bias unit included), whose per-weight gains (15b) each take the whole
+        error. With little
+        evidence (few or short rests, a target the model cannot follow: large sigma_e) the
+        output stays near the raw rate; with a long record it is y(k)."""
+        n = pred.shape[0]
+        if not np.isfinite(n0) or (n0 == 0 and e.size == 0):
+            return pred
+        fin = np.isfinite(e)
+        csse = np.cumsum(np.concatenate([[sse0], np.where(fin, e * e, 0.0)]))
+        cn = n0 + np.concatenate([[0], np.cumsum(fin)])
+        u = np.searchsorted(at, np.arange(n), side='right')  # updates applied before k
+        sse_k, n_k = csse[u], cn[u]
+        lam = self.config.forgetting_factor
+        if lam < 1.0:
+            n_eff = np.minimum(n_k, 1.0 / (1.0 - lam))
+        else:
+            n_eff = n_k
+        kappa = float(2 ** self.config.decomposition_level * self.net.n_units)
+        with np.errstate(invalid='ignore', divide='ignore'):
+            var_b = np.where(n_k > 0, kappa * (sse_k / np.maximum(n_k, 1.0))
+                             / np.maximum(n_eff, 1.0), 0.0)
+            p2 = pred * pred
+            gain = np.where(p2 + var_b > 0.0, p2 / (p2 + var_b), 1.0)
+        return pred * gain
 
     # ------------------------------------------------------------------ 5. carry
     def _carry(self, Hcat: list[np.ndarray], gate_all: np.ndarray) -> None:
@@ -905,6 +1032,68 @@ class Compensator:
             'training_residual_radps': self.training_residual_radps.tolist(),
             'input_rate_hz': float(1.0 / dt) if np.isfinite(dt) and dt > 0 else 0.0,
         }
+
+    def warnings(self) -> list[str]:
+        """Why the compensator is not correcting, each with its measured figure against
+        the threshold (one line each; empty when nothing is wrong):
+
+        - no training yet after ``10 stationary_window`` and ``2 window_size`` samples:
+          never stationary (the rest test's closest approach), reference stale, rests
+          shorter than the denoiser support, or the plausibility bound ``drift_max_radps``;
+        - training stopped: nothing trained in the last half of the stream (and >= 300 s);
+        - a FOG-grade sensor without ``latitude_deg``: Earth rate is learned as drift.
+        """
+        c = self.config
+        ev = self._evidence
+        out: list[str] = []
+        th = self.rest_thresholds()
+        mode = c.training_mode
+        enough = (self.samples_seen >= max(10 * c.stationary_window, 2 * c.window_size))
+        if mode != 'never' and self.samples_trained == 0 and enough:
+            n = self.samples_seen
+            ref_note = ''
+            if ev.reference_seen:
+                ref_note = (f'; reference fresh on {ev.reference_fresh} of '
+                            f'{ev.reference_seen} samples')
+            if mode == 'reference' or (mode == 'auto' and ev.reference_seen
+                                        and ev.gate_open == 0 and ev.reference_fresh == 0
+                                        and th['closest_to_rest_ratio'] >= 1.0):
+                out.append(f'no training: reference stale (fresh on {ev.reference_fresh} of '
+                           f'{max(ev.reference_seen, n)} samples, reference_timeout_s)')
+            elif ev.gate_open == 0:
+                out.append(
+                    'no training: never stationary in '
+                    f'{n} samples (sensor_grade {c.sensor_grade}, detected '
+                    f'{th["grade"]}, ARW {th["arw_deg_rt_h"]:.3g} deg/sqrt(h)); closest '
+                    f'window: gyro std {th["closest_std_ratio"]:.3g} x threshold '
+                    f'{th["gyro_std_threshold_radps"]:.3g} rad/s, |mean| '
+                    f'{th["closest_mean_ratio"]:.3g} x {th["gyro_max_threshold_radps"]:.3g} '
+                    f'rad/s, accel std {th["closest_accel_ratio"]:.3g} x '
+                    f'{th["accel_std_threshold_mps2"]:.3g} m/s^2' + ref_note)
+            elif ev.targets_gated == 0:
+                need = 2 * self.erosion + 1
+                out.append(f'no training: rests too short, longest {ev.gate_run_max} samples '
+                           f'< {need} (denoiser support, wavelet {c.wavelet} level '
+                           f'{c.decomposition_level})')
+            elif ev.targets_implausible:
+                out.append(
+                    'no training: gate closed by the plausibility bound, '
+                    f'{ev.targets_implausible} of {ev.targets_gated} targets with |d| up to '
+                    f'{ev.implausible_max_radps:.3g} rad/s >= drift_max_radps '
+                    f'{c.drift_max_radps:.3g}')
+        if self.samples_trained > 0 and mode != 'never':
+            s = self._stream
+            since = self.samples_seen - 1 - s.last_train_index
+            dt = s.dt_ema_s if np.isfinite(s.dt_ema_s) and s.dt_ema_s > 0 else math.nan
+            if since > 0.5 * self.samples_seen and since * dt >= 300.0:
+                out.append(f'training stopped: nothing trained for the last {since} samples '
+                           f'({since * dt:.0f} s, {100.0 * since / self.samples_seen:.0f} % '
+                           'of the stream); the drift is predicted from older rests')
+        if (th['grade'] == 'fog' and not np.isfinite(c.latitude_deg)
+                and mode not in ('never', 'reference')):
+            out.append(f'FOG-grade sensor (ARW {th["arw_deg_rt_h"]:.3g} deg/sqrt(h)) without '
+                       'latitude_deg: Earth rate (up to 15 deg/h) will be learned as drift')
+        return out
 
     # ------------------------------------------------------------------ persistence
     def _config_key(self) -> str:

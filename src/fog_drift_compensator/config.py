@@ -70,6 +70,11 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
     _S('inputs', ('time', 'temperature', 'temperature_rate'), 'string_array',
        'Network inputs: any of time, temperature, temperature_rate, rate (paper: rate, time).',
        choices=INPUT_CHOICES),
+    _S('input_support', 'clamp', 'string',
+       'Prediction outside the inputs seen while training: clamp (each input clipped to its '
+       'range over the samples with the training gate open: the drift falls back to the '
+       'last well-supported estimate) or extrapolate (eqs. 4-5 as they are; paper).',
+       choices=('clamp', 'extrapolate')),
     _S('time_horizon_s', 3600.0, 'double',
        'Time input range [0, horizon] mapped onto the wavelons, s.', 1e-3, 1e9),
     _S('temperature_min_degC', -10.0, 'double', 'Low end of the temperature input range, degC.',
@@ -91,6 +96,13 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
     _S('drls_normalised', True, 'bool',
        'Divide the eq. (15) step by max(1, sum U h^2) (stability guard; paper: false).',
        runtime=True),
+    _S('drls_shared_step', True, 'bool',
+       'With drls_normalised: also divide the step by the number of weights sharing the '
+       'error (per-weight gains each take the whole error; paper: false).', runtime=True),
+    _S('evidence_shrink', True, 'bool',
+       'Do no harm: shrink the drift estimate toward zero (the raw rate) by its own '
+       'uncertainty (DRLS residual over the evidence trained on; a Wiener gain). Paper: '
+       'false.', runtime=True),
     _S('axes', ('x', 'y', 'z'), 'string_array', 'Gyro axes to compensate (others pass through).',
        choices=AXIS_CHOICES),
     _S('training_mode', 'auto', 'string',
@@ -153,6 +165,7 @@ class CompensatorConfig:
     layout: str = 'additive'
     bias_unit: bool = True
     inputs: tuple = ('time', 'temperature', 'temperature_rate')
+    input_support: str = 'clamp'
     time_horizon_s: float = 3600.0
     temperature_min_degC: float = -10.0
     temperature_max_degC: float = 60.0
@@ -163,6 +176,8 @@ class CompensatorConfig:
     initial_gain: float = 1.0
     gain_limit: float = 10.0
     drls_normalised: bool = True
+    drls_shared_step: bool = True
+    evidence_shrink: bool = True
     axes: tuple = ('x', 'y', 'z')
     training_mode: str = 'auto'
     stationary_window: int = 100

@@ -445,6 +445,7 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                      'reset): the time base went on, the model was kept')
     if events[EVENT_GAP]:
         notes.append(f'{events[EVENT_GAP]} gap(s) in the Imu stamps')
+    notes.extend(comp.warnings())  # no training / training stopped / FOG without latitude
     series = None
     if collect:
         series = {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in keep.items()}

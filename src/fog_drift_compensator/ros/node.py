@@ -670,6 +670,13 @@ class FogDriftCompensatorNode(Node):
         self._last_diag_wall = now
         st = self._comp.stats
         state = str(st.get('state', 'unknown'))
+        core_warnings = self._comp.warnings()  # the lines fogdc replay prints
+        training_warnings = [w for w in core_warnings
+                             if w.startswith(('no training', 'training stopped'))]
+        for w in core_warnings:
+            if w.startswith('FOG-grade') and not getattr(self, '_fog_latitude_warned', False):
+                self._fog_latitude_warned = True
+                self.get_logger().warning(w)
         status = DiagnosticStatus()
         status.name = f'{self.get_name()}: drift compensation'
         status.hardware_id = self._frame_id or self._imu_topic
@@ -684,6 +691,9 @@ class FogDriftCompensatorNode(Node):
         elif state == 'degraded' or self._events['non_finite_output']:
             status.level = DiagnosticStatus.WARN
             status.message = state
+        elif training_warnings:  # no training, or it stopped: the reason and its figure
+            status.level = DiagnosticStatus.WARN
+            status.message = training_warnings[0]
         else:
             status.level = DiagnosticStatus.OK
             status.message = state.replace('_', ' ')
@@ -716,6 +726,7 @@ class FogDriftCompensatorNode(Node):
                 values.append((f'core_{key}', _num(value) if isinstance(value, float) else value))
         for event, count in self._events.items():
             values.append((f'events_{event}', count))
+        values.append(('warnings', ' | '.join(core_warnings) or 'none'))
         values.append(('state_file', self._state_file or 'none'))
         values.append(('state_file_load', self._load_status))
         values.append(('state_file_save', self._save_status))

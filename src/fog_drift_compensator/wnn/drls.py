@@ -24,6 +24,16 @@ hats overflows to NaN within 10^5 samples). With ``normalised=True`` the weight 
 divided by max(1, s(k)), which leaves eq. (15) untouched whenever s <= 1 and guarantees
 |e+| <= |e| otherwise.
 
+Shared step (``normalised=2``, ``DRLS(shared_step=True)``, not in the paper): eq. (15) gives
+every weight the whole error, so with P weights that see the same excitation the combined
+step is P times the least-squares one and the estimate is noisier than the mean of the
+same targets. The step is then divided by max(1, s, sqrt(P)), P = s^2 / sum_a x_a^2
+(x_a = U_a h_a^2; P = the number of weights sharing the error: L for equal x_a, 1 for one
+dominant weight). sqrt(P), not P: a compromise between that noise and tracking a drift
+that changes within the forgetting memory (with P, tests/test_compensator.py's
+exponential + ramp is tracked to 1.0-1.2 %, not < 1 %). It leaves the fixed point of (15)
+unchanged and only slows the steps.
+
 Two implementations: ``*_reference`` in plain numpy (the readable twin) and numba-compiled
 kernels ``drls_run`` / ``train_batch``; a test checks they agree to 1e-12.
 
@@ -62,7 +72,7 @@ def check_gain(name: str, value: float) -> float:
 
 def drls_update_reference(w: np.ndarray, U: np.ndarray, h: np.ndarray, d: float, lam: float,
                           gain_limit: float = DEFAULT_GAIN_LIMIT,
-                          normalised: bool = False) -> float:
+                          normalised: bool | int = False) -> float:
     """One step of eq. (15) for one output, in place on ``w`` (L,) and ``U`` (L,).
 
     Returns the a-priori error e(k) (15c). A non-finite h or d leaves the state untouched and
@@ -76,9 +86,15 @@ def drls_update_reference(w: np.ndarray, U: np.ndarray, h: np.ndarray, d: float,
     U_new = up / (1.0 + up * h * h)  # (15b)
     np.minimum(U_new, gain_limit, out=U_new)  # bound, see module docstring
     if normalised:
-        s = float(np.cumsum(U_new * h * h)[-1])
-        if s > 1.0:
-            e_step = e / s  # step divided by max(1, s)
+        x = U_new * h * h
+        s = float(np.cumsum(x)[-1])
+        den = s
+        if normalised == 2:  # shared step (module docstring)
+            s2 = float(np.cumsum(x * x)[-1])
+            if s2 > 0.0:
+                den = max(s, np.sqrt(s * s / s2))
+        if den > 1.0:
+            e_step = e / den  # step divided by max(1, s) (or max(1, s, sqrt P))
             w += U_new * h * e_step
             U[:] = U_new
             return e
@@ -89,7 +105,7 @@ def drls_update_reference(w: np.ndarray, U: np.ndarray, h: np.ndarray, d: float,
 
 def drls_run_reference(H: ArrayLike, d: ArrayLike, w: np.ndarray, U: np.ndarray, lam: float,
                        gain_limit: float = DEFAULT_GAIN_LIMIT,
-                       normalised: bool = False) -> np.ndarray:
+                       normalised: bool | int = False) -> np.ndarray:
     """Run eq. (15) over samples H (N, L), d (N,); updates w, U in place; returns e (N,)."""
     H = np.asarray(H, dtype=np.float64)
     d = np.asarray(d, dtype=np.float64)
@@ -121,9 +137,17 @@ def _drls_step(w, U, h, d, lam, gain_limit, normalised):
                 un = gain_limit
             U[i] = un
             s += un * hi * hi
-        g = e / s if s > 1.0 else e
+        den = s
+        if normalised == 2:  # shared step: also by the number of weights sharing e
+            s2 = 0.0
+            for i in range(L):
+                x = U[i] * h[i] * h[i]
+                s2 += x * x
+            if s2 > 0.0:
+                den = max(s, np.sqrt(s * s / s2))
+        g = e / den if den > 1.0 else e
         for i in range(L):
-            w[i] += U[i] * h[i] * g  # (15a), step divided by max(1, s)
+            w[i] += U[i] * h[i] * g  # (15a), step divided by max(1, s) (or max(1, s, sqrt P))
     else:
         for i in range(L):
             hi = h[i]
@@ -138,7 +162,7 @@ def _drls_step(w, U, h, d, lam, gain_limit, normalised):
 
 @njit(cache=True)
 def drls_run(H: np.ndarray, d: np.ndarray, w: np.ndarray, U: np.ndarray, lam: float,
-             gain_limit: float, normalised: bool = False) -> np.ndarray:
+             gain_limit: float, normalised: bool | int = False) -> np.ndarray:
     """Compiled twin of :func:`drls_run_reference`."""
     n = H.shape[0]
     e = np.empty(n)
@@ -264,11 +288,13 @@ class DRLS:
     lam : forgetting factor lambda.
     gain_limit : upper bound of every U_a.
     normalised : step divided by max(1, sum_a U_a h_a^2).
+    shared_step : with ``normalised``, also divided by the number of weights sharing the
+        error (module docstring).
     """
 
     def __init__(self, n_units: int, lam: float = 0.999, initial_gain: float = 1.0e3,
                  gain_limit: float = DEFAULT_GAIN_LIMIT, normalised: bool = False,
-                 n_outputs: int | None = None) -> None:
+                 n_outputs: int | None = None, shared_step: bool = False) -> None:
         if not isinstance(n_units, (int, np.integer)) or n_units < 1:
             raise ConfigError(f'hidden_neurons (L) must be an integer >= 1, got {n_units!r}')
         if n_outputs is not None and (not isinstance(n_outputs, (int, np.integer))
@@ -280,6 +306,7 @@ class DRLS:
         self.lam = check_forgetting_factor(lam)
         self.gain_limit = check_gain('gain_limit', gain_limit)
         self.normalised = bool(normalised)
+        self.shared_step = bool(shared_step)
         if self.initial_gain > self.gain_limit:
             raise ConfigError(
                 f'initial_gain ({self.initial_gain}) must not exceed '
@@ -312,7 +339,8 @@ class DRLS:
         U[...] = self.initial_gain
 
     def set_parameters(self, *, lam: float | None = None, gain_limit: float | None = None,
-                       normalised: bool | None = None) -> None:
+                       normalised: bool | None = None, shared_step: bool | None = None
+                       ) -> None:
         """Change lambda, the gain bound or the normalisation; they apply to the next update.
 
         Validated before anything changes (ConfigError names the parameter).
@@ -323,6 +351,13 @@ class DRLS:
         self.lam, self.gain_limit = new_lam, new_limit
         if normalised is not None:
             self.normalised = bool(normalised)
+        if shared_step is not None:
+            self.shared_step = bool(shared_step)
+
+    @property
+    def step_mode(self) -> int:
+        """The kernels' normalisation code: 0 eq. (15), 1 normalised, 2 shared step."""
+        return (2 if self.shared_step else 1) if self.normalised else 0
 
     def _index(self, output: int | None) -> tuple[int, ...] | int:
         """Index of one output's row: () for a single-output estimator."""
@@ -403,7 +438,7 @@ class DRLS:
         e = np.empty(au.shape[0])
         self.sse[i], self.n_errors[i] = _update_predict(
             self.w[i], self.U[i], H_src, ru, du, au, Hp, self.lam, self.gain_limit,
-            self.normalised, y, e, float(self.sse[i]), float(self.n_errors[i]))
+            self.step_mode, y, e, float(self.sse[i]), float(self.n_errors[i]))
         return y, e
 
     def get_state(self) -> DRLSState:

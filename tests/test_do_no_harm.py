@@ -1,0 +1,202 @@
+"""Do no harm, never silent (issue 15, item 2).
+
+Every example config of ``config/sim/`` (with ``latitude_deg`` from the config where it
+simulates Earth rate) and every BROAD trial in shared/ goes through ``replay_bag`` with
+otherwise default parameters: the corrected rate's drift RMS error and end heading error
+must be no worse than the raw rate's. Metrics as in ``benchmarks/compensation.py``
+(simulated: RMS over samples and axes of (drift estimate - simulated drift), heading error =
+integral of the z-rate error; BROAD: 1 s block means against the optical rate, gyro-only strapdown
+heading against the optical orientation). Each case also runs as a script:
+``python tests/test_do_no_harm.py`` prints the figures.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fog_drift_compensator.cli import main
+from fog_drift_compensator.compensator import Compensator, CompensatorConfig
+from fog_drift_compensator.frames import DPH_PER_RADPS
+from fog_drift_compensator.replay import ParamFile, replay_bag
+
+ROOT = Path(__file__).resolve().parents[1]
+SIM_CONFIGS = sorted((ROOT / 'config' / 'sim').glob('*.yaml'))
+BROAD = ROOT.parent / 'shared' / 'data' / 'broad'
+TRIALS = sorted(BROAD.glob('*.mat')) if BROAD.is_dir() else []
+TOL = 1.0 + 1e-9  # "no worse than raw" (a relative rounding allowance only)
+
+
+def _bench():
+    """benchmarks/compensation.py (its scoring functions), imported under its own name."""
+    if str(ROOT / 'benchmarks') not in sys.path:
+        sys.path.insert(0, str(ROOT / 'benchmarks'))
+    return importlib.import_module('compensation')
+
+
+def sim_case(path: Path, tmp: Path) -> dict:
+    """Simulate ``path`` into a bag, replay it with defaults (+ the config's latitude)."""
+    from fog_drift_compensator.commands.simulate import write_simulation
+    from fog_drift_compensator.io.reader import read_bag
+    from fog_drift_compensator.sim.config import load_config
+    from fog_drift_compensator.sim.model import earth_rate_latitude
+
+    cfg = load_config(path)
+    bag = tmp / f'{path.stem}.mcap'
+    write_simulation(bag, cfg)
+    lat = earth_rate_latitude(cfg['effects'])
+    params = {} if lat is None or not np.isfinite(lat) else {'latitude_deg': float(lat)}
+    res = replay_bag(bag, None, params=ParamFile(CompensatorConfig(**params)), collect=True)
+    s = res.series
+    tv = read_bag(bag, ['/truth/angular_velocity', '/truth/drift']).vector3
+    truth, drift = tv['/truth/angular_velocity'], tv['/truth/drift']
+    assert np.array_equal(truth.stamp_ns, s['stamp_ns'])
+    dt = float(np.median(np.diff(s['stamp_ns']))) * 1e-9
+    out = {'case': path.stem, 'latitude_deg': params.get('latitude_deg'),
+           'warnings': res.warnings, 'trained': int(res.stats['samples_trained'])}
+    # drift the compensator must remove: the simulated drift (without Earth rate, which it
+    # removes from its target when latitude_deg is set; the example configs all set one)
+    for name, est, w in (('raw', np.zeros_like(drift.xyz), s['gyro_radps']),
+                         ('corrected', s['drift_radps'], s['corrected_radps'])):
+        e = est - drift.xyz
+        ez = (w - truth.xyz)[:, 2]
+        out[name] = {'drift_rms_error_dph': float(np.sqrt(np.mean(e * e)) * DPH_PER_RADPS),
+                     'drift_rms_error_axes_dph': (np.sqrt(np.mean(e * e, axis=0))
+                                                  * DPH_PER_RADPS).round(4).tolist(),
+                     'heading_error_end_deg': abs(float(np.rad2deg(np.sum(ez) * dt)))}
+    return out
+
+
+def broad_case(path: Path, tmp: Path, bench=None) -> dict:
+    """Convert a BROAD trial to a bag, replay it with defaults, score against the optical
+    truth."""
+    from fog_drift_compensator.io.convert import convert_broad
+
+    bench = bench or _bench()
+    bag = tmp / f'{path.stem}.mcap'
+    convert_broad(path, bag)
+    res = replay_bag(bag, None, params=ParamFile(CompensatorConfig()), collect=True)
+    tr = bench.load_broad(path)
+    s = res.series
+    n = tr['gyro'].shape[0]
+    assert s['gyro_radps'].shape[0] == n
+    assert np.array_equal(s['gyro_radps'], tr['gyro'])
+    out = {'case': path.stem, 'warnings': res.warnings,
+           'trained': int(res.stats['samples_trained']),
+           'training_fraction': float(np.mean(s['training']))}
+    for name, b in (('raw', np.zeros((n, 3))), ('corrected', s['drift_radps'])):
+        sc = bench.score_broad(tr, b)
+        out[name] = {'drift_rms_error_dph': sc['drift_rms_error_dph'],
+                     'heading_error_end_deg': abs(sc['heading_error_end_deg']),
+                     'orientation_error_rms_deg': sc['orientation_error_rms_deg']}
+    return out
+
+
+def _no_worse(r: dict) -> None:
+    for key in ('drift_rms_error_dph', 'heading_error_end_deg'):
+        assert r['corrected'][key] <= TOL * r['raw'][key], (r['case'], key, r)
+
+
+@pytest.mark.parametrize('path', SIM_CONFIGS, ids=[p.stem for p in SIM_CONFIGS])
+def test_sim_examples_no_worse_than_raw(path, tmp_path):
+    _no_worse(sim_case(path, tmp_path))
+
+
+@pytest.mark.skipif(not TRIALS, reason='BROAD recordings not in shared/')
+@pytest.mark.parametrize('path', TRIALS, ids=[p.stem[:2] for p in TRIALS])
+def test_broad_trials_trained_and_no_worse_than_raw(path, tmp_path):
+    r = broad_case(path, tmp_path)
+    assert r['trained'] > 0 and r['training_fraction'] > 0.0, r
+    _no_worse(r)
+
+
+# ---------------------------------------------------------------- never silent
+
+def _never_stationary(rng, n=6000, fs=100.0):
+    t = np.arange(n) / fs
+    gyro = 1e-4 * rng.standard_normal((n, 3))
+    gyro[:, 2] += 0.2 * np.sin(2 * np.pi * 0.3 * t)  # always turning
+    accel = np.tile([0.0, 0.0, 9.81], (n, 1)) + 1e-3 * rng.standard_normal((n, 3))
+    return t, gyro, accel
+
+
+def test_never_stationary_warns_with_the_figure(rng):
+    t, gyro, accel = _never_stationary(rng)
+    comp = Compensator(CompensatorConfig(sensor_grade='fog', latitude_deg=45.0))
+    comp.process(t, gyro, accel_mps2=accel)
+    (w,) = comp.warnings()
+    assert w.startswith('no training: never stationary')
+    assert 'x threshold' in w and 'rad/s' in w
+    # the figure is the measured closest approach against its threshold
+    th = comp.rest_thresholds()
+    assert th['closest_to_rest_ratio'] >= 1.0
+    assert f'{th["closest_std_ratio"]:.3g} x threshold' in w
+
+
+def test_plausibility_bound_and_reference_stale_warn(rng):
+    n = 6000
+    t = np.arange(n) / 100.0
+    gyro = 5e-3 + 1e-4 * rng.standard_normal((n, 3))  # a 1000 deg/h "drift" at rest
+    comp = Compensator(CompensatorConfig(training_mode='always', drift_max_radps=1e-3,
+                                         latitude_deg=45.0))
+    comp.process(t, gyro)
+    (w,) = comp.warnings()
+    assert w.startswith('no training: gate closed by the plausibility bound')
+    assert '>= drift_max_radps 0.001' in w
+    ref = Compensator(CompensatorConfig(training_mode='reference'))
+    ref.process(t, gyro, reference_radps=np.full((n, 3), np.nan))
+    assert ref.warnings()[0].startswith('no training: reference stale (fresh on 0 of 6000')
+
+
+def test_fog_without_latitude_warns_and_trained_mems_is_quiet(rng):
+    n = 6000
+    t = np.arange(n) / 100.0
+    gyro = 1e-5 + 1e-4 * rng.standard_normal((n, 3))
+    comp = Compensator(CompensatorConfig())
+    comp.process(t, gyro)
+    assert comp.samples_trained > 0
+    (w,) = comp.warnings()
+    assert w.startswith('FOG-grade sensor') and 'latitude_deg' in w and '15 deg/h' in w
+    lat = Compensator(CompensatorConfig(latitude_deg=52.0))
+    lat.process(t, gyro)
+    assert lat.warnings() == []
+
+
+def test_replay_prints_one_warning_line_with_the_reason(rng, tmp_path, capsys):
+    from fog_drift_compensator.io.types import ImuArrays
+    from fog_drift_compensator.io.writer import McapWriter
+
+    t, gyro, accel = _never_stationary(rng)
+    st = np.round((t + 1.7e9) * 1e9).astype(np.int64)
+    n = t.shape[0]
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+    ocov = np.zeros((n, 9))
+    ocov[:, 0] = -1.0
+    bag = tmp_path / 'turning.mcap'
+    with McapWriter(bag) as w:
+        w.write_imu('/imu/data_raw', ImuArrays(st, q, gyro, accel, ocov, None, None, 'imu'))
+    params = tmp_path / 'p.yaml'
+    params.write_text("fog_drift_compensator:\n  ros__parameters:\n    sensor_grade: 'fog'\n"
+                      '    latitude_deg: 45.0\n')
+    assert main(['replay', str(bag), '-o', str(tmp_path / 'out.mcap'),
+                 '--params', str(params)]) == 0
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.startswith('warning: no training')]
+    assert len(lines) == 1, err
+    assert 'never stationary' in lines[0] and 'x threshold' in lines[0]
+
+
+if __name__ == '__main__':  # print the figures of every case
+    import json
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        bench = _bench()
+        for p in SIM_CONFIGS:
+            print(json.dumps(sim_case(p, Path(d))))
+        for p in TRIALS if len(sys.argv) < 2 or sys.argv[1] != 'sim' else []:
+            print(json.dumps(broad_case(p, Path(d), bench)))
