@@ -39,6 +39,19 @@ def profile(spec: dict, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if kind == 'static':
         yaw = np.full(n, np.radians(spec.get('yaw_deg', 0.0)))
         return w, yaw
+    if kind == 'headings':  # dwell at yaw positions, turning between them about z
+        yaws = np.radians(np.asarray(spec['yaw_deg'], dtype=np.float64))
+        dwell, turn = float(spec['dwell_s']), float(spec['transition_s'])
+        period = len(yaws) * (dwell + turn)
+        tp = np.mod(t, period)
+        k = (tp // (dwell + turn)).astype(int)
+        frac = np.clip((tp - k * (dwell + turn) - dwell) / turn, 0.0, 1.0)
+        nxt = yaws[(k + 1) % len(yaws)]
+        step = np.mod(nxt - yaws[k] + np.pi, 2 * np.pi) - np.pi
+        yaw = yaws[k] + step * frac
+        moving = (frac > 0) & (frac < 1)
+        w[:, 2] = np.where(moving, np.degrees(step / turn) * 3600.0, 0.0)
+        return w, yaw
     if kind != 'table':
         raise ValueError(kind)
     rates = np.asarray(spec['steps_dps'], dtype=np.float64)
@@ -99,6 +112,27 @@ def flicker_dph(n: int, fs: float, bi_dph: float, rng: np.random.Generator) -> n
     return x * np.sqrt(bi_dph ** 2 / np.pi / h)
 
 
+def _library_noise(kind: str, n: int, fs: float, value: float, seed: int) -> np.ndarray:
+    """Flicker (1/f, ``colorednoise.powerlaw_psd_gaussian(1, n)``) or random walk
+    (``allantools.noise.brown``) from well-kept libraries (not this generator), scaled to
+    the PHYSICS.md magnitude (flicker: PSD h₋₁ = B²/π so that the ADEV floor is 0.664·B;
+    random walk: increments K/60/√fs (deg/h)/sample)."""
+    if kind == 'pink':
+        import colorednoise
+
+        x = colorednoise.powerlaw_psd_gaussian(1.0, n, random_state=seed)
+        x = x - x.mean()
+        spec = np.abs(np.fft.rfft(x)) ** 2 * 2.0 / (fs * n)
+        f = np.fft.rfftfreq(n, 1.0 / fs)
+        band = (f > fs * 1e-3) & (f < fs * 1e-1)
+        return x * np.sqrt(value ** 2 / np.pi / float(np.mean(spec[band] * f[band])))
+    import allantools.noise as an
+
+    np.random.seed(seed % (2 ** 32))  # allantools draws from numpy's global generator
+    x = an.brown(n, fs=fs)
+    return (x - x[0]) * (value / 60.0 / np.sqrt(fs)) / float(np.std(np.diff(x)))
+
+
 def generate(spec: dict, seed: int) -> dict:
     """One recording from ``spec``::
 
@@ -134,8 +168,11 @@ def generate(spec: dict, seed: int) -> dict:
         if p.get('warmup_amplitude_dph'):
             y = y + p['warmup_amplitude_dph'] * np.exp(-t / p['warmup_tau_s'])
         if p.get('sine_amplitude_dph'):
+            phase = p.get('sine_phase_rad', rng.uniform(0, 2 * np.pi))
             y = y + p['sine_amplitude_dph'] * np.sin(2 * np.pi * p['sine_frequency_hz'] * t
-                                                     + rng.uniform(0, 2 * np.pi))
+                                                     + phase)
+        if p.get('vib_amplitude_dph'):  # a vibration line the sim also knows (fixed phase)
+            y = y + p['vib_amplitude_dph'] * np.sin(2 * np.pi * p['vib_frequency_hz'] * t)
         if p.get('gm_sigma_dph'):
             a = np.exp(-1.0 / (fs * p['gm_tau_s']))
             e = rng.standard_normal(n) * p['gm_sigma_dph'] * np.sqrt(1 - a * a)
@@ -144,10 +181,14 @@ def generate(spec: dict, seed: int) -> dict:
             for k in range(1, n):  # AR(1), exact discretisation of db/dt = -b/T + w
                 b[k] = a * b[k - 1] + e[k]
             y = y + b
+        lib = spec.get('noise_source') == 'library'
+        sub = int(rng.integers(2 ** 31))
         if p.get('rrw_dph_rt_h'):
-            y = y + np.cumsum(rng.standard_normal(n)) * p['rrw_dph_rt_h'] / 60.0 / np.sqrt(fs)
+            y = y + (_library_noise('brown', n, fs, p['rrw_dph_rt_h'], sub) if lib else
+                     np.cumsum(rng.standard_normal(n)) * p['rrw_dph_rt_h'] / 60.0 / np.sqrt(fs))
         if p.get('bi_dph'):
-            y = y + flicker_dph(n, fs, p['bi_dph'], rng)
+            y = y + (_library_noise('pink', n, fs, p['bi_dph'], sub + 1) if lib else
+                     flicker_dph(n, fs, p['bi_dph'], rng))
         y = y + rng.standard_normal(n) * 60.0 * p.get('arw_deg_rt_h', 0.0) * np.sqrt(fs)
         if p.get('q_urad'):
             step_deg_h = p['q_urad'] * np.sqrt(12.0) * 1e-6 * DPH_PER_RADPS  # S in deg/h*s

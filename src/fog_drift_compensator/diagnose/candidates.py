@@ -34,7 +34,7 @@ from fog_drift_compensator.physics import EFFECTS, Effect, SimContext, get_effec
 
 #: Smoothing window of the measured temperature channel, s: a noisy temperature
 #: differentiated raw would bias the Shupe coefficient towards zero (errors in variables).
-#: The catalog's regressors see the smoothed channel.
+#: The catalog's regressors see the smoothed channel (window at most 2 % of the record).
 DTDT_SMOOTH_S = 20.0
 #: Smallest temperature excursion, degC, for temperature effects to be testable.
 MIN_TEMPERATURE_SPAN_DEGC = 0.05
@@ -82,7 +82,10 @@ def pair_context(pair: DiagnosisPair) -> SimContext:
     n = len(pair)
     temp = pair.temperature_degC
     if temp is not None:
-        temp = moving_average(temp, max(1, int(round(DTDT_SMOOTH_S * pair.rate_hz))))
+        # at most 2 % of the record: a 20 s window would flatten a short record's channel
+        span = float(pair.t_s[-1] - pair.t_s[0])
+        width = min(DTDT_SMOOTH_S, 0.02 * span)
+        temp = moving_average(temp, max(1, int(round(width * pair.rate_hz))))
     q = pair.orientation_xyzw
     if q is None:
         q = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
