@@ -528,14 +528,19 @@ def _add(effect_id: str, kind: str, description: str, params: list[Parameter],
 
 
 def _warmup_grid(span_s: float) -> list[dict]:
-    """τ on a log grid up to a quarter of the record (the decay is < 2 % by its end)."""
+    """τ on a log grid up to a quarter of the record (the decay is < 2 % by its end); a
+    record shorter than 4 min: from 2 % of the record to the record length."""
+    if span_s < 240.0:
+        return [{'tau_s': float(v)} for v in np.geomspace(span_s / 50.0, span_s, 18)]
     hi = max(60.0, span_s / 4.0)
     return [{'tau_s': float(v)} for v in np.geomspace(min(20.0, hi / 4.0), hi, 18)]
 
 
 def _gm_grid(span_s: float) -> list[dict]:
-    """Correlation times from 1 s to the longest Allan τ."""
-    return [{'tau_s': float(v)} for v in np.geomspace(1.0, max(10.0, span_s), 25)]
+    """Correlation times from 1 s (a record shorter than 100 s: 1 % of it) to the longest
+    Allan τ."""
+    lo = 1.0 if span_s >= 100.0 else max(span_s / 100.0, 1e-3)
+    return [{'tau_s': float(v)} for v in np.geomspace(lo, max(10.0, span_s), 25)]
 
 
 _add('constant_bias', 'deterministic', 'b: mean offset; ADEV unaffected',
