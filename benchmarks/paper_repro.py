@@ -34,6 +34,14 @@ compensator's default, at lambda = 0.63); for both hidden activations: the Mexic
 paper's section 5 and the Gaussian phi that eq. (5) writes for h_l; and the least-squares
 optimum of the same network (the floor).
 
+Online reading (``online_identification``; section 5 initialises the weights "with measured
+data" and identifies the drift as the network trains): on each validation record, DRLS runs
+sample by sample from the least-squares weights of the training records (normalised step,
+gain limit 10, U(0) = 1; lambda = 0.63 and 0.99999), and the identification error is the
+a-priori error RMS(y(k|k-1) - d(k)) / RMS(d), y(k|k-1) = w(k-1) . h(k), pooled over the
+validation records (also offset-free, / std(d)). Beside it, two trivial predictors of the
+same target: persistence d(k-1) and the record mean (the mean of d over its own record).
+
 Usage::
 
     .venv/bin/python benchmarks/paper_repro.py [--records 265] [--epochs 20] \
@@ -55,7 +63,7 @@ from pathlib import Path
 import numpy as np
 
 from fog_drift_compensator.denoise.wavelet import denoise
-from fog_drift_compensator.wnn.drls import train_batch
+from fog_drift_compensator.wnn.drls import DRLS, train_batch
 from fog_drift_compensator.wnn.network import WaveletNetwork
 
 RATE_HZ = 100.0
@@ -108,6 +116,48 @@ def errors(y, d) -> dict:
     return {'ratio_rms_pct': 100.0 * rms / float(np.sqrt(np.mean(d * d))),
             'offset_free_pct': 100.0 * rms / float(np.std(d)),
             'rms_error_dph': rms}
+
+
+def trivial_predictors(val) -> dict:
+    """Errors of persistence d(k-1) and of the record mean on the validation targets, as
+    ratios of RMS(d) (pooled; the first sample of each record has no d(k-1) and is left out
+    of the persistence figure)."""
+    d_all = np.concatenate([r['d_dph'] for r in val])
+    rms_d = float(np.sqrt(np.mean(d_all * d_all)))
+    e_p = np.concatenate([np.diff(r['d_dph']) for r in val])
+    e_m = np.concatenate([r['d_dph'] - np.mean(r['d_dph']) for r in val])
+    return {'persistence_ratio_rms_pct': 100.0 * float(np.sqrt(np.mean(e_p * e_p))) / rms_d,
+            'record_mean_ratio_rms_pct': 100.0 * float(np.sqrt(np.mean(e_m * e_m))) / rms_d}
+
+
+def online_identification(val, Xtr, dtr) -> list[dict]:
+    """The online reading (module docstring): per variant the a-priori error of DRLS run
+    sample by sample on each validation record from the least-squares weights."""
+    triv = trivial_predictors(val)
+    d_all = np.concatenate([r['d_dph'] for r in val])
+    out = []
+    for act in ('mexican_hat', 'gaussian'):
+        net = WaveletNetwork([-100.0, 0.0], [100.0, DURATION_S], L_HIDDEN, act, 'additive',
+                             bias_unit=False)
+        w_ls = net.init_weights_from_data(Xtr, dtr)
+        for lam in (LAMBDA, 0.99999):
+            es = []
+            with warnings.catch_warnings(), np.errstate(all='ignore'):
+                warnings.simplefilter('ignore', RuntimeWarning)
+                for r in val:
+                    est = DRLS(net.n_units, lam=lam, initial_gain=1.0, gain_limit=10.0,
+                               normalised=True)
+                    est.set_state(w_ls, np.ones(net.n_units))
+                    es.append(est.update(net.hidden_output(features(r)), r['d_dph']))
+            e = np.concatenate(es)
+            row = {'variant': f'{act}: online DRLS normalised, lambda={lam}, gain_limit=10, '
+                              'w0=LS of the training records',
+                   'activation': act, 'lambda': lam, 'normalised': True, 'gain_limit': 10.0,
+                   'init': 'least_squares', 'finite': bool(np.all(np.isfinite(e)))}
+            row.update(errors(d_all - e, d_all))  # y(k|k-1) = d(k) - e(k)
+            row.update(triv)
+            out.append(row)
+    return out
 
 
 def main(argv=None) -> int:
@@ -171,6 +221,7 @@ def main(argv=None) -> int:
                  'epochs': 0, 'finite': True}
         floor.update(errors(Hva @ w_ls, dva))
         rows.append(floor)
+    online = online_identification(recs[n_train:], Xtr, dtr)
     # what the target itself misses: d vs the true (noise-free) drift
     dtrue = np.concatenate([r['true_drift_dph'] for r in val])
     out = {
@@ -184,6 +235,7 @@ def main(argv=None) -> int:
         'validation_target_std_dph': float(np.std(dva)),
         'target_vs_true_drift': errors(dva, dtrue),
         'variants': rows,
+        'online_identification': online,
         'elapsed_s': round(time.perf_counter() - t0, 1),
     }
     if args.markdown:
@@ -225,6 +277,19 @@ def markdown(out, argv) -> str:
         lines.append(f'| {r["variant"]} | {r["epochs"]} | {_f(r["ratio_rms_pct"])} | '
                      f'{_f(r["offset_free_pct"], "{:.1f}")} | '
                      f'{_f(r["rms_error_dph"], "{:.3f}")} |')
+    lines += ['', '## Online reading (a-priori error while the network trains)', '',
+              'On each validation record DRLS runs sample by sample from the least-squares '
+              'weights of the training records; the error is the a-priori error '
+              'y(k|k-1) - d(k) before the update with d(k) (module docstring). Two trivial '
+              'predictors of the same target, for scale: persistence d(k-1) and the record '
+              'mean.', '',
+              '| variant | RMS(y-d)/RMS(d) (%) | RMS(y-d)/std(d) (%) | persistence d(k-1) (%) '
+              '| record mean (%) |', '|---|---|---|---|---|']
+    for r in out['online_identification']:
+        lines.append(f'| {r["variant"]} | {_f(r["ratio_rms_pct"])} | '
+                     f'{_f(r["offset_free_pct"], "{:.1f}")} | '
+                     f'{r["persistence_ratio_rms_pct"]:.2f} | '
+                     f'{r["record_mean_ratio_rms_pct"]:.2f} |')
     tv = out['target_vs_true_drift']
     lines += ['', f'For scale: the denoised target itself differs from the true simulated drift '
               f'by RMS {tv["rms_error_dph"]:.3f} deg/h ({tv["ratio_rms_pct"]:.2f} % of RMS).', '']
@@ -244,6 +309,18 @@ def markdown(out, argv) -> str:
     if best:
         lines.append(f'- Best DRLS variant: {best["variant"]}: {best["ratio_rms_pct"]:.2f} % '
                      f'(paper metric), {best["offset_free_pct"]:.1f} % offset-free.')
+    on = [r for r in out['online_identification'] if r['ratio_rms_pct'] is not None]
+    if on:
+        b = min(on, key=lambda r: r['ratio_rms_pct'])
+        lines.append(
+            f'- Online reading: the best variant ({b["variant"]}) has an a-priori error of '
+            f'{b["ratio_rms_pct"]:.2f} % of RMS(d) ({b["offset_free_pct"]:.1f} % '
+            f'offset-free); the persistence predictor d(k-1) reaches '
+            f'{b["persistence_ratio_rms_pct"]:.2f} % and the record mean '
+            f'{b["record_mean_ratio_rms_pct"]:.2f} % on the same target. A small RMS(y-d)/RMS(d) '
+            'therefore says that the smooth, biased target is predictable one step ahead, '
+            'not that the drift has been identified: with lambda = 0.63 the weights '
+            'follow the last few targets, which is what persistence does.')
     lines += ['- The paper\'s <= 1.5 % is not reproduced. On these records even the '
               'least-squares optimum of the network stays far above it, because the '
               'denoised target keeps quantisation and ARW noise and part of the drift '
