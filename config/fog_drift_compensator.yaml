@@ -55,9 +55,9 @@ fog_drift_compensator:
     # Divide the eq. (15) step by max(1, sum U h^2) (stability guard; paper: false). [bool,
     # runtime]
     drls_normalised: true
-    # With drls_normalised: also divide the step by the number of weights sharing the error (per-
-    # weight gains each take the whole error; paper: false). [bool, runtime]
-    drls_shared_step: true
+    # With drls_normalised: also divide the step by the square root of the number of weights
+    # sharing the error (less estimation noise, slower tracking; paper: false). [bool, runtime]
+    drls_shared_step: false
     # Do no harm: shrink the drift estimate toward zero (the raw rate) by its own uncertainty
     # (DRLS residual over the evidence trained on; a Wiener gain). Paper: false. [bool, runtime]
     evidence_shrink: true

@@ -96,9 +96,10 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
     _S('drls_normalised', True, 'bool',
        'Divide the eq. (15) step by max(1, sum U h^2) (stability guard; paper: false).',
        runtime=True),
-    _S('drls_shared_step', True, 'bool',
-       'With drls_normalised: also divide the step by the number of weights sharing the '
-       'error (per-weight gains each take the whole error; paper: false).', runtime=True),
+    _S('drls_shared_step', False, 'bool',
+       'With drls_normalised: also divide the step by the square root of the number of '
+       'weights sharing the error (less estimation noise, slower tracking; paper: false).',
+       runtime=True),
     _S('evidence_shrink', True, 'bool',
        'Do no harm: shrink the drift estimate toward zero (the raw rate) by its own '
        'uncertainty (DRLS residual over the evidence trained on; a Wiener gain). Paper: '
@@ -176,7 +177,7 @@ class CompensatorConfig:
     initial_gain: float = 1.0
     gain_limit: float = 10.0
     drls_normalised: bool = True
-    drls_shared_step: bool = True
+    drls_shared_step: bool = False
     evidence_shrink: bool = True
     axes: tuple = ('x', 'y', 'z')
     training_mode: str = 'auto'
