@@ -60,7 +60,8 @@ from fog_drift_compensator.compensator import Compensator
 from fog_drift_compensator.frames import DPH_PER_RADPS
 from fog_drift_compensator.replay import load_params
 
-BROAD_DIR = '/work/shared/data/broad'
+#: shared/ beside the repository (CI runs a clone elsewhere with shared/ next to it)
+BROAD_DIR = str(Path(__file__).resolve().parents[1].parent / 'shared' / 'data' / 'broad')
 
 #: Sensor-grade settings per group. Rest detectors must match the sensor: the defaults are
 #: FOG-grade (gyro std < 2e-3 rad/s, |mean| < 3e-4 rad/s = 62 deg/h). Simulated FOG
@@ -73,14 +74,27 @@ BROAD_DIR = '/work/shared/data/broad'
 #: < 0.1 m/s^2); the baselines' own detectors and the peers at their defaults.
 PROFILES = {
     'simulated': {
-        'compensator': {'stationary_gyro_std_radps': 2e-4, 'stationary_gyro_max_radps': 1e-4},
+        'compensator': {},  # defaults: the rest detector calibrates itself (sensor_grade auto)
         'detector': {'gyro_std_radps': 2e-4, 'gyro_max_radps': 1e-4},
         'vqf_tuned': {'restThGyr': 0.02},
         'imufusion_bias_tuned': {'stationary_threshold_dps': 0.02},
     },
-    'broad': {'compensator': {'stationary_gyro_std_radps': 0.01,
-                              'stationary_gyro_max_radps': 0.02,
-                              'stationary_accel_std_mps2': 0.1}, 'detector': None},
+    'broad': {'compensator': {}, 'detector': None},
+}
+#: The fixed thresholds the compensator needed before its rest detector calibrated itself
+#: (the 'fixed_thresholds' ablation row).
+FIXED_THRESHOLDS = {
+    'simulated': {'stationary_gyro_std_radps': 2e-4, 'stationary_gyro_max_radps': 1e-4},
+    'broad': {'stationary_gyro_std_radps': 0.01, 'stationary_gyro_max_radps': 0.02,
+              'stationary_accel_std_mps2': 0.1},
+}
+#: Ablation: the default compensator with one change each (docs/compensation.md).
+ABLATION = {
+    'shared_step': {'drls_shared_step': True},
+    'no_evidence_shrink': {'evidence_shrink': False},
+    'extrapolate': {'input_support': 'extrapolate'},
+    'neither_shrink_nor_clamp': {'evidence_shrink': False, 'input_support': 'extrapolate'},
+    'fixed_thresholds': None,  # FIXED_THRESHOLDS of the group
 }
 SIM = (('static', 11), ('thermal_ramp', 12), ('vehicle', 13))
 CHUNK = 1 << 17
@@ -259,7 +273,9 @@ def run(args) -> dict:
     base = load_params(args.params).config
     cfgs = {g: base.replace(**PROFILES[g]['compensator']) for g in PROFILES}
     out: dict = {'config': base.to_params(), 'profiles': PROFILES, 'simulated': {},
-                 'broad': {}, 'timing_s': {}}
+                 'broad': {}, 'timing_s': {}, 'ablation': {},
+                 'ablation_changes': {k: (v if v is not None else FIXED_THRESHOLDS)
+                                      for k, v in ABLATION.items()}}
     dur = 600.0 if args.quick else 1800.0
     for scen, seed in SIM:
         rec = simulate_recording(scen, dur, 100.0, seed)
@@ -277,6 +293,10 @@ def run(args) -> dict:
         res['compensator']['stats'] = stats
         out['timing_s'][f'{scen}/compensator'] = round(time.perf_counter() - t0, 3)
         out['simulated'][scen] = res
+        out['ablation'].setdefault('simulated', {})[scen] = ablation(
+            'simulated', cfgs['simulated'], lambda c, rec=rec: score_sim(rec, compensator_bias(
+                rec['t_s'], rec['gyro_radps'], rec['accel_mps2'], rec['temperature_degC'],
+                c)[0]))
     for path in SIM_YAML:
         if not os.path.exists(path):
             continue
@@ -297,6 +317,10 @@ def run(args) -> dict:
             res['compensator_latitude'] = score_sim(rec, b + rec['earth_radps'])
             res['compensator_latitude']['stats'] = stats
         out['simulated'][name] = res
+        out['ablation'].setdefault('simulated', {})[name] = ablation(
+            'simulated', cfgs['simulated'], lambda c, rec=rec: score_sim(rec, compensator_bias(
+                rec['t_s'], rec['gyro_radps'], rec['accel_mps2'], rec['temperature_degC'],
+                c)[0]))
     files = sorted(glob.glob(os.path.join(args.broad, '*.mat')))
     if args.quick:
         files = files[:2]
@@ -310,6 +334,19 @@ def run(args) -> dict:
         res['compensator'] = score_broad(tr, b)
         res['compensator']['stats'] = stats
         out['broad'][tr['name']] = res
+        out['ablation'].setdefault('broad', {})[tr['name']] = ablation(
+            'broad', cfgs['broad'], lambda c, tr=tr: score_broad(tr, compensator_bias(
+                tr['t_s'], tr['gyro'], tr['accel'], None, c)[0]))
+    return out
+
+
+def ablation(group: str, cfg, score) -> dict:
+    """Scores of the default compensator with each change of ``ABLATION``."""
+    out = {}
+    for name, change in ABLATION.items():
+        r = score(cfg.replace(**(change if change is not None else FIXED_THRESHOLDS[group])))
+        r.pop('curve', None)
+        out[name] = r
     return out
 
 
@@ -330,8 +367,19 @@ def markdown(out: dict, cmd: str) -> str:
              'Estimation", Data 2021, 6(7), 72, CC BY 4.0 (recorded by Kai Brands, converted '
              'by Daniel Laidig); MEMS IMU at 285.7 Hz, optical truth.', '',
              'Metric definitions: see the docstring of `benchmarks/compensation.py`. '
-             'Sensor-grade settings (rest-detector thresholds): `PROFILES` in the same '
-             'file, also in the JSON output.', '']
+             'The compensator runs at its defaults everywhere (`sensor_grade: auto`: the '
+             'rest detector takes its thresholds from the sensor\'s own noise, so the same '
+             'parameters serve the simulated FOG and the MEMS of BROAD); the own rest-based '
+             'baselines and the tuned peers use the fixed thresholds of `PROFILES` (also in '
+             'the JSON output).', '',
+             'Split: the new defaults (`input_support: clamp`, `evidence_shrink` with its '
+             'factor, `drls_shared_step` off) were chosen on the `config/sim/` examples at '
+             'their own lengths and seeds (`tests/test_do_no_harm.py`) and on the unit '
+             'tests; the rest detector\'s constants (chi-square quantile, grade presets) '
+             'were set from data sheets and checked on BROAD for training fractions only. '
+             'Reported here: the demo scenarios (seeds 11-13), the two `config/sim/` '
+             'examples lengthened to 1800 s (the same configs as the choosing set, so not '
+             'independent), and BROAD. No BROAD trial outside `shared/` was available.', '']
 
     def table(title, group, keys):
         lines.append(f'## {title}')
@@ -370,7 +418,85 @@ def markdown(out: dict, cmd: str) -> str:
             ('heading_error_end_deg', 'Heading error at the end (deg), gyro-only strapdown'),
             ('heading_error_rms_deg', 'Heading error RMS over the movement phase (deg)'),
             ('orientation_error_rms_deg', 'Orientation error RMS, movement phase (deg)')])
+        med = broad_medians(out)
+        lines += ['### Medians over the BROAD trials', '',
+                  '| method | orientation error RMS (deg) | heading error RMS (deg) | '
+                  '\\|heading error\\| at the end (deg) |', '|---|---|---|---|']
+        for nm, m in med.items():
+            lines.append(f'| {nm} | {m["orientation_error_rms_deg"]:.3g} | '
+                         f'{m["heading_error_rms_deg"]:.3g} | '
+                         f'{m["heading_error_end_deg"]:.3g} |')
+        lines.append('')
+    lines += ['## Ablation: the default compensator with one change each', '',
+              'Rows: `ABLATION` in `benchmarks/compensation.py` (`shared_step`: the DRLS '
+              'step also divided by sqrt of the number of weights sharing the error (off by '
+              'default); '
+              '`no_evidence_shrink`: the network output as it is; `extrapolate`: inputs not '
+              'clipped to the training support; `neither_shrink_nor_clamp`: both; '
+              '`fixed_thresholds`: the rest detector with the fixed thresholds of '
+              '`FIXED_THRESHOLDS` instead of self-calibrated). Simulated: drift RMS error '
+              '(deg/h); BROAD: orientation error RMS over the movement phase (deg).', '']
+    for group, key in (('simulated', 'drift_rms_error_dph'),
+                       ('broad', 'orientation_error_rms_deg')):
+        ab = out.get('ablation', {}).get(group, {})
+        if not ab:
+            continue
+        recs = list(ab)
+        lines.append('| variant | ' + ' | '.join(recs) + ' |')
+        lines.append('|---|' + '---|' * len(recs))
+        rows = {'compensator (defaults)': {r: out[group][r]['compensator'] for r in recs}}
+        for nm in ABLATION:
+            rows[nm] = {r: ab[r][nm] for r in recs}
+        for nm, vals in rows.items():
+            lines.append(f'| {nm} | ' + ' | '.join(f'{abs(vals[r][key]):.3g}' for r in recs)
+                         + ' |')
+        lines.append('')
     return '\n'.join(lines) + '\n'
+
+
+def broad_medians(out: dict) -> dict:
+    """Median over the BROAD trials of each method's |error| figures."""
+    names: list = []
+    for res in out['broad'].values():
+        names += [n for n in res if n not in names]
+    med = {}
+    for nm in names:
+        med[nm] = {k: float(np.median([abs(res[nm][k]) for res in out['broad'].values()
+                                       if nm in res]))
+                   for k in ('orientation_error_rms_deg', 'heading_error_rms_deg',
+                             'heading_error_end_deg')}
+    return med
+
+
+def not_best(out: dict) -> list[str]:
+    """Plain statements: every case and metric where the compensator is not the best
+    method, with the margin."""
+    notes = []
+    keys = {'simulated': ('drift_rms_error_dph', 'heading_error_end_deg',
+                          'heading_error_rms_deg'),
+            'broad': ('drift_rms_error_rest_dph', 'heading_error_end_deg',
+                      'heading_error_rms_deg', 'orientation_error_rms_deg')}
+    for group, ks in keys.items():
+        for case, res in out[group].items():
+            comp = 'compensator_latitude' if 'compensator_latitude' in res else 'compensator'
+            for k in ks:
+                c = abs(res[comp][k])
+                others = {n: abs(r[k]) for n, r in res.items()
+                          if not n.startswith('compensator')}
+                best = min(others, key=others.get)
+                if c > others[best]:
+                    notes.append(f'{case}: {k} {comp} {c:.3g} vs {best} {others[best]:.3g} '
+                                 f'(+{100.0 * (c / others[best] - 1.0):.0f} %)'
+                                 if others[best] > 0 else f'{case}: {k} {comp} {c:.3g}')
+    if out['broad']:
+        med = broad_medians(out)
+        for ref in ('vqf', 'startup_bias_10s'):
+            c = med['compensator']['orientation_error_rms_deg']
+            r = med[ref]['orientation_error_rms_deg']
+            rel = 'below' if c < r else 'not below'
+            notes.append(f'BROAD median orientation error RMS: compensator {c:.3g} deg '
+                         f'{rel} {ref} {r:.3g} deg')
+    return notes
 
 
 def verdict(out: dict) -> list[str]:
@@ -399,6 +525,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     out = run(args)
     out['compensator_not_better_than_peers_on_broad'] = verdict(out)
+    out['compensator_not_best'] = not_best(out)
     out['elapsed_s'] = round(time.perf_counter() - t0, 1)
     cmd = 'python benchmarks/compensation.py' + ''.join(
         f' {a}' for a in (argv if argv is not None else sys.argv[1:]))
@@ -407,6 +534,10 @@ def main(argv=None) -> int:
         notes = out['compensator_not_better_than_peers_on_broad']
         md += '\n## Where the compensator does not beat both peers on BROAD\n\n'
         md += ('\n'.join(f'- {n}' for n in notes) if notes else '- nowhere') + '\n'
+        md += ('\n## Where the compensator is not the best method (margin to the best)\n\n'
+               'The compensator row: `compensator_latitude` where the recording simulates '
+               'Earth rate, else `compensator`; every other row is a baseline or a peer.\n\n')
+        md += '\n'.join(f'- {n}' for n in out['compensator_not_best']) + '\n'
         Path(args.markdown).write_text(md, encoding='utf-8')
     if args.plot and out['broad']:
         import matplotlib
