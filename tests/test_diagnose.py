@@ -90,6 +90,24 @@ def test_long_memory_whitens_white_plus_gauss_markov(rng):
     np.testing.assert_allclose((av * mf / av[0])[keep], 1.0, atol=0.15)
 
 
+def test_noise_model_has_flicker(rng):
+    """White + flicker (1/f) noise: the long-memory stage takes the fixed-shape flicker
+    term (one coefficient) rather than free Gauss-Markov terms bending to it."""
+    from fog_drift_compensator.physics.effects import flicker_noise
+
+    n = 20000
+    x = rng.standard_normal(n) + 0.3 * flicker_noise(n, rng)
+    ar = stats.fit_ar(x)
+    assert ar.components.get('flicker_var', 0.0) > 0
+    assert 'flicker' in ar.describe()
+    e = stats.whiten_full(x, ar)[100:]
+    mf, av = stats._octave_avar(e)
+    _, av_raw = stats._octave_avar(x)
+    keep = mf <= 16
+    np.testing.assert_allclose((av * mf / av[0])[keep], 1.0, atol=0.3)
+    assert np.max(av_raw * mf / av_raw[0]) > 10.0
+
+
 def test_oadev_white_slope_and_ci(rng):
     x = rng.standard_normal(100000) * 6.0
     a = stats.oadev(x, 100.0)

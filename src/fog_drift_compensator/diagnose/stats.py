@@ -71,7 +71,11 @@ class ArModel:
 
     def describe(self) -> str:
         parts = []
-        for gm in self.components.get('gm', []):
+        gms = self.components.get('gm', [])
+        if self.components.get('flicker_var', 0) > 0:
+            parts.append('flicker')
+            gms = gms[:1]
+        for gm in gms:
             parts.append(f'GM(T={gm["tc_blocks"]:.3g} blocks)')
         if self.components.get('rw_var', 0) > 0:
             parts.append('RW')
@@ -124,6 +128,22 @@ def _rw_shape(m: np.ndarray) -> np.ndarray:
     return get_effect('rate_random_walk').avar(m, {'rrw_dph_rt_h': 60.0})
 
 
+#: Correlation times (in blocks) of the Gauss-Markov sum that stands for flicker noise:
+#: one per decade, equal variances (a 1/f PSD between the extreme corners, Allan variance
+#: flat to +-1 dB; the standard finite-state approximation of flicker, e.g. Kasdin, Proc.
+#: IEEE 83(5), 1995).
+FLICKER_DECADE_STEP = 10.0
+
+
+def _flicker_tcs(n: int) -> np.ndarray:
+    return np.geomspace(1.0, 4.0 * n, max(2, int(np.ceil(np.log10(4.0 * n))) + 1))
+
+
+def _flicker_shape(m: np.ndarray, n: int) -> np.ndarray:
+    """Allan variance of the flicker stand-in: a sum of unit-variance GMs per decade."""
+    return sum(_gm_shape(m, tc) for tc in _flicker_tcs(n))
+
+
 def _octave_avar(x: np.ndarray, max_frac: int = 2):
     """Overlapping Allan variance of ``x`` (unit sample time) at octave cluster sizes up to
     N/(2·max_frac), by :func:`fog_drift_compensator.analysis.allan.second_difference_sums`
@@ -137,9 +157,14 @@ def _octave_avar(x: np.ndarray, max_frac: int = 2):
 
 
 def _long_memory(x: np.ndarray):
-    """White + Gauss-Markov + random walk fitted to the octave Allan variance of ``x``
-    (CI-weighted NNLS per correlation time: the GMWM idea of Guerrier et al., JASA 2013),
-    returned as the ARMA whitening polynomials ``(P, Theta, components)`` or None.
+    """White + Gauss-Markov + random walk + (a second GM or flicker) fitted to the octave
+    Allan variance of ``x`` (CI-weighted NNLS per correlation time: the GMWM idea of
+    Guerrier et al., JASA 2013), returned as the ARMA whitening polynomials
+    ``(P, Theta, components)`` or None.
+
+    Flicker (bias instability, 1/f) is one column of fixed shape (:func:`_flicker_shape`,
+    one coefficient): real gyros have it, and a freely placed second Gauss-Markov term
+    fitted to it bends to soak up a slow deterministic signal as well.
     """
     from scipy.optimize import nnls
 
@@ -157,11 +182,21 @@ def _long_memory(x: np.ndarray):
             coef, res = nnls(np.stack(cols, 1) * w[:, None], av * w)
             if best is None or res < best[0] - 1e-9:
                 best = (res, (tcs[a], tcs[b]), coef)
+        cols = [_white_shape(mf), _gm_shape(mf, tcs[a]), _rw_shape(mf), _flicker_shape(mf, n)]
+        coef, res = nnls(np.stack(cols, 1) * w[:, None], av * w)
+        if res < best[0] - 1e-9:
+            best = (res, (tcs[a], None), coef)
     if white_only - best[0] ** 2 < LONG_MEMORY_CHI2:
         return None  # the Allan variance shows no correlated component
     _, (tc1, tc2), coef = best
     s_w2, q_rw = coef[0], coef[2]
-    gms = [(tc1, coef[1])] + ([(tc2, coef[3])] if coef.shape[0] > 3 else [])
+    gms = [(tc1, coef[1])]
+    flicker = 0.0
+    if tc2 is None:  # flicker: its GM per decade, each at the fitted variance
+        flicker = float(coef[3])
+        gms += [(tc, flicker) for tc in _flicker_tcs(n)]
+    elif coef.shape[0] > 3:
+        gms.append((tc2, coef[3]))
     comps = []
     for tc, var in gms:
         if var > 0:
@@ -197,7 +232,7 @@ def _long_memory(x: np.ndarray):
     roots = roots.astype(complex)
     roots[outside] = roots[outside] / mod[outside] * (1 - 1e-9)  # keep Theta invertible
     theta = np.real(np.poly(roots))
-    info = {'white_var': float(s_w2), 'rw_var': float(q_rw),
+    info = {'white_var': float(s_w2), 'rw_var': float(q_rw), 'flicker_var': flicker,
             'gm': [{'tc_blocks': float(tc), 'var': float(var)} for tc, var in gms if var > 0]}
     return poly, theta, info
 
