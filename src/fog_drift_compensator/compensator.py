@@ -1059,7 +1059,7 @@ class Compensator:
                             f'{ev.reference_seen} samples')
             if mode == 'reference' or (mode == 'auto' and ev.reference_seen
                                         and ev.gate_open == 0 and ev.reference_fresh == 0
-                                        and th['closest_to_rest_ratio'] >= 1.0):
+                                        and float(th['closest_to_rest_ratio']) >= 1.0):
                 out.append(f'no training: reference stale (fresh on {ev.reference_fresh} of '
                            f'{max(ev.reference_seen, n)} samples, reference_timeout_s)')
             elif ev.gate_open == 0:
