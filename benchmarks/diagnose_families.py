@@ -353,7 +353,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     out: dict = {'benchmark': 'diagnose_families', 'families': {}, 'summary': {}}
     t0 = time.perf_counter()
-    for fam in args.families.split(','):
+    for fam in [f for f in args.families.split(',') if f]:
         recs = run_family_real() if fam == 'real' else run_family_sim(fam, args.quick)
         out['families'][fam] = recs
         out['summary'][fam] = _summary(recs)
