@@ -58,6 +58,15 @@ def write_report(directory, result: dict, per_axis: dict, pair: DiagnosisPair,
         for d in result['not_identifiable']:
             lines.append(f'- axis {d["axis"]}: {", ".join(d["effects"])} — {d["why"]}')
         lines.append('')
+    if result.get('negligible'):
+        lines += ['## Negligible (significant, below the practical size threshold)', '']
+        for f in result['negligible']:
+            size = f['size']
+            par = ', '.join(f'{k}={_fmt(v)}' for k, v in f['parameters'].items())
+            lines.append(f'- axis {f["axis"]}: `{f["effect"]}` ({par}) — size '
+                         f'{100 * size["relative"]:+.2f} % < {100 * size["threshold"]:g} % '
+                         f'({size["basis"]})')
+        lines.append('')
     if 'resimulation' in result:
         lines += ['## Re-simulation (fit on fold A, scored on held-out fold B)', '',
                   '```json', json.dumps(result['resimulation'], indent=1), '```', '']
