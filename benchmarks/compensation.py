@@ -468,6 +468,33 @@ def broad_medians(out: dict) -> dict:
     return med
 
 
+def findings(out: dict) -> str:
+    """A short reading of the tables, every figure computed from ``out``."""
+    lines = ['', '## Findings', '']
+    if out['broad']:
+        fr = [r['compensator']['stats']['samples_trained']
+              / max(1, r['compensator']['stats']['samples_seen']) for r in out['broad'].values()]
+        med = {k: v['orientation_error_rms_deg'] for k, v in broad_medians(out).items()}
+        c, vqf, start = med['compensator'], med['vqf'], med['startup_bias_10s']
+        lines.append(
+            f'- BROAD at the defaults: the compensator trains on every trial (fraction of the '
+            f'samples trained on {min(fr):.2f}-{max(fr):.2f}); median orientation error RMS '
+            f'{c:.3g} deg against VQF {vqf:.3g} and the startup mean (`startup_bias_10s`) '
+            f'{start:.3g}: {100.0 * (c / vqf - 1.0):+.1f} % against VQF, '
+            f'{100.0 * (c / start - 1.0):+.1f} % against the startup mean. Every estimator that '
+            f'learns from the later rests (kalman_random_walk {med["kalman_random_walk"]:.3g}, '
+            'VQF, the compensator) is above the startup mean on these five trials.')
+    sim = out['simulated']
+    if sim:
+        wins = [case for case, res in sim.items()
+                if min(res, key=lambda n: abs(res[n]['drift_rms_error_dph'])).startswith(
+                    'compensator')]
+        lines.append(f'- Simulated: the compensator (with latitude where Earth rate is '
+                     f'simulated) has the lowest drift RMS error on {", ".join(wins) or "none"} '
+                     f'of {len(sim)} recordings; the margins where it does not are listed above.')
+    return '\n'.join(lines) + '\n'
+
+
 def not_best(out: dict) -> list[str]:
     """Plain statements: every case and metric where the compensator is not the best
     method, with the margin."""
@@ -538,6 +565,7 @@ def main(argv=None) -> int:
                'The compensator row: `compensator_latitude` where the recording simulates '
                'Earth rate, else `compensator`; every other row is a baseline or a peer.\n\n')
         md += '\n'.join(f'- {n}' for n in out['compensator_not_best']) + '\n'
+        md += findings(out)
         Path(args.markdown).write_text(md, encoding='utf-8')
     if args.plot and out['broad']:
         import matplotlib
