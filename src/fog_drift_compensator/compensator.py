@@ -392,6 +392,27 @@ def _stationary_kernel(t, g, an, ring_g, ring_a, sum_g, sum_gg, floor_g, best, s
 
 
 @njit(cache=True)
+def _shrink_kernel(pred, e, at, sse, n, n_cap, kappa, out):
+    """out[i] = pred[i] p^2 / (p^2 + s_b^2) with s_b^2 = kappa (sse / n) / min(n, n_cap)
+    from the finite a-priori errors e[u] of the updates with at[u] <= i, summed in order
+    onto (sse, n) (:meth:`Compensator._shrink`)."""
+    m = at.shape[0]
+    u = 0
+    for i in range(pred.shape[0]):
+        while u < m and at[u] <= i:
+            if np.isfinite(e[u]):
+                sse += e[u] * e[u]
+                n += 1.0
+            u += 1
+        p = pred[i]
+        var_b = 0.0
+        if n > 0.0:
+            var_b = kappa * (sse / max(n, 1.0)) / max(min(n, n_cap), 1.0)
+        p2 = p * p
+        out[i] = p * (p2 / (p2 + var_b)) if p2 + var_b > 0.0 else p
+
+
+@njit(cache=True)
 def _frozen_kernel(g, ok, last, run, have_last, lim, out):
     """out[k] = sample k repeats the previous accepted gyro triad bit for bit, from the
     lim-th repetition on. last (3,) previous triad (in place); returns (run, have_last)."""
@@ -854,6 +875,14 @@ class Compensator:
         assert s.support_hi is not None
         out = []
         for r in range(R):
+            lo_c, hi_c = s.support_lo[r], s.support_hi[r]
+            if np.all(X[r] >= lo_c) and np.all(X[r] <= hi_c):  # inside: nothing to clip
+                if gate.any():
+                    Xg = X[r][gate]
+                    s.support_lo[r] = np.minimum(lo_c, Xg.min(axis=0))
+                    s.support_hi[r] = np.maximum(hi_c, Xg.max(axis=0))
+                out.append(H[r])
+                continue
             Xg = X[r][gate]
             if Xg.shape[0]:
                 lo = np.minimum.accumulate(np.where(gate[:, None], X[r], np.inf), axis=0)
@@ -953,26 +982,15 @@ class Compensator:
         on the demo scenarios and BROAD (docs/compensation.md). With little
         evidence (few or short rests, a target the model cannot follow: large sigma_e) the
         output stays near the raw rate; with a long record it is y(k)."""
-        n = pred.shape[0]
         if not np.isfinite(n0) or (n0 == 0 and e.size == 0):
             return pred
-        fin = np.isfinite(e)
-        csse = np.cumsum(np.concatenate([[sse0], np.where(fin, e * e, 0.0)]))
-        cn = n0 + np.concatenate([[0], np.cumsum(fin)])
-        u = np.searchsorted(at, np.arange(n), side='right')  # updates applied before k
-        sse_k, n_k = csse[u], cn[u]
         lam = self.config.forgetting_factor
-        if lam < 1.0:
-            n_eff = np.minimum(n_k, 1.0 / (1.0 - lam))
-        else:
-            n_eff = n_k
+        n_cap = 1.0 / (1.0 - lam) if lam < 1.0 else math.inf
         kappa = float(2 ** (self.config.decomposition_level + 1) * self.net.n_units)
-        with np.errstate(invalid='ignore', divide='ignore'):
-            var_b = np.where(n_k > 0, kappa * (sse_k / np.maximum(n_k, 1.0))
-                             / np.maximum(n_eff, 1.0), 0.0)
-            p2 = pred * pred
-            gain = np.where(p2 + var_b > 0.0, p2 / (p2 + var_b), 1.0)
-        return pred * gain
+        out = np.empty_like(pred)
+        _shrink_kernel(np.ascontiguousarray(pred), np.ascontiguousarray(e, dtype=np.float64),
+                       np.ascontiguousarray(at, dtype=np.int64), sse0, n0, n_cap, kappa, out)
+        return out
 
     # ------------------------------------------------------------------ 5. carry
     def _carry(self, Hcat: list[np.ndarray], gate_all: np.ndarray) -> None:
