@@ -258,7 +258,8 @@ def broad_pair(path, seed=7):
     import scipy.io
     from scipy.spatial.transform import Rotation
 
-    from fog_drift_compensator.sim import SimContext, simulate_model
+    from fog_drift_compensator.physics.context import SimContext
+    from fog_drift_compensator.sim import simulate_model
 
     d = scipy.io.loadmat(path, squeeze_me=True)
     fs = float(d['sampling_rate'])
