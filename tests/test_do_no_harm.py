@@ -190,6 +190,48 @@ def test_replay_prints_one_warning_line_with_the_reason(rng, tmp_path, capsys):
     assert 'never stationary' in lines[0] and 'x threshold' in lines[0]
 
 
+
+# ---------------------------------------------------------------- fall back, do not extrapolate
+
+def _rest_then_motion(rng, rest_s=60.0, total_s=400.0, fs=100.0):
+    n = int(total_s * fs)
+    t = np.arange(n) / fs
+    rest = t < rest_s
+    drift = (2.0 + 0.05 * t) / DPH_PER_RADPS  # a ramp, deg/h -> rad/s
+    gyro = drift[:, None] + 1e-4 * rng.standard_normal((n, 3))
+    gyro[~rest, 2] += 0.3 * np.sin(2 * np.pi * 0.2 * t[~rest])
+    accel = np.tile([0.0, 0.0, 9.81], (n, 1)) + 1e-3 * rng.standard_normal((n, 3))
+    accel[~rest, 0] += 0.5
+    return t, gyro, accel, rest
+
+
+def test_prediction_held_at_the_training_support(rng):
+    """Outside the inputs seen while training (here: time after the last rest) the drift
+    is the last well-supported estimate (clamp), not eqs. (4)-(5) extrapolated."""
+    t, gyro, accel, rest = _rest_then_motion(rng)
+    late = t > 70.0
+    outs = {}
+    for mode in ('clamp', 'extrapolate'):
+        cfg = CompensatorConfig(input_support=mode, latitude_deg=45.0)
+        res = Compensator(cfg).process(t, gyro, accel_mps2=accel)
+        assert not res.training[late].any()
+        outs[mode] = res.drift_radps
+    assert np.all(np.ptp(outs['clamp'][late], axis=0) == 0.0)
+    assert np.all(np.ptp(outs['extrapolate'][late], axis=0) > 0.0)
+
+
+def test_estimate_shrunk_by_its_evidence(rng):
+    """Little evidence (a 6 s rest): the output is shrunk toward the raw rate; a long rest:
+    (almost) the network output."""
+    for rest_s, lo, hi in ((6.0, 0.0, 0.999), (300.0, 0.99, 1.0 + 1e-12)):
+        t, gyro, accel, rest = _rest_then_motion(rng, rest_s=rest_s, total_s=rest_s + 20.0)
+        y = {}
+        for shrink in (True, False):
+            cfg = CompensatorConfig(evidence_shrink=shrink, latitude_deg=45.0)
+            y[shrink] = Compensator(cfg).process(t, gyro, accel_mps2=accel).drift_radps[-1]
+        ratio = y[True] / y[False]
+        assert np.all((ratio >= lo) & (ratio <= hi)), (rest_s, ratio)
+
 if __name__ == '__main__':  # print the figures of every case
     import json
     import tempfile
