@@ -304,6 +304,11 @@ def context_from_bag(real_path, imu_topic: str | None = None):
     Returns ``(ctx, real_rate_dph, has_truth)``. Without a true-rate topic the measured rate
     stands in for the true rate (its errors then enter the motion regressors).
     """
+    ctx, rate, name = _context_from_bag(real_path, imu_topic)
+    return ctx, rate, name is not None
+
+
+def _context_from_bag(real_path, imu_topic: str | None = None):
     from fog_drift_compensator.physics.context import SimContext
 
     real = _read(real_path)
@@ -323,7 +328,7 @@ def context_from_bag(real_path, imu_topic: str | None = None):
                      orientation_xyzw=quat, temperature_degC=temp,
                      accel_g=_interp(t, (rc.t, rc.accel)),
                      mag_gauss=_interp(t, rc.mag) if rc.mag is not None else None)
-    return ctx, rate, truth is not None
+    return ctx, rate, (rc.truth_topic if truth is not None else None)
 
 
 def split_model(model: dict) -> tuple[dict, dict]:
@@ -352,7 +357,8 @@ def pair_from_config(real_path, config_path, imu_topic: str | None = None,
                           f'{err}') from err
     config = load_config(Path(config_path))
     model = _config_model(config)
-    ctx, real_rate, has_truth = context_from_bag(real_path, imu_topic)
+    ctx, real_rate, truth_name = _context_from_bag(real_path, imu_topic)
+    has_truth = truth_name is not None
     notes = []
     lat = next((e['earth_rate']['latitude_deg'] for e in model.values() if 'earth_rate' in e),
                None)
@@ -370,9 +376,11 @@ def pair_from_config(real_path, config_path, imu_topic: str | None = None,
     out_full = simulate_model(model, ctx, rng)
     true = np.asarray(out_full.true_dph)
     ref = np.asarray(out_det.measured_dph)
-    if not has_truth:
-        notes.append('real bag has no true-rate topic: its measured rate stands in for the '
-                     'true rate; noise statistics are not compared')
+    if has_truth:
+        notes.append(f'motion source: true-rate topic {truth_name!r} of the real bag')
+    else:
+        notes.append('motion source: real bag has no true-rate topic: its measured rate '
+                     'stands in for the true rate; noise statistics are not compared')
     return DiagnosisPair(
         t_s=ctx.t_s, real_dph=real_rate, ref_dph=ref, true_rate_dph=true,
         real_error_dph=real_rate - true if has_truth else None,
