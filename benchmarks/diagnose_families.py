@@ -349,12 +349,18 @@ def main(argv=None) -> int:
     ap.add_argument('--families', default='foreign,long_memory,real')
     ap.add_argument('--quick', action='store_true', help='no 12 h RRW case')
     ap.add_argument('--speed', action='store_true', help='time the CLI on 1 h, 100 Hz')
+    ap.add_argument('--seed-offset', type=int, default=0,
+                    help='add to both seeds (real 101, sim 202; real family: injection seed)')
     ap.add_argument('--out', default=None)
     args = ap.parse_args(argv)
-    out: dict = {'benchmark': 'diagnose_families', 'families': {}, 'summary': {}}
+    global REAL_SEED, SIM_SEED
+    REAL_SEED, SIM_SEED = REAL_SEED + args.seed_offset, SIM_SEED + args.seed_offset
+    out: dict = {'benchmark': 'diagnose_families', 'families': {}, 'summary': {},
+                 'seeds': {'real': REAL_SEED, 'sim': SIM_SEED}}
     t0 = time.perf_counter()
     for fam in [f for f in args.families.split(',') if f]:
-        recs = run_family_real() if fam == 'real' else run_family_sim(fam, args.quick)
+        recs = (run_family_real((1 + args.seed_offset,)) if fam == 'real'
+                else run_family_sim(fam, args.quick))
         out['families'][fam] = recs
         out['summary'][fam] = _summary(recs)
     if args.speed:
