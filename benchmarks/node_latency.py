@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fog_drift_compensator.frames import G0
+
 ECHO_SOURCE = r"""
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -160,7 +162,7 @@ class Publisher:
         tmsg = self.Temperature()
         n = int(rate_hz * duration_s)
         noise = rng.normal(0.0, 30 * DPH, (n, 3)) + np.array([60.0, -45.0, 90.0]) * DPH
-        acc = rng.normal(0.0, 2e-3, (n, 3)) + [0.0, 0.0, 9.80665]
+        acc = rng.normal(0.0, 2e-3, (n, 3)) + [0.0, 0.0, G0]
         period = 1.0 / rate_hz
         every_temp = max(1, int(rate_hz / 10))
         t0 = time.monotonic()

@@ -77,6 +77,7 @@ def build(path: Path, n: int) -> None:
 def profile_compensator(chunks: list[ImuArrays], temps: list[np.ndarray]) -> dict:
     """Time Compensator.process and its main parts (wrapped timers, no source edits)."""
     from fog_drift_compensator.denoise.streaming import StreamingDenoiser
+    from fog_drift_compensator.wnn.drls import DRLS
     from fog_drift_compensator.wnn.network import WaveletNetwork
 
     acc: dict[str, float] = {}
@@ -98,7 +99,7 @@ def profile_compensator(chunks: list[ImuArrays], temps: list[np.ndarray]) -> dic
         (Compensator, '_stationary', wrap(Compensator, '_stationary', 'stationary_detector_s')),
         (WaveletNetwork, 'hidden_output',
          wrap(WaveletNetwork, 'hidden_output', 'wavelon_hidden_output_s')),
-        (comp_mod, '_run_axis', wrap(comp_mod, '_run_axis', 'drls_run_axis_numba_s')),
+        (DRLS, 'update_predict', wrap(DRLS, 'update_predict', 'drls_update_predict_numba_s')),
         (comp_mod, '_temperature_features',
          wrap(comp_mod, '_temperature_features', 'temperature_features_s')),
     ]

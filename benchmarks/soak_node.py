@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fog_drift_compensator.frames import G0
+
 DPH = np.pi / 180.0 / 3600.0
 
 SUBSCRIBER_SOURCE = r"""
@@ -146,7 +148,7 @@ class Publisher:
         """Publish ``n`` messages on the schedule t0 + k/rate; (first, last) stamp ns."""
         m, tmsg = self.msg, self.tmsg
         noise = rng.normal(0.0, 30 * DPH, (n, 3)) + np.array([60.0, -45.0, 90.0]) * DPH
-        acc = rng.normal(0.0, 2e-3, (n, 3)) + [0.0, 0.0, 9.80665]
+        acc = rng.normal(0.0, 2e-3, (n, 3)) + [0.0, 0.0, G0]
         period = 1.0 / rate_hz
         every_temp = max(1, int(rate_hz / 10))
         first = last = 0

@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fog_drift_compensator.frames import G0
 from fog_drift_compensator.io.types import ImuArrays, ScalarArrays
 from fog_drift_compensator.io.writer import McapWriter
 
@@ -54,7 +55,7 @@ def write_bag(path: Path, duration_s: float, rate_hz: float, seed: int = 1) -> i
             temp = 22.0 + 16.0 * (1.0 - np.exp(-t_s / 900.0))
             drift = bias + (1.5 * np.exp(-t_s / 300.0) + 0.02 * (temp - 25.0))[:, None] * DPH
             gyro = drift + rng.normal(0.0, 30 * DPH, (k.size, 3))
-            acc = rng.normal(0.0, 2e-3, (k.size, 3)) + [0.0, 0.0, 9.80665]
+            acc = rng.normal(0.0, 2e-3, (k.size, 3)) + [0.0, 0.0, G0]
             stamp = t0_ns + np.round(t_s * 1e9).astype(np.int64)
             q = np.tile([0.0, 0.0, 0.0, 1.0], (k.size, 1))
             ocov = np.zeros((k.size, 9))

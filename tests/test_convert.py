@@ -31,7 +31,7 @@ from fog_drift_compensator.io.convert import (
 )
 from fog_drift_compensator.io.reader import list_topics, read_bag, read_metadata
 
-BROAD_DIR = Path('/work/shared/data/broad')
+BROAD_DIR = Path(__file__).resolve().parents[2] / 'shared' / 'data' / 'broad'
 TRIAL = BROAD_DIR / '04_undisturbed_slow_rotation_with_breaks_A.mat'
 REPO = Path(__file__).resolve().parents[1]
 COMMITTED = REPO / 'bags' / 'broad_04_undisturbed_slow_rotation_with_breaks_A.mcap'
