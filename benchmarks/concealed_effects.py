@@ -311,7 +311,7 @@ def run_broad(paths, report_dir=None):
         if report_dir:
             from pathlib import Path
 
-            from fog_drift_compensator.diagnose.report import write_report
+            from fog_drift_compensator.report.diagnose import write_report
 
             result['resimulation'] = resim
             write_report(Path(report_dir) / name, result, per_axis, pair,

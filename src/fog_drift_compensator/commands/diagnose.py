@@ -82,7 +82,7 @@ def run(args) -> int:
         if ctx is not None and raw:
             result['resimulation'] = resimulate(pair, per_axis, ctx, seed=args.seed + 1)
     if args.report:
-        from fog_drift_compensator.diagnose.report import write_report
+        from fog_drift_compensator.report.diagnose import write_report
 
         page = write_report(args.report, result, per_axis, pair)
         result['report'] = str(page)

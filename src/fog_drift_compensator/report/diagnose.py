@@ -1,4 +1,4 @@
-"""``--report DIR``: a Markdown page with PNG plots (matplotlib, Agg backend).
+"""``fogdc diagnose --report DIR``: a Markdown page with PNG plots (matplotlib, Agg backend).
 
 Plots read the result objects of the diagnosis; nothing is recomputed here except the
 Welch PSDs of the residual before/after the fitted terms.
@@ -14,16 +14,10 @@ import numpy as np
 from fog_drift_compensator.analysis.psd import welch_psd
 from fog_drift_compensator.diagnose.pair import DiagnosisPair
 from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.fileio import atomic_write_text
 from fog_drift_compensator.frames import AXES
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
-    return plt
+from fog_drift_compensator.report.plots import pyplot as _plt
+from fog_drift_compensator.report.plots import save_fig
 
 
 def _adev_plot(ax, a, label, color):
@@ -103,8 +97,7 @@ def write_report(directory, result: dict, per_axis: dict, pair: DiagnosisPair,
             ax.set_title(f'axis {axis}: Allan deviation of the errors (95 % CI)')
             name = f'adev_{axis}.png'
             fig.tight_layout()
-            fig.savefig(out / name, dpi=90)
-            plt.close(fig)
+            save_fig(fig, out / name, dpi=90)
             lines += [f'![ADEV {axis}]({name})', '']
         # PSD of the residual before / after
         e = pair.real_dph[:, i] - pair.ref_dph[:, i]
@@ -122,8 +115,7 @@ def write_report(directory, result: dict, per_axis: dict, pair: DiagnosisPair,
         ax.legend(loc='lower left')
         name = f'psd_{axis}.png'
         fig.tight_layout()
-        fig.savefig(out / name, dpi=90)
-        plt.close(fig)
+        save_fig(fig, out / name, dpi=90)
         lines += [f'![PSD {axis}]({name})', '']
         # residual vs time and vs the channel of each term
         tb = diag.plots['block_t_s']
@@ -147,8 +139,7 @@ def write_report(directory, result: dict, per_axis: dict, pair: DiagnosisPair,
             ax.set_ylabel('residual minus other terms [deg/h]')
         name = f'residual_{axis}.png'
         fig.tight_layout()
-        fig.savefig(out / name, dpi=90)
-        plt.close(fig)
+        save_fig(fig, out / name, dpi=90)
         lines += [f'![residual {axis}]({name})', '']
         corr = list(cmp_['channel_correlation'].items())[:5]
         if corr:
@@ -158,7 +149,7 @@ def write_report(directory, result: dict, per_axis: dict, pair: DiagnosisPair,
     if result.get('notes'):
         lines += ['## Notes', ''] + [f'- {n}' for n in result['notes']] + ['']
     page = out / 'report.md'
-    page.write_text('\n'.join(lines) + '\n')
+    atomic_write_text(page, '\n'.join(lines) + '\n', what='report page')
     return page
 
 
