@@ -9,14 +9,15 @@ imports from there, never the other way. Names are imported lazily (fast CLI sta
 from importlib import import_module
 
 _EXPORTS = {
-    'AXES': 'context', 'SimContext': 'context',  # re-exported from physics.context
-    'SimOutput': 'model', 'simulate_model': 'model',
-    'load_config': 'config', 'simulate_config': 'config', 'validate_config': 'config',
+    'AXES': 'physics.context', 'SimContext': 'physics.context',  # what scenarios build
+    'SimOutput': 'sim.model', 'simulate_model': 'sim.model',
+    'load_config': 'sim.config', 'simulate_config': 'sim.config',
+    'validate_config': 'sim.config',
 }
 __all__ = sorted(_EXPORTS)
 
 
 def __getattr__(name):
     if name in _EXPORTS:
-        return getattr(import_module(f'fog_drift_compensator.sim.{_EXPORTS[name]}'), name)
+        return getattr(import_module(f'fog_drift_compensator.{_EXPORTS[name]}'), name)
     raise AttributeError(f'module {__name__!r} has no attribute {name!r}')
