@@ -377,3 +377,58 @@ def test_streaming_twin_equals_batch(rng):
     assert part.result().m[-1] <= 499
     with pytest.raises(ConfigError):
         StreamingAllan(50.0, batch.m).result()
+
+
+def _write_rates(path, rates_radps, rate_hz, accel=None):
+    from fog_drift_compensator.io.types import ImuArrays
+    from fog_drift_compensator.io.writer import McapWriter
+
+    n = rates_radps.shape[0]
+    stamps = 10**18 + np.arange(n, dtype=np.int64) * int(round(1e9 / rate_hz))
+    acc = np.tile([0.0, 0.0, 9.8], (n, 1)) if accel is None else accel
+    with McapWriter(path) as writer:
+        writer.write_imu('/imu/data_raw', ImuArrays(stamps, np.tile([0, 0, 0, 1.0], (n, 1)),
+                                                    rates_radps, acc))
+
+
+def test_fogdc_allan_stable32_ocxo_single_axis(tmp_path, capsys):
+    """The Stable32 OCXO check through ``fogdc allan``: the OCXO fractional frequency on x
+    (as rad/s), zero y and z (a single-axis unit in a 3-axis message): x is analysed and
+    matches Stable32, y and z are left out with a warning, and the command succeeds."""
+    import json
+
+    from fog_drift_compensator.cli import main
+    from fog_drift_compensator.frames import DPH_PER_RADPS
+
+    f = _series('ocxo_frequency.txt.gz')
+    y = (f - f.mean()) / f.mean()
+    table = _table('ocxo_s32_oadev_octave.txt')
+    rates = np.zeros((y.size, 3))
+    rates[:, 0] = y
+    bag = tmp_path / 'ocxo.mcap'
+    _write_rates(bag, rates, 1.0)
+    out = tmp_path / 'ocxo.json'
+    png = tmp_path / 'ocxo.png'
+    kal = tmp_path / 'imu.yaml'
+    assert main(['allan', str(bag), '--json', str(out), '--plot', str(png),
+                 '--kalibr-yaml', str(kal)]) == 0
+    err = capsys.readouterr().err
+    assert 'warning: axis y:' in err and 'warning: axis z:' in err and 'error' not in err
+    doc = json.loads(out.read_text())
+    assert set(doc['axes']) == {'x'}
+    assert set(doc['skipped_axes']) == {'y', 'z'}
+    assert 'constant' in doc['skipped_axes']['y']
+    ax = doc['axes']['x']
+    k = table.shape[0]
+    assert_allclose(np.array(ax['tau_s'][:k]), table[:, 1], rtol=1e-12)
+    adev = np.array(ax['adev_dph'][:k]) / DPH_PER_RADPS
+    assert_allclose(adev, table[:, 5], rtol=1.5e-3)
+    # the intervals where the lag-1 ACF identification has >= 30 points (as above)
+    m = table[:, 0].astype(int)
+    ok = (len(y) + m) // m >= 30
+    assert_allclose(np.array(ax['ci_low_dph'][:k])[ok] / DPH_PER_RADPS, table[ok, 4],
+                    rtol=2e-3)
+    assert_allclose(np.array(ax['ci_high_dph'][:k])[ok] / DPH_PER_RADPS, table[ok, 6],
+                    rtol=2e-3)
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert 'gyroscope_noise_density' in kal.read_text()

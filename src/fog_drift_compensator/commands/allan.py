@@ -30,6 +30,8 @@ analysis characterises a *static* sensor: a warning is printed when the record m
 
 JSON: {"rate_hz": ..., "axes": {"x": {"tau_s": [...], "adev_dph": [...],
 "ci_low_dph": [...], "ci_high_dph": [...], "fit": {"terms": {...}, ...}}, "y": ..., "z": ...}}
+Only the axes that carry a gyro are analysed (--gyro-axes; a single-axis FOG on z gives
+"axes": {"z": ...}); the others are listed in "skipped_axes" {axis: reason} with a warning.
 Kalibr imu.yaml: gyroscope_noise_density (rad/s/sqrt(Hz)) = N, gyroscope_random_walk
 (rad/s^2/sqrt(Hz)) = K, the largest over the axes; accelerometer_noise_density /
 accelerometer_random_walk from the same fit of the Imu linear acceleration (null when the
@@ -49,6 +51,16 @@ def _taus(text: str):
     return count
 
 
+def _gyro_axes(text: str):
+    from fog_drift_compensator.errors import ConfigError
+    from fog_drift_compensator.gyro_axes import parse_gyro_axes
+
+    try:
+        return parse_gyro_axes(text)
+    except ConfigError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         'allan',
@@ -66,6 +78,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                         "short records), or a count of log-spaced taus")
     p.add_argument('--topic', default='/imu/data_raw',
                    help='Imu or Vector3Stamped topic (default /imu/data_raw)')
+    p.add_argument('--gyro-axes', type=_gyro_axes, default='auto', metavar='auto|x,y,z',
+                   help='axes that carry a gyro: auto (default: the axes whose rate is not '
+                        'constant and not all NaN over the first 10 s) or a list such as z '
+                        'or x,y; constant, NaN or dead axes are left out with a warning')
     p.set_defaults(func=run)
     return p
 
@@ -74,8 +90,9 @@ def run(args: argparse.Namespace) -> int:
     from fog_drift_compensator.report.allan import write_outputs
 
     result = write_outputs(args.bag, args.topic, args.taus, json_path=args.json,
-                           plot_path=args.plot, kalibr_yaml=args.kalibr_yaml)
-    for axis in AXES:
+                           plot_path=args.plot, kalibr_yaml=args.kalibr_yaml,
+                           gyro_axes=getattr(args, 'gyro_axes', 'auto'))
+    for axis in (a for a in AXES if a in result['axes']):
         terms = result['axes'][axis]['fit']['terms']
         parts = [f'{k}={v["value"]:.4g}' if v['value'] is not None else f'{k}=n/a'
                  for k, v in terms.items()]

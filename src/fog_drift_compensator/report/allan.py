@@ -4,6 +4,11 @@
 runs ``analysis.allan`` (overlapping ADEV with EDF intervals, IEEE Std 952-1997 Annex C
 five-term fit, eq. C.14) per axis in deg/h, :func:`plot` draws it and :func:`write_outputs`
 writes every requested file atomically (``fileio``).
+
+Only the axes that carry a gyro are analysed (``gyro_axes``: ``'auto'`` or a list, see
+:mod:`fog_drift_compensator.gyro_axes`): a constant, all-NaN or dead axis (a single- or
+two-axis FOG in a 3-axis message) is left out of the JSON ``axes``, the plot and the Kalibr
+terms, listed in ``skipped_axes`` with the reason and printed as a ``warning:`` line.
 """
 
 from __future__ import annotations
@@ -71,22 +76,40 @@ def _warn_motion(y: np.ndarray, rate_hz: float, axis: str) -> None:
                          'motion, not the sensor noise\n')
 
 
-def analyse(stamp_ns: np.ndarray, rate_radps: np.ndarray, taus='octave', path: str = ''
-            ) -> tuple[dict, list]:
-    """(JSON-ready result, per-axis (AllanResult, Ieee952Fit)) of rates in rad/s."""
+def analyse(stamp_ns: np.ndarray, rate_radps: np.ndarray, taus='octave', path: str = '',
+            gyro_axes='auto') -> tuple[dict, list]:
+    """(JSON-ready result, per analysed axis (AllanResult, Ieee952Fit, axis)) of rates in
+    rad/s.
+
+    ``gyro_axes``: ``'auto'`` or axis names (:func:`gyro_axes.check_axes`); the axes left
+    out are in ``result['skipped_axes']`` ({axis: reason}, present only when an axis is left
+    out) and each gives a ``warning:`` line on stderr. No axis with a gyro: BagReadError.
+    """
     from fog_drift_compensator.analysis.allan import allan_deviation, fit_ieee952
+    from fog_drift_compensator.gyro_axes import check_axes
 
     rate_hz = _sampling(np.asarray(stamp_ns), path)
+    rate_radps = np.asarray(rate_radps, dtype=np.float64)
+    check = check_axes(rate_radps, gyro_axes, rate_hz,
+                       np.asarray(stamp_ns, dtype=np.float64) * 1e-9)
+    for note in check.notes:
+        sys.stderr.write(f'warning: {note}\n')
+    if not check.axes:
+        raise BagReadError(f'{path}: no axis carries a gyro signal ('
+                           + '; '.join(check.notes or ['none requested']) + ')')
     out: dict = {'rate_hz': rate_hz, 'axes': {}}
+    skipped = {a: n for a in AXES for n in check.notes if n.startswith(f'axis {a}:')}
+    if skipped:
+        out['skipped_axes'] = skipped
     results = []
     for i, axis in enumerate(AXES):
-        y = np.asarray(rate_radps[:, i], dtype=np.float64) * DPH_PER_RADPS
-        if not np.all(np.isfinite(y)):
-            raise BagReadError(f'{path}: non-finite angular rates on axis {axis}')
+        if axis not in check.axes:
+            continue
+        y = rate_radps[:, i] * DPH_PER_RADPS
         _warn_motion(y, rate_hz, axis)
         res = allan_deviation(y, rate_hz, taus)
         fit = fit_ieee952(res)
-        results.append((res, fit))
+        results.append((res, fit, axis))
         out['axes'][axis] = {'tau_s': res.tau_s, 'adev_dph': res.adev,
                              'ci_low_dph': res.ci_low, 'ci_high_dph': res.ci_high,
                              'fit': fit.to_dict()}
@@ -116,7 +139,8 @@ def plot(results: list, rate_hz: float, title: str, path: str | os.PathLike[str]
     """Log-log ADEV per axis with CI bands and the fitted IEEE 952 model (Agg, PNG)."""
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 5.5), dpi=110)
-    for (res, fit), axis, color in zip(results, AXES, AXIS_COLORS, strict=True):
+    for res, fit, axis in results:
+        color = AXIS_COLORS[AXES.index(axis)]
         ax.fill_between(res.tau_s, res.ci_low, res.ci_high, color=color, alpha=0.2, lw=0)
         ax.loglog(res.tau_s, res.adev, 'o-', color=color, ms=3, lw=1, label=f'{axis} ADEV')
         ax.loglog(fit.tau_s, fit.model_adev, '--', color=color, lw=1,
@@ -131,11 +155,12 @@ def plot(results: list, rate_hz: float, title: str, path: str | os.PathLike[str]
 
 
 def write_outputs(bag: str, topic: str, taus='octave', json_path: str | None = None,
-                  plot_path: str | None = None, kalibr_yaml: str | None = None) -> dict:
-    """Read ``topic`` of ``bag``, analyse it and write the requested files; return the
-    JSON-ready result."""
+                  plot_path: str | None = None, kalibr_yaml: str | None = None,
+                  gyro_axes='auto') -> dict:
+    """Read ``topic`` of ``bag``, analyse its gyro axes (``gyro_axes``, see
+    :func:`analyse`) and write the requested files; return the JSON-ready result."""
     stamp_ns, rates, accel = read_rates(bag, topic)
-    result, per_axis = analyse(stamp_ns, rates, taus, bag)
+    result, per_axis = analyse(stamp_ns, rates, taus, bag, gyro_axes)
     if json_path:
         write_json(json_path, result, indent=1, what='JSON')
     if plot_path:
@@ -143,7 +168,7 @@ def write_outputs(bag: str, topic: str, taus='octave', json_path: str | None = N
     if kalibr_yaml:
         from fog_drift_compensator.analysis.allan import kalibr_imu_yaml
 
-        text = kalibr_imu_yaml([f for _, f in per_axis], result['rate_hz'], topic,
+        text = kalibr_imu_yaml([f for _, f, _ in per_axis], result['rate_hz'], topic,
                                accel_fits(accel, result['rate_hz']))
         atomic_write_text(kalibr_yaml, text, what='Kalibr YAML')
     return result
