@@ -17,7 +17,7 @@ from fog_drift_compensator import __version__
 from fog_drift_compensator.errors import FogDriftError
 
 #: Subcommands in the order ``--help`` lists them.
-COMMANDS = ('demo', 'simulate', 'allan', 'replay', 'convert', 'play', 'diagnose')
+COMMANDS = ('demo', 'simulate', 'allan', 'replay', 'convert', 'play', 'diagnose', 'tune')
 
 EXIT_ERROR = 1
 EXIT_USAGE = 2

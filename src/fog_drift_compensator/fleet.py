@@ -1,0 +1,218 @@
+"""Map one single-bag function over many bags: local processes or a Dask cluster.
+
+``executor(jobs, scheduler)`` gives an object with ``submit(fn, *args) -> future`` (futures
+with ``done()`` / ``result()``): in-process for ``jobs == 1``, a process pool of ``jobs``
+workers (spawned; they ignore SIGINT so Ctrl-C lets running work finish), or a
+``distributed.Client`` connected to ``scheduler`` (``tcp://host:8786``). ``map_bags`` runs
+a function over bags and turns an exception into that bag's ``error: ...`` row;
+``write_summary`` writes the one table (CSV and Markdown) with a row per bag.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+import signal
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from fog_drift_compensator.errors import ConfigError
+
+__all__ = ['FleetRow', 'executor', 'expand_bags', 'map_bags', 'wait_any', 'write_summary']
+
+BAG_SUFFIXES = ('.mcap', '.bag', '.db3', '.mat')
+
+
+def expand_bags(paths: Iterable[str], suffixes: tuple = BAG_SUFFIXES) -> list[str]:
+    """Bags named or found in directories (sorted; a rosbag2 directory is one bag).
+
+    A directory with ``metadata.yaml`` is a rosbag2 bag; any other directory contributes
+    its files ending in ``suffixes`` and its rosbag2 sub-directories (one level).
+    """
+    out: list[str] = []
+    for p in map(Path, paths):
+        if p.is_dir() and not (p / 'metadata.yaml').exists():
+            found = sorted(str(c) for c in p.iterdir()
+                           if (c.is_file() and c.suffix in suffixes)
+                           or (c.is_dir() and (c / 'metadata.yaml').exists()))
+            if not found:
+                raise ConfigError(f'{str(p)!r}: no bag in this directory')
+            out.extend(found)
+        elif p.exists():
+            out.append(str(p))
+        else:
+            raise ConfigError(f'{str(p)!r}: no such bag or directory')
+    dup = {b for b in out if out.count(b) > 1}
+    if dup:
+        raise ConfigError(f'bag given twice: {", ".join(sorted(dup))}')
+    return out
+
+
+class _Done:
+    """A finished in-process 'future'."""
+
+    def __init__(self, fn, args):
+        try:
+            self._value, self._err = fn(*args), None
+        except Exception as err:  # noqa: BLE001 - handed back through result()
+            self._value, self._err = None, err
+
+    def done(self) -> bool:
+        return True
+
+    def result(self):
+        if self._err is not None:
+            raise self._err
+        return self._value
+
+
+class _InProcess:
+    def submit(self, fn, *args):
+        return _Done(fn, args)
+
+    def close(self) -> None:
+        pass
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class _Pool:
+    def __init__(self, jobs: int):
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        self._ex = ProcessPoolExecutor(jobs, mp_context=mp.get_context('spawn'),
+                                       initializer=_ignore_sigint)
+
+    def submit(self, fn, *args):
+        return self._ex.submit(fn, *args)
+
+    def close(self) -> None:
+        self._ex.shutdown(wait=True, cancel_futures=True)
+
+
+class _Dask:
+    def __init__(self, address: str):
+        try:
+            from distributed import Client
+        except ImportError as err:
+            raise ConfigError("--scheduler needs Dask: pip install 'dask[distributed]'") from err
+        try:
+            self._client = Client(address, timeout=30)
+        except OSError as err:
+            raise ConfigError(f'cannot reach the Dask scheduler {address}: {err}') from err
+
+    def submit(self, fn, *args):
+        return self._client.submit(fn, *args, pure=False)
+
+    def close(self) -> None:
+        self._client.close()
+
+
+def executor(jobs: int = 1, scheduler: str | None = None):
+    """Where work runs: Dask at ``scheduler``, else ``jobs`` local processes (1: here)."""
+    if scheduler:
+        return _Dask(scheduler)
+    if jobs < 1:
+        raise ConfigError(f'--jobs must be >= 1, got {jobs}')
+    return _InProcess() if jobs == 1 else _Pool(jobs)
+
+
+def wait_any(futures: Iterable[Any], poll_s: float = 0.05) -> list[Any]:
+    """Block until at least one future is done; return the done ones."""
+    futures = list(futures)
+    while True:
+        done = [f for f in futures if f.done()]
+        if done or not futures:
+            return done
+        time.sleep(poll_s)
+
+
+@dataclass
+class FleetRow:
+    """One bag's outcome: ``values`` (column -> value) or ``error``."""
+
+    bag: str
+    values: dict = field(default_factory=dict)
+    error: str | None = None
+
+
+def _error_text(err: BaseException) -> str:
+    return ' '.join(str(err).split()) or type(err).__name__
+
+
+def map_bags(fn: Callable[..., dict], bags: list[str], *args, jobs: int = 1,
+             scheduler: str | None = None,
+             on_row: Callable[[FleetRow], None] | None = None) -> list[FleetRow]:
+    """``fn(bag, *args) -> {column: value}`` over every bag, in parallel; rows in bag order.
+
+    An exception in one bag becomes its row's ``error`` (the others go on).
+    """
+    ex = executor(jobs, scheduler)
+    rows: dict[str, FleetRow] = {}
+    try:
+        pending = {ex.submit(fn, b, *args): b for b in bags}
+        while pending:
+            for f in wait_any(pending):
+                b = pending.pop(f)
+                try:
+                    row = FleetRow(b, dict(f.result() or {}))
+                except Exception as err:  # noqa: BLE001 - one bad bag, the others go on
+                    row = FleetRow(b, error=_error_text(err))
+                rows[b] = row
+                if on_row is not None:
+                    on_row(row)
+    finally:
+        ex.close()
+    return [rows[b] for b in bags]
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f'{v:.4g}'
+    if isinstance(v, (list, tuple)):
+        return ' '.join(_fmt(x) for x in v)
+    return '' if v is None else str(v)
+
+
+def summary_text(rows: list[FleetRow]) -> tuple[str, str]:
+    """(CSV, Markdown) of the rows: bag, status, then every value column."""
+    cols: list[str] = []
+    for r in rows:
+        cols.extend(c for c in r.values if c not in cols)
+    head = ['bag', 'status', *cols]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator='\n')
+    w.writerow(head)
+    md = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
+    for r in rows:
+        cells = [r.bag, f'error: {r.error}' if r.error else 'ok',
+                 *(_fmt(r.values.get(c)) for c in cols)]
+        w.writerow(cells)
+        md.append('| ' + ' | '.join(c.replace('|', '\\|') for c in cells) + ' |')
+    return buf.getvalue(), '\n'.join(md) + '\n'
+
+
+def write_summary(rows: list[FleetRow], out_dir: str | os.PathLike[str],
+                  stem: str = 'summary') -> tuple[Path, Path]:
+    """Write ``<stem>.csv`` and ``<stem>.md`` (atomically) into ``out_dir``."""
+    from fog_drift_compensator.fileio import atomic_write_text
+
+    d = Path(out_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    c, m = summary_text(rows)
+    return (atomic_write_text(d / f'{stem}.csv', c, 'summary'),
+            atomic_write_text(d / f'{stem}.md', m, 'summary'))
+
+
+def out_name(bag: str, bags: list[str]) -> str:
+    """A per-bag output name: the bag's stem, made unique among ``bags``."""
+    stems = [Path(b.rstrip('/')).stem for b in bags]
+    s = Path(bag.rstrip('/')).stem
+    return s if stems.count(s) == 1 else f'{s}_{bags.index(bag)}'

@@ -1,0 +1,358 @@
+"""The study: Optuna TPE over SPACE.yaml, trials scored by replaying the tuning bags.
+
+Storage: a journal file next to ``--out`` by default (``optuna.storages.JournalStorage`` with
+``JournalFileBackend``: several processes may share it), or any SQLAlchemy URL
+(``postgresql://...``, ``sqlite:///...``) so machines share one study. The loop is Optuna's
+ask-and-tell: trials are asked here, their bags replayed wherever ``fleet.executor`` runs
+work (local processes or a Dask cluster), and told back, so the storage is only touched by
+this process. A killed run leaves RUNNING trials in a journal; resuming (same ``--study``)
+marks them failed and re-queues their parameters, then runs the remaining trials.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fog_drift_compensator.errors import ConfigError, FogDriftError
+
+DEFAULT_STUDY = 'fogdc-tune'
+
+
+@dataclass
+class TuneOptions:
+    """What ``fogdc tune`` was asked (see ``commands/tune.py``)."""
+
+    bags: list[str]
+    space: str
+    out: str
+    holdout: list[str] = field(default_factory=list)
+    trials: int = 50
+    metrics: list[str] = field(default_factory=lambda: ['drift_rms'])
+    storage: str | None = None
+    study: str = DEFAULT_STUDY
+    jobs: int = 1
+    scheduler: str | None = None
+    params: str | None = None
+    report: str | None = None
+    seed: int | None = None
+
+
+def _log(msg: str) -> None:
+    sys.stderr.write(msg + '\n')
+    sys.stderr.flush()
+
+
+def base_values(path: str | None) -> dict[str, Any]:
+    """The ``ros__parameters`` of a node parameter file as written (checked by
+    ``replay.load_params``); ``{}`` without a file."""
+    if path is None:
+        return {}
+    import yaml
+
+    from fog_drift_compensator.node_params import NODE_NAME
+    from fog_drift_compensator.replay import load_params
+
+    pf = load_params(path)
+    if pf.unknown:
+        raise ConfigError(f'{path}: unknown parameter(s) {", ".join(pf.unknown)}')
+    data = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
+    merged: dict = {}
+    for key in ('/**', NODE_NAME, '/' + NODE_NAME):
+        merged.update((data.get(key) or {}).get('ros__parameters') or {})
+    return merged
+
+
+def _typed(name: str, v: Any) -> Any:
+    """A value with the parameter table's type (a double stays a float in YAML)."""
+    from fog_drift_compensator.node_params import all_specs
+
+    spec = all_specs().get(name)
+    if spec is None:
+        return v
+    if spec.type == 'double' and not isinstance(v, bool) and isinstance(v, (int, float)):
+        return float(v)
+    if spec.type == 'integer':
+        return int(v)
+    if spec.type == 'string_array' and isinstance(v, str):
+        return [s.strip() for s in v.split(',') if s.strip()]
+    if isinstance(v, tuple):
+        return list(v)
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def node_yaml(values: dict[str, Any], header: str = '') -> str:
+    """A node parameter file: ``fog_drift_compensator: ros__parameters: {values}``."""
+    import yaml
+
+    from fog_drift_compensator.node_params import NODE_NAME
+
+    body = {NODE_NAME: {'ros__parameters': {k: _typed(k, v) for k, v in values.items()}}}
+    text = yaml.safe_dump(body, default_flow_style=False, sort_keys=False)
+    return (''.join(f'# {line}\n' for line in header.splitlines())) + text
+
+
+def open_storage(opts: TuneOptions):
+    """Optuna storage of the study: SQLAlchemy URL, or a journal file (default next to out)."""
+    import optuna
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    if opts.storage and '://' in opts.storage:
+        try:
+            return optuna.storages.RDBStorage(opts.storage)
+        except Exception as err:  # noqa: BLE001 - sqlalchemy / driver errors alike
+            raise ConfigError(f'--storage {opts.storage}: {err}') from err
+    path = Path(opts.storage) if opts.storage else Path(str(opts.out) + '.journal')
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return JournalStorage(JournalFileBackend(str(path)))
+
+
+def trial_values(per_bag: list[dict[str, float]], metrics: list[str]) -> list[float]:
+    """Mean over bags of every metric (NaN bags ignored; all NaN -> NaN)."""
+    out = []
+    for m in metrics:
+        v = np.array([b[m] for b in per_bag], dtype=float)
+        out.append(float(np.nanmean(v)) if np.any(np.isfinite(v)) else float('nan'))
+    return out
+
+
+def _finished(study) -> int:
+    from optuna.trial import TrialState
+
+    return sum(t.state in (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
+               for t in study.get_trials(deepcopy=False))
+
+
+def _requeue_stale(study, storage) -> int:
+    """RUNNING trials of a killed run: mark them failed, queue their parameters again."""
+    from optuna.trial import TrialState
+
+    stale = [t for t in study.get_trials(deepcopy=False) if t.state == TrialState.RUNNING]
+    for t in stale:
+        storage.set_trial_state_values(t._trial_id, TrialState.FAIL)
+        study.enqueue_trial(t.params, user_attrs={'requeued_from': t.number})
+    return len(stale)
+
+
+def choose_best(study, metrics: list[str]):
+    """The chosen trial: the best one; with several metrics the Pareto-front trial with the
+    lowest first metric."""
+    from optuna.trial import TrialState
+
+    done = [t for t in study.get_trials(deepcopy=False) if t.state == TrialState.COMPLETE]
+    if not done:
+        return None
+    if len(metrics) == 1:
+        return min(done, key=lambda t: t.values[0])
+    return min(study.best_trials, key=lambda t: t.values[0])
+
+
+def run_tune(opts: TuneOptions) -> int:
+    """Run (or resume) the study, write ``opts.out`` (and the report); exit code."""
+    import optuna
+    from optuna.trial import TrialState
+
+    from fog_drift_compensator import fleet
+    from fog_drift_compensator.fileio import atomic_write_text
+    from fog_drift_compensator.tune.metrics import check_metrics, evaluate_bag
+    from fog_drift_compensator.tune.space import check_values, load_space, suggest
+
+    metrics = check_metrics(opts.metrics)
+    dims = load_space(opts.space)
+    bags = fleet.expand_bags(opts.bags)
+    holdout = fleet.expand_bags(opts.holdout) if opts.holdout else []
+    both = set(bags) & set(holdout)
+    if both:
+        raise ConfigError(f'bag in both the tuning set and --holdout: {", ".join(sorted(both))}')
+    if opts.trials < 1:
+        raise ConfigError(f'--trials must be >= 1, got {opts.trials}')
+    if not str(opts.out).endswith(('.yaml', '.yml')):
+        raise ConfigError(f'--out must be a .yaml file, got {opts.out!r}')
+    base = base_values(opts.params)
+    check_values(base)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    storage = open_storage(opts)
+    sampler = optuna.samplers.TPESampler(
+        seed=opts.seed, n_startup_trials=min(10, max(2, opts.trials // 3)))
+    directions = ['minimize'] * len(metrics)
+    try:
+        study = optuna.create_study(storage=storage, study_name=opts.study, sampler=sampler,
+                                    directions=directions, load_if_exists=True)
+    except ValueError as err:
+        raise ConfigError(f'study {opts.study!r}: {err}') from err
+    old = study.user_attrs.get('metrics')
+    if old is not None and old != metrics:
+        raise ConfigError(f'study {opts.study!r} was run with --metric {" ".join(old)}; '
+                          'give the same metrics or another --study name')
+    study.set_user_attr('metrics', metrics)
+    study.set_user_attr('space', {d.name: [d.low, d.high, d.log, d.choices] for d in dims})
+    if not opts.storage or '://' not in opts.storage:
+        n = _requeue_stale(study, storage)
+        if n:
+            _log(f'resuming study {opts.study!r}: {n} interrupted trial(s) queued again')
+    done0 = _finished(study)
+    if done0:
+        _log(f'study {opts.study!r}: {done0} trial(s) already done')
+    ex = fleet.executor(opts.jobs, opts.scheduler)
+    width = max(1, opts.jobs) if not opts.scheduler else max(2, opts.jobs)
+    per_trial = max(1, math.ceil(width / len(bags)))
+    running: dict[int, dict] = {}  # trial number -> {trial, values, futures}
+    asked = done0
+    stop = False
+    best_txt = ''
+
+    def finish(rec: dict, state=None, why: str = '') -> None:
+        nonlocal best_txt
+        trial = rec['trial']
+        if state is None:
+            per_bag = rec['per_bag']
+            errs = [r for r in per_bag if 'error' in r]
+            if errs:
+                state, why = TrialState.FAIL, errs[0]['error']
+            else:
+                vals = trial_values(per_bag, metrics)
+                if not all(np.isfinite(vals)):
+                    state, why = TrialState.FAIL, 'a metric is undefined on every bag'
+                else:
+                    trial.set_user_attr('per_bag', {r['bag']: {m: r[m] for m in metrics}
+                                                    for r in per_bag})
+                    study.tell(trial, vals)
+                    rec['values'] = vals
+        if state is not None:
+            if why:
+                trial.set_user_attr('why', why)
+            study.tell(trial, state=state)
+        b = choose_best(study, metrics)
+        if b is not None:
+            best_txt = ', '.join(f'{m} {v:.4g}' for m, v in zip(metrics, b.values, strict=True))
+        k = _finished(study)
+        what = (', '.join(f'{m} {v:.4g}' for m, v in zip(metrics, rec['values'],
+                                                          strict=True))
+                if state is None else f'{state.name.lower()}: {why}')
+        _log(f'trial {k} of {opts.trials}: {what}; best so far: {best_txt or "none"}')
+
+    def submit_trial() -> None:
+        nonlocal asked
+        trial = study.ask()
+        asked += 1
+        values = dict(base)
+        try:
+            values.update(suggest(trial, dims))
+            check_values(values)
+        except ConfigError as err:
+            finish({'trial': trial}, TrialState.PRUNED, f'refused: {err}')
+            return
+        except Exception as err:  # noqa: BLE001 - e.g. a categorical that changed
+            finish({'trial': trial}, TrialState.FAIL, str(err))
+            return
+        rec = {'trial': trial, 'per_bag': [], 'futures': {}}
+        running[trial.number] = rec
+        for bag in bags:
+            rec['futures'][ex.submit(evaluate_bag, bag, values, metrics)] = bag
+        rec['submitted'] = True
+
+    def collect(block: bool) -> None:
+        futs = {f: n for n, r in running.items() for f in r['futures']}
+        if not futs:
+            return
+        done = fleet.wait_any(futs) if block else [f for f in futs if f.done()]
+        for f in done:
+            rec = running[futs[f]]
+            bag = rec['futures'].pop(f)
+            try:
+                rec['per_bag'].append({'bag': bag, **f.result()})
+            except Exception as err:  # noqa: BLE001 - a failed bag fails its trial
+                rec['per_bag'].append({'bag': bag, 'error': f'{bag}: {err}'})
+            if not rec['futures']:
+                del running[rec['trial'].number]
+                finish(rec)
+
+    try:
+        while True:
+            try:
+                while not stop and asked < opts.trials and len(running) < per_trial:
+                    submit_trial()
+                if not running:
+                    break
+                collect(block=True)
+            except KeyboardInterrupt:
+                if stop or not running:
+                    raise
+                stop = True
+                for n in [n for n, r in running.items() if not r.get('submitted')]:
+                    rec = running.pop(n)  # interrupted while its bags were handed out
+                    rec['trial'].set_user_attr('why', 'interrupted')
+                    study.tell(rec['trial'], state=TrialState.FAIL)
+                _log(f'interrupted: waiting for {len(running)} running trial(s) '
+                     '(Ctrl-C again to abandon them)')
+    except KeyboardInterrupt:
+        for rec in running.values():
+            rec['trial'].set_user_attr('why', 'interrupted')
+            study.tell(rec['trial'], state=TrialState.FAIL)
+        running.clear()
+        stop = True
+    finally:
+        ex.close() if not stop else _close_quietly(ex)
+    best = choose_best(study, metrics)
+    if best is None:
+        raise FogDriftError('no trial completed: nothing to write (see the trial messages)')
+    tuned = {d.name: _param_value(d, best.params[d.name]) for d in dims}
+    header = (f'Written by fogdc tune: study {opts.study!r}, trial {best.number}, '
+              + ', '.join(f'{m} {v:.6g}' for m, v in zip(metrics, best.values, strict=True))
+              + f'\nTuned: {", ".join(tuned)}; base: {opts.params or "defaults"}')
+    atomic_write_text(opts.out, node_yaml({**base, **tuned}, header), 'parameter file')
+    _log(f'best: trial {best.number} ({best_txt}) -> {opts.out}')
+    if opts.report or holdout:
+        from fog_drift_compensator.tune.report import compare, write_report
+
+        rows = compare(bags, holdout, base, {**base, **tuned}, metrics, opts)
+        print(_compare_table(rows, metrics))
+        if opts.report:
+            write_report(opts.report, study, metrics, rows, best, tuned, opts)
+            _log(f'report: {opts.report}/index.md')
+    return 130 if stop else 0
+
+
+def _close_quietly(ex) -> None:
+    try:
+        ex.close()
+    except Exception:  # noqa: BLE001 - already stopping
+        pass
+
+
+def _param_value(dim, v):
+    if dim.type == 'string_array':
+        return v.split(',')
+    return v
+
+
+def _compare_table(rows: list[dict], metrics: list[str]) -> str:
+    head = ['set', 'bag'] + [f'{m} {w}' for m in metrics for w in ('default', 'tuned')]
+    lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
+    for r in rows:
+        cells = [r['set'], r['bag']]
+        for m in metrics:
+            for w in ('default', 'tuned'):
+                v = r.get(f'{m}_{w}')
+                cells.append('' if v is None else f'{v:.4g}')
+        if r.get('error'):
+            cells.append(f"error: {r['error']}")
+        lines.append('| ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines)
+
+
+def env_jobs() -> int:
+    """Default --jobs: 1 (the machine is shared); ``FOGDC_JOBS`` overrides."""
+    try:
+        return max(1, int(os.environ.get('FOGDC_JOBS', '1')))
+    except ValueError:
+        return 1
