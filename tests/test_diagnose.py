@@ -322,3 +322,78 @@ def test_cli_bad_input_no_output(tmp_path, capsys):
                 str(tmp_path / 'x.mcap'), '--json', str(out), '--axes', 'q'])
     assert rc != 0
     assert not out.exists()
+
+
+# ------------------------------------------------------------------ axes that carry a gyro
+
+
+def _write_bag_axes(path, cfg, seed, zero=(), nan_from=None):
+    """A simulated bag whose ``zero`` axes are 0 (no gyro there) and whose axes in
+    ``nan_from`` ({axis: t_s}) are NaN from that time on (the gyro goes dead)."""
+    ctx, out = simulate_config(cfg, seed=seed)
+    ns = (1_767_225_600_000_000_000 + np.round(ctx.t_s * 1e9)).astype(np.int64)
+    r = np.pi / 180.0 / 3600.0
+    rate = out.measured_dph * r
+    for axis in zero:
+        rate[:, 'xyz'.index(axis)] = 0.0
+    for axis, t in (nan_from or {}).items():
+        rate[ctx.t_s >= t, 'xyz'.index(axis)] = np.nan
+    with McapWriter(path) as w:
+        w.write_imu('/imu/data_raw', ImuArrays(ns, ctx.orientation_xyzw, rate,
+                                               ctx.accel_g * 9.80665, frame_id='imu_link'))
+        w.write_temperature('/imu/temperature', ScalarArrays(ns, ctx.temperature_degC))
+        w.write_vector3('/truth/angular_velocity', Vector3Arrays(ns, out.true_dph * r))
+
+
+def test_cli_single_axis_z_real_recording(tmp_path, capsys):
+    sim = _cfg(STATIC, BASE, RAMPS, duration_s=960.0)
+    real = _cfg(STATIC, BASE, RAMPS, duration_s=960.0,
+                z={'thermal_gradient_bias': {'coef_dph_per_degC_per_min': 0.3}})
+    _write_bag_axes(tmp_path / 'real.mcap', real, 1, zero=('x', 'y'))
+    _write_bag(tmp_path / 'sim.mcap', sim, 2)
+    out = tmp_path / 'out.json'
+    rc = fogdc(['diagnose', '--real', str(tmp_path / 'real.mcap'), '--sim',
+                str(tmp_path / 'sim.mcap'), '--json', str(out), '--report',
+                str(tmp_path / 'rep')])
+    assert rc == 0
+    res = json.loads(out.read_text())
+    assert res['axes'] == ['z'] and set(res['compare']) == {'z'}
+    assert set(res['skipped_axes']) == {'x', 'y'}
+    assert any(n.startswith('axis x:') and 'left out' in n for n in res['notes'])
+    assert res['findings'][0]['effect'] == 'thermal_gradient_bias'
+    assert {f['axis'] for f in res['findings']} == {'z'}
+    assert 'note: axis x:' in capsys.readouterr().out
+    assert (tmp_path / 'rep' / 'adev_z.png').exists()
+    assert not (tmp_path / 'rep' / 'adev_x.png').exists()
+
+
+def test_cli_dead_axis_mid_record_left_out(tmp_path):
+    cfg = _cfg(STATIC, BASE, duration_s=900.0)
+    _write_bag_axes(tmp_path / 'real.mcap', cfg, 1, nan_from={'y': 400.0})
+    _write_bag(tmp_path / 'sim.mcap', cfg, 2)
+    out = tmp_path / 'out.json'
+    rc = fogdc(['diagnose', '--real', str(tmp_path / 'real.mcap'), '--sim',
+                str(tmp_path / 'sim.mcap'), '--gyro-axes', 'y,z', '--json', str(out)])
+    assert rc == 0
+    res = json.loads(out.read_text())
+    assert res['axes'] == ['z']
+    # NaN from 400 s, held at the last finite sample (399.98 s) for the alignment
+    assert 'dead' in res['skipped_axes']['y'] and 't = 399.98 s' in res['skipped_axes']['y']
+    assert any('not finite' in n for n in res['notes'])
+    assert res['verdict'] == 'consistent'
+
+
+def test_two_axis_xy_pair_diagnoses_x_and_y():
+    from fog_drift_compensator.diagnose.engine import gyro_axes_of
+
+    cfg = _cfg(STATIC, BASE, duration_s=600.0)
+    ctx_r, out_r = simulate_config(cfg, seed=11)
+    ctx_s, out_s = simulate_config(cfg, seed=22)
+    out_r.measured_dph[:, 2] = 0.0  # a two-axis unit: no gyro on z
+    pair = pair_from_sim_outputs(ctx_r, out_r, out_s, ctx_s)
+    axes, notes = gyro_axes_of(pair)
+    assert axes == ('x', 'y') and len(notes) == 1 and notes[0].startswith('axis z:')
+    result, per_axis = diagnose(pair)
+    assert set(per_axis) == {'x', 'y'} and result['axes'] == ['x', 'y']
+    assert set(result['skipped_axes']) == {'z'}
+    assert result['verdict'] == 'consistent'

@@ -26,7 +26,11 @@ def add_parser(subparsers) -> None:
     src.add_argument('--sim', metavar='SIM_BAG', help='a simulated recording of the scenario')
     src.add_argument('--sim-config', metavar='MODEL.yaml',
                      help='a fogdc simulate config, simulated on the real time base')
-    p.add_argument('--axes', default='x,y,z', help='axes to diagnose (default x,y,z)')
+    p.add_argument('--gyro-axes', '--axes', dest='axes', default='auto', metavar='auto|x,y,z',
+                   help='axes to diagnose: auto (default: the axes of the real recording '
+                        'whose rate is not constant and not all NaN over the first 10 s) or '
+                        'a list such as z or x,y; constant, NaN or dead axes are left out '
+                        'with a note')
     p.add_argument('--json', required=True, metavar='OUT.json', help='result (JSON)')
     p.add_argument('--report', metavar='DIR', help='write DIR/report.md with PNG plots')
     p.add_argument('--model-out', metavar='MODEL.yaml',
@@ -44,10 +48,13 @@ def add_parser(subparsers) -> None:
     p.set_defaults(func=run)
 
 
-def _axes(text: str) -> tuple[str, ...]:
+def _axes(text: str) -> str | tuple[str, ...]:
+    if text.strip().lower() == 'auto':
+        return 'auto'
     axes = tuple(a.strip() for a in text.split(',') if a.strip())
     if not axes or any(a not in AXES for a in axes) or len(set(axes)) != len(axes):
-        raise ConfigError(f'--axes must be a comma list of distinct x, y, z; got {text!r}')
+        raise ConfigError(f'--gyro-axes must be auto or a comma list of distinct x, y, z; '
+                          f'got {text!r}')
     return axes
 
 
@@ -91,6 +98,8 @@ def run(args) -> int:
     print(f'verdict: {result["verdict"]} ({n} finding{"s" if n != 1 else ""}, '
           f'{len(result["not_identifiable"])} not identifiable, '
           f'{len(result["negligible"])} negligible) -> {args.json}')
+    for note in result.get('skipped_axes', {}).values():
+        print(f'  note: {note}')
     for f in result['findings']:
         par = ', '.join(f'{k}={v:.4g}' if isinstance(v, float) else f'{k}={v}'
                         for k, v in f['parameters'].items())

@@ -22,6 +22,7 @@ import numpy as np
 from fog_drift_compensator.diagnose.pair import DiagnosisPair
 from fog_drift_compensator.errors import BagReadError, ConfigError
 from fog_drift_compensator.frames import DPH_PER_RADPS, G0
+from fog_drift_compensator.gyro_axes import fill_nonfinite
 from fog_drift_compensator.inputs import orientation_rows
 from fog_drift_compensator.io.types import BagContents, ImuArrays
 
@@ -77,7 +78,10 @@ class _Channels:
                           'dropped (the first of each stamp is kept)', stacklevel=2)
         sel = order[keep]
         self.t = self.t[keep]
-        self.rate = imu.angular_velocity[sel] * DPH_PER_RADPS
+        # axes without a gyro may be NaN: held finite for the alignment, left out of the
+        # diagnosis by gyro_axes.check_axes (engine.diagnose); the notes say so
+        self.rate, notes = fill_nonfinite(imu.angular_velocity[sel] * DPH_PER_RADPS)
+        self.notes = [f'{imu_topic}: {n}' for n in notes]
         self.accel = imu.linear_acceleration[sel] / G0
         self.quat = _orientation(imu, sel)
         self.temp = self._series(bag.temperature, t0_ns, ('temp',), scalar=True)
@@ -256,7 +260,7 @@ def pair_from_bags(real_path, sim_path, imu_topic: str | None = None) -> Diagnos
     # the sim shares the scenario time base; if its stamps start elsewhere, align the starts
     sc = _Channels(sim, st, s0 if abs(s0 - t0) > 60e9 else t0)
     t = _grid(rc.t, sc.t)
-    notes = []
+    notes = [f'real {n}' for n in rc.notes] + [f'sim {n}' for n in sc.notes]
     if abs(s0 - t0) > 60e9:
         notes.append('sim stamps start > 60 s away from the real ones: aligned at the start')
     real_rate = _interp(t, (rc.t, rc.rate))
@@ -304,7 +308,7 @@ def context_from_bag(real_path, imu_topic: str | None = None):
     Returns ``(ctx, real_rate_dph, has_truth)``. Without a true-rate topic the measured rate
     stands in for the true rate (its errors then enter the motion regressors).
     """
-    ctx, rate, name = _context_from_bag(real_path, imu_topic)
+    ctx, rate, name, _ = _context_from_bag(real_path, imu_topic)
     return ctx, rate, name is not None
 
 
@@ -328,7 +332,7 @@ def _context_from_bag(real_path, imu_topic: str | None = None):
                      orientation_xyzw=quat, temperature_degC=temp,
                      accel_g=_interp(t, (rc.t, rc.accel)),
                      mag_gauss=_interp(t, rc.mag) if rc.mag is not None else None)
-    return ctx, rate, (rc.truth_topic if truth is not None else None)
+    return ctx, rate, (rc.truth_topic if truth is not None else None), rc.notes
 
 
 def split_model(model: dict) -> tuple[dict, dict]:
@@ -357,9 +361,9 @@ def pair_from_config(real_path, config_path, imu_topic: str | None = None,
                           f'{err}') from err
     config = load_config(Path(config_path))
     model = _config_model(config)
-    ctx, real_rate, truth_name = _context_from_bag(real_path, imu_topic)
+    ctx, real_rate, truth_name, notes = _context_from_bag(real_path, imu_topic)
     has_truth = truth_name is not None
-    notes = []
+    notes = [f'real {n}' for n in notes]
     lat = next((e['earth_rate']['latitude_deg'] for e in model.values() if 'earth_rate' in e),
                None)
     if has_truth and lat is not None:

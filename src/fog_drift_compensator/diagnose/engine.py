@@ -1012,19 +1012,39 @@ def _stochastic(pair, res, i, n_r, n_s, fs, opts):
 # --------------------------------------------------------------------------- top level
 
 
-def diagnose(pair: DiagnosisPair, axes: tuple[str, ...] = AXES,
+def gyro_axes_of(pair: DiagnosisPair, axes='auto') -> tuple[tuple[str, ...], list[str]]:
+    """(axes to diagnose, notes): the requested axes (``'auto'`` or names) that carry a gyro
+    in the real recording (:func:`fog_drift_compensator.gyro_axes.check_axes`: constant,
+    all-NaN and dead axes are left out, each with a note)."""
+    from fog_drift_compensator.gyro_axes import check_axes
+
+    if not isinstance(axes, str):
+        for axis in axes:
+            if axis not in AXES:
+                raise ConfigError(f'unknown axis {axis!r} (use x, y, z)')
+    dt = float((pair.t_s[-1] - pair.t_s[0]) / max(1, pair.t_s.shape[0] - 1))
+    check = check_axes(pair.real_dph, axes, 1.0 / dt if dt > 0 else None, pair.t_s)
+    return check.axes, check.notes
+
+
+def diagnose(pair: DiagnosisPair, axes='auto',
              opts: DiagnoseOptions | None = None) -> tuple[dict, dict]:
     """Diagnose a pair; returns ``(result_json, per-axis AxisDiagnosis)``.
 
-    ``result_json`` follows the issue-6 contract (``verdict``, ``findings`` strongest
-    first, ``not_identifiable``) plus ``compare`` and ``runtime_s``.
+    ``axes``: ``'auto'`` (default) or axis names; only those that carry a gyro in the real
+    recording are diagnosed (:func:`gyro_axes_of`), the others are named in ``notes`` and
+    ``skipped_axes``. ``result_json`` follows the issue-6 contract (``verdict``,
+    ``findings`` strongest first, ``not_identifiable``) plus ``compare``, ``axes`` (the
+    axes diagnosed) and ``runtime_s``.
     """
     opts = opts or DiagnoseOptions()
     t0 = time.perf_counter()
+    axes, axis_notes = gyro_axes_of(pair, axes)
+    if not axes:
+        raise ConfigError('no axis of the real recording carries a gyro signal: '
+                          + '; '.join(axis_notes or ['none requested']))
     per_axis = {}
     for axis in axes:
-        if axis not in AXES:
-            raise ConfigError(f'unknown axis {axis!r} (use x, y, z)')
         per_axis[axis] = diagnose_axis(pair, axis, opts)
     raw = [f for a in per_axis.values() for f in a.findings]
     raw.sort(key=lambda f: -f['_strength'])
@@ -1042,7 +1062,11 @@ def diagnose(pair: DiagnosisPair, axes: tuple[str, ...] = AXES,
         'not_identifiable': nid,
         'negligible': negligible,
         'compare': {a: per_axis[a].compare for a in axes},
-        'notes': list(pair.notes),
+        'axes': list(axes),
+        'notes': list(pair.notes) + axis_notes,
         'runtime_s': time.perf_counter() - t0,
     }
+    skipped = {a: n for a in AXES for n in axis_notes if n.startswith(f'axis {a}:')}
+    if skipped:
+        out['skipped_axes'] = skipped
     return out, per_axis
