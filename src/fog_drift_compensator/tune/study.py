@@ -23,6 +23,11 @@ import numpy as np
 from fog_drift_compensator.errors import ConfigError, FogDriftError
 
 DEFAULT_STUDY = 'fogdc-tune'
+#: Age (s) after which the journal's lock file counts as left by a killed process; the
+#: journal appends are tiny, so a live writer never holds it this long.
+LOCK_GRACE_S = 3
+#: Note of a trial left RUNNING by a killed run (re-queued; not counted in --trials).
+KILLED = 'run killed; parameters queued again'
 
 
 @dataclass
@@ -104,7 +109,7 @@ def open_storage(opts: TuneOptions):
     """Optuna storage of the study: SQLAlchemy URL, or a journal file (default next to out)."""
     import optuna
     from optuna.storages import JournalStorage
-    from optuna.storages.journal import JournalFileBackend
+    from optuna.storages.journal import JournalFileBackend, JournalFileSymlinkLock
 
     if opts.storage and '://' in opts.storage:
         try:
@@ -113,7 +118,9 @@ def open_storage(opts: TuneOptions):
             raise ConfigError(f'--storage {opts.storage}: {err}') from err
     path = Path(opts.storage) if opts.storage else Path(str(opts.out) + '.journal')
     path.parent.mkdir(parents=True, exist_ok=True)
-    return JournalStorage(JournalFileBackend(str(path)))
+    # a killed writer leaves its lock file: taken over after LOCK_GRACE_S (Optuna: 30 s)
+    lock = JournalFileSymlinkLock(str(path), grace_period=LOCK_GRACE_S)
+    return JournalStorage(JournalFileBackend(str(path), lock_obj=lock))
 
 
 def trial_values(per_bag: list[dict[str, float]], metrics: list[str]) -> list[float]:
@@ -129,6 +136,7 @@ def _finished(study) -> int:
     from optuna.trial import TrialState
 
     return sum(t.state in (TrialState.COMPLETE, TrialState.PRUNED, TrialState.FAIL)
+               and t.user_attrs.get('why') != KILLED
                for t in study.get_trials(deepcopy=False))
 
 
@@ -138,6 +146,7 @@ def _requeue_stale(study, storage) -> int:
 
     stale = [t for t in study.get_trials(deepcopy=False) if t.state == TrialState.RUNNING]
     for t in stale:
+        storage.set_trial_user_attr(t._trial_id, 'why', KILLED)
         storage.set_trial_state_values(t._trial_id, TrialState.FAIL)
         study.enqueue_trial(t.params, user_attrs={'requeued_from': t.number})
     return len(stale)

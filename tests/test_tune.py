@@ -1,0 +1,252 @@
+"""fogdc tune (issue 12): space checks, a tiny study end to end, resume after a kill, Dask,
+best.yaml loaded by replay and by the node."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import pytest
+import yaml
+
+from fog_drift_compensator.cli import main
+from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.tune.space import parse_space
+
+ROOT = Path(__file__).resolve().parents[1]
+SPACE = {'forgetting_factor': {'low': 0.999, 'high': 0.9999999, 'log': True},
+         'hidden_neurons': {'low': 2, 'high': 8},
+         'evidence_shrink': {'choices': [True, False]}}
+
+
+@pytest.fixture(scope='module')
+def bags(tmp_path_factory):
+    from fog_drift_compensator.commands.demo import simulate_recording, write_fog_bag
+
+    d = tmp_path_factory.mktemp('tune_bags')
+    out = []
+    for seed in (1, 2, 3):
+        p = d / f'sim{seed}.mcap'
+        write_fog_bag(p, simulate_recording('thermal_ramp', 60.0, 100.0, seed))
+        out.append(str(p))
+    return out
+
+
+def _space(tmp_path, space=SPACE):
+    p = tmp_path / 'space.yaml'
+    p.write_text(yaml.safe_dump(space))
+    return str(p)
+
+
+@pytest.mark.parametrize('space, msg', [
+    ({'forgeting_factor': {'low': 0.9, 'high': 0.99}}, 'did you mean forgetting_factor'),
+    ({'forgetting_factor': {'low': 0.9, 'high': 1.5}}, 'leaves the allowed range'),
+    ({'forgetting_factor': {'low': 0.99, 'high': 0.9}}, 'must be below high'),
+    ({'hidden_neurons': {'low': 2.5, 'high': 8}}, 'must be an integer'),
+    ({'activation': {'choices': ['mexican_hat', 'sinc']}}, "'sinc' is not one of"),
+    ({'activation': {'low': 1, 'high': 2}}, 'give choices'),
+    ({'gain_limit': {'low': -1.0, 'high': 10.0, 'log': True}}, 'allowed range'),
+    ({'temperature_rate_tau_s': {'low': 1.0, 'high': 10.0, 'log': 'yes'}}, 'log must be'),
+    ({'window_size': {'low': 128}}, 'needs both low and high'),
+    ({'window_size': {'choices': [256], 'low': 1}}, 'not both'),
+    ({'inputs': {'choices': [['time', 'bogus']]}}, 'distinct values'),
+    ({'hidden_neurons': {'lo': 1, 'high': 3}}, 'unknown key'),
+    ([1, 2], 'expected a mapping'),
+])
+def test_bad_space_is_refused(space, msg):
+    with pytest.raises(ConfigError, match=msg):
+        parse_space(space)
+
+
+def test_node_parameters_and_arrays_are_tunable():
+    dims = parse_space({'gap_factor': {'low': 2.0, 'high': 10.0},
+                        'inputs': {'choices': [['time'], ['time', 'temperature']]}})
+    assert dims[0].type == 'double' and dims[1].choices == ('time', 'time,temperature')
+
+
+def test_bad_space_cli_error(tmp_path, bags, capsys):
+    sp = _space(tmp_path, {'no_such_parameter': {'low': 1, 'high': 2}})
+    rc = main(['tune', bags[0], '--space', sp, '--out', str(tmp_path / 'b.yaml')])
+    assert rc == 1
+    err = capsys.readouterr().err
+    assert "error: space: 'no_such_parameter' is not a node parameter" in err
+    assert not (tmp_path / 'b.yaml').exists()
+
+
+def test_truth_metric_without_truth_is_an_error(tmp_path):
+    from fog_drift_compensator.tune.metrics import score
+
+    with pytest.raises(ConfigError, match='needs /truth'):
+        score({'input_bag': 'x'}, {}, None, ['drift_rms'])
+
+
+def test_tiny_study_end_to_end(tmp_path, bags, capsys):
+    from fog_drift_compensator.replay import load_params
+
+    base = tmp_path / 'base.yaml'
+    base.write_text('fog_drift_compensator:\n  ros__parameters:\n    gap_factor: 6\n'
+                    '    sensor_grade: auto\n')
+    out = tmp_path / 'best.yaml'
+    rc = main(['tune', bags[0], bags[1], '--holdout', bags[2], '--space', _space(tmp_path),
+               '--out', str(out), '--trials', '4', '--metric', 'drift_rms',
+               '--metric', 'heading_end', '--params', str(base), '--report',
+               str(tmp_path / 'rep'), '--seed', '3'])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    assert 'trial 4 of 4' in cap.err and 'best so far' in cap.err
+    assert '| holdout |' in cap.out
+    assert (tmp_path / 'best.yaml.journal').exists()
+    body = yaml.safe_load(out.read_text())['fog_drift_compensator']['ros__parameters']
+    assert set(body) == set(SPACE) | {'gap_factor', 'sensor_grade'}
+    assert body['gap_factor'] == 6.0 and isinstance(body['gap_factor'], float)
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        pf = load_params(out)
+    assert pf.unknown == ()
+    assert pf.config.forgetting_factor == body['forgetting_factor']
+    assert pf.config.hidden_neurons == body['hidden_neurons']
+    assert pf.node_value('gap_factor') == 6.0
+    rep = tmp_path / 'rep'
+    for f in ('index.md', 'trials.csv', 'compare.csv', 'history.png', 'pareto.png'):
+        assert (rep / f).stat().st_size > 0, f
+    md = (rep / 'index.md').read_text()
+    assert 'holdout' in md and 'never used to choose' in md
+    # same study again: nothing left to do, same best
+    rc = main(['tune', bags[0], bags[1], '--space', _space(tmp_path), '--out', str(out),
+               '--trials', '4', '--metric', 'drift_rms', '--metric', 'heading_end',
+               '--params', str(base)])
+    assert rc == 0
+    assert '4 trial(s) already done' in capsys.readouterr().err
+    # another metric on the same study is refused
+    rc = main(['tune', bags[0], '--space', _space(tmp_path), '--out', str(out),
+               '--trials', '5'])
+    assert rc == 1
+    assert 'was run with --metric drift_rms heading_end' in capsys.readouterr().err
+
+
+def test_no_truth_metric_scores_a_bag(bags, tmp_path):
+    import math
+
+    from fog_drift_compensator.commands.demo import simulate_recording, write_fog_bag
+    from fog_drift_compensator.tune.metrics import evaluate_bag
+
+    # thermal_ramp is static throughout: no rest phase starts after the first third
+    assert math.isnan(evaluate_bag(bags[0], {}, ['rest_rate'])['rest_rate'])
+    p = tmp_path / 'vehicle.mcap'
+    write_fog_bag(p, simulate_recording('vehicle', 300.0, 100.0, 1))
+    v = evaluate_bag(str(p), {}, ['rest_rate', 'allan_100s'])
+    assert math.isfinite(v['allan_100s']) and v['allan_100s'] > 0
+    # stops of the vehicle: the score includes the Earth rate (latitude_deg unset)
+    assert 1.0 < v['rest_rate'] < 100.0
+
+
+def _completed(journal: Path, study: str) -> int:
+    import optuna
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+    from optuna.trial import TrialState
+
+    if not journal.exists():
+        return 0
+    try:
+        st = optuna.load_study(study_name=study,
+                               storage=JournalStorage(JournalFileBackend(str(journal))))
+    except KeyError:
+        return 0
+    return sum(t.state == TrialState.COMPLETE for t in st.get_trials(deepcopy=False))
+
+
+def test_killed_run_resumes_from_its_journal(tmp_path):
+    import optuna
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+    from optuna.trial import TrialState
+
+    from fog_drift_compensator.commands.demo import simulate_recording, write_fog_bag
+
+    bag = tmp_path / 'long.mcap'  # long enough that the run is killed half way
+    write_fog_bag(bag, simulate_recording('vehicle', 600.0, 100.0, 4))
+    out = tmp_path / 'best.yaml'
+    journal = tmp_path / 'best.yaml.journal'
+    n = 16
+    cmd = [sys.executable, '-m', 'fog_drift_compensator.cli', 'tune', str(bag), '--space',
+           _space(tmp_path), '--out', str(out), '--trials', str(n), '--study', 'resume-me']
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while _completed(journal, 'resume-me') < 2 and proc.poll() is None:
+            assert time.monotonic() < deadline, 'no trial completed'
+            time.sleep(0.1)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    first = _completed(journal, 'resume-me')
+    assert 2 <= first < n
+    assert not out.exists()  # killed before the end: nothing written yet
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert f'{first}' in r.stderr and 'already done' in r.stderr
+    st = optuna.load_study(study_name='resume-me',
+                           storage=JournalStorage(JournalFileBackend(str(journal))))
+    trials = st.get_trials(deepcopy=False)
+    counted = [t for t in trials if t.state in (TrialState.COMPLETE, TrialState.PRUNED)
+               or (t.state == TrialState.FAIL and 'queued again' not in
+                   t.user_attrs.get('why', ''))]
+    assert len(counted) == n
+    assert not [t for t in trials if t.state == TrialState.RUNNING]
+    assert out.exists()
+
+
+def test_study_through_a_dask_local_cluster(tmp_path, bags):
+    distributed = pytest.importorskip('distributed')
+    from fog_drift_compensator.tune.study import TuneOptions, run_tune
+
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host='127.0.0.1', dashboard_address=None) as cluster:
+        rc = run_tune(TuneOptions(
+            bags=bags[:2], space=_space(tmp_path), out=str(tmp_path / 'best.yaml'),
+            trials=3, scheduler=cluster.scheduler_address, jobs=2))
+    assert rc == 0
+    assert (tmp_path / 'best.yaml').exists()
+    import optuna
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    st = optuna.load_study(study_name='fogdc-tune', storage=JournalStorage(
+        JournalFileBackend(str(tmp_path / 'best.yaml.journal'))))
+    done = [t for t in st.trials if t.state.name == 'COMPLETE']
+    assert len(done) == 3
+    assert all(set(t.user_attrs['per_bag']) == set(bags[:2]) for t in done)
+
+
+@pytest.mark.filterwarnings('ignore:module .sre_(parse|constants). is deprecated')
+def test_node_starts_with_best_yaml(tmp_path, bags, ros_env, monkeypatch):
+    rclpy = pytest.importorskip('rclpy')
+    from rclpy.context import Context
+
+    from fog_drift_compensator.ros.node import FogDriftCompensatorNode
+
+    monkeypatch.setenv('ROS_DOMAIN_ID', '167')
+    out = tmp_path / 'best.yaml'
+    space = {**SPACE, 'gap_factor': {'low': 2.0, 'high': 8.0},
+             'input_support': {'choices': ['clamp', 'extrapolate']}}
+    assert main(['tune', bags[0], '--space', _space(tmp_path, space), '--out', str(out),
+                 '--trials', '2']) == 0
+    body = yaml.safe_load(out.read_text())['fog_drift_compensator']['ros__parameters']
+    ctx = Context()
+    rclpy.init(args=['test', '--ros-args', '--params-file', str(out)], context=ctx)
+    try:
+        node = FogDriftCompensatorNode(context=ctx)
+        try:
+            for k, v in body.items():
+                assert node.get_parameter(k).value == v, k
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
