@@ -250,3 +250,31 @@ def test_node_starts_with_best_yaml(tmp_path, bags, ros_env, monkeypatch):
             node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+@pytest.mark.parametrize('jobs', ['1', '2'])
+def test_ctrl_c_writes_the_best_so_far(tmp_path, jobs):
+    from fog_drift_compensator.commands.demo import simulate_recording, write_fog_bag
+
+    bag = tmp_path / 'long.mcap'
+    write_fog_bag(bag, simulate_recording('vehicle', 600.0, 100.0, 5))
+    out = tmp_path / 'best.yaml'
+    cmd = [sys.executable, '-m', 'fog_drift_compensator.cli', 'tune', str(bag), '--space',
+           _space(tmp_path), '--out', str(out), '--trials', '40', '--jobs', jobs]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while _completed(tmp_path / 'best.yaml.journal', 'fogdc-tune') < 2:
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.1)
+        os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole group
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert 'interrupted' in err and 'best: trial' in err
+    body = yaml.safe_load(out.read_text())['fog_drift_compensator']['ros__parameters']
+    assert set(body) == set(SPACE)
