@@ -10,6 +10,7 @@ import math
 import shutil
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -525,3 +526,115 @@ def test_convert_leaves_no_partial_file_on_writer_failure(tmp_path, monkeypatch)
         convert_csv(src, tmp_path / 'out.mcap', CsvMapping())
     assert sorted(p.name for p in tmp_path.iterdir()) == ['in.csv']
     shutil.rmtree(tmp_path / 'nothing', ignore_errors=True)
+
+
+# ------------------------------------------------------------------ angle outputs (issue 13)
+
+
+def _integrate_stamps(imu):
+    """Angle from Imu rates with the stamp spacing as the interval (backward rectangle)."""
+    dt = np.diff(imu.stamp_ns) * 1e-9
+    return np.cumsum(imu.angular_velocity[1:] * dt[:, None], axis=0)
+
+
+def test_angle_increments_use_the_stamp_spacing(tmp_path, rng):
+    # 1 kHz KVH-style log, stamps in us with jitter and one dropped sample; increments in deg
+    n = 2000
+    t_us = np.cumsum(np.r_[0, 1000 + rng.integers(-20, 21, n - 1)])
+    t_us[1000:] += 1000  # a gap of one sample
+    rate_dps = np.column_stack([np.full(n, 0.5), 2.0 * np.sin(np.arange(n) / 300.0),
+                                np.full(n, -10.0)])
+    dt = np.diff(t_us, prepend=t_us[0] - 1000) * 1e-6
+    inc = rate_dps * dt[:, None]
+    rows = [[int(t), *v] for t, v in zip(t_us, inc, strict=True)]
+    src = write_csv(tmp_path / 'fog.csv', ['t_us', 'dx', 'dy', 'dz'], rows)
+    out = tmp_path / 'fog.mcap'
+    assert cli_main(['convert', str(src), '-o', str(out), '--time-col', 't_us',
+                     '--time-unit', 'us', '--gyro-kind', 'increment', '--gyro-unit', 'deg',
+                     '--gyro-cols', 'dx,dy,dz', '--nominal-rate-hz', '1000']) == 0
+    imu = read_bag(out).imu['/imu/data_raw']
+    assert len(imu) == n
+    assert_array_equal(imu.stamp_ns, t_us * 1000)
+    assert_allclose(imu.angular_velocity[1:], np.radians(rate_dps[1:]), rtol=1e-9, atol=1e-12)
+    # the first increment has no previous stamp: the median spacing is its interval
+    assert_allclose(imu.angular_velocity[0], np.radians(inc[0]) / (np.median(np.diff(t_us))
+                                                                   * 1e-6), rtol=1e-9)
+    # integrating the rates over their stamps gives back the logged angle
+    assert_allclose(_integrate_stamps(imu), np.radians(np.cumsum(inc[1:], axis=0)), rtol=1e-9,
+                    atol=1e-12)
+
+
+def test_kvh_integrated_heading_layout(tmp_path, capsys):
+    # kvh.csv: no header row, microseconds, heading rad wrapped to [-pi, pi); 100 Hz, a
+    # single-axis FOG on z turning at 10 deg/s for 100 s (2.8 turns)
+    n = 10_001
+    t_us = 1_326_030_000_000_000 + np.arange(n, dtype=np.int64) * 10_000
+    heading = np.radians(10.0) * np.arange(n) * 0.01 + 0.3
+    wrapped = (heading + math.pi) % (2 * math.pi) - math.pi
+    src = tmp_path / 'kvh.csv'
+    src.write_text(''.join(f'{t},{h:.17g}\n' for t, h in zip(t_us, wrapped, strict=True)))
+    out = tmp_path / 'kvh.mcap'
+    assert cli_main(['convert', str(src), '-o', str(out), '--time-col', '0', '--time-unit',
+                     'us', '--gyro-kind', 'angle', '--gyro-cols', '_,_,1']) == 0
+    assert f'/imu/data_raw: {n - 1} messages' in capsys.readouterr().out
+    imu = read_bag(out).imu['/imu/data_raw']
+    assert_array_equal(imu.stamp_ns, t_us[1:] * 1000)  # the first angle has no interval
+    assert_allclose(imu.angular_velocity[:, 2], np.radians(10.0), rtol=1e-9)
+    assert not imu.angular_velocity[:, :2].any()
+    assert_allclose(_integrate_stamps(imu)[-1, 2], heading[-1] - heading[1], rtol=1e-9)
+    # orientation unknown (REP 145)
+    assert np.all(imu.orientation_covariance[:, 0] == -1)
+
+
+def test_mis_set_rate_warns_and_rate_hz_overrides(tmp_path, capsys):
+    # declared 1000 Hz, delivered 962.4 Hz: 180 deg of increments
+    n = 963
+    t_ns = np.round(np.arange(n) * 1e9 / 962.4).astype(np.int64)
+    inc = np.full(n, 180.0 / n)
+    src = write_csv(tmp_path / 'fog.csv', ['t', 'dz'],
+                    [[int(t), v] for t, v in zip(t_ns, inc, strict=True)])
+    base = ['convert', str(src), '--time-col', 't', '--time-unit', 'ns', '--gyro-kind',
+            'increment', '--gyro-unit', 'deg', '--gyro-cols=-,-,dz']
+    out = tmp_path / 'a.mcap'
+    with warnings.catch_warnings():  # the CLI shows them as 'warning:' lines
+        warnings.simplefilter('always')
+        assert cli_main([*base, '-o', str(out), '--nominal-rate-hz', '1000']) == 0
+    err = capsys.readouterr().err
+    assert 'warning:' in err and '962.4 Hz, the nominal rate is 1000 Hz (+3.91 %' in err
+    imu = read_bag(out).imu['/imu/data_raw']
+    # the stamps are the interval: the integrated angle is the logged one
+    total = float(np.degrees(np.sum(imu.angular_velocity[1:, 2] * np.diff(imu.stamp_ns) * 1e-9)))
+    assert_allclose(total, 180.0 * (n - 1) / n, rtol=1e-6)
+    # --rate-hz replaces the stamp spacing (and is checked against it)
+    out2 = tmp_path / 'b.mcap'
+    with warnings.catch_warnings():
+        warnings.simplefilter('always')
+        assert cli_main([*base, '-o', str(out2), '--rate-hz', '1000']) == 0
+    assert 'warning:' in capsys.readouterr().err
+    with pytest.warns(UserWarning, match='--rate-hz is 1000 Hz'):
+        read_csv(src, CsvMapping(gyro_cols=('_', '_', 'dz'), time_col='t', time_unit='ns',
+                                 gyro_kind='increment', gyro_unit='deg', rate_hz=1000.0))
+    imu2 = read_bag(out2).imu['/imu/data_raw']
+    assert_allclose(imu2.angular_velocity[:, 2], np.radians(180.0 / n) * 1000.0, rtol=1e-12)
+    assert_array_equal(imu2.stamp_ns, t_ns)
+    # within 0.5 %: no warning (the test configuration turns warnings into errors)
+    assert cli_main([*base, '-o', str(tmp_path / 'c.mcap'), '--nominal-rate-hz', '965']) == 0
+
+
+def test_angle_mapping_validation(tmp_path):
+    assert CsvMapping(gyro_kind='angle').gyro_unit == 'rad'
+    with pytest.raises(ConfigError, match='for increment outputs'):
+        CsvMapping(gyro_kind='increment', gyro_unit='deg/s')
+    with pytest.raises(ConfigError, match='gyro kind'):
+        CsvMapping(gyro_kind='heading')
+    with pytest.raises(ConfigError, match='name at least one'):
+        CsvMapping(gyro_cols=('_', '-', '_'))
+    with pytest.raises(ConfigError, match='nominal rate'):
+        CsvMapping(nominal_rate_hz=0.0)
+    # a time column and a rate together stay an error for rate outputs
+    with pytest.raises(ConfigError, match='both a time column'):
+        CsvMapping(time_col='t', rate_hz=100.0)
+    CsvMapping(time_col='t', rate_hz=100.0, gyro_kind='increment')
+    src = write_csv(tmp_path / 'one.csv', ['t', 'h'], [[0.0, 1.0]])
+    with pytest.raises(ConfigError, match='at least 2 samples'):
+        read_csv(src, CsvMapping(gyro_cols=('-', '-', 'h'), gyro_kind='angle'))

@@ -9,6 +9,8 @@ from pathlib import Path
 from fog_drift_compensator.errors import ConfigError
 from fog_drift_compensator.io.convert import (
     ACCEL_UNITS,
+    ANGLE_UNITS,
+    GYRO_KINDS,
     GYRO_UNITS,
     TIME_UNITS,
     CsvMapping,
@@ -26,6 +28,19 @@ rad/s, acceleration in m/s^2 per REP 103; orientation from --quat-cols, else unk
 orientation_covariance[0] = -1 per REP 145) and, with --temp-col, sensor_msgs/Temperature
 (degC) on --temp-topic. Times come from --time-col in --time-unit, or, with --rate-hz and no
 --time-col, sample k is at k / rate s.
+
+Angle outputs (--gyro-kind): 'increment' columns hold the angle turned since the previous
+sample, 'angle' columns the integrated angle (a heading; unwrapped, the first sample
+dropped), in rad or deg (--gyro-unit). They become rates with the stamp spacing as the
+integration interval, rate_k = dtheta_k / (t_k - t_{k-1}); --rate-hz with --time-col
+replaces the spacing by 1/rate. A gyro column '_' is an axis without a gyro (zeros). A
+warning is printed when the median stamp spacing and a stated rate (--nominal-rate-hz, or
+--rate-hz) disagree by more than 0.5 %: a mis-set sample rate scales every angle.
+  KVH-style increments, t in us:  --time-col t_us --time-unit us --gyro-kind increment
+                                  --gyro-cols dx,dy,dz --nominal-rate-hz 1000
+  integrated heading (kvh.csv: microseconds, heading rad; no header row):
+                                  --time-col 0 --time-unit us --gyro-kind angle
+                                  --gyro-cols _,_,1
 
 BROAD .mat trial (Laidig et al., Data 2021, CC BY 4.0; the attribution is written into the
 MCAP metadata record 'attribution'): /imu/data_raw (Imu, orientation = optical quaternion
@@ -67,9 +82,19 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="time column (default 't'; omit and give --rate-hz for uniformly sampled data)",
     )
     g.add_argument('--time-unit', choices=tuple(TIME_UNITS), default='s', help='default s')
-    g.add_argument('--rate-hz', type=float, default=None, help='sampling rate without times')
-    g.add_argument('--gyro-cols', default='gx,gy,gz', help='x,y,z rate columns (gx,gy,gz)')
-    g.add_argument('--gyro-unit', choices=tuple(GYRO_UNITS), default='rad/s', help='rad/s')
+    g.add_argument('--rate-hz', type=float, default=None,
+                   help='sampling rate without times; with --time-col and an angle '
+                        '--gyro-kind, 1/rate replaces the stamp spacing')
+    g.add_argument('--gyro-cols', default='gx,gy,gz',
+                   help="x,y,z gyro columns (gx,gy,gz; '_' = no gyro on that axis)")
+    g.add_argument('--gyro-unit', choices=tuple(GYRO_UNITS) + tuple(ANGLE_UNITS),
+                   default=None, help='rad/s for rates, rad for angles (default)')
+    g.add_argument('--gyro-kind', choices=GYRO_KINDS, default='rate',
+                   help='what the gyro columns hold: rate (default), increment (angle per '
+                        'sample) or angle (integrated angle, e.g. heading)')
+    g.add_argument('--nominal-rate-hz', type=float, default=None,
+                   help='the rate the sensor is stated to deliver: warn when the stamps '
+                        'disagree by more than 0.5 %%')
     g.add_argument('--accel-cols', default=None, help='x,y,z acceleration columns (none)')
     g.add_argument('--accel-unit', choices=tuple(ACCEL_UNITS), default='m/s2', help='m/s2')
     g.add_argument('--temp-col', default=None, help='temperature column in degC (none)')
@@ -127,7 +152,9 @@ def run(args: argparse.Namespace) -> int:
             time_col = 't'
         mapping = CsvMapping(
             gyro_cols=_cols(args.gyro_cols, 3, 'gyro'),  # type: ignore[arg-type]
-            gyro_unit=args.gyro_unit,
+            gyro_unit=args.gyro_unit or ('rad/s' if args.gyro_kind == 'rate' else 'rad'),
+            gyro_kind=args.gyro_kind,
+            nominal_rate_hz=args.nominal_rate_hz,
             time_col=time_col or None,
             time_unit=args.time_unit,
             rate_hz=args.rate_hz,

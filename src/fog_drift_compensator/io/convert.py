@@ -23,6 +23,17 @@ Output topics (ROS conventions: REP 103 SI units, REP 145 IMU messages):
     read by the same array reader as every other topic; change-only because a per-sample
     copy would add ~1.7 MB (record + index) to a BROAD bag for 8 bits of information.
 
+Angle outputs (CSV, ``gyro_kind``): many FOG drivers deliver angle increments (the angle
+turned since the previous sample, rad or deg) or the integrated angle (a heading) instead of
+a rate. They become Imu rates with the stamp spacing as the integration interval,
+``ω_k = Δθ_k / (t_k − t_{k−1})``, so that integrating the written rates over their stamps
+(backward rectangle) gives back the logged angle; an integrated angle is unwrapped first
+(period 2π) and its first sample, which has no interval, is dropped. ``rate_hz`` replaces
+the stamp spacing by 1/rate_hz; a stated nominal rate that disagrees with the median stamp
+spacing by more than :data:`NOMINAL_RATE_TOLERANCE` gives a warning (a mis-set sample rate
+scales every angle: 1000 Hz declared, 962.4 Hz delivered turns 180° into 173°). Gyro
+column ``_`` (or ``-``) is an axis without a gyro (zeros), e.g. a single-axis heading FOG.
+
 The BROAD data are CC BY 4.0 (Laidig, Caruso, Cereatti, Seel, Data 2021, 6(7), 72); the
 converter writes that attribution into the MCAP metadata record ``attribution``.
 """
@@ -33,6 +44,7 @@ import csv
 import math
 import os
 import struct
+import warnings
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -69,6 +81,10 @@ __all__ = [
     'TIME_UNITS',
     'GYRO_UNITS',
     'ACCEL_UNITS',
+    'ANGLE_UNITS',
+    'GYRO_KINDS',
+    'NOMINAL_RATE_TOLERANCE',
+    'angles_to_rates',
     'add_mcap_metadata',
     'convert_broad',
     'convert_csv',
@@ -82,6 +98,15 @@ __all__ = [
 TIME_UNITS = {'s': 1e9, 'ms': 1e6, 'us': 1e3, 'ns': 1.0}
 GYRO_UNITS = {'rad/s': 1.0, 'deg/s': math.pi / 180.0, 'deg/h': 1.0 / DPH_PER_RADPS}
 ACCEL_UNITS = {'m/s2': 1.0, 'g': G0}  # standard gravity (CGPM 1901)
+#: Factors to rad of angle outputs (increments or integrated angle).
+ANGLE_UNITS = {'rad': 1.0, 'deg': math.pi / 180.0}
+#: What the gyro columns hold: a rate, the angle per sample, or the integrated angle.
+GYRO_KINDS = ('rate', 'increment', 'angle')
+#: Stamp spacing and a stated nominal rate may disagree by this fraction before a warning.
+NOMINAL_RATE_TOLERANCE = 0.005
+#: Gyro column names of an axis without a gyro (written as zeros); ``_`` needs no quoting
+#: on a command line (``-,-,1`` must be given as ``--gyro-cols=-,-,1``).
+NO_GYRO_COLS = ('_', '-')
 
 BROAD_ATTRIBUTION = {
     'dataset': 'BROAD - Berlin Robust Orientation Estimation Assessment Dataset',
@@ -113,11 +138,18 @@ class CsvMapping:
 
     Attributes
     ----------
-    gyro_cols : three columns x, y, z of the angular rate.
-    gyro_unit : one of :data:`GYRO_UNITS`.
+    gyro_cols : three columns x, y, z of the gyro (``_`` or ``-``: no gyro on the axis, zeros).
+    gyro_unit : one of :data:`GYRO_UNITS` for rates, :data:`ANGLE_UNITS` for angle kinds
+        (the default ``'rad/s'`` stands for ``'rad'`` there).
+    gyro_kind : ``'rate'``, ``'increment'`` (angle per sample) or ``'angle'`` (integrated
+        angle, e.g. heading; unwrapped), see the module docstring.
     time_col : time column; None means uniform sampling at ``rate_hz`` from t = 0.
     time_unit : one of :data:`TIME_UNITS`.
-    rate_hz : sampling rate when there is no time column.
+    rate_hz : sampling rate when there is no time column; for angle kinds also allowed with
+        a time column, where 1/rate_hz replaces the stamp spacing as the integration
+        interval (and is checked against it).
+    nominal_rate_hz : the rate the sensor is stated to deliver; a warning when the median
+        stamp spacing disagrees by more than :data:`NOMINAL_RATE_TOLERANCE`.
     accel_cols, accel_unit : optional acceleration columns (zeros when absent).
     temp_col : optional temperature column (degC), written as ``sensor_msgs/Temperature``.
     quat_cols, quat_order : optional orientation quaternion, ``'wxyz'`` or ``'xyzw'``.
@@ -127,6 +159,7 @@ class CsvMapping:
 
     gyro_cols: tuple[str, str, str] = ('gx', 'gy', 'gz')
     gyro_unit: str = 'rad/s'
+    gyro_kind: str = 'rate'
     time_col: str | None = 't'
     time_unit: str = 's'
     rate_hz: float | None = None
@@ -137,12 +170,27 @@ class CsvMapping:
     quat_order: str = 'wxyz'
     frame_id: str = 'imu_link'
     delimiter: str | None = None
+    nominal_rate_hz: float | None = None
 
     def __post_init__(self) -> None:
         if self.time_unit not in TIME_UNITS:
             raise ConfigError(f'time unit {self.time_unit!r}: use one of {list(TIME_UNITS)}')
-        if self.gyro_unit not in GYRO_UNITS:
+        if self.gyro_kind not in GYRO_KINDS:
+            raise ConfigError(f'gyro kind {self.gyro_kind!r}: use one of {list(GYRO_KINDS)}')
+        if self.gyro_kind != 'rate':
+            if self.gyro_unit == 'rad/s':  # the default: the angle is in rad
+                object.__setattr__(self, 'gyro_unit', 'rad')
+            if self.gyro_unit not in ANGLE_UNITS:
+                raise ConfigError(f'gyro unit {self.gyro_unit!r} for {self.gyro_kind} '
+                                  f'outputs: use one of {list(ANGLE_UNITS)}')
+        elif self.gyro_unit not in GYRO_UNITS:
             raise ConfigError(f'gyro unit {self.gyro_unit!r}: use one of {list(GYRO_UNITS)}')
+        if all(c in NO_GYRO_COLS for c in self.gyro_cols):
+            raise ConfigError('every gyro column is a no-gyro placeholder: name at least one')
+        if self.nominal_rate_hz is not None and not (
+                math.isfinite(self.nominal_rate_hz) and self.nominal_rate_hz > 0):
+            raise ConfigError(f'nominal rate must be a positive number, got '
+                              f'{self.nominal_rate_hz}')
         if self.accel_unit not in ACCEL_UNITS:
             raise ConfigError(f'accel unit {self.accel_unit!r}: use one of {list(ACCEL_UNITS)}')
         if self.quat_order not in ('wxyz', 'xyzw'):
@@ -154,16 +202,15 @@ class CsvMapping:
         ):
             if cols is not None and len(cols) != n:
                 raise ConfigError(f'{name} needs {n} columns, got {len(cols)}: {list(cols)}')
-        if self.time_col is not None and self.rate_hz is not None:
+        if self.time_col is not None and self.rate_hz is not None and self.gyro_kind == 'rate':
             raise ConfigError(
                 f'both a time column ({self.time_col!r}) and a sampling rate ({self.rate_hz} '
                 f'Hz) given: use one (time_col=None for uniform sampling)'
             )
-        if self.time_col is None:
-            if self.rate_hz is None:
-                raise ConfigError('no time column: give the sampling rate (--rate-hz)')
-            if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
-                raise ConfigError(f'rate_hz must be a positive number, got {self.rate_hz}')
+        if self.time_col is None and self.rate_hz is None:
+            raise ConfigError('no time column: give the sampling rate (--rate-hz)')
+        if self.rate_hz is not None and not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
+            raise ConfigError(f'rate_hz must be a positive number, got {self.rate_hz}')
 
 
 def _sniff_delimiter(first: str) -> str | None:
@@ -289,8 +336,21 @@ def read_csv(
         assert mapping.rate_hz is not None  # checked in CsvMapping.__post_init__
         stamp = np.round(np.arange(n) * (1e9 / mapping.rate_hz)).astype(np.int64)
 
-    gyro = np.stack([column(c, 'gyro') for c in mapping.gyro_cols], axis=1)
-    gyro *= GYRO_UNITS[mapping.gyro_unit]
+    gyro = np.stack([np.zeros(n) if c in NO_GYRO_COLS else column(c, 'gyro')
+                     for c in mapping.gyro_cols], axis=1)
+    if mapping.time_col is not None:
+        _check_nominal_rate(stamp, mapping, path)
+    keep = slice(None)
+    if mapping.gyro_kind == 'rate':
+        gyro *= GYRO_UNITS[mapping.gyro_unit]
+    else:
+        if n < 2:
+            raise ConfigError(f'{path}: angle outputs need at least 2 samples')
+        gyro = angles_to_rates(gyro * ANGLE_UNITS[mapping.gyro_unit], stamp,
+                               mapping.gyro_kind, mapping.rate_hz)
+        if mapping.gyro_kind == 'angle':
+            keep = slice(1, None)  # the first angle has no interval
+            gyro = gyro[1:]
     if mapping.accel_cols is not None:
         acc = np.stack([column(c, 'accel') for c in mapping.accel_cols], axis=1)
         acc *= ACCEL_UNITS[mapping.accel_unit]
@@ -303,20 +363,70 @@ def read_csv(
     else:
         quat = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
         ocov[:, 0] = -1.0  # REP 145: orientation not provided
+    stamp = stamp[keep]
     imu = ImuArrays(
         stamp_ns=stamp,
-        orientation=quat,
+        orientation=quat[keep],
         angular_velocity=gyro,
-        linear_acceleration=acc,
-        orientation_covariance=ocov,
+        linear_acceleration=acc[keep],
+        orientation_covariance=ocov[keep],
         frame_id=mapping.frame_id,
     )
     temp = None
     if mapping.temp_col is not None:
         temp = ScalarArrays(
-            stamp.copy(), column(mapping.temp_col, 'temperature'), None, mapping.frame_id
+            stamp.copy(), column(mapping.temp_col, 'temperature')[keep], None,
+            mapping.frame_id
         )
     return imu, temp
+
+
+def _check_nominal_rate(stamp: np.ndarray, mapping: CsvMapping, path) -> None:
+    """Warn when the median stamp spacing and a stated rate (``nominal_rate_hz``, or
+    ``rate_hz`` overriding the stamps) disagree by more than NOMINAL_RATE_TOLERANCE."""
+    if stamp.shape[0] < 2:
+        return
+    stamp_hz = 1e9 / float(np.median(np.diff(stamp)))
+    for what, hz in (('nominal rate', mapping.nominal_rate_hz),
+                     ('--rate-hz', mapping.rate_hz)):
+        if hz is None:
+            continue
+        off = hz / stamp_hz - 1.0
+        if abs(off) > NOMINAL_RATE_TOLERANCE:
+            used = ('the stamps are used as the integration interval' if what != '--rate-hz'
+                    else f'1/{hz:g} s is used as the integration interval (as asked)')
+            warnings.warn(
+                f'{path}: the stamp spacing gives {stamp_hz:.6g} Hz, the {what} is {hz:g} Hz '
+                f'({100 * off:+.2f} %, more than {100 * NOMINAL_RATE_TOLERANCE:g} %); a '
+                f'mis-set sample rate scales every integrated angle by that much: {used}',
+                stacklevel=3)
+
+
+def angles_to_rates(angle_rad: np.ndarray, stamp_ns: np.ndarray, kind: str,
+                    rate_hz: float | None = None) -> np.ndarray:
+    """Rates (N, 3) rad/s from angle increments or an integrated angle (rad), see the module
+    docstring.
+
+    ``kind='increment'``: ``ω_k = Δθ_k / dt_k`` with ``dt_k = t_k − t_{k−1}`` (the first
+    sample: the median spacing). ``kind='angle'``: the angle is unwrapped (period 2π) and
+    ``ω_k = (θ_k − θ_{k−1}) / dt_k``; row 0 has no interval and is NaN (callers drop it).
+    ``rate_hz``: every ``dt_k = 1 / rate_hz`` instead of the stamp spacing.
+    """
+    a = np.asarray(angle_rad, dtype=np.float64)
+    n = a.shape[0]
+    if kind not in ('increment', 'angle'):
+        raise ConfigError(f'angle kind {kind!r}: use increment or angle')
+    if rate_hz is not None:
+        dt = np.full(n, 1.0 / float(rate_hz))
+    else:
+        steps = np.diff(np.asarray(stamp_ns, dtype=np.int64)).astype(np.float64) * 1e-9
+        dt = np.concatenate([[float(np.median(steps)) if steps.size else np.nan], steps])
+    if kind == 'increment':
+        return a / dt[:, None]
+    u = np.unwrap(a, axis=0, period=2.0 * math.pi)
+    out = np.full_like(u, np.nan)
+    out[1:] = np.diff(u, axis=0) / dt[1:, None]
+    return out
 
 
 # ------------------------------------------------------------------------------------------
