@@ -216,3 +216,97 @@ def out_name(bag: str, bags: list[str]) -> str:
     stems = [Path(b.rstrip('/')).stem for b in bags]
     s = Path(bag.rstrip('/')).stem
     return s if stems.count(s) == 1 else f'{s}_{bags.index(bag)}'
+
+
+# ------------------------------------------------------------------ commands over bags
+def add_fleet_arguments(p) -> None:
+    """``--out-dir``, ``--jobs``, ``--scheduler`` of a command that takes many bags."""
+    p.add_argument('--out-dir', metavar='DIR',
+                   help='several bags or a directory: one output per bag here and '
+                        'summary.csv / summary.md with a row per bag')
+    p.add_argument('--jobs', type=int, default=1,
+                   help='bags processed in parallel by local processes (default 1)')
+    p.add_argument('--scheduler', metavar='ADDRESS',
+                   help='Dask distributed scheduler (tcp://host:8786) instead of --jobs')
+
+
+def is_fleet(paths: list[str], out_dir: str | None) -> bool:
+    """Many-bag mode: ``--out-dir`` given, several paths, or a directory of bags."""
+    if out_dir is not None or len(paths) != 1:
+        return True
+    p = Path(paths[0])
+    return p.is_dir() and not (p / 'metadata.yaml').exists()
+
+
+def run_command(bag: str, module: str, base: dict, overrides: dict) -> dict:
+    """Run ``commands.<module>.run`` on one bag (in a worker); its stdout/stderr captured.
+
+    Returns ``{'warnings': ...}``; an error of the command is raised with its message.
+    """
+    import argparse
+    import contextlib
+    import importlib
+    import warnings
+
+    mod = importlib.import_module(f'fog_drift_compensator.commands.{module}')
+    ns = argparse.Namespace(**{**base, **overrides.get(bag, {})})
+    out, err = io.StringIO(), io.StringIO()
+    with warnings.catch_warnings(record=True) as caught, contextlib.redirect_stdout(out), \
+            contextlib.redirect_stderr(err):
+        warnings.simplefilter('always')
+        rc = mod.run(ns)
+    notes = [' '.join(str(w.message).split()) for w in caught]
+    notes += [ln[len('warning: '):] for ln in err.getvalue().splitlines()
+              if ln.startswith('warning: ')]
+    if rc:
+        raise RuntimeError(f'exit code {rc}: {err.getvalue().strip()[-300:]}')
+    return {'warnings': '; '.join(dict.fromkeys(notes))}
+
+
+def run_fleet(args, module: str, bag_attr: str,
+              outputs: Callable[[Path, str], dict],
+              summarise: Callable[[Path, str], dict],
+              refuse: tuple[str, ...] = ()) -> int:
+    """A single-bag command over every bag of ``getattr(args, bag_attr)``.
+
+    ``outputs(out_dir, name)`` gives the per-bag output options, ``summarise(out_dir,
+    name)`` the summary columns read back from them; options in ``refuse`` (single-output
+    paths) are refused in this mode. Exit code 1 if any bag failed.
+    """
+    import sys
+
+    if args.out_dir is None:
+        raise ConfigError('several bags: give --out-dir DIR for the per-bag outputs')
+    for opt in refuse:
+        if getattr(args, opt, None):
+            raise ConfigError(f'--{opt.replace("_", "-")} names one output: with several '
+                              'bags every output goes under --out-dir')
+    bags = expand_bags(getattr(args, bag_attr))
+    out_dir = Path(args.out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    base = {k: v for k, v in vars(args).items()
+            if k not in ('func', 'out_dir', 'jobs', 'scheduler') and not callable(v)}
+    names = {b: out_name(b, bags) for b in bags}
+    overrides = {b: {bag_attr: b, **outputs(out_dir, names[b])} for b in bags}
+    done = 0
+
+    def report(row: FleetRow) -> None:
+        nonlocal done
+        done += 1
+        sys.stderr.write(f'bag {done} of {len(bags)}: {row.bag}: '
+                         + (f'error: {row.error}' if row.error else 'ok') + '\n')
+
+    rows = map_bags(run_command, bags, module, base, overrides, jobs=args.jobs,
+                    scheduler=args.scheduler, on_row=report)
+    for r in rows:
+        if r.error is None:
+            try:
+                r.values = {'output': names[r.bag], **summarise(out_dir, names[r.bag]),
+                            **r.values}
+            except (OSError, ValueError, KeyError) as err:
+                r.error = f'cannot read the output back: {err}'
+    csv_path, md_path = write_summary(rows, out_dir)
+    print(md_path.read_text(), end='')
+    bad = sum(r.error is not None for r in rows)
+    print(f'{len(rows) - bad} of {len(rows)} bags ok -> {csv_path}, {md_path}')
+    return 1 if bad else 0

@@ -34,7 +34,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         'replay', help='replay a bag through the compensator (outputs, report, plots)',
         description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument('bag', metavar='IN_BAG', help='input bag: .mcap, rosbag2 directory, .bag')
+    p.add_argument('bag', metavar='IN_BAG', nargs='+',
+                   help='input bag: .mcap, rosbag2 directory, .bag; several bags or a '
+                        'directory of bags with --out-dir (DIR/NAME.mcap, DIR/NAME/ report)')
     p.add_argument('-o', '--output', metavar='OUT.mcap',
                    help='output MCAP file (replaced atomically); omit to only report')
     p.add_argument('--params', metavar='YAML',
@@ -51,11 +53,48 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument('--progress', choices=('auto', 'always', 'never'), default='auto',
                    help='progress on stderr: auto = for bags over 200000 messages or unknown '
                         'size on a tty (a bar on a tty, periodic lines otherwise)')
+    from fog_drift_compensator.fleet import add_fleet_arguments
+
+    add_fleet_arguments(p)
     p.set_defaults(func=run)
     return p
 
 
+def _fleet_outputs(out_dir, name: str) -> dict:
+    return {'output': str(out_dir / f'{name}.mcap'), 'report': str(out_dir / name),
+            'progress': 'never'}
+
+
+def _fleet_summary(out_dir, name: str) -> dict:
+    import json
+
+    import numpy as np
+
+    rep = json.loads((out_dir / name / 'report.json').read_text())
+    row = {'messages_in': rep['messages_in'], 'messages_out': rep['messages_out'],
+           'duration_s': rep['duration_s'], 'training_fraction': rep['training_fraction']}
+    if rep.get('drift_rms_error_dph'):
+        for k in ('raw', 'corrected'):
+            v = np.asarray(rep['drift_rms_error_dph'][k], dtype=float)
+            row[f'drift_rms_{k}_dph'] = float(np.sqrt(np.mean(v ** 2)))
+    if rep.get('heading_error'):
+        row['heading_end_raw_deg'] = rep['heading_error']['end_raw_deg']
+        row['heading_end_corrected_deg'] = rep['heading_error']['end_corrected_deg']
+    return row
+
+
 def run(args: argparse.Namespace) -> int:
+    from fog_drift_compensator import fleet
+
+    if isinstance(args.bag, list):
+        if fleet.is_fleet(args.bag, args.out_dir):
+            return fleet.run_fleet(args, 'replay', 'bag', _fleet_outputs, _fleet_summary,
+                                   refuse=('output', 'report'))
+        args.bag = args.bag[0]
+    return _run_one(args)
+
+
+def _run_one(args: argparse.Namespace) -> int:
     from fog_drift_compensator.errors import ConfigError
     from fog_drift_compensator.replay import (
         Progress,
