@@ -160,7 +160,8 @@ def build_report(result: ReplayResult, in_path: str | os.PathLike[str],
             'corrected_deg': h_cor[::k].tolist(),
         }
     rep['_plot'] = {'t_s': t, 'gyro': gyro, 'target': target, 'drift': drift,
-                    'truth_drift': truth_drift}
+                    'truth_drift': truth_drift, 'training': s['training'],
+                    'source': src, 'source_is_drift': truth_rate is not None}
     return rep
 
 
@@ -209,26 +210,38 @@ def write_report(rep: dict, out_dir: str | os.PathLike[str]) -> list[Path]:
 
 
 def identification_figure(plot: dict):
-    """Measured rate, denoised target d, WNN estimate y (and true drift) per axis, deg/h."""
+    """Training source s = omega - known rate in the training phases (shaded), denoised
+    target d there, WNN estimate y (and true drift) per axis, deg/h.
+
+    The source is drawn only where the compensator trained: outside, the rate holds the
+    motion (up to 10^5 deg/h) and would hide the drift. The known rate is the truth rate
+    when the bag has one, else zero (a latitude's Earth rate is not subtracted here).
+    """
     plt = pyplot()
     t = plot['t_s']
     k = max(1, t.shape[0] // 20000)
+    train = np.asarray(plot.get('training', np.ones(t.shape[0], dtype=bool)), dtype=bool)
+    src = plot.get('source', plot['gyro'])
+    what = ('omega - truth rate' if plot.get('source_is_drift') else 'omega (no truth rate)')
     fig, axs = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     for ax_i, ax in enumerate(axs):
-        ax.plot(t[::k], plot['gyro'][::k, ax_i] * DPH_PER_RADPS, lw=0.4, color='0.7',
-                label='measured (raw)')
-        ax.plot(t[::k], plot['target'][::k, ax_i] * DPH_PER_RADPS, lw=0.8,
-                label='denoised target d')
+        ax.fill_between(t[::k], 0, 1, where=train[::k], transform=ax.get_xaxis_transform(),
+                        color='tab:green', alpha=0.12, lw=0, label='training phases')
+        ax.plot(t[::k], np.where(train, src[:, ax_i], np.nan)[::k] * DPH_PER_RADPS, lw=0.4,
+                color='0.6', label=f'training source {what}')
+        ax.plot(t[::k], np.where(train, plot['target'][:, ax_i], np.nan)[::k]
+                * DPH_PER_RADPS, lw=0.8, label='denoised target d')
         ax.plot(t[::k], plot['drift'][::k, ax_i] * DPH_PER_RADPS, lw=1.0,
                 label='WNN estimate y')
         if plot.get('truth_drift') is not None:
             ax.plot(t[::k], plot['truth_drift'][::k, ax_i] * DPH_PER_RADPS, lw=0.8,
                     ls='--', label='true drift')
-        ax.set_ylabel(f'{AXES[ax_i]} rate (deg/h)')
+        ax.set_ylabel(f'{AXES[ax_i]} (deg/h)')
         ax.grid(alpha=0.3)
-    axs[0].legend(loc='upper right', fontsize=8)
+    axs[0].legend(loc='upper right', fontsize=7)
     axs[-1].set_xlabel('time (s)')
-    fig.suptitle('Drift identification (cf. seed paper Fig. 5)')
+    fig.suptitle('Drift identification (cf. seed paper Fig. 5): training source in the '
+                 'training phases')
     fig.tight_layout()
     return fig
 
@@ -276,8 +289,11 @@ def summary_table(rep: dict) -> str:
     rows.append(('training residual (deg/h) x/y/z', xyz(rep['training_residual_dph'])))
     ie = rep.get('identification_error')
     if ie:
-        rows.append(('ident. error RMS(y-d)/RMS(d) (%)', xyz(ie['ratio_rms_pct'], '{:.2f}')))
-        rows.append(('ident. error RMS(y-d)/std(d) (%)', xyz(ie['offset_free_pct'], '{:.1f}')))
+        # y = the drift estimate, d = the compensator's own denoised target (build_report)
+        rows.append(('y vs own target d: RMS(y-d)/RMS(d) (%)',
+                     xyz(ie['ratio_rms_pct'], '{:.2f}')))
+        rows.append(('y vs own target d: RMS(y-d)/std(d) (%)',
+                     xyz(ie['offset_free_pct'], '{:.1f}')))
     a = rep.get('allan')
     if a:
         rows.append(('ADEV min raw (deg/h)', xyz(a['raw_bias_instability_dph'])))
