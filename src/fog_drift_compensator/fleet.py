@@ -27,11 +27,13 @@ __all__ = ['FleetRow', 'executor', 'expand_bags', 'map_bags', 'wait_any', 'write
 BAG_SUFFIXES = ('.mcap', '.bag', '.db3', '.mat')
 
 
-def expand_bags(paths: Iterable[str], suffixes: tuple = BAG_SUFFIXES) -> list[str]:
+def expand_bags(paths: Iterable[str], suffixes: tuple = BAG_SUFFIXES,
+                must_exist: bool = True) -> list[str]:
     """Bags named or found in directories (sorted; a rosbag2 directory is one bag).
 
     A directory with ``metadata.yaml`` is a rosbag2 bag; any other directory contributes
-    its files ending in ``suffixes`` and its rosbag2 sub-directories (one level).
+    its files ending in ``suffixes`` and its rosbag2 sub-directories (one level). A missing
+    path is an error, or (``must_exist=False``) kept for the command to report in its row.
     """
     out: list[str] = []
     for p in map(Path, paths):
@@ -42,7 +44,7 @@ def expand_bags(paths: Iterable[str], suffixes: tuple = BAG_SUFFIXES) -> list[st
             if not found:
                 raise ConfigError(f'{str(p)!r}: no bag in this directory')
             out.extend(found)
-        elif p.exists():
+        elif p.exists() or not must_exist:
             out.append(str(p))
         else:
             raise ConfigError(f'{str(p)!r}: no such bag or directory')
@@ -281,7 +283,7 @@ def run_fleet(args, module: str, bag_attr: str,
         if getattr(args, opt, None):
             raise ConfigError(f'--{opt.replace("_", "-")} names one output: with several '
                               'bags every output goes under --out-dir')
-    bags = expand_bags(getattr(args, bag_attr))
+    bags = expand_bags(getattr(args, bag_attr), must_exist=False)
     out_dir = Path(args.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     base = {k: v for k, v in vars(args).items()

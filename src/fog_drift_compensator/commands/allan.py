@@ -68,8 +68,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         description=DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument('bag', metavar='IN_BAG', help='input bag (.mcap, rosbag2 dir, .bag)')
-    p.add_argument('--json', required=True, metavar='OUT.json', help='result JSON file')
+    p.add_argument('bag', metavar='IN_BAG', nargs='+',
+                   help='input bag (.mcap, rosbag2 dir, .bag); several bags or a directory '
+                        'with --out-dir (DIR/NAME.json, DIR/NAME.png, summary table)')
+    p.add_argument('--json', metavar='OUT.json', help='result JSON file (one bag: required)')
     p.add_argument('--plot', metavar='OUT.png', help='ADEV plot (deg/h vs s), PNG')
     p.add_argument('--kalibr-yaml', metavar='OUT.yaml',
                    help='Kalibr imu.yaml (gyro and accelerometer terms, SI)')
@@ -82,11 +84,44 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
                    help='axes that carry a gyro: auto (default: the axes whose rate is not '
                         'constant and not all NaN over the first 10 s) or a list such as z '
                         'or x,y; constant, NaN or dead axes are left out with a warning')
+    from fog_drift_compensator.fleet import add_fleet_arguments
+
+    add_fleet_arguments(p)
     p.set_defaults(func=run)
     return p
 
 
+def _fleet_outputs(out_dir, name: str) -> dict:
+    return {'json': str(out_dir / f'{name}.json'), 'plot': str(out_dir / f'{name}.png'),
+            'kalibr_yaml': None}
+
+
+def _fleet_summary(out_dir, name: str) -> dict:
+    import json
+
+    res = json.loads((out_dir / f'{name}.json').read_text())
+    row = {}
+    for axis in (a for a in AXES if a in res['axes']):
+        for k, v in res['axes'][axis]['fit']['terms'].items():
+            row[f'{axis}_{k}'] = v['value']
+    return row
+
+
 def run(args: argparse.Namespace) -> int:
+    from fog_drift_compensator import fleet
+
+    if isinstance(args.bag, list):
+        if fleet.is_fleet(args.bag, args.out_dir):
+            return fleet.run_fleet(args, 'allan', 'bag', _fleet_outputs, _fleet_summary,
+                                   refuse=('json', 'plot', 'kalibr_yaml'))
+        args.bag = args.bag[0]
+    if args.json is None:
+        sys.stderr.write('error: the following arguments are required: --json\n')
+        return 2
+    return _run_one(args)
+
+
+def _run_one(args: argparse.Namespace) -> int:
     from fog_drift_compensator.report.allan import write_outputs
 
     result = write_outputs(args.bag, args.topic, args.taus, json_path=args.json,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from fog_drift_compensator.errors import ConfigError
@@ -21,7 +22,9 @@ DESCRIPTION = (
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser('diagnose', help=HELP, description=DESCRIPTION)
-    p.add_argument('--real', required=True, metavar='REAL_BAG', help='the real recording')
+    p.add_argument('--real', required=True, nargs='+', metavar='REAL_BAG',
+                   help='the real recording; several bags or a directory with --out-dir '
+                        '(DIR/NAME.json, DIR/NAME/report.md, summary table)')
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument('--sim', metavar='SIM_BAG', help='a simulated recording of the scenario')
     src.add_argument('--sim-config', metavar='MODEL.yaml',
@@ -31,7 +34,7 @@ def add_parser(subparsers) -> None:
                         'whose rate is not constant and not all NaN over the first 10 s) or '
                         'a list such as z or x,y; constant, NaN or dead axes are left out '
                         'with a note')
-    p.add_argument('--json', required=True, metavar='OUT.json', help='result (JSON)')
+    p.add_argument('--json', metavar='OUT.json', help='result (JSON; one bag: required)')
     p.add_argument('--report', metavar='DIR', help='write DIR/report.md with PNG plots')
     p.add_argument('--model-out', metavar='MODEL.yaml',
                    help='write the sim config with the found terms added')
@@ -45,7 +48,25 @@ def add_parser(subparsers) -> None:
                    help='deterministic terms whose RMS is below this fraction of the block '
                         'residual\'s RMS (spectral lines: of the full-rate residual\'s RMS, '
                         'at half this value) are negligible (default 0.02)')
+    from fog_drift_compensator.fleet import add_fleet_arguments
+
+    add_fleet_arguments(p)
     p.set_defaults(func=run)
+
+
+def _fleet_outputs(out_dir, name: str) -> dict:
+    return {'json': str(out_dir / f'{name}.json'), 'report': str(out_dir / name),
+            'model_out': None}
+
+
+def _fleet_summary(out_dir, name: str) -> dict:
+    import json
+
+    res = json.loads((out_dir / f'{name}.json').read_text())
+    return {'verdict': res['verdict'], 'findings': len(res['findings']),
+            'not_identifiable': len(res['not_identifiable']),
+            'negligible': len(res['negligible']),
+            'effects': ' '.join(f'{f["axis"]}:{f["effect"]}' for f in res['findings'])}
 
 
 def _axes(text: str) -> str | tuple[str, ...]:
@@ -59,6 +80,20 @@ def _axes(text: str) -> str | tuple[str, ...]:
 
 
 def run(args) -> int:
+    from fog_drift_compensator import fleet
+
+    if isinstance(args.real, list):
+        if fleet.is_fleet(args.real, args.out_dir):
+            return fleet.run_fleet(args, 'diagnose', 'real', _fleet_outputs, _fleet_summary,
+                                   refuse=('json', 'report', 'model_out'))
+        args.real = args.real[0]
+    if args.json is None:
+        sys.stderr.write('error: the following arguments are required: --json\n')
+        return 2
+    return _run_one(args)
+
+
+def _run_one(args) -> int:
     from fog_drift_compensator.diagnose import bags
     from fog_drift_compensator.diagnose.engine import DiagnoseOptions, diagnose
     from fog_drift_compensator.diagnose.model import resimulate, write_model_out
