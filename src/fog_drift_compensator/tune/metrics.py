@@ -16,7 +16,8 @@ Without truth (real recordings):
 
 - ``rest_rate``: the corrected rate at rest phases found by a fixed detector on the raw
   gyro (1 s blocks whose std is below 3x the 10th percentile of all blocks and whose
-  |mean| is below 5e-3 rad/s), only phases starting after the first third of the bag, and
+  |mean| is below 0.02 rad/s, the MEMS preset: a steady turn slower than 1.1 deg/s passes
+  as rest), only phases starting after the first third of the bag, and
   only their first D + H samples (``window_lag`` + ``window_hop``): the model has no
   training target from that rest phase yet, so these samples are a *prediction* from
   earlier evidence. Score: RMS over phases and axes of the mean corrected rate, deg/h,
@@ -50,7 +51,7 @@ METRICS = TRUTH_METRICS + NO_TRUTH_METRICS
 #: Rest detector of ``rest_rate``: block length (s), std factor, |mean| bound (rad/s).
 REST_BLOCK_S = 1.0
 REST_STD_FACTOR = 3.0
-REST_MEAN_MAX_RADPS = 5e-3
+REST_MEAN_MAX_RADPS = 0.02  # GRADE_PRESETS['mems']['gyro_max_radps']: MEMS biases pass
 
 
 def check_metrics(names: list[str]) -> list[str]:
