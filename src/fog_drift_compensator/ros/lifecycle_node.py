@@ -1,0 +1,163 @@
+"""Managed (lifecycle) twin of the ``fog_drift_compensator`` node (issue 13, item 3).
+
+``python -m fog_drift_compensator.ros.lifecycle_node [--ros-args ...]`` starts the node in
+the *unconfigured* state, so that an INS bring-up sequence can order it through the standard
+``~/change_state`` / ``~/get_state`` services (``rclpy.lifecycle``):
+
+- *configure*: the parameters are declared and read (overrides from ``--ros-args``), the
+  Compensator is built and warmed up and the state file loaded — everything the plain
+  node's constructor does except its topics;
+- *activate*: the publishers, the subscriptions and the ``~/reset`` / ``~/save_state``
+  services are created (the plain node's ``_make_io``); diagnostics are published;
+- *deactivate*: the state is saved, the topics and services are destroyed (the model
+  stays in memory: activate again continues from it);
+- *cleanup*: the model and the timers are dropped (configure again builds them from the
+  current parameter values);
+- *shutdown* (from any state): the state is saved when the node was configured.
+
+The algorithm and every message are the plain node's (``ros/node.py``, the default entry
+point ``fog-drift-node``): this class only orders its construction.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import rclpy
+import rclpy.exceptions
+from rclpy.executors import ExternalShutdownException
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.utilities import remove_ros_args
+
+from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.ros.node import NODE_NAME, FogDriftCompensatorNode
+
+__all__ = ['FogDriftCompensatorLifecycleNode', 'main']
+
+
+class _Managed(LifecycleNode):
+    """Builds the ROS node once; the plain node's constructor, re-run on *configure*,
+    passes through here without building it again."""
+
+    def __init__(self, name: str, **kwargs) -> None:
+        if getattr(self, '_lc_built', False):
+            return
+        self._lc_built = True
+        super().__init__(name, **kwargs)
+
+
+class FogDriftCompensatorLifecycleNode(FogDriftCompensatorNode, _Managed):
+    """The compensator node with the ROS 2 managed-node state machine."""
+
+    def __init__(self, **kwargs) -> None:
+        self._lc_configured = False
+        self._lc_active = False
+        self._lc_io: list = []
+        self._ready = False
+        _Managed.__init__(self, NODE_NAME, **kwargs)
+
+    # the plain constructor calls these; on configure they must not open topics
+    def _make_io(self) -> None:
+        if not self._lc_active:
+            return
+        before = {id(e) for e in self._entities()}
+        FogDriftCompensatorNode._make_io(self)
+        self._lc_io = [e for e in self._entities() if id(e) not in before]
+
+    def _entities(self) -> list:
+        return [*self.publishers, *self.subscriptions, *self.services]
+
+    def _publish_diagnostics(self) -> None:
+        if self._lc_active:
+            FogDriftCompensatorNode._publish_diagnostics(self)
+
+    def _drop_io(self) -> None:
+        for e in self._lc_io:
+            if e in self.subscriptions:
+                self.destroy_subscription(e)
+            elif e in self.publishers:
+                self.destroy_publisher(e)
+            elif e in self.services:
+                self.destroy_service(e)
+        self._lc_io = []
+
+    # ------------------------------------------------------------------ transitions
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        try:
+            FogDriftCompensatorNode.__init__(self)
+        except (ConfigError, rclpy.exceptions.InvalidParameterTypeException,
+                rclpy.exceptions.InvalidParameterValueException) as err:
+            self.get_logger().error(f'configure failed: {err}')
+            self._undeclare()
+            return TransitionCallbackReturn.FAILURE
+        self._lc_configured = True
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._lc_active = True
+        self._make_io()
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        self._lc_active = False
+        self._drop_io()
+        self.close()  # save the state (when state_file is set)
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        for name in ('_diag_timer', '_save_timer'):
+            timer = getattr(self, name, None)
+            if timer is not None:
+                self.destroy_timer(timer)
+                setattr(self, name, None)
+        self._undeclare()
+        self._lc_configured = False
+        self._ready = False
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        if self._lc_active:
+            self._lc_active = False
+            self._drop_io()
+        if self._lc_configured:
+            self.close()
+            self._lc_configured = False  # saved once
+        return TransitionCallbackReturn.SUCCESS
+
+    def declare_parameter(self, name, *args, **kwargs):
+        """Declared once: a second *configure* (after *cleanup*) reads the current values."""
+        if self.has_parameter(name):
+            return self._parameters[name]  # also a statically typed one without a value
+        return super().declare_parameter(name, *args, **kwargs)
+
+    def _undeclare(self) -> None:
+        """Drop the on-set callback (the plain constructor adds it on every configure); the
+        parameters stay declared with their values (read-only ones cannot be undeclared)."""
+        try:
+            self.remove_on_set_parameters_callback(self._on_set_parameters)
+        except ValueError:
+            pass
+
+
+def main(args: list[str] | None = None) -> int:
+    """``python -m fog_drift_compensator.ros.lifecycle_node``: spin the managed node."""
+    argv = list(sys.argv if args is None else ['fog-drift-lifecycle-node', *args])
+    remove_ros_args(argv)
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = FogDriftCompensatorLifecycleNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            if node._lc_configured:
+                node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,152 @@
+"""The managed (lifecycle) node: ``python -m fog_drift_compensator.ros.lifecycle_node``,
+ordered through the standard ``change_state`` / ``get_state`` services (issue 13, item 3).
+
+The node runs as a real process on its own domain (``ros_env``); the driver of
+tests/test_ros_node.py publishes a simulated FOG and reads the outputs.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import pytest
+
+from test_ros_node import SRE, Driver, simulate_fog, stop_node
+
+NODE = '/fog_drift_compensator'
+
+
+@pytest.fixture
+def driver(ros_env):
+    d = Driver()
+    yield d
+    d.close()
+
+
+def _start(env, *params, log=None):
+    args = [sys.executable, '-m', 'fog_drift_compensator.ros.lifecycle_node', '--ros-args']
+    for p in params:
+        args += ['-p', p]
+    return subprocess.Popen(args, env=env, stdout=log or subprocess.DEVNULL,
+                            stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def _state(driver) -> str:
+    from lifecycle_msgs.srv import GetState
+
+    return driver.call(GetState, f'{NODE}/get_state', GetState.Request(),
+                       timeout_s=30.0).current_state.label
+
+
+def _change(driver, transition_id) -> bool:
+    from lifecycle_msgs.srv import ChangeState
+
+    req = ChangeState.Request()
+    req.transition.id = transition_id
+    return driver.call(ChangeState, f'{NODE}/change_state', req, timeout_s=60.0).success
+
+
+@pytest.mark.ros
+@SRE
+def test_lifecycle_configure_activate_deactivate_shutdown(ros_env, driver, tmp_path, rng):
+    from lifecycle_msgs.msg import Transition
+
+    state = tmp_path / 'state.bin'
+    log = open(tmp_path / 'node.log', 'w')  # noqa: SIM115 - closed in finally
+    proc = _start(ros_env, f'state_file:={state}', 'save_period_s:=0.0', log=log)
+    try:
+        assert _state(driver) == 'unconfigured'
+        assert driver.pub.get_subscription_count() == 0
+        # configure: parameters read, no topics yet
+        assert _change(driver, Transition.TRANSITION_CONFIGURE)
+        assert _state(driver) == 'inactive'
+        assert driver.get_params('state_file') == [str(state)]
+        time.sleep(1.5)
+        assert driver.pub.get_subscription_count() == 0 and not driver.diag
+        # activate: subscriptions, publishers and diagnostics live
+        assert _change(driver, Transition.TRANSITION_ACTIVATE)
+        assert _state(driver) == 'active'
+        driver.wait_connected()
+        sim = simulate_fog(rng, duration_s=2.0)
+        driver.stream(sim)
+        assert len(driver.out) == len(sim.t)
+        assert not state.exists()
+        # deactivate: state saved, topics gone
+        assert _change(driver, Transition.TRANSITION_DEACTIVATE)
+        assert _state(driver) == 'inactive'
+        assert state.stat().st_size > 0
+        deadline = time.monotonic() + 10.0
+        while driver.pub.get_subscription_count() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert driver.pub.get_subscription_count() == 0
+        # activate again: continues with the same model
+        assert _change(driver, Transition.TRANSITION_ACTIVATE)
+        driver.wait_connected()
+        n0 = len(driver.out)
+        later = simulate_fog(rng, duration_s=0.5, t0_s=sim.t[-1] + 1.0)
+        driver.stream(later)
+        assert len(driver.out) == n0 + len(later.t)
+        # cleanup is refused while active (the standard machine), shutdown is not
+        state.unlink()
+        assert _change(driver, Transition.TRANSITION_ACTIVE_SHUTDOWN)
+        assert _state(driver) == 'finalized'
+        assert state.stat().st_size > 0  # saved on shutdown
+        assert stop_node(proc) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        log.close()
+        sys.stderr.write((tmp_path / 'node.log').read_text()[-3000:])
+
+
+@pytest.mark.ros
+@SRE
+def test_lifecycle_bad_parameter_fails_configure(ros_env, driver, tmp_path):
+    from lifecycle_msgs.msg import Transition
+
+    proc = _start(ros_env, 'forgetting_factor:=1.5')  # out of its declared range
+    try:
+        assert _state(driver) == 'unconfigured'
+        assert not _change(driver, Transition.TRANSITION_CONFIGURE)
+        assert _state(driver) == 'unconfigured'
+        assert stop_node(proc) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.mark.ros
+@SRE
+def test_lifecycle_cleanup_and_configure_again(ros_env, driver, rng):
+    from lifecycle_msgs.msg import Transition
+
+    proc = _start(ros_env, 'training_mode:=always')
+    try:
+        assert _change(driver, Transition.TRANSITION_CONFIGURE)
+        assert _change(driver, Transition.TRANSITION_CLEANUP)
+        assert _state(driver) == 'unconfigured'
+        # the parameters stay declared with their values; configure builds anew from them
+        assert driver.get_params('training_mode') == ['always']
+        ok = driver.set_params(training_mode='never')
+        assert ok[0].successful, ok[0].reason
+        assert _change(driver, Transition.TRANSITION_CONFIGURE)
+        assert _change(driver, Transition.TRANSITION_ACTIVATE)
+        driver.wait_connected()
+        sim = simulate_fog(rng, duration_s=0.5)
+        driver.stream(sim)
+        assert len(driver.out) == len(sim.t)
+        d = driver.latest_diag(lambda d: int(d['samples_published']) == len(sim.t))
+        assert int(d['samples_trained']) == 0  # training_mode never, as set
+        assert _change(driver, Transition.TRANSITION_DEACTIVATE)
+        assert _change(driver, Transition.TRANSITION_CLEANUP)
+        assert _change(driver, Transition.TRANSITION_UNCONFIGURED_SHUTDOWN)
+        assert _state(driver) == 'finalized'
+        assert stop_node(proc) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
