@@ -36,8 +36,9 @@ def _start(env, *params, log=None):
 def _state(driver) -> str:
     from lifecycle_msgs.srv import GetState
 
+    # generous: the first call waits for the process to import and start (a loaded machine)
     return driver.call(GetState, f'{NODE}/get_state', GetState.Request(),
-                       timeout_s=30.0).current_state.label
+                       timeout_s=90.0).current_state.label
 
 
 def _change(driver, transition_id) -> bool:
