@@ -225,6 +225,7 @@ def test_study_through_a_dask_local_cluster(tmp_path, bags):
     assert all(set(t.user_attrs['per_bag']) == set(bags[:2]) for t in done)
 
 
+@pytest.mark.ros
 @pytest.mark.filterwarnings('ignore:module .sre_(parse|constants). is deprecated')
 def test_node_starts_with_best_yaml(tmp_path, bags, ros_env, monkeypatch):
     rclpy = pytest.importorskip('rclpy')

@@ -213,7 +213,9 @@ def run_tune(opts: TuneOptions) -> int:
         _log(f'study {opts.study!r}: {done0} trial(s) already done')
     ex = fleet.executor(opts.jobs, opts.scheduler)
     width = max(1, opts.jobs) if not opts.scheduler else max(2, opts.jobs)
-    per_trial = max(1, math.ceil(width / len(bags)))
+    # trials in flight: enough to keep every worker busy (one more while the last bags of
+    # a trial leave workers idle), few enough that TPE sees most results before sampling
+    per_trial = math.ceil(width / len(bags)) + (1 if width > 1 else 0)
     running: dict[int, dict] = {}  # trial number -> {trial, values, futures}
     asked = done0
     stop = False
