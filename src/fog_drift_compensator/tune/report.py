@@ -76,7 +76,7 @@ def _importance_png(study, metrics, path) -> dict:
     fig, ax = plt.subplots(figsize=(7, 0.4 * max(3, len(imp)) + 1))
     names = list(imp)[::-1]
     ax.barh(names, [imp[n] for n in names])
-    ax.set_xlabel(f'importance for {metrics[0]} (fANOVA)')
+    ax.set_xlabel(f'importance for {metrics[0]} (optuna.importance, default evaluator)')
     fig.tight_layout()
     save_fig(fig, path)
     return dict(imp)
