@@ -117,3 +117,17 @@ def test_diagnose_fleet(fleet_dir, tmp_path):
     for n in ('sim1', 'sim2'):
         assert rows[f'{n}.mcap']['verdict'] in ('consistent', 'mismatch')
         assert (out / f'{n}.json').exists() and (out / n / 'report.md').exists()
+
+
+def test_replay_fleet_through_a_dask_local_cluster(fleet_dir, tmp_path):
+    distributed = pytest.importorskip('distributed')
+    out = tmp_path / 'dask'
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host='127.0.0.1', dashboard_address=None) as cluster:
+        rc = main(['replay', str(fleet_dir / 'bags'), '--out-dir', str(out),
+                   '--scheduler', cluster.scheduler_address])
+    assert rc == 1  # broken.mcap
+    rows = _summary(out)
+    assert rows['broken.mcap']['status'].startswith('error:')
+    assert rows['sim1.mcap']['status'] == rows['sim2.mcap']['status'] == 'ok'
+    assert (out / 'sim2.mcap').stat().st_size > 0

@@ -279,3 +279,17 @@ def test_ctrl_c_writes_the_best_so_far(tmp_path, jobs):
     assert 'interrupted' in err and 'best: trial' in err
     body = yaml.safe_load(out.read_text())['fog_drift_compensator']['ros__parameters']
     assert set(body) == set(SPACE)
+
+
+def test_sqlalchemy_storage_url(tmp_path, bags, capsys):
+    url = f'sqlite:///{tmp_path / "study.db"}'
+    args = ['tune', bags[0], '--space', _space(tmp_path), '--out', str(tmp_path / 'b.yaml'),
+            '--storage', url, '--study', 'shared']
+    assert main(args + ['--trials', '2']) == 0
+    assert main(args + ['--trials', '3']) == 0  # the same study, one more trial
+    assert '2 trial(s) already done' in capsys.readouterr().err
+    assert not (tmp_path / 'b.yaml.journal').exists()
+    import optuna
+
+    st = optuna.load_study(study_name='shared', storage=url)
+    assert sum(t.state.name == 'COMPLETE' for t in st.trials) == 3
