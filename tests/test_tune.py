@@ -293,3 +293,24 @@ def test_sqlalchemy_storage_url(tmp_path, bags, capsys):
 
     st = optuna.load_study(study_name='shared', storage=url)
     assert sum(t.state.name == 'COMPLETE' for t in st.trials) == 3
+
+
+def test_truth_metric_on_a_bag_without_truth_stops_at_once(tmp_path, capsys):
+    import numpy as np
+
+    from fog_drift_compensator.commands.demo import simulate_recording
+    from fog_drift_compensator.io.types import ImuArrays
+    from fog_drift_compensator.io.writer import McapWriter
+
+    rec = simulate_recording('static', 30.0, 100.0, 7)
+    bag = tmp_path / 'no_truth.mcap'
+    st = np.round((rec['t_s'] + 1.7e9) * 1e9).astype(np.int64)
+    q = np.tile([0.0, 0.0, 0.0, 1.0], (st.size, 1))
+    with McapWriter(bag) as w:
+        w.write_imu('/imu/data_raw', ImuArrays(st, q, rec['gyro_radps'], rec['accel_mps2']))
+    rc = main(['tune', str(bag), '--space', _space(tmp_path), '--out',
+               str(tmp_path / 'b.yaml'), '--trials', '20'])
+    err = capsys.readouterr().err
+    assert rc == 1
+    assert 'needs /truth/drift or /truth/angular_velocity' in err
+    assert 'trial 2 of 20' not in err

@@ -281,6 +281,14 @@ def run_tune(opts: TuneOptions) -> int:
             bag = rec['futures'].pop(f)
             try:
                 rec['per_bag'].append({'bag': bag, **f.result()})
+            except ConfigError as err:
+                # the same for every trial (a truth metric on a bag without truth, a bad
+                # topic...): stop now rather than fail every trial
+                for r in running.values():
+                    r['trial'].set_user_attr('why', str(err))
+                    study.tell(r['trial'], state=TrialState.FAIL)
+                running.clear()
+                raise ConfigError(f'{bag}: {err}') from err
             except Exception as err:  # noqa: BLE001 - a failed bag fails its trial
                 rec['per_bag'].append({'bag': bag, 'error': f'{bag}: {err}'})
             if not rec['futures']:
