@@ -123,7 +123,7 @@ def test_replay_fleet_through_a_dask_local_cluster(fleet_dir, tmp_path):
     distributed = pytest.importorskip('distributed')
     out = tmp_path / 'dask'
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host='127.0.0.1', dashboard_address=None) as cluster:
+                                  host='127.0.0.1', dashboard_address='127.0.0.1:0') as cluster:
         rc = main(['replay', str(fleet_dir / 'bags'), '--out-dir', str(out),
                    '--scheduler', cluster.scheduler_address])
     assert rc == 1  # broken.mcap

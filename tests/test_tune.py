@@ -7,7 +7,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 import warnings
 from pathlib import Path
 
@@ -161,6 +160,17 @@ def _completed(journal: Path, study: str) -> int:
     return sum(t.state == TrialState.COMPLETE for t in st.get_trials(deepcopy=False))
 
 
+def _wait_for_trials(proc, k: int) -> str:
+    """Read the run's stderr until it reports trial k (the journal is not polled: a
+    second process taking the journal's lock would race with the run)."""
+    seen = ''
+    while f'trial {k} of' not in seen:
+        line = proc.stderr.readline()
+        assert line, f'run ended before trial {k}: {seen}'
+        seen += line
+    return seen
+
+
 def test_killed_run_resumes_from_its_journal(tmp_path):
     import optuna
     from optuna.storages import JournalStorage
@@ -176,16 +186,14 @@ def test_killed_run_resumes_from_its_journal(tmp_path):
     n = 16
     cmd = [sys.executable, '-m', 'fog_drift_compensator.cli', 'tune', str(bag), '--space',
            _space(tmp_path), '--out', str(out), '--trials', str(n), '--study', 'resume-me']
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
     try:
-        deadline = time.monotonic() + 120
-        while _completed(journal, 'resume-me') < 2 and proc.poll() is None:
-            assert time.monotonic() < deadline, 'no trial completed'
-            time.sleep(0.1)
+        _wait_for_trials(proc, 2)
     finally:
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
+        proc.stderr.close()
     first = _completed(journal, 'resume-me')
     assert 2 <= first < n
     assert not out.exists()  # killed before the end: nothing written yet
@@ -208,7 +216,7 @@ def test_study_through_a_dask_local_cluster(tmp_path, bags):
     from fog_drift_compensator.tune.study import TuneOptions, run_tune
 
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  host='127.0.0.1', dashboard_address=None) as cluster:
+                                  host='127.0.0.1', dashboard_address='127.0.0.1:0') as cluster:
         rc = run_tune(TuneOptions(
             bags=bags[:2], space=_space(tmp_path), out=str(tmp_path / 'best.yaml'),
             trials=3, scheduler=cluster.scheduler_address, jobs=2))
@@ -265,12 +273,10 @@ def test_ctrl_c_writes_the_best_so_far(tmp_path, jobs):
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
     try:
-        deadline = time.monotonic() + 120
-        while _completed(tmp_path / 'best.yaml.journal', 'fogdc-tune') < 2:
-            assert proc.poll() is None and time.monotonic() < deadline
-            time.sleep(0.1)
+        head = _wait_for_trials(proc, 2)
         os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole group
         _, err = proc.communicate(timeout=120)
+        err = head + err
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)

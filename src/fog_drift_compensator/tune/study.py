@@ -25,7 +25,7 @@ from fog_drift_compensator.errors import ConfigError, FogDriftError
 DEFAULT_STUDY = 'fogdc-tune'
 #: Age (s) after which the journal's lock file counts as left by a killed process; the
 #: journal appends are tiny, so a live writer never holds it this long.
-LOCK_GRACE_S = 3
+LOCK_GRACE_S = 5
 #: Note of a trial left RUNNING by a killed run (re-queued; not counted in --trials).
 KILLED = 'run killed; parameters queued again'
 
@@ -314,6 +314,7 @@ def run_tune(opts: TuneOptions) -> int:
                 _log(f'interrupted: waiting for {len(running)} running trial(s) '
                      '(Ctrl-C again to abandon them)')
     except KeyboardInterrupt:
+        _log(f'interrupted: {len(running)} running trial(s) abandoned')
         for rec in running.values():
             rec['trial'].set_user_attr('why', 'interrupted')
             study.tell(rec['trial'], state=TrialState.FAIL)
