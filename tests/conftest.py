@@ -2,6 +2,7 @@
 
 import itertools
 import os
+import signal
 
 import numpy as np
 import pytest
@@ -9,6 +10,13 @@ import pytest
 # DDS discovery must never leave loopback, whatever process the tests spawn.
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('MPLBACKEND', 'Agg')
+
+# Several tests stop a child process with SIGINT, as a terminal's Ctrl-C. A suite started in
+# the background of a non-interactive shell (`make test &`, nohup, some CI runners) inherits
+# SIGINT as ignored, and every child would inherit that too and never see the Ctrl-C. A
+# Python-level handler here is reset to the default in each exec'ed child.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 _domain_counter = itertools.count(1)
 
