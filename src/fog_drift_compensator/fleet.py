@@ -240,6 +240,32 @@ def is_fleet(paths: list[str], out_dir: str | None) -> bool:
     return p.is_dir() and not (p / 'metadata.yaml').exists()
 
 
+def dispatch(args, module: str, bag_attr: str,
+             outputs: Callable[[Path, str], dict],
+             summarise: Callable[[Path, str], dict], *,
+             run_one: Callable[[Any], int],
+             refuse: tuple[str, ...] = (), required: tuple[str, ...] = ()) -> int:
+    """Entry of a command that takes one bag or many (``getattr(args, bag_attr)``).
+
+    Many bags (:func:`is_fleet`): :func:`run_fleet`. One bag: ``args`` gets the single path,
+    the options in ``required`` (single-bag outputs, e.g. ``json``) are checked, then
+    ``run_one(args)``.
+    """
+    import sys
+
+    paths = getattr(args, bag_attr)
+    if isinstance(paths, list):
+        if is_fleet(paths, args.out_dir):
+            return run_fleet(args, module, bag_attr, outputs, summarise, refuse=refuse)
+        setattr(args, bag_attr, paths[0])
+    for opt in required:
+        if getattr(args, opt, None) is None:
+            sys.stderr.write(f'error: the following arguments are required: '
+                             f'--{opt.replace("_", "-")}\n')
+            return 2
+    return run_one(args)
+
+
 def run_command(bag: str, module: str, base: dict, overrides: dict) -> dict:
     """Run ``commands.<module>.run`` on one bag (in a worker); its stdout/stderr captured.
 

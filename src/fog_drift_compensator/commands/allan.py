@@ -110,15 +110,9 @@ def _fleet_summary(out_dir, name: str) -> dict:
 def run(args: argparse.Namespace) -> int:
     from fog_drift_compensator import fleet
 
-    if isinstance(args.bag, list):
-        if fleet.is_fleet(args.bag, args.out_dir):
-            return fleet.run_fleet(args, 'allan', 'bag', _fleet_outputs, _fleet_summary,
-                                   refuse=('json', 'plot', 'kalibr_yaml'))
-        args.bag = args.bag[0]
-    if args.json is None:
-        sys.stderr.write('error: the following arguments are required: --json\n')
-        return 2
-    return _run_one(args)
+    return fleet.dispatch(args, 'allan', 'bag', _fleet_outputs, _fleet_summary,
+                          refuse=('json', 'plot', 'kalibr_yaml'), required=('json',),
+                          run_one=_run_one)
 
 
 def _run_one(args: argparse.Namespace) -> int:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from fog_drift_compensator.errors import ConfigError
@@ -82,15 +81,9 @@ def _axes(text: str) -> str | tuple[str, ...]:
 def run(args) -> int:
     from fog_drift_compensator import fleet
 
-    if isinstance(args.real, list):
-        if fleet.is_fleet(args.real, args.out_dir):
-            return fleet.run_fleet(args, 'diagnose', 'real', _fleet_outputs, _fleet_summary,
-                                   refuse=('json', 'report', 'model_out'))
-        args.real = args.real[0]
-    if args.json is None:
-        sys.stderr.write('error: the following arguments are required: --json\n')
-        return 2
-    return _run_one(args)
+    return fleet.dispatch(args, 'diagnose', 'real', _fleet_outputs, _fleet_summary,
+                          refuse=('json', 'report', 'model_out'), required=('json',),
+                          run_one=_run_one)
 
 
 def _run_one(args) -> int:

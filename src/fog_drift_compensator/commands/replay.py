@@ -86,12 +86,8 @@ def _fleet_summary(out_dir, name: str) -> dict:
 def run(args: argparse.Namespace) -> int:
     from fog_drift_compensator import fleet
 
-    if isinstance(args.bag, list):
-        if fleet.is_fleet(args.bag, args.out_dir):
-            return fleet.run_fleet(args, 'replay', 'bag', _fleet_outputs, _fleet_summary,
-                                   refuse=('output', 'report'))
-        args.bag = args.bag[0]
-    return _run_one(args)
+    return fleet.dispatch(args, 'replay', 'bag', _fleet_outputs, _fleet_summary,
+                          refuse=('output', 'report'), run_one=_run_one)
 
 
 def _run_one(args: argparse.Namespace) -> int:
