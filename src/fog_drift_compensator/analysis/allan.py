@@ -426,10 +426,34 @@ def allan_deviation(rate, rate_hz: float, taus='octave', confidence: float = ONE
     if not np.all(np.isfinite(y)):
         raise ConfigError('Allan deviation input contains non-finite values')
     x = np.empty(y.shape[0] + 1)
+    x[1:] = y
+    return oadev_phase(rate_to_phase_inplace(x, rate_hz), rate_hz, taus, confidence)
+
+
+def rate_to_phase_inplace(buf: np.ndarray, rate_hz: float) -> np.ndarray:
+    """Turn ``buf[1:]`` (N rate samples) into the N + 1 phase points of
+    :func:`allan_deviation`, in place: x = [0, cumsum(y − ȳ)]/f_s, no temporary array.
+
+    The result is bit-identical to ``np.cumsum(y - y.mean()) / rate_hz`` (the same mean,
+    pairwise, and the same sequential sum and division); long records (28.8 M samples for
+    8 h at 1 kHz) need one buffer of 8 B per sample instead of three.
+    """
+    if not rate_hz > 0:
+        raise ConfigError(f'rate_hz must be > 0, got {rate_hz}')
+    if buf.ndim != 1 or buf.dtype != np.float64 or not buf.flags.c_contiguous:
+        raise ValueError('buf must be a contiguous 1-D float64 array')
+    mu = float(buf[1:].mean())
+    _phase_inplace_nb(buf, mu, float(rate_hz))
+    return buf
+
+
+@njit(cache=True, nogil=True)
+def _phase_inplace_nb(x, mu, rate_hz):  # pragma: no cover - compiled
+    c = 0.0
     x[0] = 0.0
-    np.cumsum(y - y.mean(), out=x[1:])
-    x /= float(rate_hz)
-    return oadev_phase(x, rate_hz, taus, confidence)
+    for i in range(1, x.shape[0]):
+        c += x[i] - mu
+        x[i] = c / rate_hz
 
 
 def allan_deviation_columns(x, rate_hz: float, taus='octave', confidence: float = ONE_SIGMA

@@ -31,31 +31,52 @@ MOTION_DPH = 3600.0
 
 
 def read_rates(path: str, topic: str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-    """(stamp_ns, rate rad/s (N, 3), acceleration m/s² (N, 3) or None) of ``topic``."""
-    from fog_drift_compensator.io.reader import read_bag
+    """(stamp_ns, rate rad/s (N, 3), acceleration m/s² (N, 3) or None) of ``topic``.
 
-    contents = read_bag(path, [topic])
-    if topic in contents.imu:
-        arr = contents.imu[topic]
-        return arr.stamp_ns, arr.angular_velocity, arr.linear_acceleration
-    if topic in contents.vector3:
-        arr3 = contents.vector3[topic]
-        return arr3.stamp_ns, arr3.xyz, None
-    kind = contents.topics.get(topic, 'missing')
-    raise BagReadError(f'{path}: topic {topic} ({kind}) carries no angular rate '
-                       '(need sensor_msgs/Imu or geometry_msgs/Vector3Stamped)')
+    The (N, 3) arrays are views of the per-axis rows ``io.columns.read_rate_columns``
+    reads (only these fields are decoded)."""
+    from fog_drift_compensator.io.columns import read_rate_columns
+
+    cols = read_rate_columns(path, topic, accel=True)
+    return cols.stamp_ns, cols.rate.T, None if cols.accel is None else cols.accel.T
+
+
+class _StampSeconds:
+    """``stamp_ns[i] * 1e-9`` on demand: the times ``check_axes`` puts in its notes, without
+    a float copy of every stamp."""
+
+    def __init__(self, stamp_ns: np.ndarray) -> None:
+        self._st = stamp_ns
+
+    def __len__(self) -> int:
+        return int(self._st.shape[0])
+
+    def __getitem__(self, i: int) -> float:
+        return float(self._st[i]) * 1e-9
 
 
 def _sampling(stamp_ns: np.ndarray, path: str) -> float:
-    if stamp_ns.shape[0] < 3:
+    """Sample rate from the stamps; refuses non-increasing stamps, warns about gaps
+    (integer nanosecond differences, the median found in place: 8 B per sample)."""
+    st = np.asarray(stamp_ns)
+    if st.shape[0] < 3:
         raise BagReadError(f'{path}: need at least 3 messages for an Allan deviation, got '
-                           f'{stamp_ns.shape[0]}')
-    dt = np.diff(stamp_ns.astype(np.float64)) * 1e-9
+                           f'{st.shape[0]}')
+    st = st.astype(np.int64, copy=False)
+    dt = np.diff(st)
     if np.any(dt <= 0):
         raise BagReadError(f'{path}: header stamps are not strictly increasing')
-    rate = (stamp_ns.shape[0] - 1) / ((stamp_ns[-1] - stamp_ns[0]) * 1e-9)
-    med = float(np.median(dt))
-    gaps = int(np.sum(dt > 1.5 * med))
+    rate = (st.shape[0] - 1) / ((st[-1] - st[0]) * 1e-9)
+    k = dt.shape[0]
+    mid = k // 2
+    if k % 2:
+        dt.partition(mid)
+        med = float(dt[mid])
+    else:
+        dt.partition([mid - 1, mid])
+        med = (float(dt[mid - 1]) + float(dt[mid])) / 2.0
+    gaps = int(np.count_nonzero(dt > 1.5 * med))
+    del dt
     if gaps:
         sys.stderr.write(f'warning: {gaps} gap(s) longer than 1.5 sample periods; the Allan '
                          'deviation assumes uniform sampling\n')
@@ -85,13 +106,16 @@ def analyse(stamp_ns: np.ndarray, rate_radps: np.ndarray, taus='octave', path: s
     out are in ``result['skipped_axes']`` ({axis: reason}, present only when an axis is left
     out) and each gives a ``warning:`` line on stderr. No axis with a gyro: BagReadError.
     """
-    from fog_drift_compensator.analysis.allan import allan_deviation, fit_ieee952
+    from fog_drift_compensator.analysis.allan import (
+        fit_ieee952,
+        oadev_phase,
+        rate_to_phase_inplace,
+    )
     from fog_drift_compensator.gyro_axes import check_axes
 
     rate_hz = _sampling(np.asarray(stamp_ns), path)
     rate_radps = np.asarray(rate_radps, dtype=np.float64)
-    check = check_axes(rate_radps, gyro_axes, rate_hz,
-                       np.asarray(stamp_ns, dtype=np.float64) * 1e-9)
+    check = check_axes(rate_radps, gyro_axes, rate_hz, _StampSeconds(np.asarray(stamp_ns)))
     for note in check.notes:
         sys.stderr.write(f'warning: {note}\n')
     if not check.axes:
@@ -102,17 +126,24 @@ def analyse(stamp_ns: np.ndarray, rate_radps: np.ndarray, taus='octave', path: s
     if skipped:
         out['skipped_axes'] = skipped
     results = []
+    # one phase buffer for every axis: rate in deg/h written into buf[1:], then turned into
+    # the phase in place (the same numbers as allan_deviation(rate * DPH_PER_RADPS))
+    buf = np.empty(rate_radps.shape[0] + 1)
     for i, axis in enumerate(AXES):
         if axis not in check.axes:
             continue
-        y = rate_radps[:, i] * DPH_PER_RADPS
+        y = buf[1:]
+        np.multiply(rate_radps[:, i], DPH_PER_RADPS, out=y)
+        if not np.all(np.isfinite(y)):
+            raise ConfigError('Allan deviation input contains non-finite values')
         _warn_motion(y, rate_hz, axis)
-        res = allan_deviation(y, rate_hz, taus)
+        res = oadev_phase(rate_to_phase_inplace(buf, rate_hz), rate_hz, taus)
         fit = fit_ieee952(res)
         results.append((res, fit, axis))
         out['axes'][axis] = {'tau_s': res.tau_s, 'adev_dph': res.adev,
                              'ci_low_dph': res.ci_low, 'ci_high_dph': res.ci_high,
                              'fit': fit.to_dict()}
+    del buf
     return to_json_safe(out), results
 
 
@@ -159,8 +190,13 @@ def write_outputs(bag: str, topic: str, taus='octave', json_path: str | None = N
                   gyro_axes='auto') -> dict:
     """Read ``topic`` of ``bag``, analyse its gyro axes (``gyro_axes``, see
     :func:`analyse`) and write the requested files; return the JSON-ready result."""
-    stamp_ns, rates, accel = read_rates(bag, topic)
-    result, per_axis = analyse(stamp_ns, rates, taus, bag, gyro_axes)
+    from fog_drift_compensator.io.columns import read_rate_columns
+
+    # only the columns the outputs need: the acceleration for the Kalibr file alone
+    cols = read_rate_columns(bag, topic, accel=bool(kalibr_yaml))
+    accel = None if cols.accel is None else cols.accel.T
+    result, per_axis = analyse(cols.stamp_ns, cols.rate.T, taus, bag, gyro_axes)
+    del cols
     if json_path:
         write_json(json_path, result, indent=1, what='JSON')
     if plot_path:
