@@ -173,6 +173,13 @@ def _noise_id_nb(x, m, dmax):  # pragma: no cover - compiled
     z = np.empty(n)
     for i in range(n):
         z[i] = x[i * m]
+    return _noise_id_core(z, dmax)
+
+
+@njit(cache=True, nogil=True)
+def _noise_id_core(z, dmax):  # pragma: no cover - compiled
+    """Riley & Greenhall's identification on ``z`` (overwritten: detrended, differenced)."""
+    n = z.shape[0]
     half = max(1.0, (n - 1) / 2.0)
     gram = np.zeros((3, 3))
     rhs = np.zeros(3)
@@ -369,12 +376,16 @@ def second_difference_sums(x: np.ndarray, ms: np.ndarray) -> np.ndarray:
                                       np.ascontiguousarray(ms, dtype=np.int64))
 
 
-def oadev_phase(x, rate_hz: float = 1.0, taus='octave', confidence: float = ONE_SIGMA
-                ) -> AllanResult:
+def oadev_phase(x, rate_hz: float = 1.0, taus='octave', confidence: float = ONE_SIGMA,
+                *, overwrite_x: bool = False) -> AllanResult:
     """Overlapping ADEV of phase (integrated) data ``x``; see :func:`allan_deviation`.
 
     σ²(mτ₀) = Σᵢ (x_{i+2m} − 2x_{i+m} + xᵢ)² / (2 m²τ₀² (N − 2m)) (IEEE Std 952 eq. C.5, the
     overlapping estimator), i = 0 … N−2m−1 over the N phase points.
+
+    ``overwrite_x``: ``x`` (contiguous float64) may be destroyed; the noise identification
+    at m = 1 then works in ``x`` itself, last, instead of in a copy (8 B per sample less at
+    the peak; the same result).
     """
     x = np.asarray(x, dtype=np.float64).reshape(-1)
     if not np.all(np.isfinite(x)):
@@ -387,10 +398,14 @@ def oadev_phase(x, rate_hz: float = 1.0, taus='octave', confidence: float = ONE_
     counts = n_phase - 2 * ms
     sums = second_difference_sums(x, ms)
     adev = np.sqrt(sums / (2.0 * (ms * tau0) ** 2 * counts))
+    in_place = (overwrite_x and ms.shape[0] and int(ms[0]) == 1 and x.flags.c_contiguous
+                and x.flags.writeable and n_phase >= 30)
+    ids = [noise_id_phase(x, int(m)) for m in (ms[1:] if in_place else ms)]
+    if in_place:  # m = 1 last, on x itself (nothing reads x after this)
+        ids.insert(0, int(_noise_id_core(x, 2)))
     alpha = np.empty(ms.shape[0], dtype=np.int64)
     last = 0
-    for k, m in enumerate(ms):
-        a = noise_id_phase(x, int(m))
+    for k, a in enumerate(ids):
         last = last if a is None else a
         alpha[k] = last
     edf = np.array([edf_oadev(int(a), int(m), n_phase) for a, m in zip(alpha, ms, strict=True)])

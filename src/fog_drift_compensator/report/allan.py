@@ -106,28 +106,41 @@ def analyse(stamp_ns: np.ndarray, rate_radps: np.ndarray, taus='octave', path: s
     out are in ``result['skipped_axes']`` ({axis: reason}, present only when an axis is left
     out) and each gives a ``warning:`` line on stderr. No axis with a gyro: BagReadError.
     """
-    from fog_drift_compensator.analysis.allan import (
-        fit_ieee952,
-        oadev_phase,
-        rate_to_phase_inplace,
-    )
+    rate_hz, check = _prepare(stamp_ns, rate_radps, path, gyro_axes)
+    return _analyse_axes(rate_radps, rate_hz, check, taus)
+
+
+def _prepare(stamp_ns: np.ndarray, rate_radps: np.ndarray, path: str, gyro_axes):
+    """(sample rate, ``check_axes`` outcome), warnings printed: all that needs the stamps."""
     from fog_drift_compensator.gyro_axes import check_axes
 
     rate_hz = _sampling(np.asarray(stamp_ns), path)
-    rate_radps = np.asarray(rate_radps, dtype=np.float64)
-    check = check_axes(rate_radps, gyro_axes, rate_hz, _StampSeconds(np.asarray(stamp_ns)))
+    check = check_axes(np.asarray(rate_radps, dtype=np.float64), gyro_axes, rate_hz,
+                       _StampSeconds(np.asarray(stamp_ns)))
     for note in check.notes:
         sys.stderr.write(f'warning: {note}\n')
     if not check.axes:
         raise BagReadError(f'{path}: no axis carries a gyro signal ('
                            + '; '.join(check.notes or ['none requested']) + ')')
+    return rate_hz, check
+
+
+def _analyse_axes(rate_radps: np.ndarray, rate_hz: float, check, taus) -> tuple[dict, list]:
+    from fog_drift_compensator.analysis.allan import (
+        fit_ieee952,
+        oadev_phase,
+        rate_to_phase_inplace,
+    )
+
+    rate_radps = np.asarray(rate_radps, dtype=np.float64)
     out: dict = {'rate_hz': rate_hz, 'axes': {}}
     skipped = {a: n for a in AXES for n in check.notes if n.startswith(f'axis {a}:')}
     if skipped:
         out['skipped_axes'] = skipped
     results = []
     # one phase buffer for every axis: rate in deg/h written into buf[1:], then turned into
-    # the phase in place (the same numbers as allan_deviation(rate * DPH_PER_RADPS))
+    # the phase in place (the same numbers as allan_deviation(rate * DPH_PER_RADPS)); the
+    # ADEV may overwrite it (noise identification at m = 1 in place)
     buf = np.empty(rate_radps.shape[0] + 1)
     for i, axis in enumerate(AXES):
         if axis not in check.axes:
@@ -137,7 +150,7 @@ def analyse(stamp_ns: np.ndarray, rate_radps: np.ndarray, taus='octave', path: s
         if not np.all(np.isfinite(y)):
             raise ConfigError('Allan deviation input contains non-finite values')
         _warn_motion(y, rate_hz, axis)
-        res = oadev_phase(rate_to_phase_inplace(buf, rate_hz), rate_hz, taus)
+        res = oadev_phase(rate_to_phase_inplace(buf, rate_hz), rate_hz, taus, overwrite_x=True)
         fit = fit_ieee952(res)
         results.append((res, fit, axis))
         out['axes'][axis] = {'tau_s': res.tau_s, 'adev_dph': res.adev,
@@ -195,7 +208,9 @@ def write_outputs(bag: str, topic: str, taus='octave', json_path: str | None = N
     # only the columns the outputs need: the acceleration for the Kalibr file alone
     cols = read_rate_columns(bag, topic, accel=bool(kalibr_yaml))
     accel = None if cols.accel is None else cols.accel.T
-    result, per_axis = analyse(cols.stamp_ns, cols.rate.T, taus, bag, gyro_axes)
+    rate_hz, check = _prepare(cols.stamp_ns, cols.rate.T, bag, gyro_axes)
+    cols.stamp_ns = np.zeros(0, dtype=np.int64)  # not needed any more: 8 B per message freed
+    result, per_axis = _analyse_axes(cols.rate.T, rate_hz, check, taus)
     del cols
     if json_path:
         write_json(json_path, result, indent=1, what='JSON')
