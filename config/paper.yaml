@@ -26,4 +26,5 @@ fog_drift_compensator:
     drls_shared_step: false
     input_support: 'extrapolate'  # eqs. (4)-(5) evaluated as they are, outside the training range too
     evidence_shrink: false        # the network output as it is
+    bias_state: 'off'             # the network alone (no random-walk bias state)
     training_mode: 'auto'

@@ -53,7 +53,7 @@ from fog_drift_compensator.denoise.wavelet import support_radius
 from fog_drift_compensator.errors import ConfigError, StateFileError
 from fog_drift_compensator.fileio import atomic_path
 from fog_drift_compensator.frames import DPH_PER_RADPS, earth_rate_sensor
-from fog_drift_compensator.wnn.drls import DRLS
+from fog_drift_compensator.wnn.drls import DRLS, _drls_step
 from fog_drift_compensator.wnn.network import WaveletNetwork
 
 __all__ = [
@@ -180,6 +180,8 @@ class CarriedHistory:
     H: np.ndarray  # (R, n, L) wavelons h (R = 3 with per-axis features, else 1)
     gate: np.ndarray  # (n,) raw training gate
     cap: int  # = window_size W
+    t: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (n,) stamps, s
+    noise: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))  # (n, 4) measured noise
 
 
 @dataclass
@@ -259,7 +261,7 @@ class _Targets:
 def _stationary_kernel(t, g, an, ring_g, ring_a, sum_g, sum_gg, floor_g, best, sum_a, sum_aa,
                        pos, count, pushes, accel_seen, floor_a, have_floor, t_mark, dt_w,
                        grade, std_g, max_g, std_a, fixed_grade, chi2_factor, floor_rise,
-                       grade_arw, grade_std, grade_max, grade_acc, out):
+                       grade_arw, grade_std, grade_max, grade_acc, out, noise):
     """Rolling rest detector over the last m = len(ring_a) samples (causal).
 
     t (n,) stamps, g (n, 3) gyro, an (n,) |accel| (NaN = not available: the last value is
@@ -278,7 +280,9 @@ def _stationary_kernel(t, g, an, ring_g, ring_a, sum_g, sum_gg, floor_g, best, s
     is inferred from the angle random walk sqrt(min_j sigma_j^2 dt): the first of
     grade_arw (deg/sqrt(h)) that it is below. Sums are recomputed exactly from the ring every
     m pushes. best[:] keeps the closest approach to the thresholds (largest of the three
-    ratios, then each ratio at that sample). Returns the scalar state.
+    ratios, then each ratio at that sample). noise[k] = [sigma_x^2, sigma_y^2, sigma_z^2, dt]
+    as they stand after sample k (NaN before the first completed window). Returns the
+    scalar state.
     """
     m = ring_a.shape[0]
     ngr = grade_arw.shape[0]
@@ -387,6 +391,13 @@ def _stationary_kernel(t, g, an, ring_g, ring_a, sum_g, sum_gg, floor_g, best, s
                 best[3] = r_acc
             ok = worst < 1.0
         out[k] = ok
+        if have_floor:
+            for j in range(3):
+                noise[k, j] = floor_g[j]
+            noise[k, 3] = dt_w
+        else:
+            for j in range(4):
+                noise[k, j] = np.nan
     return (sum_a, sum_aa, pos, count, pushes, accel_seen, floor_a, have_floor, t_mark,
             dt_w, grade)
 
@@ -410,6 +421,90 @@ def _shrink_kernel(pred, e, at, sse, n, n_cap, kappa, out):
             var_b = kappa * (sse / max(n, 1.0)) / max(min(n, n_cap), 1.0)
         p2 = p * p
         out[i] = p * (p2 / (p2 + var_b)) if p2 + var_b > 0.0 else p
+
+
+@njit(cache=True)
+def _bias_state_kernel(w, U, H_src, rows, d_upd, at, t_src, noise_src, H_pred, lam,
+                       gain_limit, step_mode, sse, n_errors, shrink, n_cap, kappa, level, tau,
+                       kf, y, e):
+    """Network (eq. 15) and random-walk bias state of one axis, interleaved as
+    :meth:`DRLS.update_predict`: before prediction i, every target u with at[u] <= i, in
+    order (those with at[u] >= n after the last prediction):
+
+        y_u = w . h(j_u)                           network output at the target row j_u
+        P  += q (t(j_u) - t_last),  q = sigma^2 dt / tau^2      random walk since the last
+        K   = P / (P + sigma^2)                                  update (sigma^2, dt: noise
+        b  += K (d_u - y_u - b),  P = (1 - K) P                  measured at j_u)
+        eq. (15) on (h(j_u), d_u)
+        level only: b -= w' . h(j_u) - y_u   (w' after the step: the output at the trained
+                                              inputs does not move)
+
+    then y[i] = z z^2 / (z^2 + V), z = w . h_pred(i) + b (with ``shrink``, else z): the
+    output shrunk toward 0 by its own variance V, the bias state's P as of the last update
+    (level) plus, without ``level``, the network's s_b^2 of :func:`_shrink_kernel`. With
+    ``level`` the bias state carries the drift level and the network only how the drift
+    varies with its inputs (for constant inputs the output is the bias state alone);
+    without, b is the running residual of the network (its lag and estimation noise pass
+    into the output). sigma^2 is the quietest axis' white-noise variance. Each target
+    counts as one sample's worth of white noise (the denoised targets are correlated over
+    ~2^N samples, but M of them hold about as much information as M raw samples).
+    kf = [b, P, t_last] in place; e (M,) the network's a-priori errors. Returns the new
+    (sse, n_errors)."""
+    m = at.shape[0]
+    n = H_pred.shape[0]
+    L = w.shape[0]
+    b = kf[0]
+    P = kf[1]
+    t_last = kf[2]
+    u = 0
+    for i in range(n + 1):
+        while u < m and (i == n or at[u] <= i):
+            r = rows[u]
+            yu = 0.0
+            for a in range(L):
+                yu += w[a] * H_src[r, a]
+            du = d_upd[u]
+            # the quietest axis' white-noise level: an axis that moves in every window (a
+            # reference-trained axis) would otherwise count its motion as noise
+            var = min(noise_src[r, 0], min(noise_src[r, 1], noise_src[r, 2]))
+            dt = noise_src[r, 3]
+            tu = t_src[r]
+            if (np.isfinite(du) and np.isfinite(yu) and np.isfinite(var) and var > 0.0
+                    and np.isfinite(dt) and dt > 0.0):
+                if np.isfinite(t_last) and tu > t_last:
+                    P += var * dt / (tau * tau) * (tu - t_last)
+                t_last = tu
+                K = P / (P + var)
+                b += K * (du - yu - b)
+                P = (1.0 - K) * P
+            eu = _drls_step(w, U, H_src[r], du, lam, gain_limit, step_mode)  # (15)
+            e[u] = eu
+            if np.isfinite(eu):
+                sse += eu * eu
+                n_errors += 1.0
+            if level and np.isfinite(yu):
+                yn = 0.0
+                for a in range(L):
+                    yn += w[a] * H_src[r, a]
+                b -= yn - yu
+            u += 1
+        if i < n:
+            acc = 0.0
+            for a in range(L):
+                acc += w[a] * H_pred[i, a]
+            tot = acc + b
+            if shrink:  # Wiener gain by the output's own variance
+                var = P
+                if not level and n_errors > 0.0:
+                    var += kappa * (sse / max(n_errors, 1.0)) / max(min(n_errors, n_cap), 1.0)
+                t2 = tot * tot
+                if t2 + var > 0.0:
+                    tot = tot * (t2 / (t2 + var))
+            y[i] = tot
+    kf[0] = b
+    kf[1] = P
+    kf[2] = t_last
+    return sse, n_errors
 
 
 @njit(cache=True)
@@ -535,12 +630,15 @@ class Compensator:
         self.denoiser.reset()
         rows = 3 if self._per_axis_features else 1
         self._history = CarriedHistory(np.zeros((rows, 0, self.net.n_units)),
-                                       np.zeros(0, dtype=bool), c.window_size)
+                                       np.zeros(0, dtype=bool), c.window_size,
+                                       np.zeros(0), np.zeros((0, 4)))
         self._stream = StreamState()
         self._temperature = TemperatureFilterState()
         self._rest = StationaryDetectorState.empty(c.stationary_window)
         self._frozen_state = FrozenDetectorState()
         self._evidence = TrainingEvidence()
+        # random-walk bias state per axis: [b (rad/s), P (rad/s)^2, stamp of its last update]
+        self._bias_kf = np.tile([0.0, c.drift_max_radps ** 2, math.nan], (3, 1))
         self.samples_seen = 0
         self.samples_trained = 0
         self.rejected: dict[str, int] = {}
@@ -590,7 +688,7 @@ class Compensator:
         if sel.size:
             v = x if sel.size == x.n else x.take(sel)
             self._track_time(v.t)
-            gate, source = self._gate(v)  # 2. gate and training source
+            gate, source, noise = self._gate(v)  # 2. gate and training source
             training[sel] = gate
             X = self._features(v)
             H = [self.net.hidden_output(f) for f in X]  # eq. (5)
@@ -598,8 +696,10 @@ class Compensator:
             g0 = self.denoiser.n_seen
             tg = self._targets(source, gate)  # 3. targets (eq. 1)
             Hcat = [np.concatenate([self._history.H[r], H[r]], axis=0) for r in range(len(H))]
-            drift_v = self._train_predict(Hp, Hcat, tg, g0)  # 4. train (eq. 15) / predict (4)
-            self._carry(Hcat, tg.gate_all)  # 5. carry
+            tcat = np.concatenate([self._history.t, v.t])
+            ncat = np.concatenate([self._history.noise, noise], axis=0)
+            drift_v = self._train_predict(Hp, Hcat, tg, g0, tcat, ncat)  # 4. (15) and (4)
+            self._carry(Hcat, tg.gate_all, tcat, ncat)  # 5. carry
             self.samples_seen += sel.size
             drift[sel] = drift_v
         self._hold_invalid(drift, valid, sel)  # before drift_last moves on to this chunk
@@ -682,13 +782,14 @@ class Compensator:
         s.t_last_s = t[-1]
 
     # ------------------------------------------------------------------ 2. gate
-    def _gate(self, v: _Inputs) -> tuple[np.ndarray, np.ndarray]:
-        """Raw training gate g(k) per valid sample and the training source
-        s(k) = omega(k) - known(k) (module docstring)."""
+    def _gate(self, v: _Inputs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Raw training gate g(k) per valid sample, the training source
+        s(k) = omega(k) - known(k) (module docstring) and the measured noise (n, 4) of
+        :meth:`_stationary`."""
         c = self.config
         mode = c.training_mode
         n = v.n
-        own = self._stationary(v.t, v.gyro, v.accel)  # always run: keeps its window current
+        own, noise = self._stationary(v.t, v.gyro, v.accel)  # always run: keeps its window current
         if mode in ('auto', 'stationary'):
             stat = v.stationary if v.stationary is not None else own
         else:
@@ -726,12 +827,14 @@ class Compensator:
                 ev.gate_run_max = max(ev.gate_run_max, first_run, inner)
                 ev.gate_run = n - 1 - int(closed[-1])
             ev.gate_run_max = max(ev.gate_run_max, ev.gate_run)
-        return gate, v.gyro - known
+        return gate, v.gyro - known, noise
 
     def _stationary(self, t: np.ndarray, gyro: np.ndarray, accel: np.ndarray | None
-                    ) -> np.ndarray:
+                    ) -> tuple[np.ndarray, np.ndarray]:
         """Own rest detector (see :func:`_stationary_kernel`); always keeps its window
-        current so that a change of ``training_mode`` finds it ready."""
+        current so that a change of ``training_mode`` finds it ready. Returns the rest flag
+        (n,) and the measured noise (n, 4): per-axis white-noise variance (rad/s)^2 and the
+        sample interval (s) as they stood at each sample."""
         c = self.config
         if self._rest.window != c.stationary_window:
             self._rest = StationaryDetectorState.empty(c.stationary_window)
@@ -739,6 +842,7 @@ class Compensator:
         an = (np.full(gyro.shape[0], np.nan) if accel is None
               else np.sqrt(np.einsum('ij,ij->i', accel, accel)))
         out = np.empty(gyro.shape[0], dtype=np.bool_)
+        noise = np.empty((gyro.shape[0], 4))
         fixed = -1 if c.sensor_grade == 'auto' else _GRADES.index(c.sensor_grade)
         (s.sum_a, s.sum_aa, s.pos, s.count, s.pushes, s.accel_seen, s.floor_a, s.have_floor,
          s.t_mark_s, s.dt_s, s.grade) = _stationary_kernel(
@@ -747,8 +851,8 @@ class Compensator:
             s.floor_a, s.have_floor, s.t_mark_s, s.dt_s, s.grade,
             _explicit(c.stationary_gyro_std_radps), _explicit(c.stationary_gyro_max_radps),
             _explicit(c.stationary_accel_std_mps2), fixed, chi2_window_factor(c.stationary_window),
-            FLOOR_RISE, _GRADE_ARW, _GRADE_STD, _GRADE_MAX, _GRADE_ACC, out)
-        return out
+            FLOOR_RISE, _GRADE_ARW, _GRADE_STD, _GRADE_MAX, _GRADE_ACC, out, noise)
+        return out, noise
 
     def rest_thresholds(self) -> dict[str, float | str]:
         """The rest detector's grade and thresholds as they stand (explicit, preset or
@@ -909,7 +1013,7 @@ class Compensator:
         return out
 
     def _train_predict(self, Hp: list[np.ndarray], Hcat: list[np.ndarray], tg: _Targets,
-                       g0: int) -> np.ndarray:
+                       g0: int, tcat: np.ndarray, ncat: np.ndarray) -> np.ndarray:
         """DRLS on every gated target at the hop end where it became ready, then the drift
         with the weights as they are at k; (n, 3) rad/s. Per axis:
 
@@ -949,15 +1053,19 @@ class Compensator:
                 rows, d_upd, at = rows[use], d_upd[use], at[use]
             before = self.drls.n_errors[ax]
             sse0 = float(self.drls.sse[ax])
-            pred, e = self.drls.update_predict(Hcat[r], d_upd, at, Hp[r], output=ax,
-                                               rows=rows)
+            if c.bias_state != 'off':
+                pred = self._bias_state(Hcat[r], rows, d_upd, at, Hp[r], ax, tcat, ncat)
+            else:
+                pred, e = self.drls.update_predict(Hcat[r], d_upd, at, Hp[r], output=ax,
+                                                   rows=rows)
+                if c.evidence_shrink:
+                    pred = self._shrink(pred, e, at, sse0, float(before))
             trained = int(self.drls.n_errors[ax] - before)
-            if c.evidence_shrink:
-                pred = self._shrink(pred, e, at, sse0, float(before))
             if not (np.all(np.isfinite(self.drls.w[ax])) and np.all(np.isfinite(pred))):
                 # cannot happen with finite inputs and bounded gains; never emit NaN
                 self._stream.degraded = True
                 self.drls.restart(output=ax)
+                self._bias_kf[ax] = [0.0, c.drift_max_radps ** 2, math.nan]
                 pred = np.zeros(n)
             drift[:, ax] = pred
             if ax == first:
@@ -965,6 +1073,27 @@ class Compensator:
                 if trained:  # last hop end of this chunk at which a gated target was used
                     self._stream.last_train_index = int(g0 + at[-1])
         return drift
+
+    def _bias_state(self, H_src: np.ndarray, rows: np.ndarray, d_upd: np.ndarray,
+                    at: np.ndarray, H_pred: np.ndarray, ax: int, tcat: np.ndarray,
+                    ncat: np.ndarray) -> np.ndarray:
+        """Network plus random-walk bias state of axis ``ax`` (:func:`_bias_state_kernel`),
+        with the evidence shrink of :meth:`_shrink` on the network part; (n,) rad/s."""
+        c = self.config
+        d = self.drls
+        lam = c.forgetting_factor
+        n_cap = 1.0 / (1.0 - lam) if lam < 1.0 else math.inf
+        kappa = float(2 ** (c.decomposition_level + 1) * self.net.n_units)
+        y = np.empty(H_pred.shape[0])
+        e = np.empty(at.shape[0])
+        d.sse[ax], d.n_errors[ax] = _bias_state_kernel(
+            d.w[ax], d.U[ax], np.ascontiguousarray(H_src), np.ascontiguousarray(rows,
+                                                                                  np.int64),
+            np.ascontiguousarray(d_upd, np.float64), np.ascontiguousarray(at, np.int64),
+            tcat, ncat, np.ascontiguousarray(H_pred), d.lam, d.gain_limit, d.step_mode,
+            float(d.sse[ax]), float(d.n_errors[ax]), bool(c.evidence_shrink), n_cap, kappa,
+            c.bias_state == 'level', c.bias_state_tau_s, self._bias_kf[ax], y, e)
+        return y
 
     def _shrink(self, pred: np.ndarray, e: np.ndarray, at: np.ndarray, sse0: float,
                 n0: float) -> np.ndarray:
@@ -993,11 +1122,15 @@ class Compensator:
         return out
 
     # ------------------------------------------------------------------ 5. carry
-    def _carry(self, Hcat: list[np.ndarray], gate_all: np.ndarray) -> None:
-        """Keep the wavelons and raw gate of the last W samples for the next chunk."""
+    def _carry(self, Hcat: list[np.ndarray], gate_all: np.ndarray, tcat: np.ndarray,
+               ncat: np.ndarray) -> None:
+        """Keep the wavelons, raw gate, stamps and measured noise of the last W samples for
+        the next chunk."""
         h = self._history
         h.H = np.stack([Hr[-h.cap:] for Hr in Hcat])
         h.gate = gate_all[-h.cap:]
+        h.t = tcat[-h.cap:]
+        h.noise = ncat[-h.cap:]
 
     def _hold_invalid(self, drift: np.ndarray, valid: np.ndarray, sel: np.ndarray) -> None:
         """Invalid rows hold the drift of the last valid sample before them (finite), in
