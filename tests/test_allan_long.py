@@ -41,3 +41,15 @@ def test_overwrite_x_same_result(rng):
     keep = x.copy()
     oadev_phase(x, 100.0)
     assert_array_equal(x, keep)
+
+
+def test_two_threads_same_numbers(rng, monkeypatch):
+    from fog_drift_compensator.analysis import allan
+
+    y = rng.standard_normal(40_000) + 1e-2 * np.cumsum(rng.standard_normal(40_000))
+    ref = allan_deviation(y, 100.0)
+    monkeypatch.setattr(allan, 'PARALLEL_MIN_SAMPLES', 1000)
+    monkeypatch.setattr(allan.os, 'cpu_count', lambda: 2)
+    got = allan_deviation(y, 100.0)
+    for f in ('adev', 'ci_low', 'ci_high', 'alpha', 'edf'):
+        assert_array_equal(getattr(got, f), getattr(ref, f), err_msg=f)

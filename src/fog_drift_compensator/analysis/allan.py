@@ -20,6 +20,7 @@ Units: rates in deg/h (PHYSICS.md), τ in s; terms named as PHYSICS.md (``q_urad
 from __future__ import annotations
 
 import math
+import os
 import warnings
 from dataclasses import dataclass, field
 
@@ -37,6 +38,8 @@ _J_MAX = 100  # Greenhall & Riley's summation limit
 BI_FLOOR_FACTOR = math.sqrt(2.0 * math.log(2.0) / math.pi)
 #: largest cluster size for taus='all' (its cost is O(N·m_max))
 ALL_TAUS_MAX = 100_000
+#: records at least this long run the per-τ kernels in two threads (results unchanged)
+PARALLEL_MIN_SAMPLES = 1 << 20
 
 
 @dataclass
@@ -396,11 +399,25 @@ def oadev_phase(x, rate_hz: float = 1.0, taus='octave', confidence: float = ONE_
     n_phase = x.shape[0]
     ms = cluster_sizes(n_phase, taus)
     counts = n_phase - 2 * ms
-    sums = second_difference_sums(x, ms)
-    adev = np.sqrt(sums / (2.0 * (ms * tau0) ** 2 * counts))
     in_place = (overwrite_x and ms.shape[0] and int(ms[0]) == 1 and x.flags.c_contiguous
                 and x.flags.writeable and n_phase >= 30)
-    ids = [noise_id_phase(x, int(m)) for m in (ms[1:] if in_place else ms)]
+    id_ms = ms[1:] if in_place else ms
+    workers = min(2, os.cpu_count() or 1) if n_phase >= PARALLEL_MIN_SAMPLES else 1
+    if workers > 1:  # compiled kernels release the GIL: two threads, the same numbers
+        from concurrent.futures import ThreadPoolExecutor
+
+        xc = np.ascontiguousarray(x)
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            halves = [pool.submit(second_difference_sums, xc, ms[j::2]) for j in (0, 1)]
+            futs = [pool.submit(noise_id_phase, xc, int(m)) for m in id_ms]
+            sums = np.empty(ms.shape[0])
+            for j, fut in enumerate(halves):
+                sums[j::2] = fut.result()
+            ids = [f.result() for f in futs]
+    else:
+        sums = second_difference_sums(x, ms)
+        ids = [noise_id_phase(x, int(m)) for m in id_ms]
+    adev = np.sqrt(sums / (2.0 * (ms * tau0) ** 2 * counts))
     if in_place:  # m = 1 last, on x itself (nothing reads x after this)
         ids.insert(0, int(_noise_id_core(x, 2)))
     alpha = np.empty(ms.shape[0], dtype=np.int64)

@@ -117,50 +117,55 @@ def drls_run_reference(H: ArrayLike, d: ArrayLike, w: np.ndarray, U: np.ndarray,
 
 # ---------------------------------------------------------------------------- compiled kernels
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=False, error_model='numpy')
 def _drls_step(w, U, h, d, lam, gain_limit, normalised):
+    # Loop order chosen for speed, arithmetic unchanged (every product and sum in the same
+    # order as before, so the results are bit for bit those of the fused loop): the
+    # a-priori error first (a strict left-to-right sum, the one serial chain), then (15b)
+    # for every weight in a loop without a reduction, which LLVM vectorises (vdivpd: the
+    # 30 divisions were the cost), then the normalisation sums, then (15a).
+    # error_model='numpy': IEEE division instead of numba's ZeroDivisionError check, whose
+    # branch kept the division loop scalar; no denominator here can be 0 (1 + U h^2 with
+    # U > 0; den > 1; lam > 0), so nothing else changes.
     L = w.shape[0]
     y = 0.0
     for i in range(L):
         y += w[i] * h[i]
     e = d - y  # (15c); NaN/Inf anywhere in h or d makes e non-finite
     if not np.isfinite(e):
-        return np.nan
+        return np.nan  # state untouched
     inv_lam = 1.0 / lam
+    for i in range(L):
+        hi = h[i]
+        up = U[i] * inv_lam
+        un = up / (1.0 + up * hi * hi)  # (15b)
+        U[i] = gain_limit if un > gain_limit else un  # bound (NaN stays NaN, as before)
     if normalised:
         s = 0.0
-        for i in range(L):
-            hi = h[i]
-            up = U[i] * inv_lam
-            un = up / (1.0 + up * hi * hi)  # (15b)
-            if un > gain_limit:
-                un = gain_limit
-            U[i] = un
-            s += un * hi * hi
-        den = s
+        den = 0.0
         if normalised == 2:  # shared step: also by the number of weights sharing e
             s2 = 0.0
             for i in range(L):
                 x = U[i] * h[i] * h[i]
+                s += x
                 s2 += x * x
+            den = s
             if s2 > 0.0:
                 den = max(s, np.sqrt(s * s / s2))
+        else:
+            for i in range(L):
+                s += U[i] * h[i] * h[i]
+            den = s
         g = e / den if den > 1.0 else e
         for i in range(L):
             w[i] += U[i] * h[i] * g  # (15a), step divided by max(1, s) (or max(1, s, sqrt P))
     else:
         for i in range(L):
-            hi = h[i]
-            up = U[i] * inv_lam
-            un = up / (1.0 + up * hi * hi)  # (15b)
-            if un > gain_limit:
-                un = gain_limit
-            U[i] = un
-            w[i] += un * hi * e  # (15a)
+            w[i] += U[i] * h[i] * e  # (15a)
     return e
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def drls_run(H: np.ndarray, d: np.ndarray, w: np.ndarray, U: np.ndarray, lam: float,
              gain_limit: float, normalised: bool | int = False) -> np.ndarray:
     """Compiled twin of :func:`drls_run_reference`."""
@@ -215,7 +220,7 @@ def train_batch(H: ArrayLike, d: ArrayLike, w: ArrayLike | None = None,
     return w, U, hist
 
 
-@njit(cache=True)
+@njit(cache=True, error_model='numpy')
 def _update_predict(w, U, H_src, rows, d_upd, at, H_pred, lam, gain_limit, normalised, y, e,
                     sse, n_errors):
     """Compiled core of :meth:`DRLS.update_predict` for one output: w, U (L,) in place;
