@@ -234,6 +234,51 @@ def test_state_roundtrip_and_corrupt_files(rng, tmp_path):
         c.load_state(truncated)
 
 
+def test_state_file_keeps_training_support_and_bias_state(rng, tmp_path):
+    """The training support (input_support: clamp) and the random-walk bias state are saved:
+    a compensator loaded from the file predicts as the one that saved it, also for inputs
+    outside the support (clipped to the saved range); without the saved support it would
+    extrapolate."""
+    n = 6000
+    t = np.arange(n) / FS
+    temp = np.linspace(20.0, 25.0, n)
+    gyro = (2e-5 + 4e-6 * (temp - 20.0))[:, None] + 1e-5 * rng.standard_normal((n, 3))
+    cfg = CompensatorConfig(training_mode='always', inputs=('temperature',),
+                            latitude_deg=45.0)
+    a = Compensator(cfg)
+    a.process(t, gyro, temperature_degC=temp)
+    a.set_runtime(training_mode='never')  # the targets still in the denoiser are trained
+    a.process(t[-1] + (1 + np.arange(500)) / FS, gyro[:500], temperature_degC=temp[-500:])
+    path = tmp_path / 'state.npz'
+    a.save_state(path)
+    with np.load(path) as z:
+        assert {'support_lo', 'support_hi', 'bias_state'} <= set(z.files)
+        assert z['support_lo'].shape == (1, 1)
+        assert 20.0 <= z['support_lo'][0, 0] < z['support_hi'][0, 0] <= 25.0
+        arrays = {k: z[k] for k in z.files}
+    b = Compensator(cfg)
+    b.load_state(path)
+    assert_array_equal(b._bias_kf, a._bias_kf)
+    no_support = tmp_path / 'no_support.npz'
+    np.savez(no_support, **{k: v for k, v in arrays.items() if not k.startswith('support')})
+    c = Compensator(cfg)
+    c.load_state(no_support)
+    later = t[-1] + 10.0 + np.arange(50) / FS
+    hot = np.full(50, 40.0)  # outside the trained 20-25 degC
+    y = {}
+    for name, comp in (('a', a), ('b', b), ('c', c)):
+        comp.set_runtime(training_mode='never')
+        y[name] = comp.process(later, gyro[:50], temperature_degC=hot).drift_radps
+    assert_allclose(y['b'], y['a'], rtol=0, atol=1e-15)
+    assert np.all(np.ptp(y['a'], axis=0) == 0.0)  # held at the support's edge
+    assert np.all(np.abs(y['c'] - y['a']) > 1e-9)  # extrapolated without the support
+    arrays['support_lo'] = arrays['support_hi'] + 1.0
+    bad = tmp_path / 'bad_support.npz'
+    np.savez(bad, **arrays)
+    with pytest.raises(StateFileError, match='training support'):
+        Compensator(cfg).load_state(bad)
+
+
 def test_stats_report_state_machine(rng):
     t, gyro, _ = _signal(rng, 2000)
     comp = Compensator(CompensatorConfig(training_mode='always'))

@@ -1258,15 +1258,26 @@ class Compensator:
         failed rename raises StateFileError.
 
         File (npz, version 1): version, config (structural key), w (3, L'), U (3, L'),
-        resid (3, 3) = per axis [sum e^2, count, 0], samples_trained.
+        resid (3, 3) = per axis [sum e^2, count, 0], samples_trained; and, once there is
+        something to keep (optional keys, ignored by readers that do not know them):
+        support_lo, support_hi (R, n_inputs) the training support of ``input_support:
+        clamp`` (R = 3 with the rate input, else 1), bias_state (3, 3) = per axis [b rad/s,
+        P (rad/s)^2, stamp of its last update s].
         """
         st = self.drls.get_state()
         resid = np.column_stack([st.sse, st.n_errors, np.zeros(3)])
+        extra: dict[str, Any] = {}
+        s = self._stream
+        if s.support_lo is not None and s.support_hi is not None and np.all(
+                np.isfinite(s.support_lo)) and np.all(np.isfinite(s.support_hi)):
+            extra['support_lo'], extra['support_hi'] = s.support_lo, s.support_hi
+        if np.any(np.isfinite(self._bias_kf[:, 2])):
+            extra['bias_state'] = self._bias_kf
         with atomic_path(path, 'state file', error=StateFileError) as tmp, \
                 open(tmp, 'wb') as fh:
             np.savez(fh, version=np.int64(STATE_VERSION),
                      config=np.array(self._config_key()), w=st.w, U=st.U, resid=resid,
-                     samples_trained=np.int64(self.samples_trained))
+                     samples_trained=np.int64(self.samples_trained), **extra)
             fh.flush()
             os.fsync(fh.fileno())
 
@@ -1281,6 +1292,8 @@ class Compensator:
                 cfg = str(z['config'])
                 w, U, resid = z['w'], z['U'], z['resid']
                 trained = int(z['samples_trained'])
+                opt = {k: np.array(z[k], dtype=np.float64)
+                       for k in ('support_lo', 'support_hi', 'bias_state') if k in z.files}
         except FileNotFoundError as err:
             raise StateFileError(f'state file not found: {path}') from err
         except Exception as err:  # zipfile/ValueError/KeyError/OSError: corrupt or foreign
@@ -1294,9 +1307,24 @@ class Compensator:
                                  'parameters (network/denoiser settings differ)')
         if resid.shape != (3, 3):
             raise StateFileError(f'state file {path} holds invalid residual statistics')
+        shape = (3 if self._per_axis_features else 1, len(self.config.inputs))
+        lo, hi = opt.get('support_lo'), opt.get('support_hi')
+        if (lo is None) != (hi is None) or (lo is not None and hi is not None and not (
+                lo.shape == hi.shape == shape and np.all(np.isfinite(lo))
+                and np.all(np.isfinite(hi)) and np.all(lo <= hi))):
+            raise StateFileError(f'state file {path} holds an invalid training support '
+                                 f'(expected support_lo <= support_hi of shape {shape})')
+        kf = opt.get('bias_state')
+        if kf is not None and not (kf.shape == (3, 3) and np.all(np.isfinite(kf[:, :2]))
+                                   and np.all(kf[:, 1] > 0.0)):
+            raise StateFileError(f'state file {path} holds an invalid bias state')
         try:
             self.drls.set_state(w, U, sse=resid[:, 0], n_errors=resid[:, 1])
         except ConfigError as err:
             raise StateFileError(f'state file {path} holds invalid weights or gains: '
                                  f'{err}') from err
         self.samples_trained = trained
+        if lo is not None and hi is not None:
+            self._stream.support_lo, self._stream.support_hi = lo, hi
+        if kf is not None:
+            self._bias_kf = kf.copy()
