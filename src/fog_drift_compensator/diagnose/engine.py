@@ -67,6 +67,7 @@ class DiagnoseOptions:
     min_relative_noise: float = 0.05  # ADEV change over the sim's, at the worst tau
     min_relative_det: float = 0.02  # term RMS / block-residual RMS
     min_relative_line: float = 0.01  # line RMS / full-rate residual RMS
+    slow_in_noise_fit: bool = True  # generic slow shapes in the noise model's largest model
 
 
 @dataclass
@@ -179,24 +180,24 @@ class _AxisSelector:
     # ------------------------------------------------------------------ selection
 
     def noise_model(self, extra: list[np.ndarray] | None = None) -> stats.ArModel:
-        """The noise model, fitted once on the residual of the *largest* model.
+        """The noise model, fitted on the residual of the *largest* model.
 
-        Every candidate (each at its best nonlinear parameter by least squares) is fitted
-        jointly, and the AR / long-memory noise model is fitted to what none of them
-        explains (feasible GLS, GMWMX-style). Fitted on the residual of the smallest
-        model instead, the noise model would absorb the missing slow effects themselves
-        (a constant offset or a temperature trend looks like random walk) and hide them;
-        re-fitted per candidate, a slow candidate that soaks up long-memory noise would
-        leave a white residual and look significant. One noise model, the same for all
-        comparisons, avoids both.
+        Every candidate (each at its best nonlinear parameter by least squares), the slow
+        generic shapes (bias, ramp, warm-up) included, is fitted jointly, and the AR /
+        long-memory noise model is fitted to what none of them explains (feasible GLS,
+        GMWMX-style). Fitted on the residual of the smallest model instead, the noise model
+        would absorb the missing slow effects themselves (a warm-up or a temperature trend
+        left in its data becomes a random walk ten thousand times the true one, under which
+        the warm-up itself no longer improves a one-step prediction) and hide them. A slow
+        shape that merely soaks up long-memory noise here is still caught in the selection:
+        bias, ramp and warm-up are also scored under the noise model of their own residual
+        and keep the worse score. ``DiagnoseOptions.slow_in_noise_fit = False`` leaves the
+        slow shapes out of this fit (the conservative round 0 of earlier versions).
         """
         cols = []
         ones = np.ones((self.nb, 1))
         for cand in self.cands:
-            if cand.effect in SLOW_GENERIC:
-                # an offset, a trend or a slow decay is what long-memory noise looks like
-                # over one record: left in the noise model's data, so that Gauss-Markov,
-                # flicker or random-walk noise is not taken for a bias, ramp or warm-up
+            if cand.effect in SLOW_GENERIC and not self.opts.slow_in_noise_fit:
                 continue
             best = None
             for k in range(len(cand.grid)):
@@ -345,8 +346,8 @@ class _AxisSelector:
     def run(self, max_rounds: int = 3) -> tuple[list[_Term], list[_Term], list[dict]]:
         """Selection alternated with the noise model (GMWMX-style, Cucci et al. 2023).
 
-        Round 0 fits the noise model with the slow generic shapes left in its data (a
-        conservative model: long-memory noise is not taken for a trend). Each later round
+        Round 0 fits the noise model on the residual of the largest model (every candidate,
+        the slow generic shapes included: :meth:`noise_model`). Each later round
         re-fits the noise model on the residual of the terms chosen so far (selected and
         not-identifiable leaders, e.g. a warm-up) together with the other candidates, and
         selects again, until the chosen set is stable: a large warm-up left in the noise
