@@ -61,6 +61,19 @@ fog_drift_compensator:
     # Do no harm: shrink the drift estimate toward zero (the raw rate) by its own uncertainty
     # (DRLS residual over the evidence trained on; a Wiener gain). Paper: false. [bool, runtime]
     evidence_shrink: true
+    # Random-walk bias state beside the network: a per-axis Kalman filter updated on the training
+    # source at every sample with the training gate open, its noise (white-noise variance, sample
+    # interval) measured by the rest detector. level (the bias state carries the drift level and
+    # the network, trained on the denoised target as in eq. 15, only how the drift varies with
+    # its inputs: each network update is offset in the bias state so that the output at the
+    # trained inputs does not jump), residual (the bias state absorbs what the network output
+    # does not explain; drift = network + bias state) or off (the network alone; paper). [string,
+    # read-only]
+    bias_state: 'level'
+    # Averaging time of the bias state at continuous rest, s: its process noise is the measured
+    # white-noise variance times the sample interval over this squared (q = sigma^2 dt / tau^2),
+    # so one value serves every sensor grade. [double, runtime]
+    bias_state_tau_s: 30.0
     # Gyro axes to compensate (others pass through). [string_array, read-only]
     axes: ['x', 'y', 'z']
     # When to train: auto (reference if fresh, else while stationary), always, never, stationary,

@@ -424,32 +424,33 @@ def _shrink_kernel(pred, e, at, sse, n, n_cap, kappa, out):
 
 
 @njit(cache=True)
-def _bias_state_kernel(w, U, H_src, rows, d_upd, at, t_src, noise_src, H_pred, lam,
+def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise, lam,
                        gain_limit, step_mode, sse, n_errors, shrink, n_cap, kappa, level, tau,
-                       kf, y, e):
-    """Network (eq. 15) and random-walk bias state of one axis, interleaved as
-    :meth:`DRLS.update_predict`: before prediction i, every target u with at[u] <= i, in
-    order (those with at[u] >= n after the last prediction):
+                       plaus, kf, y, e):
+    """Network (eq. 15) and random-walk bias state b of one axis over the n samples of a
+    chunk. For every sample i: first the network updates due (targets u with at[u] <= i, in
+    order, as :meth:`DRLS.update_predict`; those with at[u] >= n after the last sample)
 
-        y_u = w . h(j_u)                           network output at the target row j_u
-        P  += q (t(j_u) - t_last),  q = sigma^2 dt / tau^2      random walk since the last
-        K   = P / (P + sigma^2)                                  update (sigma^2, dt: noise
-        b  += K (d_u - y_u - b),  P = (1 - K) P                  measured at j_u)
-        eq. (15) on (h(j_u), d_u)
+        y_u = w . h(j_u);  eq. (15) on (h(j_u), d_u)
         level only: b -= w' . h(j_u) - y_u   (w' after the step: the output at the trained
                                               inputs does not move)
 
-    then y[i] = z z^2 / (z^2 + V), z = w . h_pred(i) + b (with ``shrink``, else z): the
-    output shrunk toward 0 by its own variance V, the bias state's P as of the last update
-    (level) plus, without ``level``, the network's s_b^2 of :func:`_shrink_kernel`. With
-    ``level`` the bias state carries the drift level and the network only how the drift
-    varies with its inputs (for constant inputs the output is the bias state alone);
-    without, b is the running residual of the network (its lag and estimation noise pass
-    into the output). sigma^2 is the quietest axis' white-noise variance. Each target
-    counts as one sample's worth of white noise (the denoised targets are correlated over
-    ~2^N samples, but M of them hold about as much information as M raw samples).
-    kf = [b, P, t_last] in place; e (M,) the network's a-priori errors. Returns the new
-    (sse, n_errors)."""
+    then, with the training gate open at i, a Kalman update of b on the training source
+    s(i) itself (no denoiser lag; its white noise is what the rest detector measured):
+
+        P += q (t(i) - t_last),  q = sigma^2 dt / tau^2        random walk since the last
+        K  = P / (P + sigma^2),  b += K (s(i) - w . h(i) - b),  P = (1 - K) P
+
+    (skipped where |s(i)| >= plaus + 5 sigma: beyond the plausibility bound), and the output
+    y[i] = z z^2 / (z^2 + V), z = w . h(i) + b (with ``shrink``, else z): shrunk toward 0 by
+    its own variance V, the bias state's P plus, without ``level``, the network's s_b^2 of
+    :func:`_shrink_kernel`. With ``level`` the bias state carries the drift level and the
+    network only how the drift varies with its inputs (for constant inputs the output is the
+    bias state alone); without, b is the running residual of the network (its lag and
+    estimation noise pass into the output). sigma^2 is the quietest axis' white-noise
+    variance (an axis that moves in every window, e.g. one trained against a reference,
+    would count its motion as noise). kf = [b, P, t_last] in place; e (M,) the network's
+    a-priori errors. Returns the new (sse, n_errors)."""
     m = at.shape[0]
     n = H_pred.shape[0]
     L = w.shape[0]
@@ -463,44 +464,42 @@ def _bias_state_kernel(w, U, H_src, rows, d_upd, at, t_src, noise_src, H_pred, l
             yu = 0.0
             for a in range(L):
                 yu += w[a] * H_src[r, a]
-            du = d_upd[u]
-            # the quietest axis' white-noise level: an axis that moves in every window (a
-            # reference-trained axis) would otherwise count its motion as noise
-            var = min(noise_src[r, 0], min(noise_src[r, 1], noise_src[r, 2]))
-            dt = noise_src[r, 3]
-            tu = t_src[r]
-            if (np.isfinite(du) and np.isfinite(yu) and np.isfinite(var) and var > 0.0
-                    and np.isfinite(dt) and dt > 0.0):
-                if np.isfinite(t_last) and tu > t_last:
-                    P += var * dt / (tau * tau) * (tu - t_last)
-                t_last = tu
-                K = P / (P + var)
-                b += K * (du - yu - b)
-                P = (1.0 - K) * P
-            eu = _drls_step(w, U, H_src[r], du, lam, gain_limit, step_mode)  # (15)
+            eu = _drls_step(w, U, H_src[r], d_upd[u], lam, gain_limit, step_mode)  # (15)
             e[u] = eu
             if np.isfinite(eu):
                 sse += eu * eu
                 n_errors += 1.0
-            if level and np.isfinite(yu):
-                yn = 0.0
-                for a in range(L):
-                    yn += w[a] * H_src[r, a]
-                b -= yn - yu
+                if level:
+                    yn = 0.0
+                    for a in range(L):
+                        yn += w[a] * H_src[r, a]
+                    b -= yn - yu
             u += 1
-        if i < n:
-            acc = 0.0
-            for a in range(L):
-                acc += w[a] * H_pred[i, a]
-            tot = acc + b
-            if shrink:  # Wiener gain by the output's own variance
-                var = P
-                if not level and n_errors > 0.0:
-                    var += kappa * (sse / max(n_errors, 1.0)) / max(min(n_errors, n_cap), 1.0)
-                t2 = tot * tot
-                if t2 + var > 0.0:
-                    tot = tot * (t2 / (t2 + var))
-            y[i] = tot
+        if i == n:
+            break
+        acc = 0.0
+        for a in range(L):
+            acc += w[a] * H_pred[i, a]
+        var = min(noise[i, 0], min(noise[i, 1], noise[i, 2]))
+        dt = noise[i, 3]
+        si = src[i]
+        if (gate[i] and np.isfinite(si) and np.isfinite(var) and var > 0.0
+                and np.isfinite(dt) and dt > 0.0 and abs(si) < plaus + 5.0 * np.sqrt(var)):
+            if np.isfinite(t_last) and t[i] > t_last:
+                P += var * dt / (tau * tau) * (t[i] - t_last)
+            t_last = t[i]
+            K = P / (P + var)
+            b += K * (si - acc - b)
+            P = (1.0 - K) * P
+        tot = acc + b
+        if shrink:  # Wiener gain by the output's own variance
+            v = P
+            if not level and n_errors > 0.0:
+                v += kappa * (sse / max(n_errors, 1.0)) / max(min(n_errors, n_cap), 1.0)
+            t2 = tot * tot
+            if t2 + v > 0.0:
+                tot = tot * (t2 / (t2 + v))
+        y[i] = tot
     kf[0] = b
     kf[1] = P
     kf[2] = t_last
@@ -698,7 +697,7 @@ class Compensator:
             Hcat = [np.concatenate([self._history.H[r], H[r]], axis=0) for r in range(len(H))]
             tcat = np.concatenate([self._history.t, v.t])
             ncat = np.concatenate([self._history.noise, noise], axis=0)
-            drift_v = self._train_predict(Hp, Hcat, tg, g0, tcat, ncat)  # 4. (15) and (4)
+            drift_v = self._train_predict(Hp, Hcat, tg, g0, source, tcat, ncat)  # 4. (15), (4)
             self._carry(Hcat, tg.gate_all, tcat, ncat)  # 5. carry
             self.samples_seen += sel.size
             drift[sel] = drift_v
@@ -1013,7 +1012,8 @@ class Compensator:
         return out
 
     def _train_predict(self, Hp: list[np.ndarray], Hcat: list[np.ndarray], tg: _Targets,
-                       g0: int, tcat: np.ndarray, ncat: np.ndarray) -> np.ndarray:
+                       g0: int, source: np.ndarray, tcat: np.ndarray, ncat: np.ndarray
+                       ) -> np.ndarray:
         """DRLS on every gated target at the hop end where it became ready, then the drift
         with the weights as they are at k; (n, 3) rad/s. Per axis:
 
@@ -1054,7 +1054,9 @@ class Compensator:
             before = self.drls.n_errors[ax]
             sse0 = float(self.drls.sse[ax])
             if c.bias_state != 'off':
-                pred = self._bias_state(Hcat[r], rows, d_upd, at, Hp[r], ax, tcat, ncat)
+                pred = self._bias_state(Hcat[r], rows, d_upd, at, Hp[r], ax, source[:, ax],
+                                        tg.gate_all[tg.n_hist:], tcat[tg.n_hist:],
+                                        ncat[tg.n_hist:])
             else:
                 pred, e = self.drls.update_predict(Hcat[r], d_upd, at, Hp[r], output=ax,
                                                    rows=rows)
@@ -1075,10 +1077,11 @@ class Compensator:
         return drift
 
     def _bias_state(self, H_src: np.ndarray, rows: np.ndarray, d_upd: np.ndarray,
-                    at: np.ndarray, H_pred: np.ndarray, ax: int, tcat: np.ndarray,
-                    ncat: np.ndarray) -> np.ndarray:
-        """Network plus random-walk bias state of axis ``ax`` (:func:`_bias_state_kernel`),
-        with the evidence shrink of :meth:`_shrink` on the network part; (n,) rad/s."""
+                    at: np.ndarray, H_pred: np.ndarray, ax: int, src: np.ndarray,
+                    gate: np.ndarray, t: np.ndarray, noise: np.ndarray) -> np.ndarray:
+        """Network plus random-walk bias state of axis ``ax`` (:func:`_bias_state_kernel`)
+        over the chunk: training source ``src`` (n,), raw gate (n,), stamps (n,), measured
+        noise (n, 4); (n,) rad/s."""
         c = self.config
         d = self.drls
         lam = c.forgetting_factor
@@ -1087,12 +1090,14 @@ class Compensator:
         y = np.empty(H_pred.shape[0])
         e = np.empty(at.shape[0])
         d.sse[ax], d.n_errors[ax] = _bias_state_kernel(
-            d.w[ax], d.U[ax], np.ascontiguousarray(H_src), np.ascontiguousarray(rows,
-                                                                                  np.int64),
-            np.ascontiguousarray(d_upd, np.float64), np.ascontiguousarray(at, np.int64),
-            tcat, ncat, np.ascontiguousarray(H_pred), d.lam, d.gain_limit, d.step_mode,
-            float(d.sse[ax]), float(d.n_errors[ax]), bool(c.evidence_shrink), n_cap, kappa,
-            c.bias_state == 'level', c.bias_state_tau_s, self._bias_kf[ax], y, e)
+            d.w[ax], d.U[ax], np.ascontiguousarray(H_src),
+            np.ascontiguousarray(rows, np.int64), np.ascontiguousarray(d_upd, np.float64),
+            np.ascontiguousarray(at, np.int64), np.ascontiguousarray(H_pred),
+            np.ascontiguousarray(src, np.float64), np.ascontiguousarray(gate),
+            np.ascontiguousarray(t), np.ascontiguousarray(noise), d.lam, d.gain_limit,
+            d.step_mode, float(d.sse[ax]), float(d.n_errors[ax]), bool(c.evidence_shrink),
+            n_cap, kappa, c.bias_state == 'level', c.bias_state_tau_s, c.drift_max_radps,
+            self._bias_kf[ax], y, e)
         return y
 
     def _shrink(self, pred: np.ndarray, e: np.ndarray, at: np.ndarray, sse0: float,

@@ -106,18 +106,19 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
        'uncertainty (DRLS residual over the evidence trained on; a Wiener gain). Paper: '
        'false.', runtime=True),
     _S('bias_state', 'level', 'string',
-       'Random-walk bias state beside the network: a per-axis Kalman filter updated on every '
-       'training target, its noise (white-noise variance, sample interval) measured by the '
-       'rest detector. level (the bias state carries the drift level and the network, trained '
-       'on the target as in eq. 15, only how the drift varies with its inputs: every network '
-       'update is offset in the bias state so that the output at the trained inputs does not '
-       'jump), residual (the bias state absorbs what the network output does not explain; '
-       'drift = network + bias state) or off (the network alone; paper).',
-       choices=BIAS_STATES),
-    _S('bias_state_tau_s', 10.0, 'double',
+       'Random-walk bias state beside the network: a per-axis Kalman filter updated on the '
+       'training source at every sample with the training gate open, its noise (white-noise '
+       'variance, sample interval) measured by the rest detector. level (the bias state '
+       'carries the drift level and the network, trained on the denoised target as in eq. '
+       '15, only how the drift varies with its inputs: each network update is offset in the '
+       'bias state so that the output at the trained inputs does not jump), residual (the '
+       'bias state absorbs what the network output does not explain; drift = network + bias '
+       'state) or off (the network alone; paper).', choices=BIAS_STATES),
+    _S('bias_state_tau_s', 30.0, 'double',
        'Averaging time of the bias state at continuous rest, s: its process noise is the '
-       'measured angle random walk squared over this squared (q = sigma^2 dt / tau^2), so '
-       'one value serves every sensor grade.', 1e-3, 1e9, runtime=True),
+       'measured white-noise variance times the sample interval over this squared '
+       '(q = sigma^2 dt / tau^2), so one value serves every sensor grade.', 1e-3, 1e9,
+       runtime=True),
     _S('axes', ('x', 'y', 'z'), 'string_array', 'Gyro axes to compensate (others pass through).',
        choices=AXIS_CHOICES),
     _S('training_mode', 'auto', 'string',
@@ -194,7 +195,7 @@ class CompensatorConfig:
     drls_shared_step: bool = False
     evidence_shrink: bool = True
     bias_state: str = 'level'
-    bias_state_tau_s: float = 10.0
+    bias_state_tau_s: float = 30.0
     axes: tuple = ('x', 'y', 'z')
     training_mode: str = 'auto'
     stationary_window: int = 100
