@@ -148,6 +148,12 @@ fog_drift_compensator:
     # Period of the automatic state save (wall time, s); 0 disables the periodic save. [double,
     # runtime]
     save_period_s: 60.0
+    # Axes that carry a gyro: 'auto' (the axes whose rate is neither constant nor NaN over the
+    # first 10 s, decided at the end of that window) or a list such as '[z]' or 'x,y'. The other
+    # axes, and a gyro axis while it is dead (stuck for 10 s or NaN for 100 samples), are passed
+    # through: corrected = input (NaN as 0), drift 0, covariance diagonal + 1e6 (rad/s)^2
+    # (unknown). [string, read-only]
+    gyro_axes: 'auto'
     # Fixed sensor->ENU orientation [x, y, z, w], used when the Imu message carries no
     # orientation (orientation_covariance[0] == -1 or a zero quaternion). Unset by default.
     # [double_array, runtime]

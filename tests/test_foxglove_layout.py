@@ -4,8 +4,9 @@ field path exists in what it is opened on.
 A bag is replayed with ``replay_bag``; each message path of the layout (``/topic.field[i].sub``
 with FoxQL ``.@`` functions) is resolved against the ROS 2 schema (``ros2msg`` text) of its
 topic in the replay output MCAP, read with the ``mcap`` package, and the topic must carry
-messages. The raw rate and the temperature are the input bag's topics (Foxglove opens the
-input bag and the replay output together); ``/diagnostics`` is published by the live node.
+messages. The raw rate and the temperature are the input bag's topics, copied into the replay
+output; ``/diagnostics`` is the live node's, and replay writes the same status per chunk, so
+the replay output alone opens the whole layout.
 """
 
 from __future__ import annotations
@@ -148,11 +149,11 @@ def test_every_path_exists_in_the_replay_output_or_the_input_bag(replayed):
     for pid, ref in references(_layout()):
         topic = ref.split('.')[0]
         seen.add(topic)
-        if topic in NODE_ONLY_TOPICS:
-            continue
-        where = inp if topic in INPUT_TOPICS else out
-        assert resolve(ref, where) in _NUMERIC, (pid, ref)
-    assert seen - INPUT_TOPICS - NODE_ONLY_TOPICS == set(out)  # every output topic is shown
+        if topic in INPUT_TOPICS:  # in the input bag, and copied into the replay output
+            assert resolve(ref, inp) in _NUMERIC, (pid, ref)
+        if topic not in NODE_ONLY_TOPICS:
+            assert resolve(ref, out) in _NUMERIC, (pid, ref)
+    assert seen == set(out)  # every topic of the output is shown, and nothing else
     # the sigma paths: sqrt of the output covariance = the drift std (input covariance 0)
     from fog_drift_compensator.io.reader import read_bag
 
@@ -161,13 +162,29 @@ def test_every_path_exists_in_the_replay_output_or_the_input_bag(replayed):
     assert np.all(np.isfinite(cov)) and np.all(cov >= 0) and np.any(cov > 0)
 
 
-@pytest.mark.xfail(strict=True, reason='replay_bag writes only output_topic and drift_topic: '
-                   'the raw Imu and temperature stay in the input bag and /diagnostics is '
-                   'published by the live node only')
 def test_every_path_exists_in_the_replay_output_alone(replayed):
+    """replay_bag copies the raw Imu and the temperature into its output and writes a
+    /diagnostics status per chunk: Foxglove opens the output by itself."""
     out = _schemas(replayed)
     for _, ref in references(_layout()):
         resolve(ref, out)
+    assert out['/imu/data_raw'][2] == out['/imu/data_corrected'][2]  # every sample, no loss
+    assert out['/diagnostics'][0] == 'diagnostic_msgs/DiagnosticArray'
+
+
+def test_replay_diagnostics_carry_the_node_status(replayed):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    with replayed.open('rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        msgs = [m for *_, m in reader.iter_decoded_messages(topics=['/diagnostics'])]
+    assert msgs
+    st = msgs[-1].status[0]
+    keys = {kv.key: kv.value for kv in st.values}
+    assert st.name == 'fog_drift_compensator: drift compensation'
+    assert keys['gyro_axes'] == 'x,y,z' and keys['state'] in ('training', 'predicting')
+    assert int(keys['samples_published']) == _schemas(replayed)['/imu/data_corrected'][2]
 
 
 def test_resolver_rejects_wrong_paths(replayed):

@@ -1,5 +1,6 @@
-"""The managed (lifecycle) node: ``python -m fog_drift_compensator.ros.lifecycle_node``,
-ordered through the standard ``change_state`` / ``get_state`` services (issue 13, item 3).
+"""The managed (lifecycle) node: ``python -m fog_drift_compensator.ros.lifecycle_node``
+(also ``fog-drift-node --lifecycle``), ordered through the standard ``change_state`` /
+``get_state`` services (issue 13, item 3).
 
 The node runs as a real process on its own domain (``ros_env``); the driver of
 tests/test_ros_node.py publishes a simulated FOG and reads the outputs.
@@ -10,6 +11,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -145,6 +147,35 @@ def test_lifecycle_cleanup_and_configure_again(ros_env, driver, rng):
         assert _change(driver, Transition.TRANSITION_DEACTIVATE)
         assert _change(driver, Transition.TRANSITION_CLEANUP)
         assert _change(driver, Transition.TRANSITION_UNCONFIGURED_SHUTDOWN)
+        assert _state(driver) == 'finalized'
+        assert stop_node(proc) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.mark.ros
+@SRE
+def test_fog_drift_node_lifecycle_flag_starts_the_managed_node(ros_env, driver, rng):
+    from lifecycle_msgs.msg import Transition
+
+    exe = Path(sys.executable).with_name('fog-drift-node')
+    proc = subprocess.Popen([str(exe), '--lifecycle', '--ros-args', '-p',
+                             'training_mode:=always'], env=ros_env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+    try:
+        assert _state(driver) == 'unconfigured'
+        assert driver.pub.get_subscription_count() == 0
+        assert _change(driver, Transition.TRANSITION_CONFIGURE)
+        assert driver.get_params('training_mode') == ['always']  # --ros-args reach it
+        assert _change(driver, Transition.TRANSITION_ACTIVATE)
+        driver.wait_connected()
+        sim = simulate_fog(rng, duration_s=0.5)
+        driver.stream(sim)
+        assert len(driver.out) == len(sim.t)
+        assert _change(driver, Transition.TRANSITION_ACTIVE_SHUTDOWN)
         assert _state(driver) == 'finalized'
         assert stop_node(proc) == 0
     finally:

@@ -87,7 +87,15 @@ def test_outputs_topics_counts_stamps(small_bag, tmp_path, capsys):
         main(['replay', str(path), '-o', str(out), '--params', str(_params_file(tmp_path))]) == 0
     )
     b = read_bag(out)
-    assert set(b.topics) == {'/imu/data_corrected', '/imu/drift'}
+    # the outputs, and the inputs copied with a /diagnostics status (--no-copy-inputs: not)
+    assert set(b.topics) == {'/imu/data_corrected', '/imu/drift', '/imu/data_raw',
+                             '/imu/temperature', '/diagnostics'}
+    assert_array_equal(b.imu['/imu/data_raw'].angular_velocity,
+                       read_bag(path).imu['/imu/data_raw'].angular_velocity)
+    only = tmp_path / 'only.mcap'
+    assert main(['replay', str(path), '-o', str(only), '--params', str(_params_file(tmp_path)),
+                 '--no-copy-inputs']) == 0
+    assert set(read_bag(only).topics) == {'/imu/data_corrected', '/imu/drift'}
     src = read_bag(path).imu['/imu/data_raw']
     cor = b.imu['/imu/data_corrected']
     drift = b.vector3['/imu/drift']
@@ -203,6 +211,10 @@ def test_report_keys_with_units(small_bag, tmp_path, capsys):
         'samples_trained',
         'rejected',
         'gaps',
+        'gyro_axes',
+        'setting',
+        'status',
+        'analysed',
     }
 
     def check(d):

@@ -1018,3 +1018,86 @@ def test_soak_looped_bag_with_bad_samples(ros_env, driver, node_log, tmp_path, r
             player.kill()
             player.wait()
         stop_node(proc)
+
+
+@pytest.mark.ros
+@SRE
+def test_gyro_axes_single_axis_and_a_dead_axis_live_equals_replay(
+        ros_env, driver, node_log, tmp_path, rng):
+    """gyro_axes on a live node: x without a gyro (0 throughout), y dead (NaN) from 15 s, z a
+    FOG. The node passes x and y through (corrected = input, NaN as 0, drift 0, covariance
+    + 1e6), compensates z, never publishes a non-finite value, says so in /diagnostics, and
+    gives fogdc replay's numbers for the same samples."""
+    from fog_drift_compensator.io.reader import read_bag
+    from fog_drift_compensator.io.types import ImuArrays
+    from fog_drift_compensator.io.writer import McapWriter
+    from fog_drift_compensator.replay import load_params, replay_bag
+
+    sim = simulate_fog(rng, duration_s=25.0)
+    n = len(sim.t)
+    sim.gyro[:, 0] = 0.0
+    dead = int(15.0 * FS_HZ)
+    sim.gyro[dead:, 1] = math.nan
+    lost = 99  # NaN runs shorter than 100 samples are the core's: the sample is rejected
+    expected = np.ones(n, dtype=bool)
+    expected[dead:dead + lost] = False
+    params = {'training_mode': 'always', 'save_period_s': 0.0, 'max_batch': 16}
+    proc = start_node(ros_env, *(f'{k}:={v}' for k, v in params.items()), log=node_log)
+    try:
+        driver.wait_connected()
+        want = np.cumsum(expected)
+        deadline = time.monotonic() + 120.0
+        for k in range(n):
+            with driver.cond:  # flow control on the outputs expected so far
+                while len(driver.out) < want[k] - 50:
+                    assert time.monotonic() < deadline, f'node stopped answering at {k}'
+                    driver.cond.wait(0.5)
+            driver.publish(sim.t[k], sim.gyro[k], sim.accel[k])
+        driver.wait_for(lambda: len(driver.out) >= want[-1], 30.0, 'last outputs')
+        driver.wait_for(lambda: len(driver.drift) >= len(driver.out), 10.0, 'drift')
+        time.sleep(0.5)
+        out = _outputs(driver)
+        drift = np.array([d[1:] for d in driver.drift])
+        assert out.shape[0] == n - lost  # nothing else lost
+        assert np.all(np.isfinite(out)) and np.all(np.isfinite(drift))
+        g = sim.gyro[expected]
+        win = int(10.0 * FS_HZ)  # the auto decision: the first 10 s
+        var = (30.0 * DPH) ** 2
+        assert np.all(out[win:, 1] == 0.0) and np.all(drift[win:, 0] == 0.0)
+        assert_allclose(out[win:, 4], var + 1e6, rtol=1e-12)
+        assert np.all(out[dead:, 2] == 0.0) and np.all(drift[dead:, 1] == 0.0)
+        assert_allclose(out[dead:, 5], var + 1e6, rtol=1e-12)
+        assert np.all(out[:, 6] < 1.0)  # z: the drift variance, not 'unknown'
+        assert_allclose(out[:, 3] + drift[:, 2], g[:, 2], rtol=0, atol=1e-15)
+        assert np.count_nonzero(drift[:, 2]) > n // 2
+        d = driver.latest_diag(lambda d: int(d['samples_published']) == n - lost)
+        assert d['gyro_axes'] == 'z' and d['gyro_axes_setting'] == 'auto'
+        assert d['gyro_axes_status'] == 'x: no gyro, y: dead, z: gyro'
+        assert d['_level'] == 1 and d['_message'].startswith('gyro axis y dead')
+        assert int(d['samples_passed_through_y']) == n - dead - lost
+        assert stop_node(proc) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    log = Path(node_log.name).read_text()
+    assert 'axis x: rate constant' in log and 'axis y: rate NaN for 100 samples' in log
+    # the same samples through fogdc replay: the same numbers
+    bag = tmp_path / 'in.mcap'
+    st = np.array([conv.s_to_stamp_fields(x) for x in sim.t])
+    stamp_ns = st[:, 0] * 10**9 + st[:, 1]
+    cov = np.tile(np.diag([var] * 3).ravel(), (n, 1))
+    with McapWriter(bag) as w:
+        w.write_imu('/imu/data_raw', ImuArrays(
+            stamp_ns, np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)), sim.gyro, sim.accel,
+            np.tile([-1.0] + [0.0] * 8, (n, 1)), cov, frame_id='fog'))
+    yaml_path = tmp_path / 'params.yaml'
+    yaml_path.write_text('fog_drift_compensator:\n  ros__parameters:\n' + ''.join(
+        f'    {k}: {v!r}\n' for k, v in params.items()))
+    replay_bag(bag, tmp_path / 'out.mcap', params=load_params(yaml_path))
+    b = read_bag(tmp_path / 'out.mcap')
+    assert_allclose(b.imu['/imu/data_corrected'].angular_velocity, out[:, 1:4], rtol=0,
+                    atol=1e-12)
+    assert_allclose(b.vector3['/imu/drift'].xyz, drift, rtol=0, atol=1e-12)
+    assert_array_equal = np.testing.assert_array_equal
+    assert_array_equal(b.imu['/imu/data_corrected'].stamp_ns, out[:, 0].astype(np.int64))

@@ -126,6 +126,16 @@ NODE_PARAMETER_SPECS: dict[str, NodeParamSpec] = {
             runtime=True,
         ),
         NodeParamSpec(
+            'gyro_axes',
+            'auto',
+            'string',
+            "Axes that carry a gyro: 'auto' (the axes whose rate is neither constant nor NaN "
+            "over the first 10 s, decided at the end of that window) or a list such as "
+            "'[z]' or 'x,y'. The other axes, and a gyro axis while it is dead (stuck for 10 s "
+            'or NaN for 100 samples), are passed through: corrected = input (NaN as 0), '
+            'drift 0, covariance diagonal + 1e6 (rad/s)^2 (unknown).',
+        ),
+        NodeParamSpec(
             'mounting',
             None,
             'double_array',
@@ -214,6 +224,14 @@ def validate_node_value(name: str, value: Any) -> str | None:
         return None
     if spec.choices and value not in spec.choices:
         return f'{name}={value!r}: must be one of {", ".join(spec.choices)}'
+    if name == 'gyro_axes':
+        from fog_drift_compensator.errors import ConfigError
+        from fog_drift_compensator.gyro_axes import parse_gyro_axes
+
+        try:
+            parse_gyro_axes(value)
+        except ConfigError as err:
+            return f'gyro_axes={value!r}: {err}'
     if name == 'mounting' and value is not None:
         q = list(value)
         if len(q) != 4 or not all(math.isfinite(x) for x in q):

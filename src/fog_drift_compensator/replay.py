@@ -28,11 +28,22 @@ Inputs the node would see, built the way the node builds them:
   message's quaternion when it carries one, else the ``mounting`` parameter, else NaN (only
   used for Earth-rate removal when ``latitude_deg`` is set).
 
+- the axes that carry a gyro (node parameter ``gyro_axes``): the node's rule, the same
+  object (:class:`~fog_drift_compensator.gyro_axes.AxisGate`): the other axes, and a gyro
+  axis while it is dead, go to the Compensator as 0 and are passed through unchanged.
+
 Outputs per valid input sample (``CompensationResult.valid``): ``/imu/data_corrected``
 (input header and stamp, corrected angular_velocity, orientation / acceleration and their
 covariances copied, angular_velocity_covariance = input + drift variance as the node does,
-the drift variance being the one at the end of each processed chunk) and ``/imu/drift``
-(Vector3Stamped, rad/s).
+the drift variance being the one at the end of each processed chunk; ``UNKNOWN_VARIANCE``
+= 1e6 (rad/s)^2 for a drift not estimated yet and on a passed-through axis) and
+``/imu/drift`` (Vector3Stamped, rad/s). With ``copy_inputs`` (the default) the input Imu
+topic (every message, stamp order) and the temperature topic are copied into the output
+too, and a ``/diagnostics`` status (diagnostic_msgs/DiagnosticArray, the node's status
+name, level and main keys) at the last sample of every processed chunk (the last one at the
+end of the bag), so
+that the output alone holds raw vs corrected and the state (the Foxglove layout
+``config/foxglove/fog_drift_compensator.json`` opens it by itself).
 
 Units: rates rad/s on the wire, deg/h in reports (FOG convention), stamps int64 ns.
 """
@@ -50,6 +61,7 @@ from fog_drift_compensator.analysis.allan import allan_deviation_columns as alla
 from fog_drift_compensator.analysis.attitude import heading_error_deg, strapdown
 from fog_drift_compensator.compensator import Compensator, CompensatorConfig
 from fog_drift_compensator.errors import BagReadError, ConfigError
+from fog_drift_compensator.gyro_axes import AxisGate, parse_gyro_axes
 from fog_drift_compensator.inputs import (
     EVENT_GAP,
     EVENT_JUMP_BACKWARDS,
@@ -76,6 +88,7 @@ from fog_drift_compensator.report.replay import (
     summary_table,
     write_report,
 )
+from fog_drift_compensator.ros.conversions import UNKNOWN_VARIANCE
 
 __all__ = [
     'NODE_NAME',
@@ -256,6 +269,58 @@ def _stationary_flags(held: HeldInput, in_path, topic: str, msgtype: str, imu_to
         stamp(j, log.shape[0])
 
 
+#: Topic of the diagnostics status replay writes with ``copy_inputs`` (the node's).
+DIAGNOSTICS_TOPIC = '/diagnostics'
+_DIAG_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
+_STORE = None
+
+
+def _diagnostics_cdr(stamp_ns: int, comp: Compensator, gate: AxisGate, hardware_id: str,
+                     n_in: int, n_valid: int) -> bytes:
+    """One DiagnosticArray (CDR) with the node's status for the samples replayed so far:
+    level WARN for a dead gyro axis or a training warning, else OK; the message as the
+    node's."""
+    global _STORE
+    if _STORE is None:
+        from rosbags.typesys import Stores, get_typestore
+
+        _STORE = get_typestore(Stores.ROS2_JAZZY)
+    store = _STORE
+    T = store.types
+    st = comp.stats
+    state = str(st.get('state', 'unknown'))
+    warns = comp.warnings()
+    training = [w for w in warns if w.startswith(('no training', 'training stopped'))]
+    level, message = 0, state.replace('_', ' ')
+    if state == 'degraded':
+        level, message = 1, state
+    elif gate.dead:
+        level = 1
+        message = (f'gyro axis {", ".join(gate.dead)} dead (stuck or NaN): passed through '
+                   'uncorrected')
+    elif training:
+        level, message = 1, training[0]
+    resid = np.asarray(st.get('training_residual_radps', [np.nan] * 3), dtype=float).ravel()
+    values = [('state', state), ('samples_seen', st.get('samples_seen', 0)),
+              ('samples_trained', st.get('samples_trained', 0)),
+              ('samples_received', n_in), ('samples_published', n_valid),
+              *((f'training_residual_{a}_radps', f'{float(r):.6g}')
+                for a, r in zip('xyz', resid, strict=False)),
+              ('gyro_axes', ','.join(gate.axes) if gate.decided else
+               f'undecided (auto: first {gate.window_s:g} s)'),
+              ('gyro_axes_status', ', '.join(f'{a}: {v}' for a, v in gate.status().items())),
+              ('warnings', ' | '.join(warns) or 'none')]
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    status = T['diagnostic_msgs/msg/DiagnosticStatus'](
+        level=level, name=f'{NODE_NAME}: drift compensation', message=message,
+        hardware_id=hardware_id,
+        values=[T['diagnostic_msgs/msg/KeyValue'](key=k, value=str(v)) for k, v in values])
+    msg = T[_DIAG_TYPE](header=T['std_msgs/msg/Header'](
+        stamp=T['builtin_interfaces/msg/Time'](sec=sec, nanosec=nsec), frame_id=''),
+        status=[status])
+    return bytes(store.serialize_cdr(msg, _DIAG_TYPE))
+
+
 # ------------------------------------------------------------------------------ replay
 @dataclass
 class ReplayResult:
@@ -285,13 +350,17 @@ class ReplayResult:
     temperature_topic: str = ''
     warnings: list = field(default_factory=list)
     first_orientation_xyzw: np.ndarray | None = None
+    gyro_axes: str = 'auto'
+    axis_status: dict = field(default_factory=dict)
+    report_axes: tuple = ('x', 'y', 'z')
 
 
 def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                imu_topic: str | None = None, temperature_topic: str | None = None,
                collect: bool = False, chunk_size: int = 1 << 16, reorder_window: int = 4096,
                progress: Progress | None = None,
-               compensator: Compensator | None = None) -> ReplayResult:
+               compensator: Compensator | None = None, gyro_axes: str | None = None,
+               copy_inputs: bool = True) -> ReplayResult:
     """Run every Imu message of a bag through the Compensator; optionally write the outputs.
 
     Parameters
@@ -306,6 +375,9 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
     reorder_window : bounded stamp re-sort buffer, messages (see module docstring).
     progress : optional :class:`Progress`.
     compensator : use this (e.g. pre-loaded) Compensator instead of a new one.
+    gyro_axes : override the file's ``gyro_axes`` (``'auto'``, ``'z'``, ``'[x, y]'``...).
+    copy_inputs : also write the input Imu and temperature topics and a ``/diagnostics``
+        status per chunk into ``out_path``.
 
     Raises
     ------
@@ -318,6 +390,12 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
     imu_topic = imu_topic if imu_topic is not None else pf.node_value('imu_topic')
     temperature_topic = (temperature_topic if temperature_topic is not None
                          else pf.node_value('temperature_topic'))
+    axes_setting = gyro_axes if gyro_axes is not None else pf.node_value('gyro_axes')
+    try:
+        parse_gyro_axes(axes_setting)
+    except ConfigError as err:
+        raise ConfigError(f'gyro_axes: {err}') from err
+    gate = AxisGate(axes_setting)
     topics = list_topics(in_path)
     if imu_topic not in topics:
         raise BagReadError(f'{in_path}: no topic {imu_topic!r}; topics: '
@@ -327,6 +405,7 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
     jump_s = float(pf.node_value('time_jump_threshold_s'))
     # side inputs held as the node holds them (read whole, in log-time = arrival order)
     held_temp = HeldInput(1, float(pf.node_value('temperature_timeout_s')), jump_s)
+    temp_msgs = None
     if temperature_topic:
         if temperature_topic in topics:
             tb = read_bag(in_path, [temperature_topic]).temperature.get(temperature_topic)
@@ -334,6 +413,7 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                 raise BagReadError(f'{in_path}: topic {temperature_topic!r} is '
                                    f'{topics[temperature_topic]}, not sensor_msgs/Temperature')
             held_temp.extend(tb.stamp_ns, tb.value)
+            temp_msgs = tb
         elif uses_temp:
             notes.append(f'no temperature topic {temperature_topic!r} in the bag: the '
                          'temperature inputs see NaN (held at mid-range)')
@@ -371,6 +451,11 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
         writer = _BackgroundWriter(McapWriter(out_path))
     out_topic = pf.node_value('output_topic')
     drift_topic = pf.node_value('drift_topic')
+    copy_imu = writer is not None and copy_inputs and imu_topic not in (out_topic, drift_topic)
+    topics_out = {imu_topic, out_topic, drift_topic, temperature_topic}
+    if (writer is not None and copy_inputs and temp_msgs is not None and len(temp_msgs)
+            and temperature_topic not in (out_topic, drift_topic)):
+        writer.submit([(writer.writer.write_temperature, (temperature_topic, temp_msgs))])
     keep: dict[str, list] = {k: [] for k in ('stamp_ns', 'gyro_radps', 'drift_radps',
                                              'corrected_radps', 'temperature_degC',
                                              'training')}
@@ -392,25 +477,37 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
             temp = held_temp.lookup(st, epochs)[:, 0] if temperature_topic else None
             ref = None if held_ref is None else held_ref.lookup(st, epochs)
             stat = None if held_stat is None else held_stat.lookup(st, epochs)[:, 0] == 1.0
-            res = comp.process(t_s, ch.angular_velocity, accel_mps2=ch.linear_acceleration,
+            step = gate.step(t_s, ch.angular_velocity)  # gyro_axes: the node's rule
+            res = comp.process(t_s, step.core_gyro, accel_mps2=ch.linear_acceleration,
                                temperature_degC=temp, orientation_xyzw=quat,
                                reference_radps=ref, stationary=stat)
+            gate.apply(step, ch.angular_velocity, res.corrected_radps, res.drift_radps)
             v = res.valid
             allv = bool(v.all())
             sub = ch if allv else _take(ch, v)
             corr = res.corrected_radps if allv else res.corrected_radps[v]
             drift = res.drift_radps if allv else res.drift_radps[v]
             n_valid += len(sub)
+            w = writer.writer if writer is not None else None
+            if copy_imu:
+                writer.submit([(w.write_imu, (imu_topic, ch))])
             if writer is not None and len(sub):
                 cov = sub.angular_velocity_covariance
                 if cov is not None:
-                    var = res.drift_std_radps ** 2
+                    std = res.drift_std_radps
+                    var = np.where(np.isfinite(std), std * std, UNKNOWN_VARIANCE)  # as the node
                     cov = cov.copy()
                     has = cov[:, 0] != -1.0
-                    cov[has, 0] += var[0]
-                    cov[has, 4] += var[1]
-                    cov[has, 8] += var[2]
-                w = writer.writer
+                    if step.any_through:  # a passed-through axis: its rate is not known
+                        th = step.through if allv else step.through[v]
+                        var = np.where(th, UNKNOWN_VARIANCE, var)[has]
+                        cov[has, 0] += var[:, 0]
+                        cov[has, 4] += var[:, 1]
+                        cov[has, 8] += var[:, 2]
+                    else:
+                        cov[has, 0] += var[0]
+                        cov[has, 4] += var[1]
+                        cov[has, 8] += var[2]
                 writer.submit([
                     (w.write_imu, (out_topic, ImuArrays(
                         sub.stamp_ns, sub.orientation, corr, sub.linear_acceleration,
@@ -427,6 +524,11 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                     (temp if allv else temp[v]) if temp is not None else np.full(len(sub),
                                                                                  np.nan))
                 keep['training'].append(res.training if allv else res.training[v])
+            if copy_imu and DIAGNOSTICS_TOPIC not in topics_out:
+                last_ns = int(st[-1])
+                writer.submit([(w.write_raw, (DIAGNOSTICS_TOPIC, _DIAG_TYPE, [last_ns], [
+                    _diagnostics_cdr(last_ns, comp, gate, ch.frame_id or imu_topic, n_in,
+                                     n_valid)]))])
             if progress is not None:
                 progress.update(n)
         if writer is not None:
@@ -445,10 +547,12 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                      'reset): the time base went on, the model was kept')
     if events[EVENT_GAP]:
         notes.append(f'{events[EVENT_GAP]} gap(s) in the Imu stamps')
+    notes.extend(gate.notes)  # the axes passed through (gyro_axes), and why
     notes.extend(comp.warnings())  # no training / training stopped / FOG without latitude
     series = None
     if collect:
         series = {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in keep.items()}
     return ReplayResult(n_in, n_valid, comp.stats, cfg, elapsed,
                         comp.training_residual_radps.copy(), series, dict(topics), imu_topic,
-                        temperature_topic or '', notes, q_first)
+                        temperature_topic or '', notes, q_first, str(axes_setting),
+                        gate.status(), gate.report_axes())

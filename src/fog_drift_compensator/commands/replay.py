@@ -21,7 +21,15 @@ temperature_timeout_s / reference_timeout_s), configured from the node's paramet
 Writes OUT.mcap (atomically) with /imu/data_corrected (sensor_msgs/Imu: input header and
 stamp, corrected angular_velocity in rad/s, other fields copied, angular_velocity_covariance
 + drift variance) and /imu/drift (geometry_msgs/Vector3Stamped, rad/s), one message per
-valid input sample. Units on the wire: rad/s, m/s^2; reports: deg/h, s, deg.
+valid input sample, plus a copy of the input Imu and temperature topics (--no-copy-inputs
+leaves them out), so that the Foxglove layout config/foxglove/fog_drift_compensator.json
+opens OUT.mcap alone. Units on the wire: rad/s, m/s^2; reports: deg/h, s, deg.
+
+--gyro-axes (node parameter gyro_axes): auto (the axes whose rate is neither constant nor
+NaN over the first 10 s) or a list such as z or x,y. The other axes, and a gyro axis while it
+is dead (stuck for 10 s, NaN for 100 samples), are passed through unchanged (corrected =
+input, NaN as 0, drift 0, covariance + 1e6 (rad/s)^2) with a warning: line, and are left out
+of the report's figures and plots (null in report.json).
 
 --report DIR writes report.json (units in every key: identification error
 RMS(y-d)/RMS(d) and RMS(y-d)/std(d) in %, training residuals, Allan deviation raw vs
@@ -48,6 +56,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument('--temperature-topic', default=None,
                    help="temperature topic, '' to disable (default: the file's "
                         'temperature_topic, else /imu/temperature)')
+    p.add_argument('--gyro-axes', default=None, metavar='AXES',
+                   help="axes that carry a gyro: auto or a list such as z, x,y or '[z]' "
+                        "(default: the file's gyro_axes, else auto)")
+    p.add_argument('--no-copy-inputs', dest='copy_inputs', action='store_false',
+                   help='do not copy the input Imu and temperature topics into OUT.mcap')
     p.add_argument('--chunk-size', type=int, default=1 << 16,
                    help='Imu messages per compensator call (default 65536)')
     p.add_argument('--progress', choices=('auto', 'always', 'never'), default='auto',
@@ -74,9 +87,11 @@ def _fleet_summary(out_dir, name: str) -> dict:
     row = {'messages_in': rep['messages_in'], 'messages_out': rep['messages_out'],
            'duration_s': rep['duration_s'], 'training_fraction': rep['training_fraction']}
     if rep.get('drift_rms_error_dph'):
-        for k in ('raw', 'corrected'):
-            v = np.asarray(rep['drift_rms_error_dph'][k], dtype=float)
-            row[f'drift_rms_{k}_dph'] = float(np.sqrt(np.mean(v ** 2)))
+        for k in ('raw', 'corrected'):  # over the axes that carry a gyro (null elsewhere)
+            v = np.asarray([np.nan if x is None else x
+                            for x in rep['drift_rms_error_dph'][k]], dtype=float)
+            v = v[np.isfinite(v)]
+            row[f'drift_rms_{k}_dph'] = float(np.sqrt(np.mean(v ** 2))) if v.size else None
     if rep.get('heading_error'):
         row['heading_end_raw_deg'] = rep['heading_error']['end_raw_deg']
         row['heading_end_corrected_deg'] = rep['heading_error']['end_corrected_deg']
@@ -109,6 +124,13 @@ def _run_one(args: argparse.Namespace) -> int:
         raise ConfigError(f'--chunk-size must be >= 1, got {args.chunk_size}')
     if args.output is not None and not args.output.endswith('.mcap'):
         raise ConfigError(f'output must be a .mcap file, got {args.output!r}')
+    if args.gyro_axes is not None:
+        from fog_drift_compensator.gyro_axes import parse_gyro_axes
+
+        try:
+            parse_gyro_axes(args.gyro_axes)
+        except ConfigError as err:
+            raise ConfigError(f'--gyro-axes: {err}') from err
     pf = load_params(args.params)
     if pf.unknown:
         sys.stderr.write(f'warning: {args.params}: unknown parameter(s) ignored: '
@@ -124,7 +146,8 @@ def _run_one(args: argparse.Namespace) -> int:
     res = replay_bag(args.bag, args.output, params=pf, imu_topic=args.imu_topic,
                      temperature_topic=args.temperature_topic,
                      collect=args.report is not None, chunk_size=args.chunk_size,
-                     progress=progress)
+                     progress=progress, gyro_axes=args.gyro_axes,
+                     copy_inputs=args.copy_inputs)
     for note in res.warnings:
         sys.stderr.write(f'warning: {note}\n')
     if args.report is not None:

@@ -44,6 +44,10 @@ def build_report(result: ReplayResult, in_path: str | os.PathLike[str],
     when ``/truth/angular_velocity`` is present) and y = the WNN drift estimate (eq. 4), over
     the samples that have a target after warm-up: ``ratio_rms_pct`` = RMS(y - d) / RMS(d)
     (the paper's figure) and ``offset_free_pct`` = RMS(y - d) / std(d).
+
+    Only the axes that carried a gyro on every sample (``result.report_axes``, from the
+    replay's ``gyro_axes`` rule) are analysed: the per-axis figures of the others are NaN
+    (``null`` in report.json), a note says why, and the plots leave them out.
     """
     s = result.series
     if s is None:
@@ -82,9 +86,30 @@ def build_report(result: ReplayResult, in_path: str | os.PathLike[str],
         'config': cfg.to_params(),
         'notes': list(result.warnings),
     }
-    rep['training_residual_dph'] = (result.training_residual_radps * DPH_PER_RADPS).tolist()
+    analysed = tuple(getattr(result, 'report_axes', AXES))
+    out_cols = [j for j, a in enumerate(AXES) if a not in analysed]
+    status = dict(getattr(result, 'axis_status', {}) or {})
+    rep['gyro_axes'] = {'setting': str(getattr(result, 'gyro_axes', 'auto')),
+                        'axes': list(AXES),
+                        'status': [status.get(a, 'gyro') for a in AXES],
+                        'analysed': list(analysed)}
+    if out_cols:
+        left = ', '.join(f'{AXES[j]} ({status.get(AXES[j], "passed through")})'
+                         for j in out_cols)
+        rep['notes'].append(f'report: axis {left} left out of the figures and plots '
+                            '(passed through unchanged on some or all samples): its '
+                            'per-axis values are null')
+        target[:, out_cols] = np.nan
+
+    def blank(a):  # per-axis (..., 3) arrays: NaN on the axes left out
+        a = np.array(a, dtype=np.float64, copy=True)
+        if out_cols:
+            a[..., out_cols] = np.nan
+        return a
+    rep['training_residual_dph'] = (blank(result.training_residual_radps)
+                                    * DPH_PER_RADPS).tolist()
     rep['training_fraction'] = float(np.mean(s['training'])) if n else 0.0
-    if np.any(sel):
+    if np.any(sel) and analysed:
         d, y = target[sel], drift[sel]
         e = y - d
         rep['identification_error'] = {
@@ -98,11 +123,22 @@ def build_report(result: ReplayResult, in_path: str | os.PathLike[str],
             'evaluated_from_s': float(t[np.flatnonzero(sel)[0]]),
         }
     # Allan deviation, raw vs corrected (of the error vs truth when the truth rate is known)
-    if n > 16 and np.isfinite(rate_hz):
+    if n > 16 and np.isfinite(rate_hz) and analysed:
         raw_e = gyro - truth_rate if truth_rate is not None else gyro
         cor_e = corr - truth_rate if truth_rate is not None else corr
-        tau, a_raw, lo_raw, hi_raw = allan_deviation_columns(raw_e, rate_hz)
-        _, a_cor, lo_cor, hi_cor = allan_deviation_columns(cor_e, rate_hz)
+        cols = [j for j in range(3) if j not in out_cols]
+
+        def adev(x):  # the analysed columns only, NaN columns for the others
+            tau_, *res = allan_deviation_columns(np.ascontiguousarray(x[:, cols]), rate_hz)
+            full = []
+            for r in res:
+                r = np.asarray(r, dtype=np.float64)
+                f = np.full((r.shape[0], 3), np.nan)
+                f[:, cols] = r
+                full.append(f)
+            return (tau_, *full)
+        tau, a_raw, lo_raw, hi_raw = adev(raw_e)
+        _, a_cor, lo_cor, hi_cor = adev(cor_e)
         rep['allan'] = {
             'of': 'measured - truth' if truth_rate is not None else 'measured',
             'tau_s': np.asarray(tau).tolist(),
@@ -112,8 +148,8 @@ def build_report(result: ReplayResult, in_path: str | os.PathLike[str],
             'raw_ci_high_dph': (hi_raw * DPH_PER_RADPS).tolist(),
             'corrected_ci_low_dph': (lo_cor * DPH_PER_RADPS).tolist(),
             'corrected_ci_high_dph': (hi_cor * DPH_PER_RADPS).tolist(),
-            'raw_bias_instability_dph': (np.min(a_raw, axis=0) * DPH_PER_RADPS).tolist(),
-            'corrected_bias_instability_dph': (np.min(a_cor, axis=0) * DPH_PER_RADPS).tolist(),
+            'raw_bias_instability_dph': (_colmin(a_raw) * DPH_PER_RADPS).tolist(),
+            'corrected_bias_instability_dph': (_colmin(a_cor) * DPH_PER_RADPS).tolist(),
         }
     if truth_drift is not None or truth_rate is not None:
         m = max(1, int(round(rate_hz))) if np.isfinite(rate_hz) else 1  # 1 s blocks
@@ -128,8 +164,8 @@ def build_report(result: ReplayResult, in_path: str | os.PathLike[str],
         sel2 = slice(warm, None) if truth_drift is not None else slice(warm // m + 1, None)
         rep['drift_rms_error_dph'] = {
             'how': how,
-            'raw': (rms(raw_err[sel2]) * DPH_PER_RADPS).tolist(),
-            'corrected': (rms(cor_err[sel2]) * DPH_PER_RADPS).tolist(),
+            'raw': (blank(rms(raw_err[sel2])) * DPH_PER_RADPS).tolist(),
+            'corrected': (blank(rms(cor_err[sel2])) * DPH_PER_RADPS).tolist(),
         }
     if truth_rate is not None or truth_drift is not None:
         dts = np.concatenate([[0.0], dt])
@@ -161,8 +197,19 @@ def build_report(result: ReplayResult, in_path: str | os.PathLike[str],
         }
     rep['_plot'] = {'t_s': t, 'gyro': gyro, 'target': target, 'drift': drift,
                     'truth_drift': truth_drift, 'training': s['training'],
-                    'source': src, 'source_is_drift': truth_rate is not None}
+                    'source': src, 'source_is_drift': truth_rate is not None,
+                    'analysed': analysed}
     return rep
+
+
+def _colmin(a: np.ndarray) -> np.ndarray:
+    """Minimum of each column, NaN for an all-NaN column (an axis left out)."""
+    a = np.asarray(a, dtype=np.float64)
+    out = np.full(a.shape[1], np.nan)
+    have = np.any(np.isfinite(a), axis=0)
+    if have.any():
+        out[have] = np.nanmin(a[:, have], axis=0)
+    return out
 
 
 def read_truth(in_path: str | os.PathLike[str], stamp_ns: np.ndarray, topics: dict) -> dict:
@@ -224,7 +271,14 @@ def identification_figure(plot: dict):
     src = plot.get('source', plot['gyro'])
     what = ('omega - truth rate' if plot.get('source_is_drift') else 'omega (no truth rate)')
     fig, axs = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    analysed = plot.get('analysed', AXES)
     for ax_i, ax in enumerate(axs):
+        if AXES[ax_i] not in analysed:  # no gyro on this axis (or dead part-way)
+            ax.text(0.5, 0.5, f'axis {AXES[ax_i]}: no gyro (passed through), left out',
+                    transform=ax.transAxes, ha='center', va='center', color='0.4')
+            ax.set_ylabel(f'{AXES[ax_i]} (deg/h)')
+            ax.set_yticks([])
+            continue
         ax.fill_between(t[::k], 0, 1, where=train[::k], transform=ax.get_xaxis_transform(),
                         color='tab:green', alpha=0.12, lw=0, label='training phases')
         ax.plot(t[::k], np.where(train, src[:, ax_i], np.nan)[::k] * DPH_PER_RADPS, lw=0.4,
@@ -238,7 +292,9 @@ def identification_figure(plot: dict):
                     ls='--', label='true drift')
         ax.set_ylabel(f'{AXES[ax_i]} (deg/h)')
         ax.grid(alpha=0.3)
-    axs[0].legend(loc='upper right', fontsize=7)
+    shown = [ax for i, ax in enumerate(axs) if AXES[i] in analysed]
+    if shown:
+        shown[0].legend(loc='upper right', fontsize=7)
     axs[-1].set_xlabel('time (s)')
     fig.suptitle('Drift identification (cf. seed paper Fig. 5): training source in the '
                  'training phases')
@@ -252,6 +308,8 @@ def allan_figure(a: dict):
     fig, ax = plt.subplots(figsize=(7, 5))
     raw, cor = np.asarray(a['raw_adev_dph']), np.asarray(a['corrected_adev_dph'])
     for i, c in enumerate(AXIS_COLORS):
+        if not np.any(np.isfinite(raw[:, i])):  # an axis left out (no gyro)
+            continue
         ax.loglog(a['tau_s'], raw[:, i], color=c, ls='--', label=f'{AXES[i]} raw')
         ax.loglog(a['tau_s'], cor[:, i], color=c, label=f'{AXES[i]} corrected')
     ax.set_xlabel('tau (s)')

@@ -17,7 +17,8 @@ optional ``temperature_topic``, ``reference_topic`` (TwistStamped or Odometry) a
 ``~/save_state`` (std_srvs/Trigger).
 
 Run: ``fog-drift-node --ros-args --params-file config/fog_drift_compensator.yaml``;
-``fog-drift-node --list-parameters`` prints the parameter table and exits.
+``fog-drift-node --list-parameters`` prints the parameter table and exits;
+``fog-drift-node --lifecycle`` starts the managed twin (``ros/lifecycle_node.py``) instead.
 """
 
 from __future__ import annotations
@@ -58,7 +59,8 @@ from fog_drift_compensator.compensator import (
     CompensatorConfig,
 )
 from fog_drift_compensator.errors import ConfigError, FogDriftError, StateFileError
-from fog_drift_compensator.frames import G0
+from fog_drift_compensator.frames import AXES, G0
+from fog_drift_compensator.gyro_axes import AxisGate
 from fog_drift_compensator.inputs import EVENTS, HeldInput, TimeBase
 from fog_drift_compensator.ros import conversions as conv
 from fog_drift_compensator.ros import params as P
@@ -106,6 +108,8 @@ class FogDriftCompensatorNode(Node):
         self._warm_up()
 
         self._timebase = TimeBase(self._jump_threshold_s, self._gap_factor)
+        self._gate = AxisGate(self._gyro_axes)  # gyro_axes: the rule replay applies too
+        self._unknown_var = [0.0, 0.0, 0.0]
         self._events = dict.fromkeys(EVENTS, 0)
         self._events.update(non_finite_output=0, state_file_errors=0, core_errors=0)
         self._core_errors_at_last_diag = 0
@@ -157,9 +161,11 @@ class FogDriftCompensatorNode(Node):
         self._ready = True
         self.get_logger().info(
             f'compensating {self._imu_topic} -> {self._output_topic} '
-            f'(training_mode={alg.get("training_mode", "?")}, state_file='
-            f'{self._state_file or "none"})'
+            f'(training_mode={alg.get("training_mode", "?")}, gyro_axes={self._gyro_axes}, '
+            f'state_file={self._state_file or "none"})'
         )
+        for note in self._gate.notes:  # an explicit gyro_axes list: the axes passed through
+            self.get_logger().warning(note)
 
     def _warm_up(self) -> None:
         """Run a scratch Compensator (same config) once, before subscribing.
@@ -197,6 +203,7 @@ class FogDriftCompensatorNode(Node):
                 k += size
         scratch.process(t[k:], gyro[k:], accel_mps2=accel[k:], temperature_degC=temp[k:])
         TimeBase().map(t[:4])  # the compiled time-base kernel too
+        AxisGate('auto').step(t[:4], gyro[:4])  # and the gyro-axes kernel
         self.get_logger().debug(f'core warmed up in {time.monotonic() - t_start:.2f} s')
 
     # ------------------------------------------------------------------ parameters
@@ -246,10 +253,11 @@ class FogDriftCompensatorNode(Node):
         self._drift_topic = v['drift_topic']
         self._output_reliability = v['output_reliability']
         self._state_file = v['state_file']
+        self._gyro_axes = v['gyro_axes']
         self._imu_queue_depth = int(v['imu_queue_depth'])
         self._max_batch = int(v['max_batch'])
         self._apply_runtime_node_params(v)
-        for name in ('reference_type', 'output_reliability', 'mounting'):
+        for name in ('reference_type', 'output_reliability', 'mounting', 'gyro_axes'):
             reason = P.validate_node_value(name, v[name])
             if reason:
                 raise ConfigError(f'invalid parameters: {reason}')
@@ -491,11 +499,15 @@ class FogDriftCompensatorNode(Node):
         self._last_imu_epoch = epoch
         if self._frame_id is None:
             self._frame_id = conv.imu_cdr_frame_id(batch[0])
+        # axes without a gyro (gyro_axes) go to the core as 0 and are published unchanged
+        gate = self._gate.step(t, g[:n])
+        if gate.notes or gate.decided_now:
+            self._log_gate(gate)
 
         try:
             res = self._comp.process(
                 t,
-                g[:n],
+                gate.core_gyro,
                 accel_mps2=a[:n],
                 temperature_degC=None if temp is None else temp[:n],
                 orientation_xyzw=q[:n] if any_quat else None,
@@ -517,8 +529,13 @@ class FogDriftCompensatorNode(Node):
         valid = res.valid
         corrected = res.corrected_radps
         drift = res.drift_radps
+        through = None
+        if gate.any_through:
+            self._gate.apply(gate, g[:n], corrected, drift)
+            through = gate.through
         var = self._var
         conv.drift_variance_into(res.drift_std_radps, var)
+        var_th = self._unknown_var
         cov = self._cov
         add_variance = conv.add_drift_variance
         publish = self._pub.publish
@@ -547,13 +564,33 @@ class FogDriftCompensatorNode(Node):
                 continue
             d = fields[k]
             cov[:] = d[conv.IMU_WCOV : conv.IMU_WCOV + 9]
-            add_variance(cov, var)
+            if through is not None and through[k].any():
+                # a passed-through axis: its rate is not known (REP-145's -1 is taken by
+                # covariance[0] for "no angular velocity at all"), see docs/ros.md
+                th = through[k]
+                for j in range(3):
+                    var_th[j] = conv.UNKNOWN_VARIANCE if th[j] else var[j]
+                add_variance(cov, var_th)
+            else:
+                add_variance(cov, var)
             raw = batch[k]
             off = offs[k]
             publish(conv.imu_cdr_with_rate(raw, off, (cx, cy, cz), cov))
             if drift_pub is not None:
                 drift_pub.publish(conv.vector3_stamped_cdr(raw, off, dx, dy, dz))
             self._published += 1
+
+    def _log_gate(self, gate) -> None:
+        """The gyro-axes decisions: the auto choice (info), an axis left out or back (warning,
+        throttled per axis and kind: a flapping axis cannot flood the log)."""
+        if gate.decided_now:
+            self.get_logger().info(
+                f'gyro axes (auto, first {self._gate.window_s:g} s): '
+                + (', '.join(self._gate.axes) or 'none'))
+        for note in gate.notes:
+            key = 'gyro_axes: ' + ' '.join(note.split()[:4])  # 'axis y: rate NaN'
+            if self._throttled(key):
+                self._warn(key, note)
 
     def _on_stamp_event(self, event: str, t_raw: float) -> None:
         self._events[event] += 1
@@ -691,6 +728,10 @@ class FogDriftCompensatorNode(Node):
         elif state == 'degraded' or self._events['non_finite_output']:
             status.level = DiagnosticStatus.WARN
             status.message = state
+        elif self._gate.dead:
+            status.level = DiagnosticStatus.WARN
+            status.message = (f'gyro axis {", ".join(self._gate.dead)} dead (stuck or NaN): '
+                              'passed through uncorrected')
         elif training_warnings:  # no training, or it stopped: the reason and its figure
             status.level = DiagnosticStatus.WARN
             status.message = training_warnings[0]
@@ -726,6 +767,15 @@ class FogDriftCompensatorNode(Node):
                 values.append((f'core_{key}', _num(value) if isinstance(value, float) else value))
         for event, count in self._events.items():
             values.append((f'events_{event}', count))
+        gate = self._gate
+        values.append(('gyro_axes_setting', self._gyro_axes))
+        values.append(('gyro_axes', ','.join(gate.axes) if gate.decided else
+                        f'undecided (auto: first {gate.window_s:g} s)'))
+        values.append(('gyro_axes_status', ', '.join(f'{a}: {v}'
+                                                     for a, v in gate.status().items())))
+        for a, count in zip(AXES, gate.passed_samples.tolist(), strict=True):
+            values.append((f'samples_passed_through_{a}', count))
+        values.append(('gyro_axes_notes', ' | '.join(gate.notes[-6:]) or 'none'))
         values.append(('warnings', ' | '.join(core_warnings) or 'none'))
         values.append(('state_file', self._state_file or 'none'))
         values.append(('state_file_load', self._load_status))
@@ -762,6 +812,12 @@ def _parse_cli(argv: list[str]) -> argparse.Namespace:
         help='print the parameter table (Markdown) and exit',
     )
     parser.add_argument(
+        '--lifecycle',
+        action='store_true',
+        help='start the managed (lifecycle) node instead: unconfigured until ordered through '
+        '~/change_state (the same as fog-drift-lifecycle-node)',
+    )
+    parser.add_argument(
         '--print-yaml',
         action='store_true',
         help='print a parameter file with every parameter at its default '
@@ -780,6 +836,10 @@ def main(args: list[str] | None = None) -> int:
     if cli.print_yaml:
         sys.stdout.write(P.parameters_yaml(NODE_NAME))
         return 0
+    if cli.lifecycle:
+        from fog_drift_compensator.ros.lifecycle_node import main as lifecycle_main
+
+        return lifecycle_main([a for a in argv[1:] if a != '--lifecycle'])
     rclpy.init(args=argv)
     node = None
     rc = 0
