@@ -188,7 +188,10 @@ _S_GLOBAL = 9
 
 @njit(cache=True)
 def _gate_kernel(t, g, state, window_s, min_samples, through, events):
+    """Returns the bit mask of the columns passed through on any sample (bits 0..2) plus 8
+    when an event was written (``events`` is written only there; ``through`` everywhere)."""
     n = t.shape[0]
+    flags = 0
     for i in range(n):
         ti = t[i]
         tfin = np.isfinite(ti)
@@ -227,16 +230,20 @@ def _gate_kernel(t, g, state, window_s, min_samples, through, events):
                             and ti - state[_S_RUN_T0, j] >= window_s):
                         state[_S_MODE, j] = _DEAD
                         events[i, j] = _EV_STUCK
+                        flags |= 8
                 elif state[_S_NAN, j] >= min_samples:
                     state[_S_MODE, j] = _DEAD
                     events[i, j] = _EV_NAN
+                    flags |= 8
             elif mode == _DEAD:
                 if fin and state[_S_RUN, j] == 1.0:  # a new value: the gyro is back
                     state[_S_MODE, j] = _LIVE
                     events[i, j] = _EV_BACK
+                    flags |= 8
         if (not decided and tfin and state[_S_GLOBAL, 0] >= min_samples
                 and ti - state[_S_GLOBAL, 1] >= window_s):
             state[_S_GLOBAL, 2] = 1.0
+            flags |= 8
             for j in range(3):
                 if state[_S_MODE, j] != _UNDECIDED:
                     continue
@@ -256,6 +263,8 @@ def _gate_kernel(t, g, state, window_s, min_samples, through, events):
             through[i, j] = p
             if p:
                 state[_S_PASSED, j] += 1.0
+                flags |= 1 << j
+    return flags
 
 
 @dataclass
@@ -266,7 +275,8 @@ class GateStep:
     ----------
     core_gyro : (N, 3) rates for the Compensator: the input, with 0 on the passed-through
         entries (the input array itself when nothing is passed through).
-    through : (N, 3) bool, the entries passed through unchanged (no gyro on that axis).
+    through : (N, 3) bool, the entries passed through unchanged (no gyro on that axis);
+        read-only (shared) when ``any_through`` is False.
     any_through : whether ``through`` has any True.
     notes : the axes left out (or back) in these samples, one sentence each, with why.
     decided_now : the ``auto`` decision was taken in these samples.
@@ -328,6 +338,10 @@ class AxisGate:
         self._state = s
         self._t_first = math.nan
         self._last_through = s[_S_MODE] == _OUT
+        self._min_f = float(self.min_samples)
+        self._through_buf = np.zeros((0, 3), dtype=np.bool_)
+        self._events_buf = np.zeros((0, 3), dtype=np.int8)
+        self._none = np.zeros((0, 3), dtype=np.bool_)
         self.notes.clear()
         self.ever_through[:] = False
         self._went_dead[:] = False
@@ -397,15 +411,19 @@ class AxisGate:
             fin = np.isfinite(t)
             if fin.any():
                 self._t_first = float(t[np.argmax(fin)])
-        through = np.zeros((n, 3), dtype=np.bool_)
-        events = np.zeros((n, 3), dtype=np.int8)
-        _gate_kernel(t, g, self._state, self.window_s, float(self.min_samples), through,
-                     events)
+        if n > self._through_buf.shape[0]:  # buffers reused across calls (the node's hot path)
+            self._through_buf = np.zeros((n, 3), dtype=np.bool_)
+            self._events_buf = np.zeros((n, 3), dtype=np.int8)
+            self._none = np.zeros((n, 3), dtype=np.bool_)
+            self._none.flags.writeable = False
+        through = self._through_buf[:n]
+        events = self._events_buf[:n]
+        flags = _gate_kernel(t, g, self._state, self.window_s, self._min_f, through, events)
         notes: list[str] = []
         decided_now = False
         if n:
-            self._last_through = through[-1].copy()
-        if events.any():
+            self._last_through[:] = through[-1]
+        if flags & 8:
             for i, j in zip(*np.nonzero(events), strict=True):
                 if events[i, j] == _EV_GYRO:  # not a note: the axes that stay are news only
                     decided_now = True  # when none is left out (node: an info line)
@@ -417,14 +435,14 @@ class AxisGate:
                 if events[i, j] in (_EV_STUCK, _EV_NAN):
                     self._went_dead[j] = True
             self.notes.extend(notes)
-        col = through.any(axis=0)
-        any_through = bool(col.any())
-        if any_through:
-            self.ever_through |= col
-            core = np.where(through, 0.0, g)
-        else:
-            core = g
-        return GateStep(core, through, any_through, notes, decided_now)
+            events[...] = 0
+        if flags & 7:
+            for j in range(3):
+                if flags & (1 << j):
+                    self.ever_through[j] = True
+            through = through.copy()  # the caller's to keep
+            return GateStep(np.where(through, 0.0, g), through, True, notes, decided_now)
+        return GateStep(g, self._none[:n], False, notes, decided_now)
 
     def _note(self, code: int, axis: str, t: float, y: float) -> str:
         at = f't = {t - self._t_first:.6g} s' if math.isfinite(t) else 'a bad stamp'
