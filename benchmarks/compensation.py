@@ -90,6 +90,9 @@ FIXED_THRESHOLDS = {
 }
 #: Ablation: the default compensator with one change each (docs/compensation.md).
 ABLATION = {
+    'bias_state_off': {'bias_state': 'off'},
+    'bias_state_residual': {'bias_state': 'residual'},
+    'bias_state_tau_100s': {'bias_state_tau_s': 100.0},
     'shared_step': {'drls_shared_step': True},
     'no_evidence_shrink': {'evidence_shrink': False},
     'extrapolate': {'input_support': 'extrapolate'},
@@ -324,19 +327,27 @@ def run(args) -> dict:
     files = sorted(glob.glob(os.path.join(args.broad, '*.mat')))
     if args.quick:
         files = files[:2]
-    for f in files:
-        tr = load_broad(f)
-        res = {}
-        for name, fn in methods('broad').items():
-            b = fn(tr['gyro'], tr['rate_hz'], tr['accel'])
-            res[name] = score_broad(tr, b)
-        b, stats = compensator_bias(tr['t_s'], tr['gyro'], tr['accel'], None, cfgs['broad'])
-        res['compensator'] = score_broad(tr, b)
-        res['compensator']['stats'] = stats
-        out['broad'][tr['name']] = res
-        out['ablation'].setdefault('broad', {})[tr['name']] = ablation(
-            'broad', cfgs['broad'], lambda c, tr=tr: score_broad(tr, compensator_bias(
-                tr['t_s'], tr['gyro'], tr['accel'], None, c)[0]))
+    shared = {Path(f).name for f in files}
+    held = ([] if not args.broad_holdout else
+            [f for f in sorted(glob.glob(os.path.join(args.broad_holdout, '*.mat')))
+             if Path(f).name not in shared])
+    if args.quick:
+        held = held[:2]
+    for group, paths in (('broad', files), ('broad_holdout', held)):
+        for f in paths:
+            tr = load_broad(f)
+            res = {}
+            for name, fn in methods('broad').items():
+                b = fn(tr['gyro'], tr['rate_hz'], tr['accel'])
+                res[name] = score_broad(tr, b)
+            b, stats = compensator_bias(tr['t_s'], tr['gyro'], tr['accel'], None,
+                                        cfgs['broad'])
+            res['compensator'] = score_broad(tr, b)
+            res['compensator']['stats'] = stats
+            out.setdefault(group, {})[tr['name']] = res
+            out['ablation'].setdefault(group, {})[tr['name']] = ablation(
+                'broad', cfgs['broad'], lambda c, tr=tr: score_broad(tr, compensator_bias(
+                    tr['t_s'], tr['gyro'], tr['accel'], None, c)[0]))
     return out
 
 
@@ -372,14 +383,20 @@ def markdown(out: dict, cmd: str) -> str:
              'parameters serve the simulated FOG and the MEMS of BROAD); the own rest-based '
              'baselines and the tuned peers use the fixed thresholds of `PROFILES` (also in '
              'the JSON output).', '',
-             'Split: the new defaults (`input_support: clamp`, `evidence_shrink` with its '
-             'factor, `drls_shared_step` off) were chosen on the `config/sim/` examples at '
-             'their own lengths and seeds (`tests/test_do_no_harm.py`) and on the unit '
-             'tests; the rest detector\'s constants (chi-square quantile, grade presets) '
-             'were set from data sheets and checked on BROAD for training fractions only. '
-             'Reported here: the demo scenarios (seeds 11-13), the two `config/sim/` '
-             'examples lengthened to 1800 s (the same configs as the choosing set, so not '
-             'independent), and BROAD. No BROAD trial outside `shared/` was available.', '']
+             'Split. Choosing set: the `config/sim/` examples at their own lengths and seeds '
+             '(`tests/test_do_no_harm.py`), the unit tests, and (for the bias state only) '
+             'the five BROAD trials of `shared/`. There `input_support: clamp`, '
+             '`evidence_shrink` and `drls_shared_step` off were chosen earlier; '
+             '`bias_state: level` was chosen over `residual` and `off`, and '
+             '`bias_state_tau_s` = 30 s among 10, 20, 30 and 100 s: the best mean change over '
+             'the choosing set among those for which the unit test of tracking an exponential '
+             '+ ramp to 1 % (`tests/test_compensator.py`) holds (30 s: 0.74-0.87 %; 100 s: '
+             '1.8-2.1 %, fails). The rest detector\'s constants (chi-square quantile, grade '
+             'presets) were set from data sheets. Reported here: the demo scenarios (seeds '
+             '11-13, never used to choose), the two `config/sim/` examples lengthened to '
+             '1800 s (the same configs as the choosing set, so not independent), the five '
+             'shared BROAD trials (in the choosing set) and, when `--broad-holdout` is given, '
+             'the BROAD trials outside `shared/` (held out: not used for any choice).', '']
 
     def table(title, group, keys):
         lines.append(f'## {title}')
@@ -428,7 +445,11 @@ def markdown(out: dict, cmd: str) -> str:
                          f'{m["heading_error_end_deg"]:.3g} |')
         lines.append('')
     lines += ['## Ablation: the default compensator with one change each', '',
-              'Rows: `ABLATION` in `benchmarks/compensation.py` (`shared_step`: the DRLS '
+              'Rows: `ABLATION` in `benchmarks/compensation.py` (`bias_state_off`: the network '
+              'alone, as before the random-walk bias state; `bias_state_residual`: the bias '
+              'state on the network\'s residual instead of carrying the level; '
+              '`bias_state_tau_100s`: its averaging time 100 s instead of 30 s; '
+              '`shared_step`: the DRLS '
               'step also divided by sqrt of the number of weights sharing the error (off by '
               'default); '
               '`no_evidence_shrink`: the network output as it is; `extrapolate`: inputs not '
@@ -451,17 +472,69 @@ def markdown(out: dict, cmd: str) -> str:
             lines.append(f'| {nm} | ' + ' | '.join(f'{abs(vals[r][key]):.3g}' for r in recs)
                          + ' |')
         lines.append('')
+    lines += holdout_markdown(out)
     return '\n'.join(lines) + '\n'
 
 
-def broad_medians(out: dict) -> dict:
-    """Median over the BROAD trials of each method's |error| figures."""
+HOLDOUT_COLUMNS = ('startup_bias_10s', 'last_stationary_window', 'kalman_random_walk', 'vqf',
+                   'imufusion_bias', 'compensator')
+
+
+def holdout_markdown(out: dict) -> list[str]:
+    """The held-out BROAD trials: medians, per-trial orientation error, ablation medians."""
+    ho = out.get('broad_holdout') or {}
+    if not ho:
+        return []
+    med = broad_medians(out, 'broad_holdout')
+    key = 'orientation_error_rms_deg'
+    lines = [f'## BROAD trials not in shared/ (held out: {len(ho)} trials)', '',
+             'The same defaults; none of these trials was used to choose anything (their '
+             'figures were first read after the defaults were fixed). Source: `data_mat/` of '
+             'https://github.com/dlaidig/broad (same dataset, licence and attribution as '
+             'above), every trial not in `shared/` whose file the snapshot holds: '
+             + ', '.join(k[:2] for k in ho) + '.', '',
+             '### Medians over the held-out trials', '',
+             '| method | orientation error RMS (deg) | heading error RMS (deg) | '
+             '\\|heading error\\| at the end (deg) |', '|---|---|---|---|']
+    for nm, m in med.items():
+        lines.append(f'| {nm} | {m[key]:.3g} | {m["heading_error_rms_deg"]:.3g} | '
+                     f'{m["heading_error_end_deg"]:.3g} |')
+    c = np.array([r['compensator'][key] for r in ho.values()])
+    lines.append('')
+    for ref in ('startup_bias_10s', 'vqf', 'kalman_random_walk'):
+        o = np.array([r[ref][key] for r in ho.values()])
+        lines.append(f'- compensator below {ref} on {int(np.sum(c < o))} of {len(ho)} '
+                     f'held-out trials (orientation error RMS; median ratio '
+                     f'{np.median(c / o):.3f})')
+    lines += ['', '### Orientation error RMS per held-out trial (deg)', '',
+              '| trial | ' + ' | '.join(HOLDOUT_COLUMNS) + ' |',
+              '|---|' + '---|' * len(HOLDOUT_COLUMNS)]
+    for trial, res in ho.items():
+        vals = [abs(res[nm][key]) for nm in HOLDOUT_COLUMNS]
+        best = min(vals)
+        lines.append(f'| {trial} | ' + ' | '.join(
+            f'**{v:.3g}**' if v == best else f'{v:.3g}' for v in vals) + ' |')
+    ab = out.get('ablation', {}).get('broad_holdout', {})
+    if ab:
+        lines += ['', '### Ablation on the held-out trials (median orientation error RMS, '
+                  'deg)', '', '| variant | median | ratio to the defaults |', '|---|---|---|']
+        base = float(np.median(c))
+        lines.append(f'| compensator (defaults) | {base:.4g} | 1 |')
+        for nm in ABLATION:
+            v = float(np.median([ab[r][nm][key] for r in ab]))
+            lines.append(f'| {nm} | {v:.4g} | {v / base:.4f} |')
+    lines.append('')
+    return lines
+
+
+def broad_medians(out: dict, group: str = 'broad') -> dict:
+    """Median over the BROAD trials of ``group`` of each method's |error| figures."""
     names: list = []
-    for res in out['broad'].values():
+    for res in out[group].values():
         names += [n for n in res if n not in names]
     med = {}
     for nm in names:
-        med[nm] = {k: float(np.median([abs(res[nm][k]) for res in out['broad'].values()
+        med[nm] = {k: float(np.median([abs(res[nm][k]) for res in out[group].values()
                                        if nm in res]))
                    for k in ('orientation_error_rms_deg', 'heading_error_rms_deg',
                              'heading_error_end_deg')}
@@ -483,7 +556,36 @@ def findings(out: dict) -> str:
             f'{start:.3g}: {100.0 * (c / vqf - 1.0):+.1f} % against VQF, '
             f'{100.0 * (c / start - 1.0):+.1f} % against the startup mean. Every estimator that '
             f'learns from the later rests (kalman_random_walk {med["kalman_random_walk"]:.3g}, '
-            'VQF, the compensator) is above the startup mean on these five trials.')
+            'VQF, the compensator) is above the startup mean on these five trials (in the '
+            'choosing set).')
+    if out.get('broad_holdout'):
+        med = {k: v['orientation_error_rms_deg']
+               for k, v in broad_medians(out, 'broad_holdout').items()}
+        c, vqf, start = med['compensator'], med['vqf'], med['startup_bias_10s']
+        lines.append(
+            f'- BROAD held out ({len(out["broad_holdout"])} trials): median orientation error '
+            f'RMS {c:.3g} deg against VQF {vqf:.3g} and the startup mean {start:.3g}: '
+            f'{100.0 * (c / vqf - 1.0):+.1f} % against VQF, '
+            f'{100.0 * (c / start - 1.0):+.1f} % against the startup mean.')
+    ab = out.get('ablation', {})
+    if ab.get('broad_holdout') and ab.get('simulated'):
+        def med(group, variant, key):
+            return float(np.median([r[variant][key] for r in ab[group].values()]))
+
+        base_ho = float(np.median([r['compensator']['orientation_error_rms_deg']
+                                   for r in out['broad_holdout'].values()]))
+        sim_rel = np.mean([ab['simulated'][c]['bias_state_residual']['drift_rms_error_dph']
+                           / out['simulated'][c]['compensator']['drift_rms_error_dph']
+                           for c in ab['simulated']])
+        lines.append(
+            '- The bias-state variants: `residual` (the bias state on the network\'s residual) '
+            'has the lower BROAD error (held-out median orientation error '
+            f'{med("broad_holdout", "bias_state_residual", "orientation_error_rms_deg"):.3g} '
+            f'deg against {base_ho:.3g} at the defaults) but a higher simulated drift error '
+            f'({100.0 * (sim_rel - 1.0):+.0f} % on average over the simulated recordings); '
+            '`level` was chosen on the choosing set, where the simulated examples decided it. '
+            'Without the bias state (`bias_state_off`) the held-out median is '
+            f'{med("broad_holdout", "bias_state_off", "orientation_error_rms_deg"):.3g} deg.')
     sim = out['simulated']
     if sim:
         wins = [case for case, res in sim.items()
@@ -545,6 +647,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--params', default=None, help='node parameter YAML for the compensator')
     ap.add_argument('--broad', default=BROAD_DIR, help='directory of BROAD .mat trials')
+    ap.add_argument('--broad-holdout', default=None,
+                    help='directory of further BROAD .mat trials (e.g. data_mat/ of '
+                         'github.com/dlaidig/broad), those not in --broad: reported apart')
     ap.add_argument('--quick', action='store_true', help='600 s simulations, 2 BROAD trials')
     ap.add_argument('--markdown', default=None, help='write the Markdown table here')
     ap.add_argument('--plot', default=None, help='PNG of BROAD heading error vs time')
@@ -587,8 +692,8 @@ def main(argv=None) -> int:
         fig.savefig(args.plot, dpi=100)
     out['load_average_1min'] = round(os.getloadavg()[0], 2)  # other work on the machine
     slim = json.loads(json.dumps(out))
-    for group in ('simulated', 'broad'):
-        for res in slim[group].values():
+    for group in ('simulated', 'broad', 'broad_holdout'):
+        for res in slim.get(group, {}).values():
             for r in res.values():
                 r.pop('curve', None)
     json.dump(slim, sys.stdout, indent=2)
