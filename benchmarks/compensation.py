@@ -331,6 +331,9 @@ def run(args) -> dict:
     held = ([] if not args.broad_holdout else
             [f for f in sorted(glob.glob(os.path.join(args.broad_holdout, '*.mat')))
              if Path(f).name not in shared])
+    if args.broad_holdout and not os.path.isdir(args.broad_holdout):
+        print(f'note: --broad-holdout {args.broad_holdout} is not a directory; no held-out '
+              'trials', file=sys.stderr)
     if args.quick:
         held = held[:2]
     for group, paths in (('broad', files), ('broad_holdout', held)):
@@ -484,7 +487,10 @@ def holdout_markdown(out: dict) -> list[str]:
     """The held-out BROAD trials: medians, per-trial orientation error, ablation medians."""
     ho = out.get('broad_holdout') or {}
     if not ho:
-        return []
+        return ['## BROAD trials not in shared/', '',
+                '- none given (`--broad-holdout DIR` or `FOGDC_BROAD_EXTRA`: the `data_mat/` '
+                'trials of https://github.com/dlaidig/broad); this run reports no held-out '
+                'figures.', '']
     med = broad_medians(out, 'broad_holdout')
     key = 'orientation_error_rms_deg'
     lines = [f'## BROAD trials not in shared/ (held out: {len(ho)} trials)', '',
@@ -647,9 +653,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--params', default=None, help='node parameter YAML for the compensator')
     ap.add_argument('--broad', default=BROAD_DIR, help='directory of BROAD .mat trials')
-    ap.add_argument('--broad-holdout', default=None,
+    ap.add_argument('--broad-holdout', default=os.environ.get('FOGDC_BROAD_EXTRA'),
                     help='directory of further BROAD .mat trials (e.g. data_mat/ of '
-                         'github.com/dlaidig/broad), those not in --broad: reported apart')
+                         'github.com/dlaidig/broad), those not in --broad: reported apart '
+                         '(default: $FOGDC_BROAD_EXTRA; none when unset)')
     ap.add_argument('--quick', action='store_true', help='600 s simulations, 2 BROAD trials')
     ap.add_argument('--markdown', default=None, help='write the Markdown table here')
     ap.add_argument('--plot', default=None, help='PNG of BROAD heading error vs time')

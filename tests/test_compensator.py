@@ -402,3 +402,29 @@ def test_state_file_written_atomically_with_the_usual_mode(rng, tmp_path):
     with pytest.raises(StateFileError, match='state file directory'):
         comp.save_state(tmp_path / 'missing' / 'state.npz')
     assert list(tmp_path.iterdir()) == [path]
+
+
+def test_level_bias_state_carries_the_level(rng):
+    """bias_state level: with constant network inputs the output is the bias state alone,
+    so the network's gains do not change it (every network update is offset in the bias
+    state); the bias state follows a random-walk bias to within its noise; cutting the
+    stream into chunks changes nothing."""
+    n = 60_000
+    t = np.arange(n) / FS
+    walk = np.cumsum(rng.standard_normal((n, 3)), axis=0) * 2e-3 * DPH / np.sqrt(FS)
+    truth = (3.0 + np.array([0.0, 1.0, -2.0])) * DPH + walk  # rad/s
+    gyro = truth + 12.0 * DPH * rng.standard_normal((n, 3))  # ARW 0.02 deg/rt h at 100 Hz
+    base = dict(training_mode='always', inputs=('temperature',), latitude_deg=45.0,
+                evidence_shrink=False)
+    ys = [Compensator(CompensatorConfig(initial_gain=g, **base)).process(t, gyro).drift_radps
+          for g in (1.0, 1e-3)]
+    assert_allclose(ys[1], ys[0], rtol=0, atol=1e-12 * DPH)
+    late = slice(n // 10, None)
+    rms = np.sqrt(np.mean((ys[0][late] - truth[late]) ** 2)) / DPH
+    off = Compensator(CompensatorConfig(bias_state='off', **base)).process(t, gyro)
+    rms_off = np.sqrt(np.mean((off.drift_radps[late] - truth[late]) ** 2)) / DPH
+    assert rms < 0.5 and rms < rms_off, (rms, rms_off)  # deg/h
+    comp = Compensator(CompensatorConfig(**base))
+    parts = [comp.process(t[i:i + 137], gyro[i:i + 137]).drift_radps
+             for i in range(0, n, 137)]
+    assert_array_equal(np.concatenate(parts), ys[0])
