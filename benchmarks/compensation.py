@@ -396,7 +396,10 @@ def markdown(out: dict, cmd: str) -> str:
              '+ ramp to 1 % (`tests/test_compensator.py`) holds (30 s: 0.74-0.87 %; 100 s: '
              '1.8-2.1 %, fails). The rest detector\'s constants (chi-square quantile, grade '
              'presets) were set from data sheets. Reported here: the demo scenarios (seeds '
-             '11-13, never used to choose), the two `config/sim/` examples lengthened to '
+             '11-13, never used to choose; they were seen once with an intermediate design, '
+             'the bias state updated on the denoised targets with 10 s, before the final '
+             'choice was made on the choosing set), the two `config/sim/` examples '
+             'lengthened to '
              '1800 s (the same configs as the choosing set, so not independent), the five '
              'shared BROAD trials (in the choosing set) and, when `--broad-holdout` is given, '
              'the BROAD trials outside `shared/` (held out: not used for any choice).', '']
