@@ -10,6 +10,15 @@ wall clock at publication, and timestamps every output on arrival (same host clo
 three processes (the subscriber takes raw CDR and reads the stamp from the bytes), so that
 the measuring side does not limit what is measured.
 
+Each target runs under each of ``--executors`` (default both): rclpy's
+``SingleThreadedExecutor`` (``rclpy.spin``) and ``rclpy.experimental.EventsExecutor``; the
+targets are then named ``echo_single``, ``node_single``, ``echo_events``, ``node_events``
+and the node runs through ``NODE_SOURCE`` (the node class under that executor, as its
+main() runs it). Both spin with ``spin_once`` in a ``rclpy.ok()`` loop: measured with the
+Jazzy wheel here, ``EventsExecutor.spin()`` in a process fed by another process dispatched
+no callback at all (0 of 5000 messages echoed, the process busy at ~30 % CPU and deaf to
+SIGTERM), while ``spin_once`` in a loop dispatches every one.
+
 Prints JSON: per rate, per target ``latency_p50_ms``, ``latency_p99_ms``, ``drops`` (published
 minus received), ``received``, ``cpu_percent`` (target process, user+system over the window,
 100 = one core), ``achieved_rate_hz`` (what the publisher managed), and the ratios
@@ -35,6 +44,7 @@ import numpy as np
 from fog_drift_compensator.frames import G0
 
 ECHO_SOURCE = r"""
+import sys
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -54,11 +64,50 @@ class Echo(Node):
 
 rclpy.init()
 node = Echo()
+if sys.argv[1] == 'events':
+    from rclpy.experimental import EventsExecutor
+    executor = EventsExecutor()
+else:
+    from rclpy.executors import SingleThreadedExecutor
+    executor = SingleThreadedExecutor()
+executor.add_node(node)
 try:
-    rclpy.spin(node)
+    while rclpy.ok():  # EventsExecutor.spin() of the Jazzy wheel dispatches nothing here
+        executor.spin_once(timeout_sec=0.1)
 except (KeyboardInterrupt, ExternalShutdownException):
     pass
 finally:
+    node.destroy_node()
+    rclpy.try_shutdown()
+"""
+
+#: The node under a chosen executor, as ``fog-drift-node``'s main() runs it (for node builds
+#: whose main() has no executor choice yet): argv[1] = single | events.
+NODE_SOURCE = r"""
+import gc, sys
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from fog_drift_compensator.ros.node import FogDriftCompensatorNode
+
+kind = sys.argv.pop(1)
+rclpy.init(args=sys.argv)
+node = FogDriftCompensatorNode()
+gc.collect()
+gc.freeze()
+if kind == 'events':
+    from rclpy.experimental import EventsExecutor
+    executor = EventsExecutor()
+else:
+    from rclpy.executors import SingleThreadedExecutor
+    executor = SingleThreadedExecutor()
+executor.add_node(node)
+try:
+    while rclpy.ok():  # EventsExecutor.spin() of the Jazzy wheel dispatches nothing here
+        executor.spin_once(timeout_sec=0.1)
+except (KeyboardInterrupt, ExternalShutdownException):
+    pass
+finally:
+    node.close()
     node.destroy_node()
     rclpy.try_shutdown()
 """
@@ -261,16 +310,22 @@ def main(argv=None) -> int:
     )
     # outside the test suite's domains (100-199, tests/conftest.py)
     ap.add_argument('--domain', type=int, default=200 + os.getpid() % 30)
+    ap.add_argument('--executors', nargs='+', choices=('single', 'events'),
+                    default=['single', 'events'],
+                    help='rclpy executors to measure, each for the echo and the node: '
+                         'SingleThreadedExecutor (what rclpy.spin uses) and '
+                         'rclpy.experimental.EventsExecutor')
     args = ap.parse_args(argv)
     env = dict(
         os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(args.domain)
     )
     os.environ.update(ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', ROS_DOMAIN_ID=str(args.domain))
-    node_exe = str(Path(sys.executable).with_name('fog-drift-node'))
-    targets = {
-        'echo': [sys.executable, '-c', ECHO_SOURCE],
-        'node': [node_exe, '--ros-args', '-p', 'save_period_s:=0.0'],
-    }
+    node_args = ['--ros-args', '-p', 'save_period_s:=0.0']
+    targets = {}
+    for ex in args.executors:
+        sfx = '' if ex == 'single' and len(args.executors) == 1 else f'_{ex}'
+        targets[f'echo{sfx}'] = [sys.executable, '-c', ECHO_SOURCE, ex]
+        targets[f'node{sfx}'] = [sys.executable, '-c', NODE_SOURCE, ex, *node_args]
     import tempfile
 
     tmp_dir = tempfile.mkdtemp(prefix='fogdc_latency_')
@@ -280,11 +335,22 @@ def main(argv=None) -> int:
         per = {}
         for name, cmd in targets.items():
             per[name] = measure(cmd, env, rate, args.duration, int(rate), tmp_dir)
-        e, n = per['echo'], per['node']
-        if e['latency_p99_ms'] and n['latency_p99_ms']:
-            per['p99_latency_ratio_node_over_echo'] = n['latency_p99_ms'] / e['latency_p99_ms']
-            per['p50_latency_ratio_node_over_echo'] = n['latency_p50_ms'] / e['latency_p50_ms']
-        per['cpu_ratio_node_over_echo'] = n['cpu_percent'] / max(e['cpu_percent'], 1e-9)
+        names = [k[4:] for k in targets if k.startswith('echo')]
+        for sfx in names:
+            e, n = per[f'echo{sfx}'], per[f'node{sfx}']
+            if e['latency_p99_ms'] and n['latency_p99_ms']:
+                per[f'p99_latency_ratio_node_over_echo{sfx}'] = (n['latency_p99_ms']
+                                                                 / e['latency_p99_ms'])
+                per[f'p50_latency_ratio_node_over_echo{sfx}'] = (n['latency_p50_ms']
+                                                                 / e['latency_p50_ms'])
+            per[f'cpu_ratio_node_over_echo{sfx}'] = (n['cpu_percent']
+                                                     / max(e['cpu_percent'], 1e-9))
+        if len(names) == 2:  # both executors: the node on each against the single echo
+            base = per[f'echo{names[0]}']['latency_p99_ms']
+            for sfx in names:
+                p99 = per[f'node{sfx}']['latency_p99_ms']
+                if base and p99:
+                    per[f'p99_ratio_node{sfx}_over_echo{names[0]}'] = p99 / base
         result['rates'][f'{rate:g}_hz'] = per
     # other processes on the machine compete with all three processes measured here
     result['load_average_1min_start'] = load_start

@@ -823,7 +823,42 @@ def _parse_cli(argv: list[str]) -> argparse.Namespace:
         help='print a parameter file with every parameter at its default '
         '(config/fog_drift_compensator.yaml) and exit',
     )
+    parser.add_argument(
+        '--executor',
+        choices=EXECUTORS,
+        default=DEFAULT_EXECUTOR,
+        help='rclpy executor: single (SingleThreadedExecutor, rclpy.spin; the default) or '
+        'events (rclpy.experimental.EventsExecutor: lower latency and CPU in '
+        'benchmarks/node_latency.py, but experimental; see docs/ros.md)',
+    )
     return parser.parse_args(argv)
+
+
+#: executors ``--executor`` selects (docs/ros.md "Executor": measured side by side)
+EXECUTORS = ('events', 'single')
+DEFAULT_EXECUTOR = 'single'
+
+
+def _spin(node: Node, kind: str) -> None:
+    """Spin ``node`` until shutdown with the executor ``kind`` (:data:`EXECUTORS`).
+
+    ``single`` is ``rclpy.spin``. ``events`` runs ``spin_once`` in a ``rclpy.ok()`` loop:
+    ``EventsExecutor.spin()`` of the Jazzy wheel was measured dispatching no callback for a
+    subscription fed by another process (and ignoring SIGTERM), ``spin_once`` dispatches
+    every one.
+    """
+    if kind == 'single':
+        rclpy.spin(node)
+        return
+    from rclpy.experimental import EventsExecutor
+
+    executor = EventsExecutor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    finally:
+        executor.shutdown()
 
 
 def main(args: list[str] | None = None) -> int:
@@ -849,7 +884,7 @@ def main(args: list[str] | None = None) -> int:
         # keeping them out of the collector's scans shortens the pauses on the hot path.
         gc.collect()
         gc.freeze()
-        rclpy.spin(node)
+        _spin(node, cli.executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (
