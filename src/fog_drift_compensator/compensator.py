@@ -54,7 +54,7 @@ from fog_drift_compensator.errors import ConfigError, StateFileError
 from fog_drift_compensator.fileio import atomic_path
 from fog_drift_compensator.frames import DPH_PER_RADPS, earth_rate_sensor
 from fog_drift_compensator.wnn.drls import DRLS, _drls_step
-from fog_drift_compensator.wnn.network import WaveletNetwork
+from fog_drift_compensator.wnn.network import WaveletNetwork, _hidden_additive
 
 __all__ = [
     'PARAMETER_SPECS',
@@ -66,6 +66,8 @@ __all__ = [
 ]
 
 _AXIS_INDEX = {'x': 0, 'y': 1, 'z': 2}
+_F64 = np.dtype(np.float64)
+_BOOL = np.dtype(np.bool_)
 STATE_VERSION = 1
 
 #: Growth of the rest detector's noise floor per completed window (it doubles in ~350
@@ -567,6 +569,348 @@ def _temperature_features(t, T, tau, have, T_f, rate_f, t_prev, T_last):
     return temp, rate, have, T_f, rate_f, t_prev, T_last
 
 
+# ---------------------------------------------------------------------------- one-sample path
+# Packed scalar state of the one-sample path (:meth:`Compensator._process_one`): float64
+# ``fs`` and int64 ``iv`` slots, written back into the state dataclasses on demand.
+(_F_SUM_A, _F_SUM_AA, _F_FLOOR_A, _F_T_MARK, _F_DT_W, _F_T_FILT, _F_RATE_FILT, _F_T_PREV,
+ _F_T_HELD, _F_T0, _F_T_LAST, _F_DT_EMA, _F_IMPL_MAX, _F_DRIFT_LAST) = range(14)
+_NF = _F_DRIFT_LAST + 3
+(_I_POS, _I_COUNT, _I_PUSHES, _I_ACCEL_SEEN, _I_HAVE_FLOOR, _I_GRADE, _I_FRZ_RUN,
+ _I_FRZ_HAVE, _I_T_HAVE, _I_T0_SET, _I_LAST_TRAIN, _I_DEGRADED, _I_SEEN, _I_TRAINED,
+ _I_GAPS, _I_GATE_OPEN, _I_GATE_RUN, _I_GATE_RUN_MAX, _I_TG_GATED, _I_TG_IMPL, _I_DEN_LEN,
+ _I_DEN_SEEN, _I_HB_LEN) = range(23)
+_NI = _I_HB_LEN + 1
+# configuration, float64 ``cf`` and int64 ``ci``
+(_C_MAX_RATE, _C_MAX_ACCEL, _C_STD_G, _C_MAX_G, _C_STD_A, _C_CHI2, _C_FLOOR_RISE,
+ _C_TEMP_TAU, _C_T_MID, _C_DRIFT_MAX, _C_LAM, _C_GAIN_LIMIT, _C_N_CAP, _C_KAPPA, _C_TAU_B,
+ _C_INIT_GAIN) = range(16)
+_NC = _C_INIT_GAIN + 1
+(_K_FROZEN_LIM, _K_FIXED_GRADE, _K_MODE, _K_STEP_MODE, _K_SHRINK, _K_LEVEL, _K_CLAMP, _K_W,
+ _K_H, _K_D, _K_E, _K_MEXICAN, _K_BIAS_UNIT, _K_TEMP) = range(14)
+_NK = _K_TEMP + 1
+#: training_mode codes of the one-sample kernels
+_MODE_CODE = {'auto': 0, 'stationary': 1, 'always': 2, 'never': 3, 'reference': 4}
+#: reasons of a rejected sample, by the (negative) status of :func:`_one_front`
+_REJECT = ('non_finite', 'out_of_range', 'frozen', 'non_increasing_stamp')
+
+
+@njit(cache=True)
+def _one_front(t, g, a, T, st, has_a, has_T, has_st, fs, iv, cf, ci, ring_g, ring_a, sum_g,
+               sum_gg, floor_g, best, frz_last, bools, sc, owner, gain, bias, in_code, x, xc,
+               sup_lo, sup_hi, hp, hb_H, hb_gate, hb_t, hb_noise, den):
+    """Stages 1-3 of :meth:`Compensator.process` for one sample, the same arithmetic as the
+    array path (the same kernels, or their steps for n = 1): validation, time base, rest
+    detector, gate and its evidence, temperature features, wavelons (eq. 5), training
+    support; the sample is appended to the denoiser's store and to the carried history.
+    Returns -1..-4 for a rejected sample (``_REJECT``), 1 for an accepted one, 2 when it
+    also ends a denoiser hop (the window is then to be denoised before :func:`_one_back`)."""
+    tk = t[0]
+    finite = np.isfinite(tk)
+    in_range = True
+    for j in range(3):
+        v = g[0, j]
+        if not np.isfinite(v):
+            finite = False
+        if not abs(v) < cf[_C_MAX_RATE]:
+            in_range = False
+    if has_a:
+        for j in range(3):
+            v = a[0, j]
+            if not np.isfinite(v):
+                finite = False
+            if not abs(v) < cf[_C_MAX_ACCEL]:
+                in_range = False
+    if not finite:
+        in_range = True  # counted once, as non-finite
+    frozen = False
+    lim = ci[_K_FROZEN_LIM]
+    if lim > 0:
+        bools[0] = finite and in_range
+        bools[1] = False
+        run, have = _frozen_kernel(g, bools[0:1], frz_last, iv[_I_FRZ_RUN],
+                                   iv[_I_FRZ_HAVE] != 0, lim, bools[1:2])
+        iv[_I_FRZ_RUN] = run
+        iv[_I_FRZ_HAVE] = 1 if have else 0
+        frozen = bools[1]
+    if not finite:
+        return -1
+    if not in_range:
+        return -2
+    if frozen:
+        return -3
+    if not tk > fs[_F_T_LAST]:
+        return -4
+    # time base
+    if iv[_I_T0_SET] == 0:
+        fs[_F_T0] = tk
+        iv[_I_T0_SET] = 1
+    tl = fs[_F_T_LAST]
+    if np.isfinite(tl):
+        med = tk - tl
+        if not np.isfinite(fs[_F_DT_EMA]):
+            fs[_F_DT_EMA] = med
+        if med > 0:
+            if med > 5.0 * fs[_F_DT_EMA]:
+                iv[_I_GAPS] += 1
+            fs[_F_DT_EMA] += min(1.0, 1 / 200.0) * (med - fs[_F_DT_EMA])
+    fs[_F_T_LAST] = tk
+    # carried history: row r of the buffers (compacted to its last W rows when full)
+    W = ci[_K_W]
+    hl = iv[_I_HB_LEN]
+    if hl == hb_gate.shape[0]:
+        for i in range(W):
+            src = hl - W + i
+            hb_H[i] = hb_H[src]
+            hb_gate[i] = hb_gate[src]
+            hb_t[i] = hb_t[src]
+            hb_noise[i] = hb_noise[src]
+        hl = W
+    r = hl
+    iv[_I_HB_LEN] = hl + 1
+    # rest detector (always run), |a| summed in the order of np.einsum('ij,ij->i')
+    if has_a:
+        sc[0] = np.sqrt((a[0, 0] * a[0, 0] + a[0, 2] * a[0, 2]) + a[0, 1] * a[0, 1])
+    else:
+        sc[0] = np.nan
+    (fs[_F_SUM_A], fs[_F_SUM_AA], iv[_I_POS], iv[_I_COUNT], iv[_I_PUSHES], accel_seen,
+     fs[_F_FLOOR_A], have_floor, fs[_F_T_MARK], fs[_F_DT_W], iv[_I_GRADE]) = _stationary_kernel(
+        t, g, sc[0:1], ring_g, ring_a, sum_g, sum_gg, floor_g, best, fs[_F_SUM_A],
+        fs[_F_SUM_AA], iv[_I_POS], iv[_I_COUNT], iv[_I_PUSHES], iv[_I_ACCEL_SEEN] != 0,
+        fs[_F_FLOOR_A], iv[_I_HAVE_FLOOR] != 0, fs[_F_T_MARK], fs[_F_DT_W], iv[_I_GRADE],
+        cf[_C_STD_G], cf[_C_MAX_G], cf[_C_STD_A], ci[_K_FIXED_GRADE], cf[_C_CHI2],
+        cf[_C_FLOOR_RISE], _GRADE_ARW, _GRADE_STD, _GRADE_MAX, _GRADE_ACC, bools[2:3],
+        hb_noise[r:r + 1])
+    iv[_I_ACCEL_SEEN] = 1 if accel_seen else 0
+    iv[_I_HAVE_FLOOR] = 1 if have_floor else 0
+    own = bools[2]
+    mode = ci[_K_MODE]
+    stat = False
+    if mode == 0 or mode == 1:
+        stat = st[0] if has_st else own
+    if mode == 2:
+        gate = True
+    elif mode == 3 or mode == 4:  # no reference on this path: never fresh
+        gate = False
+    else:
+        gate = stat
+    if gate:
+        iv[_I_GATE_OPEN] += 1
+        iv[_I_GATE_RUN] += 1
+    else:
+        iv[_I_GATE_RUN_MAX] = max(iv[_I_GATE_RUN_MAX], iv[_I_GATE_RUN])
+        iv[_I_GATE_RUN] = 0
+    iv[_I_GATE_RUN_MAX] = max(iv[_I_GATE_RUN_MAX], iv[_I_GATE_RUN])
+    # network inputs (eq. 5)
+    temp = 0.0
+    rate = 0.0
+    if ci[_K_TEMP] != 0:
+        sc[1] = T[0] if has_T else np.nan
+        (tb, rb, have, fs[_F_T_FILT], fs[_F_RATE_FILT], fs[_F_T_PREV],
+         fs[_F_T_HELD]) = _temperature_features(
+            t, sc[1:2], cf[_C_TEMP_TAU], iv[_I_T_HAVE] != 0, fs[_F_T_FILT],
+            fs[_F_RATE_FILT], fs[_F_T_PREV], fs[_F_T_HELD])
+        iv[_I_T_HAVE] = 1 if have else 0
+        temp = tb[0] if np.isfinite(tb[0]) else cf[_C_T_MID]
+        rate = rb[0]
+    nin = in_code.shape[0]
+    for j in range(nin):
+        code = in_code[j]
+        x[0, j] = tk - fs[_F_T0] if code == 0 else (temp if code == 1 else rate)
+    mex = ci[_K_MEXICAN] != 0
+    bu = ci[_K_BIAS_UNIT] != 0
+    h = _hidden_additive(x, owner, gain, bias, mex, bu)
+    hb_H[r] = h[0]
+    hp[0] = h[0]
+    # training support and the clamped prediction inputs (Compensator._supported, R = 1)
+    lo_c = sup_lo[0]
+    hi_c = sup_hi[0]
+    inside = True
+    for j in range(nin):
+        if not (x[0, j] >= lo_c[j] and x[0, j] <= hi_c[j]):
+            inside = False
+    if inside:
+        if gate:
+            for j in range(nin):
+                lo_c[j] = np.minimum(lo_c[j], x[0, j])
+                hi_c[j] = np.maximum(hi_c[j], x[0, j])
+    else:
+        if gate:
+            for j in range(nin):
+                lo_c[j] = np.minimum(x[0, j], lo_c[j])
+                hi_c[j] = np.maximum(x[0, j], hi_c[j])
+        if ci[_K_CLAMP] != 0:
+            changed = False
+            for j in range(nin):
+                v = x[0, j]
+                if np.isfinite(lo_c[j]) and np.isfinite(hi_c[j]):
+                    v = np.minimum(np.maximum(x[0, j], lo_c[j]), hi_c[j])
+                xc[0, j] = v
+                if v != x[0, j]:
+                    changed = True
+            if changed:
+                hc = _hidden_additive(xc, owner, gain, bias, mex, bu)
+                hp[0] = hc[0]
+    hb_gate[r] = gate
+    hb_t[r] = tk
+    # denoiser store (StreamingDenoiser.push of one sample: the same compaction rule)
+    dl = iv[_I_DEN_LEN]
+    if dl + 1 > den.shape[0]:
+        keep = min(dl, W - 1)
+        for i in range(keep):
+            den[i] = den[dl - keep + i]
+        dl = keep
+    for j in range(3):
+        den[dl, j] = g[0, j]  # training source s = omega - known, known = 0 on this path
+    iv[_I_DEN_LEN] = dl + 1
+    k = iv[_I_DEN_SEEN]
+    iv[_I_DEN_SEEN] = k + 1
+    if k >= W - 1 and (k - (W - 1)) % ci[_K_H] == 0:
+        return 2
+    return 1
+
+
+@njit(cache=True)
+def _one_back(has_targets, vals, g, drift, corrected, valid, training, std, fs, iv, cf, ci, hp,
+              hb_H, hb_gate, hb_t, hb_noise, w, U, sse, n_err, bias_kf, axis_idx, tr_rows,
+              tr_d, tr_gated, tr_at, sc2, e_buf):
+    """Stages 3-5 for the sample :func:`_one_front` accepted: the targets that became ready
+    at its hop end (``vals`` (H, 3) from the denoiser, when ``has_targets``), with the gate
+    eroded by the denoiser support, their evidence, then per axis the network and the bias
+    state (:func:`_bias_state_kernel`) and the drift of this sample; drift, corrected (1, 3),
+    valid, training (1,) and std (3,) (:attr:`Compensator.drift_std_radps`) written."""
+    W = ci[_K_W]
+    Hh = ci[_K_H]
+    D = ci[_K_D]
+    E = ci[_K_E]
+    dmax = cf[_C_DRIFT_MAX]
+    k = iv[_I_DEN_SEEN] - 1  # global index of this sample
+    r = iv[_I_HB_LEN] - 1
+    n_hist = min(W, iv[_I_SEEN])
+    m_all = n_hist + 1
+    start = r - n_hist  # buffer row of the first history row
+    base = k - n_hist
+    M = 0
+    if has_targets:
+        always = ci[_K_MODE] == 2
+        for q in range(Hh):
+            rr = k - D - Hh + 1 + q - base
+            if rr < 0 or rr >= m_all:
+                continue
+            ok = hb_gate[start + rr]
+            if ok and not always:
+                if rr - E < 0 or rr + E >= m_all:
+                    ok = False
+                else:
+                    for i in range(rr - E, rr + E + 1):
+                        if not hb_gate[start + i]:
+                            ok = False
+                            break
+            tr_rows[M] = start + rr
+            for j in range(3):
+                tr_d[M, j] = vals[q, j]
+            tr_gated[M] = ok
+            if ok:  # evidence over the compensated axes
+                fin = True
+                big = False
+                for ax in axis_idx:
+                    v = tr_d[M, ax]
+                    if not np.isfinite(v):
+                        fin = False
+                    elif abs(v) >= dmax:
+                        big = True
+                if fin:
+                    iv[_I_TG_GATED] += 1
+                    if big:
+                        iv[_I_TG_IMPL] += 1
+                        for ax in axis_idx:
+                            fs[_F_IMPL_MAX] = max(fs[_F_IMPL_MAX], abs(tr_d[M, ax]))
+            M += 1
+    for j in range(3):
+        drift[0, j] = 0.0
+    first = True
+    for ax in axis_idx:
+        mu = 0
+        for u in range(M):
+            v = tr_d[u, ax]
+            if tr_gated[u] and np.isfinite(v) and abs(v) < dmax:
+                tr_rows[Hh + mu] = tr_rows[u]
+                sc2[mu] = v
+                mu += 1
+        before = n_err[ax]
+        sc2[Hh] = g[0, ax]
+        sse[ax], n_err[ax] = _bias_state_kernel(
+            w[ax], U[ax], hb_H, tr_rows[Hh:Hh + mu], sc2[:mu], tr_at[:mu], hp, sc2[Hh:Hh + 1],
+            hb_gate[r:r + 1], hb_t[r:r + 1], hb_noise[r:r + 1], cf[_C_LAM], cf[_C_GAIN_LIMIT],
+            ci[_K_STEP_MODE], sse[ax], n_err[ax], ci[_K_SHRINK] != 0, cf[_C_N_CAP],
+            cf[_C_KAPPA], ci[_K_LEVEL] != 0, cf[_C_TAU_B], dmax, bias_kf[ax],
+            sc2[Hh + 1:Hh + 2], e_buf[:mu])
+        pred = sc2[Hh + 1]
+        trained = int(n_err[ax] - before)
+        ok = np.isfinite(pred)
+        for i in range(w.shape[1]):
+            if not np.isfinite(w[ax, i]):
+                ok = False
+        if not ok:  # cannot happen with finite inputs and bounded gains; never emit NaN
+            iv[_I_DEGRADED] = 1
+            for i in range(w.shape[1]):
+                w[ax, i] = 0.0
+                U[ax, i] = cf[_C_INIT_GAIN]
+            bias_kf[ax, 0] = 0.0
+            bias_kf[ax, 1] = dmax ** 2
+            bias_kf[ax, 2] = np.nan
+            pred = 0.0
+        drift[0, ax] = pred
+        if first:
+            iv[_I_TRAINED] += trained
+            if trained:
+                iv[_I_LAST_TRAIN] = k
+            first = False
+    iv[_I_SEEN] += 1
+    valid[0] = True
+    training[0] = hb_gate[r]
+    for j in range(3):
+        fs[_F_DRIFT_LAST + j] = drift[0, j]
+        c = g[0, j] - drift[0, j]
+        corrected[0, j] = c if np.isfinite(c) else 0.0
+        std[j] = np.sqrt(sse[j] / n_err[j]) if n_err[j] > 0 else 1.0e-3
+
+
+class _OnePath:
+    """Buffers of the one-sample path: packed scalar state and configuration, the carried
+    history as a linear store (the last W rows before the current sample are contiguous,
+    compacted in place every 3 W samples), scratch, and the kernels' argument tuples."""
+
+    def __init__(self, W: int, H: int, L: int, nin: int) -> None:
+        cap = 4 * W
+        self.fs = np.zeros(_NF)
+        self.iv = np.zeros(_NI, dtype=np.int64)
+        self.cf = np.zeros(_NC)
+        self.ci = np.zeros(_NK, dtype=np.int64)
+        self.hb_H = np.zeros((cap, L))
+        self.hb_gate = np.zeros(cap, dtype=np.bool_)
+        self.hb_t = np.zeros(cap)
+        self.hb_noise = np.zeros((cap, 4))
+        self.bools = np.zeros(3, dtype=np.bool_)
+        self.sc = np.zeros(2)
+        self.x = np.zeros((1, nin))
+        self.xc = np.zeros((1, nin))
+        self.hp = np.zeros((1, L))
+        self.vals = np.zeros((H, 3))
+        self.tr_rows = np.zeros(2 * H, dtype=np.int64)
+        self.tr_d = np.zeros((H, 3))
+        self.tr_gated = np.zeros(H, dtype=np.bool_)
+        self.tr_at = np.zeros(H, dtype=np.int64)
+        self.sc2 = np.zeros(H + 2)
+        self.e_buf = np.zeros(H)
+        self.no_a = np.full((1, 3), math.nan)
+        self.no_T = np.full(1, math.nan)
+        self.no_st = np.zeros(1, dtype=np.bool_)
+        self.in_code = np.zeros(nin, dtype=np.int64)
+        self.den = np.zeros((0, 3))
+        self.front: tuple[Any, ...] = ()
+        self.back: tuple[Any, ...] = ()
+
+
 # ---------------------------------------------------------------------------- the compensator
 
 class Compensator:
@@ -625,6 +969,7 @@ class Compensator:
     def reset(self) -> None:
         """Forget everything learned and seen (weights, gains, buffers, statistics)."""
         c = self.config
+        self._one: _OnePath | None = getattr(self, '_one', None)
         self.drls.reset()
         self.denoiser.reset()
         rows = 3 if self._per_axis_features else 1
@@ -638,10 +983,47 @@ class Compensator:
         self._evidence = TrainingEvidence()
         # random-walk bias state per axis: [b (rad/s), P (rad/s)^2, stamp of its last update]
         self._bias_kf = np.tile([0.0, c.drift_max_radps ** 2, math.nan], (3, 1))
-        self.samples_seen = 0
-        self.samples_trained = 0
+        self._samples_seen = 0
+        self._samples_trained = 0
         self.rejected: dict[str, int] = {}
-        self.gaps = 0
+        self._gaps = 0
+        # one-sample path (_process_one): its packed state is ahead of the dataclasses above
+        # while ``_one_dirty``; ``_one_live`` = the packed state may be used as it stands
+        self._one_live = False
+        self._one_dirty = False
+
+    @property
+    def samples_seen(self) -> int:
+        """Valid samples processed so far."""
+        self._one_sync()
+        return self._samples_seen
+
+    @samples_seen.setter
+    def samples_seen(self, value: int) -> None:
+        self._leave_one()
+        self._samples_seen = value
+
+    @property
+    def samples_trained(self) -> int:
+        """Targets trained on so far (first compensated axis)."""
+        self._one_sync()
+        return self._samples_trained
+
+    @samples_trained.setter
+    def samples_trained(self, value: int) -> None:
+        self._leave_one()
+        self._samples_trained = value
+
+    @property
+    def gaps(self) -> int:
+        """Gaps in the stamps (> 5 smoothed intervals) so far."""
+        self._one_sync()
+        return self._gaps
+
+    @gaps.setter
+    def gaps(self, value: int) -> None:
+        self._leave_one()
+        self._gaps = value
 
     @property
     def w(self) -> np.ndarray:
@@ -659,6 +1041,7 @@ class Compensator:
         if bad:
             raise ConfigError(f'not runtime-tunable (structural): {", ".join(sorted(bad))}; '
                               'build a new Compensator to change them')
+        self._leave_one()
         self.config = c = self.config.replace(**changes)
         self.drls.set_parameters(lam=c.forgetting_factor, gain_limit=c.gain_limit,
                                  normalised=c.drls_normalised,
@@ -677,7 +1060,18 @@ class Compensator:
         ``accel_mps2`` (N, 3), ``temperature_degC`` (N,) (NaN = not available),
         ``orientation_xyzw`` (N, 4) sensor->ENU, ``reference_radps`` (N, 3) true rate from
         the INS stack (NaN rows = not fresh), ``stationary`` (N,) external zero-velocity flag.
+
+        One sample given as float64 arrays (``t_s`` (1,), ``gyro_radps`` (1, 3), ...), as
+        the node passes it, takes the one-sample path (:meth:`_process_one`): the same
+        arithmetic in two compiled kernels, bit-identical to the array path.
         """
+        if (reference_radps is None and type(t_s) is np.ndarray and t_s.shape == (1,)
+                and self._one_ok):
+            res = self._process_one(t_s, gyro_radps, accel_mps2, temperature_degC,
+                                    orientation_xyzw, stationary)
+            if res is not None:
+                return res
+        self._leave_one()
         x = self._as_inputs(t_s, gyro_radps, accel_mps2, temperature_degC, orientation_xyzw,
                             reference_radps, stationary)
         valid = self._validate(x)  # 1. validate
@@ -699,7 +1093,7 @@ class Compensator:
             ncat = np.concatenate([self._history.noise, noise], axis=0)
             drift_v = self._train_predict(Hp, Hcat, tg, g0, source, tcat, ncat)  # 4. (15), (4)
             self._carry(Hcat, tg.gate_all, tcat, ncat)  # 5. carry
-            self.samples_seen += sel.size
+            self._samples_seen += sel.size
             drift[sel] = drift_v
         self._hold_invalid(drift, valid, sel)  # before drift_last moves on to this chunk
         if sel.size:
@@ -707,6 +1101,213 @@ class Compensator:
         corrected = np.where(valid[:, None], x.gyro - drift, np.nan)
         corrected = np.where(np.isfinite(corrected), corrected, 0.0)
         return CompensationResult(drift, corrected, valid, training, self.drift_std_radps)
+
+    # ------------------------------------------------------------------ one-sample path
+    @property
+    def _one_ok(self) -> bool:
+        """The configuration has a one-sample path: additive wavelons without the rate input
+        (one feature matrix for all axes) and a bias state (its kernel carries the output)."""
+        c = self.config
+        return (not self._per_axis_features and self.net._owner is not None
+                and c.bias_state != 'off')
+
+    def _process_one(self, t_s: np.ndarray, gyro: Any, accel: Any, temp: Any,
+                     orientation: Any, stationary: Any) -> CompensationResult | None:
+        """:meth:`process` of one sample: :func:`_one_front`, at a hop end the window's
+        denoising (:meth:`StreamingDenoiser.denoise_window`), :func:`_one_back`. None when
+        the inputs are not float64 arrays of one sample (or need the Earth rate): the
+        array path takes them."""
+        f64 = _F64
+        if not (type(gyro) is np.ndarray and gyro.dtype is f64 and gyro.shape == (1, 3)
+                and t_s.dtype is f64):
+            return None
+        if accel is not None and not (type(accel) is np.ndarray and accel.dtype is f64
+                                      and accel.shape == (1, 3)):
+            return None
+        if temp is not None and not (type(temp) is np.ndarray and temp.dtype is f64
+                                     and temp.shape == (1,)):
+            return None
+        if stationary is not None and not (type(stationary) is np.ndarray
+                                           and stationary.dtype is _BOOL
+                                           and stationary.shape == (1,)):
+            return None
+        if orientation is not None and math.isfinite(self.config.latitude_deg):
+            return None
+        if not self._one_live:
+            self._one_pull()
+        f = self._one
+        assert f is not None
+        self._one_dirty = True
+        has_a = accel is not None
+        has_T = temp is not None
+        has_st = stationary is not None
+        status = _one_front(t_s, gyro, accel if has_a else f.no_a, temp if has_T else f.no_T,
+                            stationary if has_st else f.no_st, has_a, has_T, has_st,
+                            *f.front)
+        drift = np.empty((1, 3))
+        corrected = np.empty((1, 3))
+        valid = np.zeros(1, dtype=np.bool_)
+        training = np.zeros(1, dtype=np.bool_)
+        std = np.empty(3)
+        if status > 0:
+            if status == 2:  # hop end: denoise the window ending at this sample
+                dl = int(f.iv[_I_DEN_LEN])
+                W = self.denoiser.window
+                vals = self.denoiser.denoise_window(f.den[dl - W:dl])
+                _one_back(True, vals, gyro, drift, corrected, valid, training, std, *f.back)
+            else:
+                _one_back(False, f.vals, gyro, drift, corrected, valid, training, std,
+                          *f.back)
+        else:
+            reason = _REJECT[-status - 1]
+            self.rejected[reason] = self.rejected.get(reason, 0) + 1
+            drift[0] = f.fs[_F_DRIFT_LAST:_F_DRIFT_LAST + 3]
+            corrected[0] = 0.0
+            std[:] = self.drift_std_radps
+        return CompensationResult(drift, corrected, valid, training, std)
+
+    def _one_pull(self) -> None:
+        """Enter the one-sample path: its packed state and configuration from the state
+        dataclasses, the carried history into its store, the kernels' argument tuples."""
+        c = self.config
+        W, H = c.window_size, c.window_hop
+        L, nin = self.net.n_units, len(c.inputs)
+        f = self._one
+        if f is None or f.hb_H.shape != (4 * W, L) or f.x.shape != (1, nin) \
+                or f.vals.shape != (H, 3):
+            f = self._one = _OnePath(W, H, L, nin)
+        if self._rest.window != c.stationary_window:
+            self._rest = StationaryDetectorState.empty(c.stationary_window)
+        st = self._stream
+        if st.support_lo is None or st.support_lo.shape != (1, nin):
+            st.support_lo = np.full((1, nin), np.inf)
+            st.support_hi = np.full((1, nin), -np.inf)
+        assert st.support_hi is not None
+        lam = c.forgetting_factor
+        cf, ci = f.cf, f.ci
+        cf[_C_MAX_RATE] = c.max_rate_radps
+        cf[_C_MAX_ACCEL] = c.max_accel_mps2
+        cf[_C_STD_G] = _explicit(c.stationary_gyro_std_radps)
+        cf[_C_MAX_G] = _explicit(c.stationary_gyro_max_radps)
+        cf[_C_STD_A] = _explicit(c.stationary_accel_std_mps2)
+        cf[_C_CHI2] = chi2_window_factor(c.stationary_window)
+        cf[_C_FLOOR_RISE] = FLOOR_RISE
+        cf[_C_TEMP_TAU] = c.temperature_rate_tau_s
+        cf[_C_T_MID] = 0.5 * (c.temperature_min_degC + c.temperature_max_degC)
+        cf[_C_DRIFT_MAX] = c.drift_max_radps
+        cf[_C_LAM] = self.drls.lam
+        cf[_C_GAIN_LIMIT] = self.drls.gain_limit
+        cf[_C_N_CAP] = 1.0 / (1.0 - lam) if lam < 1.0 else math.inf
+        cf[_C_KAPPA] = float(2 ** (c.decomposition_level + 1) * self.net.n_units)
+        cf[_C_TAU_B] = c.bias_state_tau_s
+        cf[_C_INIT_GAIN] = self.drls.initial_gain
+        ci[_K_FROZEN_LIM] = c.frozen_samples
+        ci[_K_FIXED_GRADE] = -1 if c.sensor_grade == 'auto' else _GRADES.index(c.sensor_grade)
+        ci[_K_MODE] = _MODE_CODE[c.training_mode]
+        ci[_K_STEP_MODE] = self.drls.step_mode
+        ci[_K_SHRINK] = bool(c.evidence_shrink)
+        ci[_K_LEVEL] = c.bias_state == 'level'
+        ci[_K_CLAMP] = c.input_support == 'clamp'
+        ci[_K_W], ci[_K_H], ci[_K_D], ci[_K_E] = W, H, c.window_lag, self.erosion
+        ci[_K_MEXICAN] = self.net.activation == 'mexican_hat'
+        ci[_K_BIAS_UNIT] = self.net.bias_unit
+        ci[_K_TEMP] = 'temperature' in c.inputs or 'temperature_rate' in c.inputs
+        f.in_code[:] = [{'time': 0, 'temperature': 1, 'temperature_rate': 2}[n]
+                        for n in c.inputs]
+        fs, iv = f.fs, f.iv
+        s = self._rest
+        fs[_F_SUM_A], fs[_F_SUM_AA], fs[_F_FLOOR_A] = s.sum_a, s.sum_aa, s.floor_a
+        fs[_F_T_MARK], fs[_F_DT_W] = s.t_mark_s, s.dt_s
+        iv[_I_POS], iv[_I_COUNT], iv[_I_PUSHES] = s.pos, s.count, s.pushes
+        iv[_I_ACCEL_SEEN], iv[_I_HAVE_FLOOR], iv[_I_GRADE] = s.accel_seen, s.have_floor, s.grade
+        fr = self._frozen_state
+        iv[_I_FRZ_RUN], iv[_I_FRZ_HAVE] = fr.run, fr.have_last
+        tf = self._temperature
+        iv[_I_T_HAVE] = tf.have
+        fs[_F_T_FILT], fs[_F_RATE_FILT] = tf.T_filtered_degC, tf.rate_filtered_degC_per_min
+        fs[_F_T_PREV], fs[_F_T_HELD] = tf.t_prev_s, tf.T_last_degC
+        iv[_I_T0_SET] = st.t0_s is not None
+        fs[_F_T0] = st.t0_s if st.t0_s is not None else 0.0
+        fs[_F_T_LAST], fs[_F_DT_EMA] = st.t_last_s, st.dt_ema_s
+        iv[_I_LAST_TRAIN], iv[_I_DEGRADED] = st.last_train_index, st.degraded
+        fs[_F_DRIFT_LAST:_F_DRIFT_LAST + 3] = st.drift_last
+        ev = self._evidence
+        iv[_I_GATE_OPEN], iv[_I_GATE_RUN], iv[_I_GATE_RUN_MAX] = (ev.gate_open, ev.gate_run,
+                                                                 ev.gate_run_max)
+        iv[_I_TG_GATED], iv[_I_TG_IMPL] = ev.targets_gated, ev.targets_implausible
+        fs[_F_IMPL_MAX] = ev.implausible_max_radps
+        iv[_I_SEEN], iv[_I_TRAINED], iv[_I_GAPS] = (self._samples_seen, self._samples_trained,
+                                                    self._gaps)
+        d = self.denoiser
+        iv[_I_DEN_LEN], iv[_I_DEN_SEEN] = d._len, d.n_seen
+        f.den = d._store
+        h = self._history
+        nh = h.gate.shape[0]
+        f.hb_H[:nh] = h.H[0]
+        f.hb_gate[:nh] = h.gate
+        f.hb_t[:nh] = h.t
+        f.hb_noise[:nh] = h.noise
+        iv[_I_HB_LEN] = nh
+        net = self.net
+        f.front = (fs, iv, cf, ci, s.ring_g, s.ring_a, s.sum_g, s.sum_gg, s.floor_g, s.best,
+                   self._frozen_state.last, f.bools, f.sc, net._owner, net._gain, net._bias,
+                   f.in_code, f.x, f.xc, st.support_lo, st.support_hi, f.hp, f.hb_H,
+                   f.hb_gate, f.hb_t, f.hb_noise, f.den)
+        f.back = (fs, iv, cf, ci, f.hp, f.hb_H, f.hb_gate, f.hb_t, f.hb_noise, self.drls.w,
+                  self.drls.U, self.drls.sse, self.drls.n_errors, self._bias_kf,
+                  self.axis_idx, f.tr_rows, f.tr_d, f.tr_gated, f.tr_at, f.sc2, f.e_buf)
+        self._one_live = True
+        self._one_dirty = False
+
+    def _one_sync(self) -> None:
+        """Write the one-sample path's packed state back into the state dataclasses (before
+        anything reads them); the packed state stays usable."""
+        if not self._one_dirty:
+            return
+        self._one_dirty = False
+        f = self._one
+        assert f is not None
+        fs, iv = f.fs, f.iv
+        s = self._rest
+        s.sum_a, s.sum_aa, s.floor_a = float(fs[_F_SUM_A]), float(fs[_F_SUM_AA]), float(
+            fs[_F_FLOOR_A])
+        s.t_mark_s, s.dt_s = float(fs[_F_T_MARK]), float(fs[_F_DT_W])
+        s.pos, s.count, s.pushes = int(iv[_I_POS]), int(iv[_I_COUNT]), int(iv[_I_PUSHES])
+        s.accel_seen, s.have_floor = bool(iv[_I_ACCEL_SEEN]), bool(iv[_I_HAVE_FLOOR])
+        s.grade = int(iv[_I_GRADE])
+        fr = self._frozen_state
+        fr.run, fr.have_last = int(iv[_I_FRZ_RUN]), bool(iv[_I_FRZ_HAVE])
+        tf = self._temperature
+        tf.have = bool(iv[_I_T_HAVE])
+        tf.T_filtered_degC = float(fs[_F_T_FILT])
+        tf.rate_filtered_degC_per_min = float(fs[_F_RATE_FILT])
+        tf.t_prev_s, tf.T_last_degC = float(fs[_F_T_PREV]), float(fs[_F_T_HELD])
+        st = self._stream
+        st.t0_s = float(fs[_F_T0]) if iv[_I_T0_SET] else None
+        st.t_last_s, st.dt_ema_s = float(fs[_F_T_LAST]), float(fs[_F_DT_EMA])
+        st.last_train_index, st.degraded = int(iv[_I_LAST_TRAIN]), bool(iv[_I_DEGRADED])
+        st.drift_last = fs[_F_DRIFT_LAST:_F_DRIFT_LAST + 3].copy()
+        ev = self._evidence
+        ev.gate_open, ev.gate_run = int(iv[_I_GATE_OPEN]), int(iv[_I_GATE_RUN])
+        ev.gate_run_max = int(iv[_I_GATE_RUN_MAX])
+        ev.targets_gated, ev.targets_implausible = int(iv[_I_TG_GATED]), int(iv[_I_TG_IMPL])
+        ev.implausible_max_radps = float(fs[_F_IMPL_MAX])
+        self._samples_seen, self._samples_trained = int(iv[_I_SEEN]), int(iv[_I_TRAINED])
+        self._gaps = int(iv[_I_GAPS])
+        d = self.denoiser
+        d._len, d.n_seen = int(iv[_I_DEN_LEN]), int(iv[_I_DEN_SEEN])
+        hl = int(iv[_I_HB_LEN])
+        nh = min(self.config.window_size, self._samples_seen)
+        self._history = CarriedHistory(f.hb_H[None, hl - nh:hl].copy(),
+                                       f.hb_gate[hl - nh:hl].copy(), self._history.cap,
+                                       f.hb_t[hl - nh:hl].copy(), f.hb_noise[hl - nh:hl].copy())
+
+    def _leave_one(self) -> None:
+        """Leave the one-sample path before the array path (or a state change) runs: its
+        state written back; it is read again on the next one-sample call."""
+        if self._one_live:
+            self._one_sync()
+            self._one_live = False
 
     # ------------------------------------------------------------------ 1. validate
     @staticmethod
@@ -776,7 +1377,7 @@ class Compensator:
             if not np.isfinite(s.dt_ema_s):
                 s.dt_ema_s = med
             if med > 0:
-                self.gaps += int(np.count_nonzero(dts > 5.0 * s.dt_ema_s))
+                self._gaps += int(np.count_nonzero(dts > 5.0 * s.dt_ema_s))
                 s.dt_ema_s += min(1.0, dts.size / 200.0) * (med - s.dt_ema_s)
         s.t_last_s = t[-1]
 
@@ -856,6 +1457,7 @@ class Compensator:
     def rest_thresholds(self) -> dict[str, float | str]:
         """The rest detector's grade and thresholds as they stand (explicit, preset or
         self-calibrated), with the measured noise (JSON-ready)."""
+        self._one_sync()
         c = self.config
         s = self._rest
         fixed = c.sensor_grade != 'auto'
@@ -1071,7 +1673,7 @@ class Compensator:
                 pred = np.zeros(n)
             drift[:, ax] = pred
             if ax == first:
-                self.samples_trained += trained
+                self._samples_trained += trained
                 if trained:  # last hop end of this chunk at which a gated target was used
                     self._stream.last_train_index = int(g0 + at[-1])
         return drift
@@ -1167,6 +1769,7 @@ class Compensator:
     def state(self) -> str:
         """'degraded', 'warming_up' (never trained), 'training' (trained within the last
         hop + 1 s) or 'predicting'."""
+        self._one_sync()
         s = self._stream
         if s.degraded:
             return 'degraded'
@@ -1180,6 +1783,7 @@ class Compensator:
     @property
     def stats(self) -> dict[str, Any]:
         """Counters and state for diagnostics (JSON-ready)."""
+        self._one_sync()
         dt = self._stream.dt_ema_s
         return {
             'state': self.state,
@@ -1201,6 +1805,7 @@ class Compensator:
         - training stopped: nothing trained in the last half of the stream (and >= 300 s);
         - a FOG-grade sensor without ``latitude_deg``: Earth rate is learned as drift.
         """
+        self._one_sync()
         c = self.config
         ev = self._evidence
         out: list[str] = []
@@ -1269,6 +1874,7 @@ class Compensator:
         clamp`` (R = 3 with the rate input, else 1), bias_state (3, 3) = per axis [b rad/s,
         P (rad/s)^2, stamp of its last update s].
         """
+        self._one_sync()
         st = self.drls.get_state()
         resid = np.column_stack([st.sse, st.n_errors, np.zeros(3)])
         extra: dict[str, Any] = {}
@@ -1291,6 +1897,7 @@ class Compensator:
 
         Raises StateFileError (state untouched) for a missing, corrupt or incompatible file.
         """
+        self._leave_one()
         try:
             with open(os.fspath(path), 'rb') as fh, np.load(fh, allow_pickle=False) as z:
                 version = int(z['version'])

@@ -13,10 +13,20 @@ D + H - 1 samples. The first ``W - D - H`` samples of a stream are never emitted
 from __future__ import annotations
 
 import numpy as np
+import pywt
+from numba import njit
 from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import ArrayLike
 
-from fog_drift_compensator.denoise.wavelet import denoise, support_radius, validate_wavelet
+from fog_drift_compensator.denoise.wavelet import (
+    MAD_TO_SIGMA,
+    estimate_sigma,
+    hard_threshold,
+    soft_threshold,
+    support_radius,
+    universal_threshold,
+    validate_wavelet,
+)
 from fog_drift_compensator.errors import ConfigError
 
 
@@ -44,7 +54,7 @@ class StreamingDenoiser:
         for name, val in (('window_size', window), ('window_hop', hop), ('window_lag', lag)):
             if not isinstance(val, (int, np.integer)) or val < 1:
                 raise ConfigError(f'{name} must be an integer >= 1, got {val!r}')
-        validate_wavelet(wavelet, level, window, mode, boundary)
+        self._wavelet = validate_wavelet(wavelet, level, window, mode, boundary)
         radius = support_radius(wavelet, level)
         if lag < radius:
             raise ConfigError(
@@ -62,7 +72,71 @@ class StreamingDenoiser:
         self.channels = int(channels)
         self.wavelet, self.level, self.mode = wavelet, int(level), mode
         self.boundary, self.sigma = boundary, sigma
+        self._kernel_ok: bool | None = None  # compiled denoise_window usable (checked once)
+        self._kernel_args: tuple = ()
         self.reset()
+
+    def _denoise(self, x: np.ndarray) -> np.ndarray:
+        """:func:`~fog_drift_compensator.denoise.wavelet.denoise` of windows x (..., W) with
+        the settings checked once in ``__init__`` (the same calls and arithmetic, without the
+        per-call check of the wavelet name, which costs more than a 3-channel window)."""
+        n = x.shape[-1]
+        wav, boundary = self._wavelet, self.boundary
+        coeffs = pywt.wavedec(x, wav, mode=boundary, level=self.level, axis=-1)
+        if self.sigma is None:
+            sig = estimate_sigma(coeffs[-1], axis=-1)
+        else:
+            sig = np.broadcast_to(np.asarray(self.sigma, dtype=np.float64), x.shape[:-1])
+        mu = universal_threshold(sig, n)[..., None]  # mu = sigma sqrt(2 ln U)
+        rule = soft_threshold if self.mode == 'soft' else hard_threshold
+        out = [coeffs[0]] + [rule(d, mu) for d in coeffs[1:]]
+        rec = pywt.waverec(out, wav, mode=boundary, axis=-1)
+        return rec[..., :n]
+
+    def denoise_window(self, window: np.ndarray) -> np.ndarray:
+        """The H samples a hop end emits from its window ``window`` (W, C) (the last W
+        samples, ending at the hop end): (H, C), the same values as :meth:`push`. For a
+        caller that keeps the samples itself (the compensator's one-sample path).
+
+        Compiled (:func:`_denoise_window_kernel`, a few microseconds instead of PyWavelets'
+        per-call overhead) where it applies: boundary 'symmetric', sigma estimated, every
+        level at least as long as the filter; checked bit for bit against the PyWavelets
+        path on a random window on first use (else that path is used)."""
+        w, h, d = self.window, self.hop, self.lag
+        if self._kernel_ok is None:
+            self._kernel_ok = self._check_kernel()
+        if self._kernel_ok:
+            out = np.empty((h, self.channels))
+            _denoise_window_kernel(np.ascontiguousarray(window, dtype=np.float64), w - d - h,
+                                   out, *self._kernel_args)
+            return out
+        den = self._denoise(np.ascontiguousarray(window.T)[:, None, :])  # (C, 1, W)
+        return den[:, 0, w - d - h:w - d].T
+
+    def _check_kernel(self) -> bool:
+        """Whether the compiled window denoiser applies and equals the PyWavelets path
+        bit for bit (on a random window: white noise plus a step, so that details are kept
+        and thresholded)."""
+        wav = self._wavelet
+        F = wav.dec_len
+        n, lens_ok = self.window, True
+        for _ in range(self.level):
+            lens_ok &= n >= F
+            n = (n + F - 1) // 2
+        if not (self.boundary == 'symmetric' and self.sigma is None and lens_ok
+                and F % 2 == 0 and wav.rec_len == F):
+            return False
+        self._kernel_args = (np.array(wav.dec_lo), np.array(wav.dec_hi), np.array(wav.rec_lo),
+                             np.array(wav.rec_hi), self.level, self.mode == 'soft',
+                             float(np.sqrt(2.0 * np.log(self.window))), MAD_TO_SIGMA)
+        rng = np.random.default_rng(12345)
+        win = rng.standard_normal((self.window, self.channels))
+        win[self.window // 2:] += 5.0
+        w, h, d = self.window, self.hop, self.lag
+        out = np.empty((h, self.channels))
+        _denoise_window_kernel(win, w - d - h, out, *self._kernel_args)
+        ref = self._denoise(np.ascontiguousarray(win.T)[:, None, :])[:, 0, w - d - h:w - d].T
+        return bool(np.array_equal(out, ref))
 
     def reset(self) -> None:
         """Forget all samples."""
@@ -115,7 +189,7 @@ class StreamingDenoiser:
             starts = ends - (w - 1) - buf_start  # local index of each window's first sample
             # (C, n_samples) -> sliding windows (C, n_win_all, W); pick the hop ends
             win = sliding_window_view(cat.T, w, axis=1)[:, starts, :]  # (C, M, W)
-            den = denoise(win, self.wavelet, self.level, self.mode, self.sigma, self.boundary)
+            den = self._denoise(win)
             value = den[:, :, w - d - h:w - d].transpose(1, 2, 0)  # (M, H, C)
             index = (ends[:, None] - d - h + 1) + np.arange(h)[None, :]
         else:
@@ -123,3 +197,129 @@ class StreamingDenoiser:
             index = np.zeros((0, h), dtype=np.int64)
         self.n_seen = g0 + n
         return ends, index, value
+
+
+# --------------------------------------------------------------------------- compiled window
+
+@njit(cache=True)
+def _dwt_step(x, lo, hi, ca, cd):
+    """One DWT level with half-sample symmetric extension (PyWavelets mode 'symmetric'):
+    c[o] = sum_p f[p] x~[2 o + 1 - p], o < (N + F - 1) // 2, x~ the extended signal. The
+    products are summed in PyWavelets' order, so that the result is bit-identical to
+    ``pywt.dwt``: taps ascending, except where the filter overhangs the right end (taps
+    on the extension first, from the one nearest the signal outwards, then the others
+    ascending). Needs N >= F."""
+    N = x.shape[0]
+    F = lo.shape[0]
+    for o in range(ca.shape[0]):
+        i = 2 * o + 1
+        sa = 0.0
+        sd = 0.0
+        if i < N:
+            for p in range(F):
+                q = i - p
+                v = x[q] if q >= 0 else x[-1 - q]
+                sa += lo[p] * v
+                sd += hi[p] * v
+        else:
+            for p in range(i - N, -1, -1):
+                v = x[2 * N - 1 - (i - p)]
+                sa += lo[p] * v
+                sd += hi[p] * v
+            for p in range(i - N + 1, F):
+                v = x[i - p]
+                sa += lo[p] * v
+                sd += hi[p] * v
+        ca[o] = sa
+        cd[o] = sd
+
+
+@njit(cache=True)
+def _idwt_step(ca, cd, lo, hi, out):
+    """One inverse level (the 'valid' upsampling convolution of PyWavelets' idwt): the
+    approximation's even and odd sums added to a zero output, then the detail's, in
+    PyWavelets' order; out has 2 N - F + 2 samples."""
+    N = ca.shape[0]
+    F2 = lo.shape[0] // 2
+    o = 0
+    for i in range(F2 - 1, N):
+        se = 0.0
+        so = 0.0
+        for j in range(F2):
+            se += lo[2 * j] * ca[i - j]
+            so += lo[2 * j + 1] * ca[i - j]
+        de = 0.0
+        do = 0.0
+        for j in range(F2):
+            de += hi[2 * j] * cd[i - j]
+            do += hi[2 * j + 1] * cd[i - j]
+        e = 0.0
+        e += se
+        e += de
+        od = 0.0
+        od += so
+        od += do
+        out[o] = e
+        out[o + 1] = od
+        o += 2
+
+
+@njit(cache=True)
+def _denoise_window_kernel(win, first, out, dec_lo, dec_hi, rec_lo, rec_hi, level, soft,
+                           sqrt2ln, mad):
+    """Wavelet threshold denoising (eq. 1) of each channel of ``win`` (W, C): ``level``
+    DWT levels, sigma = median |finest details| / mad, mu = sigma sqrt2ln, every detail
+    soft- (or hard-) thresholded, the inverse DWT; out[i, c] = the denoised sample
+    first + i. The arithmetic of :func:`~fog_drift_compensator.denoise.wavelet.denoise`
+    (PyWavelets' DWT, numpy's median and clip), bit for bit."""
+    W, C = win.shape
+    F = dec_lo.shape[0]
+    lens = np.empty(level + 1, dtype=np.int64)
+    lens[0] = W
+    for lv in range(level):
+        lens[lv + 1] = (lens[lv] + F - 1) // 2
+    x = np.empty(W)
+    det = np.empty((level, lens[1]))
+    a = np.empty(lens[1] + 2)
+    a2 = np.empty(lens[1] + 2)
+    rec = np.empty(2 * lens[1] + 2)
+    for c in range(C):
+        for i in range(W):
+            x[i] = win[i, c]
+        cur = x
+        for lv in range(level):
+            m = lens[lv + 1]
+            _dwt_step(cur, dec_lo, dec_hi, a[:m], det[lv, :m])
+            a2[:m] = a[:m]
+            cur = a2[:m]
+        # sigma from the finest details (level 1), as numpy's median
+        m1 = lens[1]
+        s = np.sort(np.abs(det[0, :m1]))
+        h = m1 // 2
+        med = s[h] if m1 % 2 == 1 else (s[h - 1] + s[h]) / 2.0
+        mu = (med / mad) * sqrt2ln
+        for lv in range(level):
+            m = lens[lv + 1]
+            for i in range(m):
+                v = det[lv, i]
+                if soft:
+                    cl = min(max(v, -mu), mu)
+                    det[lv, i] = v - cl
+                elif not abs(v) >= mu:
+                    det[lv, i] = 0.0
+        # inverse, coarsest first; the approximation trimmed to the detail's length
+        n_a = lens[level]
+        for i in range(n_a):
+            a[i] = cur[i]
+        for lv in range(level - 1, -1, -1):
+            m = lens[lv + 1]
+            if n_a == m + 1:
+                n_a = m
+            n_out = 2 * m - F + 2
+            _idwt_step(a[:m], det[lv, :m], rec_lo, rec_hi, rec[:n_out])
+            if lv > 0:
+                for i in range(n_out):
+                    a[i] = rec[i]
+                n_a = n_out
+        for i in range(out.shape[0]):
+            out[i, c] = rec[first + i]
