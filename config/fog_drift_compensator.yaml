@@ -74,6 +74,12 @@ fog_drift_compensator:
     # white-noise variance times the sample interval over this squared (q = sigma^2 dt / tau^2),
     # so one value serves every sensor grade. [double, runtime]
     bias_state_tau_s: 30.0
+    # Averaging time of a bias-rate state beside the bias state, s (0 = none, the bias a random
+    # walk alone): the state is [bias, bias rate] with the rate an integrated random walk of
+    # spectral density sigma^2 dt / tau_r^4, so that a warm-up or a temperature ramp is followed
+    # without the lag (rate x bias_state_tau_s) of a random walk; nothing is extrapolated while
+    # the training gate is closed. [double, runtime]
+    bias_state_rate_tau_s: 50.0
     # Gyro axes to compensate (others pass through). [string_array, read-only]
     axes: ['x', 'y', 'z']
     # When to train: auto (reference if fresh, else while stationary), always, never, stationary,

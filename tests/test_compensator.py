@@ -404,11 +404,40 @@ def test_state_file_written_atomically_with_the_usual_mode(rng, tmp_path):
     assert list(tmp_path.iterdir()) == [path]
 
 
+@pytest.mark.parametrize('seed', [20261213, 7])
+def test_rate_state_follows_a_ramp_without_lag(seed):
+    """bias_state_rate_tau_s: a drift ramping at 0.67 deg/h per s (a MEMS-like warm-up)
+    over a 16 s record is followed with a mean error below 1.5 deg/h on every axis; the
+    random-walk bias alone (rate state off) lags it by rate x elapsed time / 2 (>= 3 deg/h
+    on the two steepest axes)."""
+    rng = np.random.default_rng(seed)
+    fs = 400.0
+    n = int(16.0 * fs)
+    t = 1000.0 + np.arange(n) / fs
+    ramp = np.array([1800.0, -1200.0, 2400.0]) / 3600.0  # deg/h per s
+    truth = (np.array([60.0, -45.0, 90.0]) + np.outer(t - t[0], ramp)) * DPH
+    gyro = truth + 30.0 * DPH * rng.standard_normal((n, 3))
+    accel = np.tile([0.0, 0.0, 9.80665], (n, 1)) + 2e-3 * rng.standard_normal((n, 3))
+    temp = 25.0 + 0.01 * (t - t[0])
+    tail = slice(n // 2, None)
+    lag = {}
+    for tau_r in (0.0, CompensatorConfig().bias_state_rate_tau_s):
+        res = Compensator(CompensatorConfig(training_mode='always',
+                                            bias_state_rate_tau_s=tau_r)).process(
+            t, gyro, accel_mps2=accel, temperature_degC=temp)
+        lag[tau_r] = np.abs(np.mean(res.drift_radps[tail] - truth[tail], axis=0)) / DPH
+    assert np.all(lag[CompensatorConfig().bias_state_rate_tau_s] < 1.5), lag
+    assert np.sort(lag[0.0])[-2] > 3.0, lag
+
+
 def test_level_bias_state_carries_the_level(rng):
     """bias_state level: with constant network inputs the output is the bias state alone,
     so the network's gains do not change it (every network update is offset in the bias
-    state); the bias state follows a random-walk bias to within its noise; cutting the
-    stream into chunks changes nothing."""
+    state); the bias state follows a random-walk bias to within its noise, better than the
+    network alone when it is the model of the truth (a random walk, no rate state; the
+    default's rate state costs ~25 % on this pure random walk: 0.20 vs 0.16 deg/h, the
+    price of following ramps without lag, see the next test); cutting the stream into
+    chunks changes nothing."""
     n = 60_000
     t = np.arange(n) / FS
     walk = np.cumsum(rng.standard_normal((n, 3)), axis=0) * 2e-3 * DPH / np.sqrt(FS)
@@ -423,8 +452,35 @@ def test_level_bias_state_carries_the_level(rng):
     rms = np.sqrt(np.mean((ys[0][late] - truth[late]) ** 2)) / DPH
     off = Compensator(CompensatorConfig(bias_state='off', **base)).process(t, gyro)
     rms_off = np.sqrt(np.mean((off.drift_radps[late] - truth[late]) ** 2)) / DPH
-    assert rms < 0.5 and rms < rms_off, (rms, rms_off)  # deg/h
+    walk_only = Compensator(CompensatorConfig(bias_state_rate_tau_s=0.0, **base)).process(
+        t, gyro).drift_radps
+    rms_walk = np.sqrt(np.mean((walk_only[late] - truth[late]) ** 2)) / DPH
+    assert rms < 0.5 and rms_walk < rms_off, (rms, rms_walk, rms_off)  # deg/h
     comp = Compensator(CompensatorConfig(**base))
     parts = [comp.process(t[i:i + 137], gyro[i:i + 137]).drift_radps
              for i in range(0, n, 137)]
     assert_array_equal(np.concatenate(parts), ys[0])
+
+
+def test_single_axis_mems_gyro_is_not_taken_for_a_fog():
+    """A single-axis unit (x and y exactly 0, as its driver fills them) of MEMS grade at
+    rest: the constant axes do not count as the quietest gyro, so the grade is mems, the
+    rest detector sees rest and the z drift is learned (it was: grade fog with ARW 1e-13
+    deg/sqrt(h), never stationary, no training)."""
+    rng = np.random.default_rng(5)
+    fs = 285.7
+    n = int(120 * fs)
+    t = np.arange(n) / fs
+    bias = np.radians(0.15)  # rad/s (540 deg/h)
+    gyro = np.zeros((n, 3))
+    gyro[:, 2] = bias + np.radians(0.14) * rng.standard_normal(n)
+    accel = np.tile([0.0, 0.0, 9.81], (n, 1)) + 0.01 * rng.standard_normal((n, 3))
+    comp = Compensator(CompensatorConfig())
+    res = comp.process(t, gyro, accel_mps2=accel)
+    th = comp.rest_thresholds()
+    assert th['grade'] == 'mems', th
+    assert 0.1 < th['arw_deg_rt_h'] < 2.0, th
+    assert res.training.mean() > 0.5
+    assert abs(res.drift_radps[-1, 2] - bias) < 0.05 * bias
+    assert np.all(res.drift_radps[:, :2] == 0.0)
+    assert not any('FOG-grade' in w for w in comp.warnings())

@@ -157,11 +157,13 @@ class StationaryDetectorState:
     @property
     def arw_deg_rt_h(self) -> float:
         """Angle random walk of the quietest gyro axis from the noise floor, deg/sqrt(h)
-        (NaN before the first window)."""
+        (NaN before the first window; constant axes, without a gyro, left out)."""
         if not (self.have_floor and np.isfinite(self.dt_s) and self.dt_s > 0):
             return math.nan
-        return float(math.sqrt(float(np.min(self.floor_g)) * self.dt_s)
-                     * DPH_PER_RADPS / 60.0)
+        live = self.floor_g[self.floor_g > CONSTANT_AXIS_VAR]
+        if live.size == 0:
+            return math.nan
+        return float(math.sqrt(float(np.min(live)) * self.dt_s) * DPH_PER_RADPS / 60.0)
 
 
 @dataclass
@@ -257,6 +259,23 @@ class _Targets:
 
 # ---------------------------------------------------------------------------- compiled kernels
 
+#: a window variance at or below this, (rad/s)^2, is an axis without a gyro (constant, e.g.
+#: the zeros a single-axis unit's driver fills in): std 1e-12 rad/s, 2e-7 deg/h, far below
+#: the white noise of any gyro over a window
+CONSTANT_AXIS_VAR = 1e-24
+
+
+@njit(cache=True)
+def _quietest(v0, v1, v2):
+    """Smallest of three per-axis noise variances above CONSTANT_AXIS_VAR (NaN if none):
+    an axis without a gyro must not make the sensor look navigation-grade."""
+    q = np.inf
+    for v in (v0, v1, v2):
+        if v > CONSTANT_AXIS_VAR and v < q:
+            q = v
+    return q if np.isfinite(q) else np.nan
+
+
 @njit(cache=True)
 def _stationary_kernel(t, g, an, ring_g, ring_a, sum_g, sum_gg, floor_g, best, sum_a, sum_aa,
                        pos, count, pushes, accel_seen, floor_a, have_floor, t_mark, dt_w,
@@ -340,10 +359,8 @@ def _stationary_kernel(t, g, an, ring_g, ring_a, sum_g, sum_gg, floor_g, best, s
                 if t[k] > t_mark:
                     dt_w = (t[k] - t_mark) / (m - 1)
                 t_mark = np.inf  # the next sample starts the next window
-                if np.isfinite(dt_w) and dt_w > 0.0:
-                    fl = floor_g[0]
-                    for j in range(1, 3):
-                        fl = min(fl, floor_g[j])
+                fl = _quietest(floor_g[0], floor_g[1], floor_g[2])
+                if np.isfinite(dt_w) and dt_w > 0.0 and np.isfinite(fl):
                     arw = np.sqrt(fl * dt_w) * (180.0 / np.pi) * 60.0
                     grade = ngr - 1
                     for i in range(ngr - 1):
@@ -426,7 +443,7 @@ def _shrink_kernel(pred, e, at, sse, n, n_cap, kappa, out):
 @njit(cache=True)
 def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise, lam,
                        gain_limit, step_mode, sse, n_errors, shrink, n_cap, kappa, level, tau,
-                       plaus, kf, y, e):
+                       tau_r, plaus, kf, y, e):
     """Network (eq. 15) and random-walk bias state b of one axis over the n samples of a
     chunk. For every sample i: first the network updates due (targets u with at[u] <= i, in
     order, as :meth:`DRLS.update_predict`; those with at[u] >= n after the last sample)
@@ -441,6 +458,17 @@ def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise
         P += q (t(i) - t_last),  q = sigma^2 dt / tau^2        random walk since the last
         K  = P / (P + sigma^2),  b += K (s(i) - w . h(i) - b),  P = (1 - K) P
 
+    With ``tau_r`` > 0 the state is [b, r], bias and bias rate (an integrated random walk
+    beside the random walk, the usual INS model of a bias with a trend: a warm-up or a
+    temperature ramp is followed without the lag r tau of a random walk alone):
+
+        D = t(i) - t_last,  S = sigma^2 dt / tau_r^4
+        b += r D,  P = F P F' + [[q D + S D^3/3, S D^2/2], [S D^2/2, S D]],  F = [[1, D], [0, 1]]
+        K = P[:, 0] / (P00 + sigma^2),  [b, r] += K (s(i) - w . h(i) - b),  P -= K P[0, :]
+
+    Between gated samples nothing is propagated: the output holds b (no extrapolation with
+    r while the gate is closed; the trend only enters through the next update).
+
     (skipped where |s(i)| >= plaus + 5 sigma: beyond the plausibility bound), and the output
     y[i] = z z^2 / (z^2 + V), z = w . h(i) + b (with ``shrink``, else z): shrunk toward 0 by
     its own variance V, the bias state's P plus, without ``level``, the network's s_b^2 of
@@ -449,14 +477,17 @@ def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise
     bias state alone); without, b is the running residual of the network (its lag and
     estimation noise pass into the output). sigma^2 is the quietest axis' white-noise
     variance (an axis that moves in every window, e.g. one trained against a reference,
-    would count its motion as noise). kf = [b, P, t_last] in place; e (M,) the network's
-    a-priori errors. Returns the new (sse, n_errors)."""
+    would count its motion as noise). kf = [b, P00, t_last, r, P01, P11] in place; e (M,)
+    the network's a-priori errors. Returns the new (sse, n_errors)."""
     m = at.shape[0]
     n = H_pred.shape[0]
     L = w.shape[0]
     b = kf[0]
     P = kf[1]
     t_last = kf[2]
+    rb = kf[3]
+    P01 = kf[4]
+    P11 = kf[5]
     u = 0
     for i in range(n + 1):
         while u < m and (i == n or at[u] <= i):
@@ -480,16 +511,29 @@ def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise
         acc = 0.0
         for a in range(L):
             acc += w[a] * H_pred[i, a]
-        var = min(noise[i, 0], min(noise[i, 1], noise[i, 2]))
+        var = _quietest(noise[i, 0], noise[i, 1], noise[i, 2])
         dt = noise[i, 3]
         si = src[i]
         if (gate[i] and np.isfinite(si) and np.isfinite(var) and var > 0.0
                 and np.isfinite(dt) and dt > 0.0 and abs(si) < plaus + 5.0 * np.sqrt(var)):
             if np.isfinite(t_last) and t[i] > t_last:
-                P += var * dt / (tau * tau) * (t[i] - t_last)
+                D = t[i] - t_last
+                P += var * dt / (tau * tau) * D
+                if tau_r > 0.0:
+                    S = var * dt / (tau_r * tau_r * tau_r * tau_r)
+                    b += rb * D
+                    P += D * (2.0 * P01 + D * P11) + S * D * D * D / 3.0
+                    P01 += D * P11 + 0.5 * S * D * D
+                    P11 += S * D
             t_last = t[i]
             K = P / (P + var)
-            b += K * (si - acc - b)
+            inn = si - acc - b
+            b += K * inn
+            if tau_r > 0.0:
+                K1 = P01 / (P + var)
+                rb += K1 * inn
+                P11 -= K1 * P01
+                P01 = (1.0 - K) * P01
             P = (1.0 - K) * P
         tot = acc + b
         if shrink:  # Wiener gain by the output's own variance
@@ -503,6 +547,9 @@ def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise
     kf[0] = b
     kf[1] = P
     kf[2] = t_last
+    kf[3] = rb
+    kf[4] = P01
+    kf[5] = P11
     return sse, n_errors
 
 
@@ -636,8 +683,9 @@ class Compensator:
         self._rest = StationaryDetectorState.empty(c.stationary_window)
         self._frozen_state = FrozenDetectorState()
         self._evidence = TrainingEvidence()
-        # random-walk bias state per axis: [b (rad/s), P (rad/s)^2, stamp of its last update]
-        self._bias_kf = np.tile([0.0, c.drift_max_radps ** 2, math.nan], (3, 1))
+        # bias state per axis: [b rad/s, P00 (rad/s)^2, stamp of its last update s,
+        # r rad/s^2, P01 rad^2/s^3, P11 (rad/s^2)^2] (r, P01, P11 used with a rate state)
+        self._bias_kf = np.tile(self._bias_kf0(), (3, 1))
         self.samples_seen = 0
         self.samples_trained = 0
         self.rejected: dict[str, int] = {}
@@ -878,7 +926,7 @@ class Compensator:
         return {
             'grade': grade,
             'arw_deg_rt_h': s.arw_deg_rt_h,
-            'gyro_noise_radps': (float(math.sqrt(float(np.min(s.floor_g))))
+            'gyro_noise_radps': (math.sqrt(_quietest(*(float(v) for v in s.floor_g)))
                                  if s.have_floor else math.nan),
             'gyro_std_threshold_radps': std_thr(_explicit(c.stationary_gyro_std_radps),
                                                 s.floor_g, preset.get('gyro_std_radps')),
@@ -1067,7 +1115,7 @@ class Compensator:
                 # cannot happen with finite inputs and bounded gains; never emit NaN
                 self._stream.degraded = True
                 self.drls.restart(output=ax)
-                self._bias_kf[ax] = [0.0, c.drift_max_radps ** 2, math.nan]
+                self._bias_kf[ax] = self._bias_kf0()
                 pred = np.zeros(n)
             drift[:, ax] = pred
             if ax == first:
@@ -1075,6 +1123,14 @@ class Compensator:
                 if trained:  # last hop end of this chunk at which a gated target was used
                     self._stream.last_train_index = int(g0 + at[-1])
         return drift
+
+    def _bias_kf0(self) -> np.ndarray:
+        """Initial bias state of one axis: b = r = 0 with the variance of the plausibility
+        bound drift_max_radps on b and of that bound over bias_state_rate_tau_s on r."""
+        c = self.config
+        p11 = (c.drift_max_radps / c.bias_state_rate_tau_s) ** 2 if (
+            c.bias_state_rate_tau_s > 0.0) else 0.0
+        return np.array([0.0, c.drift_max_radps ** 2, math.nan, 0.0, 0.0, p11])
 
     def _bias_state(self, H_src: np.ndarray, rows: np.ndarray, d_upd: np.ndarray,
                     at: np.ndarray, H_pred: np.ndarray, ax: int, src: np.ndarray,
@@ -1096,7 +1152,8 @@ class Compensator:
             np.ascontiguousarray(src, np.float64), np.ascontiguousarray(gate),
             np.ascontiguousarray(t), np.ascontiguousarray(noise), d.lam, d.gain_limit,
             d.step_mode, float(d.sse[ax]), float(d.n_errors[ax]), bool(c.evidence_shrink),
-            n_cap, kappa, c.bias_state == 'level', c.bias_state_tau_s, c.drift_max_radps,
+            n_cap, kappa, c.bias_state == 'level', c.bias_state_tau_s,
+            c.bias_state_rate_tau_s, c.drift_max_radps,
             self._bias_kf[ax], y, e)
         return y
 
@@ -1266,8 +1323,9 @@ class Compensator:
         resid (3, 3) = per axis [sum e^2, count, 0], samples_trained; and, once there is
         something to keep (optional keys, ignored by readers that do not know them):
         support_lo, support_hi (R, n_inputs) the training support of ``input_support:
-        clamp`` (R = 3 with the rate input, else 1), bias_state (3, 3) = per axis [b rad/s,
-        P (rad/s)^2, stamp of its last update s].
+        clamp`` (R = 3 with the rate input, else 1), bias_state (3, 6) = per axis [b rad/s,
+        P00 (rad/s)^2, stamp of its last update s, r rad/s^2, P01, P11] (a (3, 3) bias state
+        of an earlier file loads with r = P01 = P11 = 0).
         """
         st = self.drls.get_state()
         resid = np.column_stack([st.sse, st.n_errors, np.zeros(3)])
@@ -1320,8 +1378,11 @@ class Compensator:
             raise StateFileError(f'state file {path} holds an invalid training support '
                                  f'(expected support_lo <= support_hi of shape {shape})')
         kf = opt.get('bias_state')
-        if kf is not None and not (kf.shape == (3, 3) and np.all(np.isfinite(kf[:, :2]))
-                                   and np.all(kf[:, 1] > 0.0)):
+        if kf is not None and kf.ndim == 2 and kf.shape == (3, 3):  # before the rate state
+            kf = np.column_stack([kf, np.zeros((3, 3))])
+        if kf is not None and not (kf.shape == (3, 6) and np.all(np.isfinite(kf[:, :2]))
+                                   and np.all(np.isfinite(kf[:, 3:]))
+                                   and np.all(kf[:, 1] > 0.0) and np.all(kf[:, 5] >= 0.0)):
             raise StateFileError(f'state file {path} holds an invalid bias state')
         try:
             self.drls.set_state(w, U, sse=resid[:, 0], n_errors=resid[:, 1])

@@ -119,6 +119,13 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
        'measured white-noise variance times the sample interval over this squared '
        '(q = sigma^2 dt / tau^2), so one value serves every sensor grade.', 1e-3, 1e9,
        runtime=True),
+    _S('bias_state_rate_tau_s', 50.0, 'double',
+       'Averaging time of a bias-rate state beside the bias state, s (0 = none, the bias a '
+       'random walk alone): the state is [bias, bias rate] with the rate an integrated '
+       'random walk of spectral density sigma^2 dt / tau_r^4, so that a warm-up or a '
+       'temperature ramp is followed without the lag (rate x bias_state_tau_s) of a random '
+       'walk; nothing is extrapolated while the training gate is closed.', 0.0, 1e9,
+       runtime=True),
     _S('axes', ('x', 'y', 'z'), 'string_array', 'Gyro axes to compensate (others pass through).',
        choices=AXIS_CHOICES),
     _S('training_mode', 'auto', 'string',
@@ -196,6 +203,7 @@ class CompensatorConfig:
     evidence_shrink: bool = True
     bias_state: str = 'level'
     bias_state_tau_s: float = 30.0
+    bias_state_rate_tau_s: float = 50.0
     axes: tuple = ('x', 'y', 'z')
     training_mode: str = 'auto'
     stationary_window: int = 100
