@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -356,7 +357,8 @@ def main(argv=None) -> int:
     global REAL_SEED, SIM_SEED
     REAL_SEED, SIM_SEED = REAL_SEED + args.seed_offset, SIM_SEED + args.seed_offset
     out: dict = {'benchmark': 'diagnose_families', 'families': {}, 'summary': {},
-                 'seeds': {'real': REAL_SEED, 'sim': SIM_SEED}}
+                 'seeds': {'real': REAL_SEED, 'sim': SIM_SEED},
+                 'machine': {'cpus': os.cpu_count(), 'loadavg_1_5_15_start': os.getloadavg()}}
     t0 = time.perf_counter()
     for fam in [f for f in args.families.split(',') if f]:
         recs = (run_family_real((1 + args.seed_offset,)) if fam == 'real'
@@ -368,11 +370,12 @@ def main(argv=None) -> int:
             out['speed'] = run_speed(Path(tmp))
     out['attribution'] = BROAD_ATTRIBUTION
     out['wall_s'] = time.perf_counter() - t0
+    out['machine']['loadavg_1_5_15_end'] = os.getloadavg()
     text = json.dumps(out, indent=1, default=float)
     if args.out:
         Path(args.out).write_text(text)
-    print(json.dumps({'summary': out['summary'], 'speed': out.get('speed')}, indent=1,
-                     default=float))
+    print(json.dumps({'summary': out['summary'], 'speed': out.get('speed'),
+                      'machine': out['machine']}, indent=1, default=float))
     return 0
 
 

@@ -82,11 +82,12 @@ CASES: dict[str, tuple] = {
 #: effects the diagnosis cannot identify on such a record, and why
 NOT_RECOGNISED: dict[str, str] = {
     'rate_ramp': (
-        'the deterministic stage fits its noise model with the slow generic shapes (bias, '
-        'ramp, warm-up) left in the data, so that random-walk or Gauss-Markov noise is never '
-        'taken for a trend; on one record a ramp (2 (deg/h)/h over 30 min here) is absorbed '
-        'by that random-walk component, or, when selected, reported as not identifiable '
-        'against a rate random walk (the ramp/RRW ambiguity of docs/diagnose.md)'),
+        'the deterministic stage selects the ramp (2 (deg/h)/h over 30 min; held-out gain '
+        'about 390 nats), but over this record the long-tau Allan-variance excess it leaves '
+        'is fitted as well by a rate random walk (chi2 10.8 against 10.2 for the ramp, '
+        'tau <= T/4): one record cannot tell a trend from a random-walk realisation, and the '
+        'diagnosis reports [rate_ramp, rate_random_walk] as not identifiable (the ramp/RRW '
+        'ambiguity of docs/diagnose.md)'),
 }
 
 

@@ -132,6 +132,79 @@ def test_gm_avar_matches_catalog():
                                2.0 * 150.0 / 1e7, rtol=1e-4)
 
 
+# ------------------------------------------------------------------ Whittle (spectral.py)
+
+
+def test_gm_block_psd_is_the_spectrum_of_block_means(rng):
+    """The closed form equals the DFT of the exact block-mean covariances, and the mean
+    periodogram of simulated block means (AR(1) per sample, averaged over m)."""
+    from scipy.signal import lfilter
+
+    from fog_drift_compensator.diagnose.spectral import gm_block_psd
+
+    fs, tc, m, s2 = 100.0, 3.0, 50, 0.7
+    dt_b = m / fs
+    w = 2 * np.pi * np.arange(1, 64) / 128
+    rho = np.exp(-dt_b / tc)
+    r = tc / dt_b
+    lags = np.arange(1, 4000)
+    c = np.concatenate(([2 * s2 * r * r * (1 / r - 1 + rho)],
+                        s2 * r * r * (1 - rho) ** 2 * rho ** (lags - 1)))
+    direct = c[0] + 2 * np.sum(c[1:, None] * np.cos(lags[:, None] * w[None, :]), axis=0)
+    np.testing.assert_allclose(gm_block_psd(w, s2, tc, dt_b), direct, rtol=1e-9)
+    phi = np.exp(-1.0 / (fs * tc))
+    n, nb = 128 * m * 200, 128
+    x = lfilter([1.0], [1.0, -phi], rng.standard_normal(n) * np.sqrt(s2 * (1 - phi ** 2)))
+    y = x.reshape(-1, nb, m).mean(axis=2)
+    y = y - y.mean(axis=1, keepdims=True)
+    # Hann-tapered (the untapered periodogram leaks the 1/f^2 tail above the knee, some
+    # 10 % here; the diagnosis' records are dominated by white noise there)
+    h = np.hanning(nb) / np.sqrt(np.mean(np.hanning(nb) ** 2))
+    per = (np.abs(np.fft.rfft(h * y, axis=1)) ** 2 / nb).mean(axis=0)[1:64]
+    # continuous-time formula vs a per-sample AR(1) (dt/T = 1/300), in groups of 7 bins
+    # (1400 periodogram ordinates each: 3 % standard error); the first group holds the
+    # knee, where the taper's window smooths the peak
+    model = gm_block_psd(w, s2, tc, dt_b)
+    np.testing.assert_allclose(per.reshape(9, 7).mean(axis=1)[1:],
+                               model.reshape(9, 7).mean(axis=1)[1:], rtol=0.1)
+
+
+def test_whittle_gm_fit_recovers_correlation_time(rng):
+    """Maximum-likelihood correlation time of a Gauss-Markov term under white noise, on a
+    record of 300 correlation times; the 95 % interval holds the truth."""
+    from scipy.signal import lfilter
+
+    from fog_drift_compensator.diagnose.spectral import gm_fit
+
+    fs, n, tc, sig = 20.0, 120_000, 20.0, 1.0
+    phi = np.exp(-1.0 / (fs * tc))
+    gm = lfilter([1.0], [1.0, -phi], rng.standard_normal(n) * sig * np.sqrt(1 - phi ** 2))
+    white = 5.0
+    r = gm_fit(rng.standard_normal(n) * white + gm, rng.standard_normal(n) * white, fs,
+               sigma0=0.5, tc0=60.0)
+    assert r is not None and r['lr_nats'] > 50
+    np.testing.assert_allclose(r['tau_s'], tc, rtol=0.25)
+    np.testing.assert_allclose(r['sigma_dph'], sig, rtol=0.15)
+    lo, hi = r['tau_s_ci95']
+    assert lo is not None and lo < tc and (hi is None or hi > tc)
+
+
+def test_oadev_caps_a_carried_phase_noise_exponent(rng):
+    """Beyond 30 decimated points the noise type is carried forward; a phase-noise
+    exponent there would give white noise 20 times its EDF at the longest tau."""
+    from fog_drift_compensator.analysis.allan import edf_oadev
+
+    n = 432_000
+    for seed in range(3):
+        x = np.random.default_rng(seed).standard_normal(n)
+        a = stats.oadev(x, 10.0, min_clusters=2)
+        m = np.round(a.tau_s * 10.0).astype(int)
+        long = (n + 1) / m < 30
+        white = np.array([edf_oadev(0, int(k), n + 1) for k in m[long]])
+        assert np.all(a.edf[long] <= white * 1.0001)
+        assert np.all(a.ci_low <= a.adev) and np.all(a.adev <= a.ci_high)
+
+
 def test_gls_with_coloured_noise_does_not_fake_significance(rng):
     """A slow regressor in strongly coloured noise: OLS would call it significant."""
     from scipy.signal import lfilter

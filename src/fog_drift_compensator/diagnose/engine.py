@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fog_drift_compensator.analysis.psd import welch_psd
-from fog_drift_compensator.diagnose import stats
+from fog_drift_compensator.diagnose import spectral, stats
 from fog_drift_compensator.diagnose.candidates import (
     Candidate,
     deterministic_candidates,
@@ -983,6 +983,14 @@ def _stochastic(pair, res, i, n_r, n_s, fs, opts):
         params = cand.params(c0 + float(c), th)
         if params is None:
             continue
+        whittle = None
+        if cand.effect == 'gauss_markov' and c0 == 0.0:
+            # the Allan-variance grid point is a coarse estimate (few EDF at tau ~ T_c):
+            # the maximum-likelihood sigma and correlation time of the real error's
+            # spectrum, with the sim's noise as the rest of the model
+            whittle = spectral.gm_fit(n_r, n_s, fs, params['sigma_dph'], params['tau_s'])
+            if whittle is not None:
+                params = {'sigma_dph': whittle['sigma_dph'], 'tau_s': whittle['tau_s']}
         contrib = np.abs(c * g)
         where_mask = contrib >= 0.25 * np.abs(d_full)
         tb = [b for b in bands if np.any(where_mask & (tau >= b[0]) & (tau <= b[1]))]
@@ -1000,7 +1008,15 @@ def _stochastic(pair, res, i, n_r, n_s, fs, opts):
                       'channel': None},
             'evidence': {'statistic': 'ci_weighted_avar_chi2_gain', 'value': float(gain),
                          'p_value': float(np.exp(-gain)),
-                         'sim_term_squared': float(c0), 'fitted_delta_squared': float(c)},
+                         'sim_term_squared': float(c0), 'fitted_delta_squared': float(c),
+                         **({'whittle': {
+                             'method': 'maximum Whittle likelihood of the real and sim '
+                                       'error spectra (block means)',
+                             'loglik_gain_nats': whittle['lr_nats'],
+                             'block_s': whittle['block_s'],
+                             'tau_s_ci95': whittle['tau_s_ci95'],
+                             'avar_grid_estimate': cand.params(c0 + float(c), th)}}
+                            if whittle else {})},
             'improvement': {'metric': 'adev_log_rms_error', 'before': before,
                             'after': after, 'held_out': True},
             'size': _noise_size(c0, float(c), g, av_ref, opts.min_relative_noise),

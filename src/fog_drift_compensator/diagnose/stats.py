@@ -434,9 +434,22 @@ def oadev(x: np.ndarray, rate_hz: float, points_per_octave: int = 2,
     ms = ms[2 * ms < n_total + 1]
     r = _allan.allan_deviation(x, rate_hz, taus=ms, confidence=ADEV_CONFIDENCE)
     edf = np.maximum(np.asarray(r.edf, dtype=np.float64), 1.0)
+    low, high = r.ci_low, r.ci_high
+    # Riley & Greenhall's lag-1 identification needs 30 decimated points; beyond that the
+    # estimator carries the last identified exponent forward. A chance phase-noise
+    # exponent (alpha = 1 or 2) carried to the longest tau gives 20 times the EDF of the
+    # frequency-noise types a gyro rate shows there (quantization only matters at the
+    # shortest tau): there alpha is capped at 0 (white FM), the largest of alpha <= 0.
+    alpha = np.asarray(r.alpha)
+    carried = (n_total + 1) / np.asarray(r.m, dtype=np.float64) < 30.0
+    fix = carried & (alpha > 0)
+    if fix.any():
+        edf = edf.copy()
+        for k in np.flatnonzero(fix):
+            edf[k] = max(1.0, _allan.edf_oadev(0, int(r.m[k]), n_total + 1))
+        low, high = _allan.chi2_interval(r.adev, edf, ADEV_CONFIDENCE)
     rel = 1.0 / np.sqrt(2.0 * edf)
-    return Adev(r.tau_s, r.adev, r.ci_low, r.ci_high, np.asarray(r.n, dtype=np.float64), rel,
-                edf)
+    return Adev(r.tau_s, r.adev, low, high, np.asarray(r.n, dtype=np.float64), rel, edf)
 
 
 def separated_bands(a: Adev, b: Adev) -> list[list[float]]:
