@@ -269,6 +269,11 @@ def _stationary_flags(held: HeldInput, in_path, topic: str, msgtype: str, imu_to
         stamp(j, log.shape[0])
 
 
+#: MCAP chunk compression of replay outputs (``benchmarks/write_compression.py``, 10^6
+#: samples, three topics, load 4-6: lz4 1.5 s and 268 MB, zstd level 1 4.5 s and 222 MB,
+#: none 1.7 s and 817 MB; every one read by rosbags, the mcap package and Foxglove).
+OUTPUT_COMPRESSION = 'lz4'
+
 #: Topic of the diagnostics status replay writes with ``copy_inputs`` (the node's).
 DIAGNOSTICS_TOPIC = '/diagnostics'
 _DIAG_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
@@ -360,7 +365,8 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                collect: bool = False, chunk_size: int = 1 << 16, reorder_window: int = 4096,
                progress: Progress | None = None,
                compensator: Compensator | None = None, gyro_axes: str | None = None,
-               copy_inputs: bool = True) -> ReplayResult:
+               copy_inputs: bool = True, compression: str = OUTPUT_COMPRESSION
+               ) -> ReplayResult:
     """Run every Imu message of a bag through the Compensator; optionally write the outputs.
 
     Parameters
@@ -378,6 +384,9 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
     gyro_axes : override the file's ``gyro_axes`` (``'auto'``, ``'z'``, ``'[x, y]'``...).
     copy_inputs : also write the input Imu and temperature topics and a ``/diagnostics``
         status per chunk into ``out_path``.
+    compression : MCAP chunk compression of ``out_path``: ``'lz4'`` (default), ``'zstd'``
+        or ``'none'`` (``benchmarks/write_compression.py``: lz4 writes 3x faster than zstd
+        for 1.2x the size; rosbags, the mcap package and Foxglove read all three).
 
     Raises
     ------
@@ -448,7 +457,7 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
     if out_path is not None:
         from fog_drift_compensator.io.writer import McapWriter
 
-        writer = _BackgroundWriter(McapWriter(out_path))
+        writer = _BackgroundWriter(McapWriter(out_path, compression=compression))
     out_topic = pf.node_value('output_topic')
     drift_topic = pf.node_value('drift_topic')
     copy_imu = writer is not None and copy_inputs and imu_topic not in (out_topic, drift_topic)

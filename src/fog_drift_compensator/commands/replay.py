@@ -61,6 +61,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         "(default: the file's gyro_axes, else auto)")
     p.add_argument('--no-copy-inputs', dest='copy_inputs', action='store_false',
                    help='do not copy the input Imu and temperature topics into OUT.mcap')
+    p.add_argument('--compression', choices=('lz4', 'zstd', 'none'), default='lz4',
+                   help='MCAP chunk compression of OUT.mcap (default lz4: about 3x faster '
+                        'to write than zstd for 1.2x the size; all three open in Foxglove '
+                        'and rosbags)')
     p.add_argument('--chunk-size', type=int, default=1 << 16,
                    help='Imu messages per compensator call (default 65536)')
     p.add_argument('--progress', choices=('auto', 'always', 'never'), default='auto',
@@ -147,7 +151,8 @@ def _run_one(args: argparse.Namespace) -> int:
                      temperature_topic=args.temperature_topic,
                      collect=args.report is not None, chunk_size=args.chunk_size,
                      progress=progress, gyro_axes=args.gyro_axes,
-                     copy_inputs=args.copy_inputs)
+                     copy_inputs=args.copy_inputs,
+                     compression=getattr(args, 'compression', 'lz4'))
     for note in res.warnings:
         sys.stderr.write(f'warning: {note}\n')
     if args.report is not None:
