@@ -201,6 +201,12 @@ def load_params(path: str | os.PathLike | None) -> ParamFile:
 def _orientation_of(chunk: ImuArrays, mounting) -> np.ndarray | None:
     """Orientation per message as the node takes it (:func:`inputs.orientation_rows`)."""
     cov = chunk.orientation_covariance
+    if cov is not None and len(chunk) and bool(np.all(cov[:, 0] == -1.0)):
+        # no message carries an orientation (the usual raw IMU): orientation_rows' answer
+        # without its per-row quaternion checks
+        if mounting is None:
+            return None
+        return np.tile(np.asarray(mounting, dtype=np.float64).reshape(1, 4), (len(chunk), 1))
     return orientation_rows(chunk.orientation, None if cov is None else cov[:, 0], mounting)
 
 
