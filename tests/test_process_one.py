@@ -5,7 +5,7 @@ switch between one sample and arrays; the compiled window denoiser equals PyWave
 
 import numpy as np
 import pytest
-from numpy.testing import assert_array_equal
+from numpy.testing import assert_allclose, assert_array_equal
 
 from fog_drift_compensator.compensator import Compensator, CompensatorConfig
 from fog_drift_compensator.denoise.streaming import StreamingDenoiser
@@ -186,3 +186,24 @@ def test_compiled_window_denoiser_equals_pywavelets(rng, wavelet, level, W, H, D
         ref = denoise(x.T[:, None, :], wavelet, level, mode)[:, 0, W - D - H:W - D].T
         assert_array_equal(got, ref)
     assert d._kernel_ok
+
+
+def test_drift_std_includes_the_bias_state_variance(rng):
+    """The published 1-sigma holds the bias state's own variance P00 beside the training
+    residual: large (drift_max_radps) before any training, shrinking as rests accumulate;
+    unchanged (the residual RMS alone) with bias_state off."""
+    t, gyro, accel, temp = _record(rng, 6000)
+    cfg = CompensatorConfig()
+    comp = Compensator(cfg)
+    first = comp.process(t[:1], gyro[:1], accel_mps2=accel[:1], temperature_degC=temp[:1])
+    assert np.all(first.drift_std_radps >= cfg.drift_max_radps)
+    res = comp.process(t[1:], gyro[1:], accel_mps2=accel[1:], temperature_degC=temp[1:])
+    resid = comp.training_residual_radps
+    P = comp._bias_kf[:, 1]
+    assert np.all(np.isfinite(resid)) and np.all(P > 0.0)
+    assert_allclose(res.drift_std_radps, np.sqrt(resid ** 2 + P), rtol=1e-12)
+    assert np.all(res.drift_std_radps > resid)
+    assert np.all(res.drift_std_radps < 0.01 * first.drift_std_radps)
+    off = Compensator(CompensatorConfig(bias_state='off'))
+    r = off.process(t, gyro, accel_mps2=accel, temperature_degC=temp)
+    assert_allclose(r.drift_std_radps, off.training_residual_radps, rtol=0, atol=0)

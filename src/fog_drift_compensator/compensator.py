@@ -923,7 +923,8 @@ def _one_back(has_targets, vals, g, drift, corrected, valid, training, std, fs, 
         fs[_F_DRIFT_LAST + j] = drift[0, j]
         c = g[0, j] - drift[0, j]
         corrected[0, j] = c if np.isfinite(c) else 0.0
-        std[j] = np.sqrt(sse[j] / n_err[j]) if n_err[j] > 0 else 1.0e-3
+        # Compensator.drift_std_radps with a bias state (this path always has one)
+        std[j] = np.sqrt((sse[j] / n_err[j] if n_err[j] > 0 else 1.0e-6) + bias_kf[j, 1])
 
 
 class _OnePath:
@@ -1821,10 +1822,16 @@ class Compensator:
 
     @property
     def drift_std_radps(self) -> np.ndarray:
-        """1-sigma uncertainty of the drift estimate per axis (training residual RMS; a
-        large default before any training), rad/s."""
+        """1-sigma uncertainty of the drift estimate per axis, rad/s: the training residual
+        RMS (1e-3 rad/s before any training) and, with a bias state, its own variance P00
+        added, sqrt(sse / n + P00) (P00 starts at drift_max_radps^2: before any training
+        the drift is only known to be plausible)."""
         sse, n = self.drls.sse, self.drls.n_errors
-        return np.array([math.sqrt(sse[i] / n[i]) if n[i] > 0 else 1.0e-3
+        if self.config.bias_state == 'off':
+            return np.array([math.sqrt(sse[i] / n[i]) if n[i] > 0 else 1.0e-3
+                             for i in range(3)])
+        kf = self._bias_kf
+        return np.array([math.sqrt((sse[i] / n[i] if n[i] > 0 else 1.0e-6) + kf[i, 1])
                          for i in range(3)])
 
     @property
