@@ -927,6 +927,25 @@ def _one_back(has_targets, vals, g, drift, corrected, valid, training, std, fs, 
         std[j] = np.sqrt((sse[j] / n_err[j] if n_err[j] > 0 else 1.0e-6) + bias_kf[j, 1])
 
 
+@njit(cache=True)
+def _one_step(t, g, a, T, st, has_a, has_T, has_st, drift, corrected, valid, training, std,
+              fs, iv, cf, ci, ring_g, ring_a, sum_g, sum_gg, floor_g, best, frz_last, bools, sc,
+              owner, gain, bias, in_code, x, xc, sup_lo, sup_hi, hp, hb_H, hb_gate, hb_t,
+              hb_noise, den, w, U, sse, n_err, bias_kf, axis_idx, tr_rows, tr_d, tr_gated,
+              tr_at, sc2, e_buf, vals):
+    """:func:`_one_front`, then, unless the sample was rejected or ends a hop,
+    :func:`_one_back` without targets: one call for most samples. Returns the status of
+    :func:`_one_front`."""
+    status = _one_front(t, g, a, T, st, has_a, has_T, has_st, fs, iv, cf, ci, ring_g, ring_a,
+                        sum_g, sum_gg, floor_g, best, frz_last, bools, sc, owner, gain, bias,
+                        in_code, x, xc, sup_lo, sup_hi, hp, hb_H, hb_gate, hb_t, hb_noise, den)
+    if status == 1:
+        _one_back(False, vals, g, drift, corrected, valid, training, std, fs, iv, cf, ci, hp,
+                  hb_H, hb_gate, hb_t, hb_noise, w, U, sse, n_err, bias_kf, axis_idx, tr_rows,
+                  tr_d, tr_gated, tr_at, sc2, e_buf)
+    return status
+
+
 class _OnePath:
     """Buffers of the one-sample path: packed scalar state and configuration, the carried
     history as a linear store (the last W rows before the current sample are contiguous,
@@ -961,6 +980,7 @@ class _OnePath:
         self.den = np.zeros((0, 3))
         self.front: tuple[Any, ...] = ()
         self.back: tuple[Any, ...] = ()
+        self.step: tuple[Any, ...] = ()
 
 
 # ---------------------------------------------------------------------------- the compensator
@@ -1194,23 +1214,20 @@ class Compensator:
         has_a = accel is not None
         has_T = temp is not None
         has_st = stationary is not None
-        status = _one_front(t_s, gyro, accel if has_a else f.no_a, temp if has_T else f.no_T,
-                            stationary if has_st else f.no_st, has_a, has_T, has_st,
-                            *f.front)
         drift = np.empty((1, 3))
         corrected = np.empty((1, 3))
         valid = np.zeros(1, dtype=np.bool_)
         training = np.zeros(1, dtype=np.bool_)
         std = np.empty(3)
+        status = _one_step(t_s, gyro, accel if has_a else f.no_a, temp if has_T else f.no_T,
+                           stationary if has_st else f.no_st, has_a, has_T, has_st, drift,
+                           corrected, valid, training, std, *f.step)
         if status > 0:
             if status == 2:  # hop end: denoise the window ending at this sample
                 dl = int(f.iv[_I_DEN_LEN])
                 W = self.denoiser.window
                 vals = self.denoiser.denoise_window(f.den[dl - W:dl])
                 _one_back(True, vals, gyro, drift, corrected, valid, training, std, *f.back)
-            else:
-                _one_back(False, f.vals, gyro, drift, corrected, valid, training, std,
-                          *f.back)
         else:
             reason = _REJECT[-status - 1]
             self.rejected[reason] = self.rejected.get(reason, 0) + 1
@@ -1310,6 +1327,9 @@ class Compensator:
         f.back = (fs, iv, cf, ci, f.hp, f.hb_H, f.hb_gate, f.hb_t, f.hb_noise, self.drls.w,
                   self.drls.U, self.drls.sse, self.drls.n_errors, self._bias_kf,
                   self.axis_idx, f.tr_rows, f.tr_d, f.tr_gated, f.tr_at, f.sc2, f.e_buf)
+        f.step = f.front + (self.drls.w, self.drls.U, self.drls.sse, self.drls.n_errors,
+                            self._bias_kf, self.axis_idx, f.tr_rows, f.tr_d, f.tr_gated,
+                            f.tr_at, f.sc2, f.e_buf, f.vals)
         self._one_live = True
         self._one_dirty = False
 
