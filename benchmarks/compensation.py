@@ -93,6 +93,7 @@ ABLATION = {
     'bias_state_off': {'bias_state': 'off'},
     'bias_state_residual': {'bias_state': 'residual'},
     'bias_state_tau_100s': {'bias_state_tau_s': 100.0},
+    'no_rate_state': {'bias_state_rate_tau_s': 0.0},
     'shared_step': {'drls_shared_step': True},
     'no_evidence_shrink': {'evidence_shrink': False},
     'extrapolate': {'input_support': 'extrapolate'},
@@ -394,7 +395,16 @@ def markdown(out: dict, cmd: str) -> str:
              '`bias_state_tau_s` = 30 s among 10, 20, 30 and 100 s: the best mean change over '
              'the choosing set among those for which the unit test of tracking an exponential '
              '+ ramp to 1 % (`tests/test_compensator.py`) holds (30 s: 0.74-0.87 %; 100 s: '
-             '1.8-2.1 %, fails). The rest detector\'s constants (chi-square quantile, grade '
+             '1.8-2.1 %, fails). The bias-rate state (`bias_state_rate_tau_s` = 50 s) was '
+             'added because the random-walk bias alone failed the node\'s Earth-rate unit '
+             'test (a 0.67 deg/h per s ramp over 16 s: 4.7 deg/h of lag on z against 3 '
+             'deg/h allowed); 50 s among 30, 50, 100, 300, 1000 and 3000 s is the best of '
+             'the exponential + ramp unit test (0.62-0.67 %; 30 s 0.73-0.79 %, 100 s '
+             '0.96-1.06 %, 300 s and more 2.2-2.3 %), all of them passing the ramp test. '
+             'Its runs over this benchmark (three variants, also the demo scenarios and the '
+             'held-out trials, whose medians did not differ to three digits) were read '
+             'before the choice; the choice was made on the unit tests. The rest '
+             'detector\'s constants (chi-square quantile, grade '
              'presets) were set from data sheets. Reported here: the demo scenarios (seeds '
              '11-13, never used to choose; they were seen once with an intermediate design, '
              'the bias state updated on the denoised targets with 10 s, before the final '
@@ -455,6 +465,8 @@ def markdown(out: dict, cmd: str) -> str:
               'alone, as before the random-walk bias state; `bias_state_residual`: the bias '
               'state on the network\'s residual instead of carrying the level; '
               '`bias_state_tau_100s`: its averaging time 100 s instead of 30 s; '
+              '`no_rate_state`: the bias a random walk alone, without the bias-rate state '
+              '(`bias_state_rate_tau_s: 0`); '
               '`shared_step`: the DRLS '
               'step also divided by sqrt of the number of weights sharing the error (off by '
               'default); '
@@ -586,15 +598,29 @@ def findings(out: dict) -> str:
         sim_rel = np.mean([ab['simulated'][c]['bias_state_residual']['drift_rms_error_dph']
                            / out['simulated'][c]['compensator']['drift_rms_error_dph']
                            for c in ab['simulated']])
+        res_ho = med("broad_holdout", "bias_state_residual", "orientation_error_rms_deg")
         lines.append(
             '- The bias-state variants: `residual` (the bias state on the network\'s residual) '
-            'has the lower BROAD error (held-out median orientation error '
-            f'{med("broad_holdout", "bias_state_residual", "orientation_error_rms_deg"):.3g} '
-            f'deg against {base_ho:.3g} at the defaults) but a higher simulated drift error '
+            f'has the {"lower" if res_ho < base_ho else "higher"} BROAD error (held-out '
+            f'median orientation error {res_ho:.3g} deg against {base_ho:.3g} at the '
+            f'defaults) and a {"higher" if sim_rel > 1.0 else "lower"} simulated drift error '
             f'({100.0 * (sim_rel - 1.0):+.0f} % on average over the simulated recordings); '
             '`level` was chosen on the choosing set, where the simulated examples decided it. '
             'Without the bias state (`bias_state_off`) the held-out median is '
-            f'{med("broad_holdout", "bias_state_off", "orientation_error_rms_deg"):.3g} deg.')
+            f'{med("broad_holdout", "bias_state_off", "orientation_error_rms_deg"):.3g} deg, '
+            'without the bias-rate state (`no_rate_state`) '
+            f'{med("broad_holdout", "no_rate_state", "orientation_error_rms_deg"):.3g} deg.')
+    if out['broad']:
+        lines.append(
+            '- How much these BROAD figures rank bias estimates: '
+            '`benchmarks/broad_bias_sensitivity.py` scores constant biases with the same '
+            'metric. The hindsight bias (the mean of omega - optical rate over the movement '
+            'phase) scores worse than the 10 s startup mean on 5 of the 5 shared trials and on '
+            '22 of all 30 available ones (median 14.1 against 9.73 deg on the shared five), and '
+            'the mean of the last 10 s of the initial rest, the bias nearest in time to the '
+            'motion, scores 10.3 against 9.73 deg: the orientation error over the movement is '
+            'dominated by the MEMS scale-factor, misalignment and timing errors, and a few '
+            'percent between bias estimators is not a ranking of their bias estimates.')
     sim = out['simulated']
     if sim:
         wins = [case for case, res in sim.items()
