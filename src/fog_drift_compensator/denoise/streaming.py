@@ -203,64 +203,76 @@ class StreamingDenoiser:
 
 @njit(cache=True)
 def _dwt_step(x, lo, hi, ca, cd):
-    """One DWT level with half-sample symmetric extension (PyWavelets mode 'symmetric'):
-    c[o] = sum_p f[p] x~[2 o + 1 - p], o < (N + F - 1) // 2, x~ the extended signal. The
-    products are summed in PyWavelets' order, so that the result is bit-identical to
-    ``pywt.dwt``: taps ascending, except where the filter overhangs the right end (taps
-    on the extension first, from the one nearest the signal outwards, then the others
-    ascending). Needs N >= F."""
-    N = x.shape[0]
+    """One DWT level of the C channels of x (N, C) with half-sample symmetric extension
+    (PyWavelets mode 'symmetric'): c[o] = sum_p f[p] x~[2 o + 1 - p], o < (N + F - 1) // 2,
+    x~ the extended signal; ca, cd (M, C). Each channel's products are summed in
+    PyWavelets' order, so that the result is bit-identical to ``pywt.dwt``: taps
+    ascending, except where the filter overhangs the right end (taps on the extension
+    first, from the one nearest the signal outwards, then the others ascending); the
+    channels run side by side (independent sums). Needs N >= F."""
+    N, C = x.shape
     F = lo.shape[0]
     for o in range(ca.shape[0]):
         i = 2 * o + 1
-        sa = 0.0
-        sd = 0.0
+        for c in range(C):
+            ca[o, c] = 0.0
+            cd[o, c] = 0.0
         if i < N:
             for p in range(F):
                 q = i - p
-                v = x[q] if q >= 0 else x[-1 - q]
-                sa += lo[p] * v
-                sd += hi[p] * v
+                r = q if q >= 0 else -1 - q
+                for c in range(C):
+                    v = x[r, c]
+                    ca[o, c] += lo[p] * v
+                    cd[o, c] += hi[p] * v
         else:
             for p in range(i - N, -1, -1):
-                v = x[2 * N - 1 - (i - p)]
-                sa += lo[p] * v
-                sd += hi[p] * v
+                r = 2 * N - 1 - (i - p)
+                for c in range(C):
+                    v = x[r, c]
+                    ca[o, c] += lo[p] * v
+                    cd[o, c] += hi[p] * v
             for p in range(i - N + 1, F):
-                v = x[i - p]
-                sa += lo[p] * v
-                sd += hi[p] * v
-        ca[o] = sa
-        cd[o] = sd
+                r = i - p
+                for c in range(C):
+                    v = x[r, c]
+                    ca[o, c] += lo[p] * v
+                    cd[o, c] += hi[p] * v
 
 
 @njit(cache=True)
-def _idwt_step(ca, cd, lo, hi, out):
-    """One inverse level (the 'valid' upsampling convolution of PyWavelets' idwt): the
-    approximation's even and odd sums added to a zero output, then the detail's, in
-    PyWavelets' order; out has 2 N - F + 2 samples."""
-    N = ca.shape[0]
+def _idwt_step(ca, cd, lo, hi, out, acc):
+    """One inverse level of C channels (the 'valid' upsampling convolution of PyWavelets'
+    idwt): per channel the approximation's even and odd sums added to a zero output, then
+    the detail's, in PyWavelets' order; ca, cd (N, C), out (2 N - F + 2, C), acc (4, C)
+    scratch."""
+    N, C = ca.shape
     F2 = lo.shape[0] // 2
     o = 0
     for i in range(F2 - 1, N):
-        se = 0.0
-        so = 0.0
+        for c in range(C):
+            acc[0, c] = 0.0
+            acc[1, c] = 0.0
+            acc[2, c] = 0.0
+            acc[3, c] = 0.0
         for j in range(F2):
-            se += lo[2 * j] * ca[i - j]
-            so += lo[2 * j + 1] * ca[i - j]
-        de = 0.0
-        do = 0.0
-        for j in range(F2):
-            de += hi[2 * j] * cd[i - j]
-            do += hi[2 * j + 1] * cd[i - j]
-        e = 0.0
-        e += se
-        e += de
-        od = 0.0
-        od += so
-        od += do
-        out[o] = e
-        out[o + 1] = od
+            le, lo_, he, ho = lo[2 * j], lo[2 * j + 1], hi[2 * j], hi[2 * j + 1]
+            for c in range(C):
+                va = ca[i - j, c]
+                vd = cd[i - j, c]
+                acc[0, c] += le * va
+                acc[1, c] += lo_ * va
+                acc[2, c] += he * vd
+                acc[3, c] += ho * vd
+        for c in range(C):
+            e = 0.0
+            e += acc[0, c]
+            e += acc[2, c]
+            od = 0.0
+            od += acc[1, c]
+            od += acc[3, c]
+            out[o, c] = e
+            out[o + 1, c] = od
         o += 2
 
 
@@ -278,48 +290,47 @@ def _denoise_window_kernel(win, first, out, dec_lo, dec_hi, rec_lo, rec_hi, leve
     lens[0] = W
     for lv in range(level):
         lens[lv + 1] = (lens[lv] + F - 1) // 2
-    x = np.empty(W)
-    det = np.empty((level, lens[1]))
-    a = np.empty(lens[1] + 2)
-    a2 = np.empty(lens[1] + 2)
-    rec = np.empty(2 * lens[1] + 2)
+    m1 = lens[1]
+    det = np.empty((level, m1, C))
+    a = np.empty((m1 + 2, C))
+    a2 = np.empty((m1 + 2, C))
+    rec = np.empty((2 * m1 + 2, C))
+    acc = np.empty((4, C))
+    col = np.empty(m1)
+    mu = np.empty(C)
+    cur = win
+    for lv in range(level):
+        m = lens[lv + 1]
+        _dwt_step(cur, dec_lo, dec_hi, a[:m], det[lv, :m])
+        a2[:m] = a[:m]
+        cur = a2[:m]
+    # sigma from the finest details (level 1), as numpy's median, per channel
+    h = m1 // 2
     for c in range(C):
-        for i in range(W):
-            x[i] = win[i, c]
-        cur = x
-        for lv in range(level):
-            m = lens[lv + 1]
-            _dwt_step(cur, dec_lo, dec_hi, a[:m], det[lv, :m])
-            a2[:m] = a[:m]
-            cur = a2[:m]
-        # sigma from the finest details (level 1), as numpy's median
-        m1 = lens[1]
-        s = np.sort(np.abs(det[0, :m1]))
-        h = m1 // 2
-        med = s[h] if m1 % 2 == 1 else (s[h - 1] + s[h]) / 2.0
-        mu = (med / mad) * sqrt2ln
-        for lv in range(level):
-            m = lens[lv + 1]
-            for i in range(m):
-                v = det[lv, i]
+        for i in range(m1):
+            col[i] = abs(det[0, i, c])
+        srt = np.sort(col)
+        med = srt[h] if m1 % 2 == 1 else (srt[h - 1] + srt[h]) / 2.0
+        mu[c] = (med / mad) * sqrt2ln
+    for lv in range(level):
+        m = lens[lv + 1]
+        for i in range(m):
+            for c in range(C):
+                v = det[lv, i, c]
                 if soft:
-                    cl = min(max(v, -mu), mu)
-                    det[lv, i] = v - cl
-                elif not abs(v) >= mu:
-                    det[lv, i] = 0.0
-        # inverse, coarsest first; the approximation trimmed to the detail's length
-        n_a = lens[level]
-        for i in range(n_a):
-            a[i] = cur[i]
-        for lv in range(level - 1, -1, -1):
-            m = lens[lv + 1]
-            if n_a == m + 1:
-                n_a = m
-            n_out = 2 * m - F + 2
-            _idwt_step(a[:m], det[lv, :m], rec_lo, rec_hi, rec[:n_out])
-            if lv > 0:
-                for i in range(n_out):
-                    a[i] = rec[i]
-                n_a = n_out
-        for i in range(out.shape[0]):
-            out[i, c] = rec[first + i]
+                    cl = min(max(v, -mu[c]), mu[c])
+                    det[lv, i, c] = v - cl
+                elif not abs(v) >= mu[c]:
+                    det[lv, i, c] = 0.0
+    # inverse, coarsest first; the approximation trimmed to the detail's length
+    n_a = lens[level]
+    a[:n_a] = cur[:n_a]
+    for lv in range(level - 1, -1, -1):
+        m = lens[lv + 1]
+        n_out = 2 * m - F + 2
+        _idwt_step(a[:m], det[lv, :m], rec_lo, rec_hi, rec[:n_out], acc)
+        if lv > 0:
+            a[:n_out] = rec[:n_out]
+    for i in range(out.shape[0]):
+        for c in range(C):
+            out[i, c] = rec[first + i, c]
