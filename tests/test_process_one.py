@@ -150,9 +150,12 @@ def test_switching_between_one_sample_and_arrays_and_state_file(rng, tmp_path):
             assert_array_equal(a[k], b[k])
 
 
-def test_no_accel_no_temperature_and_time_only_inputs(rng):
+@pytest.mark.parametrize('cfg', [
+    CompensatorConfig(inputs=('time',), training_mode='always', bias_state='residual'),
+    CompensatorConfig(),  # temperature inputs without a temperature: held at mid-range
+], ids=['time-only', 'default'])
+def test_no_accel_no_temperature(rng, cfg):
     t, gyro, _, _ = _record(rng, 5000)
-    cfg = CompensatorConfig(inputs=('time',), training_mode='always', bias_state='residual')
     whole = Compensator(cfg).process(t, gyro)
     ref = Compensator(cfg)
     _one_by_one(ref, t, gyro, array_path=True)
