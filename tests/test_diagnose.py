@@ -470,3 +470,18 @@ def test_two_axis_xy_pair_diagnoses_x_and_y():
     assert set(per_axis) == {'x', 'y'} and result['axes'] == ['x', 'y']
     assert set(result['skipped_axes']) == {'z'}
     assert result['verdict'] == 'consistent'
+
+
+def test_single_blas_thread_restores_the_thread_count():
+    from fog_drift_compensator.diagnose import threads
+
+    controls = threads._openblas_controls()
+    if not controls:
+        pytest.skip('no OpenBLAS loaded')
+    before = [int(get()) for get, _ in controls]
+    with threads.single_blas_thread():
+        assert all(int(get()) == 1 for get, _ in controls)
+        with threads.single_blas_thread():
+            assert all(int(get()) == 1 for get, _ in controls)
+        assert all(int(get()) == 1 for get, _ in controls)
+    assert [int(get()) for get, _ in controls] == before

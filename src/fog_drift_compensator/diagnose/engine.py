@@ -28,6 +28,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import linalg
 
 from fog_drift_compensator.analysis.psd import welch_psd
 from fog_drift_compensator.diagnose import spectral, stats
@@ -39,6 +40,7 @@ from fog_drift_compensator.diagnose.candidates import (
     stochastic_shape,
 )
 from fog_drift_compensator.diagnose.pair import DiagnosisPair
+from fog_drift_compensator.diagnose.threads import single_blas_thread
 from fog_drift_compensator.errors import ConfigError
 from fog_drift_compensator.frames import AXES
 from fog_drift_compensator.physics import get_effect
@@ -89,6 +91,25 @@ class AxisDiagnosis:
     not_identifiable: list[dict] = field(default_factory=list)
     compare: dict = field(default_factory=dict)
     plots: dict = field(default_factory=dict)  # arrays for the report
+
+
+def _ls_sse(x: np.ndarray, y: np.ndarray) -> float:
+    """Residual sum of squares of the least-squares fit of ``y`` on ``x``: normal equations
+    by Cholesky (columns scaled to unit norm), lstsq when they are ill-conditioned."""
+    norm = np.sqrt(np.einsum('ij,ij->j', x, x))
+    if np.all(norm > 0):
+        xs = x / norm
+        g = xs.T @ xs
+        b = xs.T @ y
+        try:
+            if np.linalg.cond(g) < 1e8:
+                c = linalg.cho_solve(linalg.cho_factor(g), b)
+                return max(float(y @ y - b @ c), 0.0)
+        except linalg.LinAlgError:
+            pass
+    beta = np.linalg.lstsq(x, y, rcond=None)[0]
+    r = y - x @ beta
+    return float(r @ r)
 
 
 def _segments(nb: int, n_chunks: int) -> tuple[list, list]:
@@ -194,25 +215,27 @@ class _AxisSelector:
         and keep the worse score. ``DiagnoseOptions.slow_in_noise_fit = False`` leaves the
         slow shapes out of this fit (the conservative round 0 of earlier versions).
         """
-        cols = []
         ones = np.ones((self.nb, 1))
-        for cand in self.cands:
-            if cand.effect in SLOW_GENERIC and not self.opts.slow_in_noise_fit:
-                continue
-            best = None
-            for k in range(len(cand.grid)):
-                xc, _ = self.design(cand, k)
-                if xc.shape[1] == 0:
+        if getattr(self, '_big_cols', None) is None:
+            # each candidate at its least-squares grid point (against y: the same in every
+            # round, so computed once)
+            cols = []
+            for cand in self.cands:
+                if cand.effect in SLOW_GENERIC and not self.opts.slow_in_noise_fit:
                     continue
-                coef = np.linalg.lstsq(xc, self.y, rcond=None)[0]
-                r = self.y - xc @ coef
-                sse = float(r @ r)
-                if best is None or sse < best[0]:
-                    best = (sse, xc)
-            if best is not None and stats.r2_on(best[1], ones) < 0.95:
-                cols.append(best[1])
+                best = None
+                for k in range(len(cand.grid)):
+                    xc, _ = self.design(cand, k)
+                    if xc.shape[1] == 0:
+                        continue
+                    sse = _ls_sse(xc, self.y)
+                    if best is None or sse < best[0]:
+                        best = (sse, xc)
+                if best is not None and stats.r2_on(best[1], ones) < 0.95:
+                    cols.append(best[1])
+            self._big_cols = cols
         # the mean is always taken out: left in, an offset would hide in the noise model
-        x_big = np.hstack([ones] + cols + list(extra or []))
+        x_big = np.hstack([ones] + self._big_cols + list(extra or []))
         return stats.gls(self.y, x_big, iterations=2).ar
 
     def base_models(self, x0, noise=None):
@@ -325,9 +348,7 @@ class _AxisSelector:
             if xc.shape[1] == 0:
                 continue
             xw = np.hstack([x0w[0], self._w((cand.key, k), xc)[0]])[p0:]
-            beta = np.linalg.lstsq(xw, yw_full[p0:], rcond=None)[0]
-            r = yw_full[p0:] - xw @ beta
-            sse = float(r @ r)
+            sse = _ls_sse(xw, yw_full[p0:])
             if best is None or sse < best[0]:
                 best = (sse, k)
         return None if best is None else best[1]
@@ -1054,6 +1075,11 @@ def diagnose(pair: DiagnosisPair, axes='auto',
     ``findings`` strongest first, ``not_identifiable``) plus ``compare``, ``axes`` (the
     axes diagnosed) and ``runtime_s``.
     """
+    with single_blas_thread():
+        return _diagnose(pair, axes, opts)
+
+
+def _diagnose(pair, axes, opts):
     opts = opts or DiagnoseOptions()
     t0 = time.perf_counter()
     axes, axis_notes = gyro_axes_of(pair, axes)
