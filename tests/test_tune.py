@@ -320,3 +320,38 @@ def test_truth_metric_on_a_bag_without_truth_stops_at_once(tmp_path, capsys):
     assert rc == 1
     assert 'needs /truth/drift or /truth/angular_velocity' in err
     assert 'trial 2 of 20' not in err
+    # the study it could not run is not left behind: the same --out with a no-truth
+    # metric starts afresh instead of refusing 'was run with --metric drift_rms'
+    rc = main(['tune', str(bag), '--space', _space(tmp_path), '--out',
+               str(tmp_path / 'b.yaml'), '--trials', '1', '--metric', 'allan_100s'])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert 'was run with' not in err
+
+
+def test_scores_leave_out_axes_without_a_gyro():
+    """A single-axis unit (x, y constant 0): the report's null axes are left out of
+    drift_rms and allan_100s, the constant axes out of rest_rate (was: NaN, every trial
+    failed with 'a metric is undefined on every bag')."""
+    import numpy as np
+
+    from fog_drift_compensator.config import CompensatorConfig
+    from fog_drift_compensator.tune.metrics import score
+
+    rep = {'drift_rms_error_dph': {'corrected': [None, None, 2.0]},
+           'allan': {'tau_s': [10.0, 100.0], 'corrected_adev_dph': [[None, None, 5.0],
+                                                                    [None, None, 3.0]]}}
+    n = 6000
+    rng = np.random.default_rng(0)
+    gyro = np.zeros((n, 3))
+    gyro[:, 2] = 1e-4 + 1e-6 * rng.standard_normal(n)
+    gyro[:n // 2, 2] += 0.01 * np.sin(np.arange(n // 2) / 50.0)  # motion, then rest
+    corr = gyro.copy()
+    corr[:, 2] -= 1e-4
+    series = {'stamp_ns': np.arange(n, dtype=np.int64) * 10_000_000,
+              'gyro_radps': gyro, 'corrected_radps': corr}
+    cfg = CompensatorConfig(window_lag=32, window_hop=16)
+    out = score(rep, series, cfg, ['drift_rms', 'allan_100s', 'rest_rate'])
+    assert out['drift_rms'] == pytest.approx(2.0)
+    assert out['allan_100s'] == pytest.approx(3.0)
+    assert np.isfinite(out['rest_rate']) and out['rest_rate'] < 1.0

@@ -111,11 +111,21 @@ def rest_rate_dph(series: dict, cfg, first_orientation=None) -> float:
     earth = np.zeros(3)
     if np.isfinite(cfg.latitude_deg) and first_orientation is not None:
         earth = _earth_in_sensor(first_orientation, cfg.latitude_deg)
-    means = [corr[a:min(b, a + probe)].mean(axis=0) - earth
+    live = _gyro_columns(gyro)
+    means = [(corr[a:min(b, a + probe)].mean(axis=0) - earth)[live]
              for a, b in rest_phases(gyro, rate_hz) if a >= n // 3]
-    if not means:
+    if not means or not live.any():
         return float('nan')
     return float(np.sqrt(np.mean(np.square(means))) * DPH_PER_RADPS)
+
+
+def _gyro_columns(gyro: np.ndarray) -> np.ndarray:
+    """(3,) bool: the axes whose raw rate is not constant over the bag (a single- or
+    two-axis unit's driver fills the others with a constant; they are passed through and
+    left out of every score)."""
+    g = np.where(np.isfinite(gyro), gyro, np.nan)
+    with np.errstate(invalid='ignore'):
+        return np.asarray(np.nanmax(g, axis=0) > np.nanmin(g, axis=0))
 
 
 def score(rep: dict, series: dict, cfg, metrics: list[str],
@@ -126,7 +136,8 @@ def score(rep: dict, series: dict, cfg, metrics: list[str],
         v = float('nan')
         if m == 'drift_rms' and 'drift_rms_error_dph' in rep:
             c = np.asarray(rep['drift_rms_error_dph']['corrected'], dtype=float)
-            v = float(np.sqrt(np.mean(c ** 2)))
+            c = c[np.isfinite(c)]  # axes without a gyro are null in the report
+            v = float(np.sqrt(np.mean(c ** 2))) if c.size else float('nan')
         elif m == 'heading_end' and 'heading_error' in rep:
             v = abs(float(rep['heading_error']['end_corrected_deg']))
         elif m == 'heading_rms' and 'heading_error' in rep:
@@ -137,7 +148,9 @@ def score(rep: dict, series: dict, cfg, metrics: list[str],
             tau = np.asarray(rep['allan']['tau_s'])
             if tau.size:
                 k = int(np.argmin(np.abs(np.log(tau / 100.0))))
-                v = float(np.mean(rep['allan']['corrected_adev_dph'][k]))
+                a = np.asarray(rep['allan']['corrected_adev_dph'][k], dtype=float)
+                a = a[np.isfinite(a)]  # axes without a gyro are null in the report
+                v = float(np.mean(a)) if a.size else float('nan')
         elif m in TRUTH_METRICS:
             raise ConfigError(f'metric {m} needs /truth/drift or /truth/angular_velocity in '
                               f'the bag {rep.get("input_bag")!r}; without truth use '

@@ -288,6 +288,11 @@ def run_tune(opts: TuneOptions) -> int:
                     r['trial'].set_user_attr('why', str(err))
                     study.tell(r['trial'], state=TrialState.FAIL)
                 running.clear()
+                if done0 == 0 and not any(t.state == TrialState.COMPLETE
+                                          for t in study.get_trials(deepcopy=False)):
+                    # a study this run created and could not run at all: left behind, it
+                    # would refuse the next run with other metrics
+                    optuna.delete_study(study_name=opts.study, storage=storage)
                 raise ConfigError(f'{bag}: {err}') from err
             except Exception as err:  # noqa: BLE001 - a failed bag fails its trial
                 rec['per_bag'].append({'bag': bag, 'error': f'{bag}: {err}'})
