@@ -176,15 +176,16 @@ def test_configurations_without_the_one_sample_path_still_agree(rng):
         assert_array_equal(np.concatenate([p.drift_radps for p in parts]), whole.drift_radps)
 
 
-@pytest.mark.parametrize('wavelet,level,W,H,D,mode', [
-    ('db4', 3, 256, 64, 64, 'soft'), ('db4', 3, 96, 16, 32, 'soft'),
-    ('sym8', 2, 200, 20, 60, 'soft'), ('db1', 4, 128, 8, 40, 'hard'),
-    ('coif2', 2, 300, 30, 60, 'hard'), ('bior3.5', 2, 256, 64, 64, 'soft')])
-def test_compiled_window_denoiser_equals_pywavelets(rng, wavelet, level, W, H, D, mode):
-    d = StreamingDenoiser(W, H, D, 3, wavelet, level, mode)
+@pytest.mark.parametrize('wavelet,level,W,H,D,mode,C', [
+    ('db4', 3, 256, 64, 64, 'soft', 3), ('db4', 3, 96, 16, 32, 'soft', 3),
+    ('sym8', 2, 200, 20, 60, 'soft', 3), ('db1', 4, 128, 8, 40, 'hard', 3),
+    ('coif2', 2, 300, 30, 60, 'hard', 3), ('bior3.5', 2, 256, 64, 64, 'soft', 3),
+    ('db4', 3, 256, 64, 64, 'soft', 2), ('db1', 4, 128, 8, 40, 'hard', 1)])
+def test_compiled_window_denoiser_equals_pywavelets(rng, wavelet, level, W, H, D, mode, C):
+    d = StreamingDenoiser(W, H, D, C, wavelet, level, mode)
     for trial in range(60):
-        x = (rng.standard_normal((W, 3)) * rng.uniform(1e-6, 10.0) + rng.uniform(-5, 5)
-             + np.cumsum(rng.standard_normal((W, 3)), axis=0) * (trial % 3))
+        x = (rng.standard_normal((W, C)) * rng.uniform(1e-6, 10.0) + rng.uniform(-5, 5)
+             + np.cumsum(rng.standard_normal((W, C)), axis=0) * (trial % 3))
         got = d.denoise_window(x)
         ref = denoise(x.T[:, None, :], wavelet, level, mode)[:, 0, W - D - H:W - D].T
         assert_array_equal(got, ref)

@@ -202,6 +202,141 @@ class StreamingDenoiser:
 # --------------------------------------------------------------------------- compiled window
 
 @njit(cache=True)
+def _dwt_step3(x, lo, hi, ca, cd):
+    """:func:`_dwt_step` for C = 3 with scalar accumulators (the same sums in the same
+    order)."""
+    N = x.shape[0]
+    F = lo.shape[0]
+    for o in range(ca.shape[0]):
+        i = 2 * o + 1
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        d0 = 0.0
+        d1 = 0.0
+        d2 = 0.0
+        if i < N:
+            for p in range(F):
+                q = i - p
+                r = q if q >= 0 else -1 - q
+                fl = lo[p]
+                fh = hi[p]
+                v0 = x[r, 0]
+                v1 = x[r, 1]
+                v2 = x[r, 2]
+                a0 += fl * v0
+                a1 += fl * v1
+                a2 += fl * v2
+                d0 += fh * v0
+                d1 += fh * v1
+                d2 += fh * v2
+        else:
+            for p in range(i - N, -1, -1):
+                r = 2 * N - 1 - (i - p)
+                fl = lo[p]
+                fh = hi[p]
+                v0 = x[r, 0]
+                v1 = x[r, 1]
+                v2 = x[r, 2]
+                a0 += fl * v0
+                a1 += fl * v1
+                a2 += fl * v2
+                d0 += fh * v0
+                d1 += fh * v1
+                d2 += fh * v2
+            for p in range(i - N + 1, F):
+                r = i - p
+                fl = lo[p]
+                fh = hi[p]
+                v0 = x[r, 0]
+                v1 = x[r, 1]
+                v2 = x[r, 2]
+                a0 += fl * v0
+                a1 += fl * v1
+                a2 += fl * v2
+                d0 += fh * v0
+                d1 += fh * v1
+                d2 += fh * v2
+        ca[o, 0] = a0
+        ca[o, 1] = a1
+        ca[o, 2] = a2
+        cd[o, 0] = d0
+        cd[o, 1] = d1
+        cd[o, 2] = d2
+
+
+@njit(cache=True)
+def _idwt_step3(ca, cd, lo, hi, out):
+    """:func:`_idwt_step` for C = 3 with scalar accumulators (the same sums in the same
+    order)."""
+    N = ca.shape[0]
+    F2 = lo.shape[0] // 2
+    o = 0
+    for i in range(F2 - 1, N):
+        ae0 = 0.0
+        ae1 = 0.0
+        ae2 = 0.0
+        ao0 = 0.0
+        ao1 = 0.0
+        ao2 = 0.0
+        de0 = 0.0
+        de1 = 0.0
+        de2 = 0.0
+        do0 = 0.0
+        do1 = 0.0
+        do2 = 0.0
+        for j in range(F2):
+            le = lo[2 * j]
+            lo_ = lo[2 * j + 1]
+            he = hi[2 * j]
+            ho = hi[2 * j + 1]
+            r = i - j
+            va0 = ca[r, 0]
+            va1 = ca[r, 1]
+            va2 = ca[r, 2]
+            vd0 = cd[r, 0]
+            vd1 = cd[r, 1]
+            vd2 = cd[r, 2]
+            ae0 += le * va0
+            ae1 += le * va1
+            ae2 += le * va2
+            ao0 += lo_ * va0
+            ao1 += lo_ * va1
+            ao2 += lo_ * va2
+            de0 += he * vd0
+            de1 += he * vd1
+            de2 += he * vd2
+            do0 += ho * vd0
+            do1 += ho * vd1
+            do2 += ho * vd2
+        e = 0.0
+        e += ae0
+        e += de0
+        out[o, 0] = e
+        e = 0.0
+        e += ae1
+        e += de1
+        out[o, 1] = e
+        e = 0.0
+        e += ae2
+        e += de2
+        out[o, 2] = e
+        e = 0.0
+        e += ao0
+        e += do0
+        out[o + 1, 0] = e
+        e = 0.0
+        e += ao1
+        e += do1
+        out[o + 1, 1] = e
+        e = 0.0
+        e += ao2
+        e += do2
+        out[o + 1, 2] = e
+        o += 2
+
+
+@njit(cache=True)
 def _dwt_step(x, lo, hi, ca, cd):
     """One DWT level of the C channels of x (N, C) with half-sample symmetric extension
     (PyWavelets mode 'symmetric'): c[o] = sum_p f[p] x~[2 o + 1 - p], o < (N + F - 1) // 2,
@@ -212,6 +347,9 @@ def _dwt_step(x, lo, hi, ca, cd):
     channels run side by side (independent sums). Needs N >= F."""
     N, C = x.shape
     F = lo.shape[0]
+    if C == 3:  # the gyro triad: the six sums in registers
+        _dwt_step3(x, lo, hi, ca, cd)
+        return
     for o in range(ca.shape[0]):
         i = 2 * o + 1
         for c in range(C):
@@ -248,6 +386,9 @@ def _idwt_step(ca, cd, lo, hi, out, acc):
     scratch."""
     N, C = ca.shape
     F2 = lo.shape[0] // 2
+    if C == 3:  # the gyro triad: the twelve sums in registers
+        _idwt_step3(ca, cd, lo, hi, out)
+        return
     o = 0
     for i in range(F2 - 1, N):
         for c in range(C):
@@ -309,8 +450,8 @@ def _denoise_window_kernel(win, first, out, dec_lo, dec_hi, rec_lo, rec_hi, leve
     for c in range(C):
         for i in range(m1):
             col[i] = abs(det[0, i, c])
-        srt = np.sort(col)
-        med = srt[h] if m1 % 2 == 1 else (srt[h - 1] + srt[h]) / 2.0
+        srt = np.partition(col, h)  # srt[h] the (h+1)-th smallest, srt[:h] the smaller
+        med = srt[h] if m1 % 2 == 1 else (np.max(srt[:h]) + srt[h]) / 2.0
         mu[c] = (med / mad) * sqrt2ln
     for lv in range(level):
         m = lens[lv + 1]
