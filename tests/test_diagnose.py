@@ -485,3 +485,32 @@ def test_single_blas_thread_restores_the_thread_count():
             assert all(int(get()) == 1 for get, _ in controls)
         assert all(int(get()) == 1 for get, _ in controls)
     assert [int(get()) for get, _ in controls] == before
+
+
+def test_gauss_markov_of_a_few_correlation_times_found_by_whittle(rng):
+    """13 s at 285.7 Hz with a Gauss-Markov term of 0.5 s (26 correlation times; half the
+    per-sample noise): the halves of the Allan-variance validation reach tau = 1.6 s only,
+    the whole-record Whittle likelihood ratio names it, with its correlation time."""
+    from scipy.signal import lfilter
+
+    from fog_drift_compensator.diagnose.pair import DiagnosisPair
+
+    fs, n, sig, tc = 285.714, 3800, 450.0, 0.5
+    t = np.arange(n) / fs
+    phi = np.exp(-1.0 / (fs * tc))
+    gm = lfilter([1.0], [1.0, -phi], rng.standard_normal(n) * 0.5 * sig * np.sqrt(1 - phi ** 2))
+    real = rng.standard_normal((n, 3)) * sig
+    real[:, 2] += gm
+    sim = rng.standard_normal((n, 3)) * sig
+    pair = DiagnosisPair(t_s=t, real_dph=real, ref_dph=sim, true_rate_dph=np.zeros((n, 3)),
+                         real_error_dph=real, sim_error_dph=sim, ref_noise_factor=2)
+    result, _ = diagnose(pair, axes=('z',))
+    assert _effects(result) == ['gauss_markov'], result['findings']
+    f = result['findings'][0]
+    np.testing.assert_allclose(f['parameters']['tau_s'], tc, rtol=0.35)
+    assert f['evidence']['whittle']['loglik_gain_nats'] >= 20.0
+    null, _ = diagnose(DiagnosisPair(t_s=t, real_dph=real - gm[:, None] * [0, 0, 1],
+                                     ref_dph=sim, true_rate_dph=np.zeros((n, 3)),
+                                     real_error_dph=real - gm[:, None] * [0, 0, 1],
+                                     sim_error_dph=sim, ref_noise_factor=2), axes=('z',))
+    assert null['verdict'] == 'consistent', null['findings']

@@ -988,6 +988,19 @@ def _stochastic(pair, res, i, n_r, n_s, fs, opts):
             r1 = db - (np.stack(g0h + [gh], 1) @ c_a)
             r0 = db - (np.stack(g0h, 1) @ c_a0 if g0h else 0.0)
             gain += 0.5 * float(np.sum(r0 * r0 / vb) - np.sum(r1 * r1 / vb))
+        c0_best = (sim_c.get(cand.effect, 0.0) if sim_c is not None else cand.sim_c(th))
+        if (gain < opts.stoch_gain_min and cand.effect == 'gauss_markov' and c0_best == 0.0
+                and not any(c[0].effect == 'gauss_markov' for c in chosen)):
+            # a record of a few correlation times leaves the halves too short for the
+            # Allan-variance validation (tau <= T/8): a Gauss-Markov term the sim lacks is
+            # then tested on the whole record by the Whittle likelihood ratio of its
+            # spectrum (a stationary process: periodogram ordinates nearly independent),
+            # in the same units and with the same threshold
+            c_best, _ = fit(g0 + [g], d_full, v_full)
+            w = spectral.gm_fit(n_r, n_s, fs, float(np.sqrt(max(c_best[-1], 1e-300))),
+                                float(th['tau_s']))
+            if w is not None and w['lr_nats'] >= opts.stoch_gain_min:
+                gain = float(w['lr_nats'])
         if gain < opts.stoch_gain_min:
             break
         chosen.append((cand, th, g, gain))
