@@ -54,7 +54,7 @@ from fog_drift_compensator.errors import ConfigError, StateFileError
 from fog_drift_compensator.fileio import atomic_path
 from fog_drift_compensator.frames import DPH_PER_RADPS, earth_rate_sensor
 from fog_drift_compensator.wnn.drls import DRLS, _drls_step
-from fog_drift_compensator.wnn.network import WaveletNetwork, _hidden_additive
+from fog_drift_compensator.wnn.network import WaveletNetwork
 
 __all__ = [
     'PARAMETER_SPECS',
@@ -579,6 +579,45 @@ def _frozen_kernel(g, ok, last, run, have_last, lim, out):
     return run, have_last
 
 
+@njit(cache=True, inline='always')
+def _temperature_step(tk, Tk, tau, have, T_f, rate_f, t_prev, T_last):
+    """One sample of :func:`_temperature_features`: (temp, rate) and the new state."""
+    if not np.isfinite(Tk):
+        Tk = T_last
+    else:
+        T_last = Tk
+    if not have:
+        if np.isfinite(Tk):
+            have = True
+            T_f = Tk
+            rate_f = 0.0
+        t_prev = tk
+    else:
+        dt = tk - t_prev
+        t_prev = tk
+        if dt > 0.0 and np.isfinite(Tk):
+            a = 1.0 - np.exp(-dt / tau)
+            tf_new = T_f + a * (Tk - T_f)
+            r = (tf_new - T_f) / dt * 60.0
+            T_f = tf_new
+            rate_f += a * (r - rate_f)
+    return T_f if have else np.nan, rate_f, have, T_f, rate_f, t_prev, T_last
+
+
+@njit(cache=True)
+def _hidden_row(x, owner, gain, bias, mexican, bias_unit, h):
+    """Eq. (5) for one input row x (n,) of the additive layout into h (L',): the arithmetic
+    of :func:`~fog_drift_compensator.wnn.network._hidden_additive`, without its array."""
+    L = owner.shape[0]
+    for m in range(L):
+        t = x[owner[m]] * gain[m] + bias[m]
+        t2 = t * t
+        e = np.exp(-0.5 * t2)
+        h[m] = (1.0 - t2) * e if mexican else e
+    if bias_unit:
+        h[L] = 1.0
+
+
 @njit(cache=True)
 def _temperature_features(t, T, tau, have, T_f, rate_f, t_prev, T_last):
     """Causal smoothed temperature and its rate (degC/min).
@@ -591,28 +630,8 @@ def _temperature_features(t, T, tau, have, T_f, rate_f, t_prev, T_last):
     temp = np.empty(n)
     rate = np.empty(n)
     for k in range(n):
-        Tk = T[k]
-        if not np.isfinite(Tk):
-            Tk = T_last
-        else:
-            T_last = Tk
-        if not have:
-            if np.isfinite(Tk):
-                have = True
-                T_f = Tk
-                rate_f = 0.0
-            t_prev = t[k]
-        else:
-            dt = t[k] - t_prev
-            t_prev = t[k]
-            if dt > 0.0 and np.isfinite(Tk):
-                a = 1.0 - np.exp(-dt / tau)
-                tf_new = T_f + a * (Tk - T_f)
-                r = (tf_new - T_f) / dt * 60.0
-                T_f = tf_new
-                rate_f += a * (r - rate_f)
-        temp[k] = T_f if have else np.nan
-        rate[k] = rate_f
+        temp[k], rate[k], have, T_f, rate_f, t_prev, T_last = _temperature_step(
+            t[k], T[k], tau, have, T_f, rate_f, t_prev, T_last)
     return temp, rate, have, T_f, rate_f, t_prev, T_last
 
 
@@ -751,23 +770,20 @@ def _one_front(t, g, a, T, st, has_a, has_T, has_st, fs, iv, cf, ci, ring_g, rin
     temp = 0.0
     rate = 0.0
     if ci[_K_TEMP] != 0:
-        sc[1] = T[0] if has_T else np.nan
-        (tb, rb, have, fs[_F_T_FILT], fs[_F_RATE_FILT], fs[_F_T_PREV],
-         fs[_F_T_HELD]) = _temperature_features(
-            t, sc[1:2], cf[_C_TEMP_TAU], iv[_I_T_HAVE] != 0, fs[_F_T_FILT],
-            fs[_F_RATE_FILT], fs[_F_T_PREV], fs[_F_T_HELD])
+        (tb, rate, have, fs[_F_T_FILT], fs[_F_RATE_FILT], fs[_F_T_PREV],
+         fs[_F_T_HELD]) = _temperature_step(
+            tk, T[0] if has_T else np.nan, cf[_C_TEMP_TAU], iv[_I_T_HAVE] != 0,
+            fs[_F_T_FILT], fs[_F_RATE_FILT], fs[_F_T_PREV], fs[_F_T_HELD])
         iv[_I_T_HAVE] = 1 if have else 0
-        temp = tb[0] if np.isfinite(tb[0]) else cf[_C_T_MID]
-        rate = rb[0]
+        temp = tb if np.isfinite(tb) else cf[_C_T_MID]
     nin = in_code.shape[0]
     for j in range(nin):
         code = in_code[j]
         x[0, j] = tk - fs[_F_T0] if code == 0 else (temp if code == 1 else rate)
     mex = ci[_K_MEXICAN] != 0
     bu = ci[_K_BIAS_UNIT] != 0
-    h = _hidden_additive(x, owner, gain, bias, mex, bu)
-    hb_H[r] = h[0]
-    hp[0] = h[0]
+    _hidden_row(x[0], owner, gain, bias, mex, bu, hb_H[r])
+    hp[0] = hb_H[r]
     # training support and the clamped prediction inputs (Compensator._supported, R = 1)
     lo_c = sup_lo[0]
     hi_c = sup_hi[0]
@@ -795,8 +811,7 @@ def _one_front(t, g, a, T, st, has_a, has_T, has_st, fs, iv, cf, ci, ring_g, rin
                 if v != x[0, j]:
                     changed = True
             if changed:
-                hc = _hidden_additive(xc, owner, gain, bias, mex, bu)
-                hp[0] = hc[0]
+                _hidden_row(xc[0], owner, gain, bias, mex, bu, hp[0])
     hb_gate[r] = gate
     hb_t[r] = tk
     # denoiser store (StreamingDenoiser.push of one sample: the same compaction rule)
