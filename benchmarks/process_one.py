@@ -8,7 +8,8 @@ and a temperature ramp, so that the rest detector opens the gate and DRLS trains
 - per-call time of N = 1 calls (time.perf_counter_ns around each call), after a warm-up:
   p50, p90, p99, p99.9 and max in microseconds, and the same split into the calls that end
   a denoiser hop (wavelet denoising of the window and DRLS over the ready targets) and the
-  others;
+  others, for the run with the lowest p50; p50, p99 and max of every run beside (on a
+  shared machine p99 and max follow the preemption by other jobs);
 - same-run yardsticks: the batch path's cost per sample (one call over the whole record)
   and a bare numpy call of similar size (``np.add`` of two (1, 3) arrays into a
   preallocated output), each as a ratio.
@@ -96,6 +97,7 @@ def main(argv: list[str] | None = None) -> int:
 
     # the node's call: views of one row of preallocated buffers
     best: dict[str, object] | None = None
+    runs: list[dict[str, float]] = []
     for _ in range(a.repeat):
         c = Compensator(cfg)
         tb, gb, ab, Tb = (np.empty(1), np.empty((1, 3)), np.empty((1, 3)), np.empty(1))
@@ -114,6 +116,7 @@ def main(argv: list[str] | None = None) -> int:
         hop_end = (idx >= win - 1) & ((idx - (win - 1)) % hop == 0)
         res = {'all': pct(per), 'hop_end_calls': pct(per[hop_end]),
                'other_calls': pct(per[~hop_end]), 'samples_trained': int(c.samples_trained)}
+        runs.append({k: res['all'][k] for k in ('p50_us', 'p99_us', 'max_us')})  # type: ignore
         if best is None or res['all']['p50_us'] < best['all']['p50_us']:  # type: ignore
             best = res
     assert best is not None
@@ -127,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
         'sample_rate_hz': FS_HZ, 'warmup_calls': a.warmup, 'timed_calls': a.calls,
         'repeat': a.repeat,
         'per_call': best,
+        'per_call_every_run': runs,  # p99 and max follow the machine's other jobs
         'target_us': {'p50': 25.0, 'p99': 150.0},
         'baseline': {
             'batch_per_sample_ns': batch_per_sample_ns,
