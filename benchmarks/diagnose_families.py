@@ -317,7 +317,9 @@ def run_family_real(seeds=(1,)):
 
 def run_speed(directory: Path) -> dict:
     """1 h, 100 Hz, 3 axes through the CLI, as a ratio to generating the pair (foreign
-    generator) and to simulating it with ``fogdc``'s simulator (``sim.simulate_config``)."""
+    generator) and to simulating it with ``fogdc``'s simulator (``sim.simulate_config``);
+    ``cli_cpu_s`` is the child's user + system CPU time (less dependent on other jobs than
+    the wall time on a shared machine)."""
     from concealed_effects import REAL_SEED as R  # noqa: N811
     from concealed_effects import SIM_SEED as S
     from concealed_effects import cases
@@ -333,13 +335,18 @@ def run_speed(directory: Path) -> dict:
     simulate_config(real_cfg, seed=R)
     simulate_config(sim_cfg, seed=S)
     t_sim = time.perf_counter() - t0
+    import resource
+
+    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, '-m', 'fog_drift_compensator.cli', 'diagnose',
                            '--real', str(directory / 'real.mcap'), '--sim',
                            str(directory / 'sim.mcap'), '--json', str(directory / 'o.json')],
                           capture_output=True, text=True)
     wall = time.perf_counter() - t0
-    return {'cli_wall_s': wall, 'returncode': proc.returncode,
+    ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
+    return {'cli_wall_s': wall, 'cli_cpu_s': cpu, 'returncode': proc.returncode,
             'stdout': proc.stdout.strip().splitlines()[:4],
             'generate_and_write_bags_s': t_gen, 'fogdc_simulate_pair_s': t_sim,
             'ratio_to_fogdc_simulate': wall / t_sim, 'target_s': 10.0}
