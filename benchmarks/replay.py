@@ -7,6 +7,8 @@ directory. Then, each the best of ``--repeat`` runs:
 
 - ``fogdc replay BAG -o OUT.mcap`` as a subprocess (process start, imports, numba cache load,
   read, compensate, write two topics, atomic rename: everything);
+- ``replay_bag(BAG, OUT)`` in this process (read, compensate, write the outputs; imports and
+  the compiled kernels already loaded: the in-process figure, target >= 10^6 msgs/s);
 - rosbags ``Reader.messages()`` iterating the raw records of the same bag (no decoding), the
   issue's yardstick (target: replay <= 2x this time);
 - the stages in this process: streaming read + stamp re-sort only, ``Compensator.process``
@@ -155,6 +157,11 @@ def main(argv: list[str] | None = None) -> int:
 
         t_rosbags, k_rosbags = best_of(args.repeat, rosbags_raw)
 
+        from fog_drift_compensator.replay import OUTPUT_COMPRESSION, replay_bag
+
+        Compensator().process(np.arange(1000) * 0.01, np.zeros((1000, 3)))  # kernels loaded
+        t_inproc, _ = best_of(args.repeat, lambda: replay_bag(bag, out))
+
         def read_only():
             return list(stamp_ordered(iter_imu_chunks(bag, '/imu/data_raw', CHUNK), 4096,
                                       CHUNK))
@@ -178,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
         t_comp, results = best_of(args.repeat, comp_only)
 
         def write_only():
-            with McapWriter(Path(tmp) / 'w.mcap') as w:
+            with McapWriter(Path(tmp) / 'w.mcap', compression=OUTPUT_COMPRESSION) as w:
                 for ch, r in zip(chunks, results, strict=True):
                     w.write_imu('/imu/data_corrected', ImuArrays(
                         ch.stamp_ns, ch.orientation, r.corrected_radps, ch.linear_acceleration,
@@ -206,10 +213,15 @@ def main(argv: list[str] | None = None) -> int:
         'ratio_replay_vs_rosbags_raw_iter': round(t_replay / t_rosbags, 2),
         'target_500k_msgs_per_s_met': bool(rate >= 500_000),
         'target_ratio_le_2_met': bool(t_replay <= 2.0 * t_rosbags),
+        'replay_in_process_s': round(t_inproc, 3),
+        'replay_in_process_msgs_per_s': round(n / t_inproc),
+        'ratio_in_process_vs_rosbags_raw_iter': round(t_inproc / t_rosbags, 2),
+        'target_in_process_1M_msgs_per_s_met': bool(n / t_inproc >= 1_000_000),
+        'output_compression': OUTPUT_COMPRESSION,
         'stage_read_and_sort_s': round(t_read, 3),
         'stage_compensator_s': round(t_comp, 3),
         'stage_compensator_msgs_per_s': round(n / t_comp),
-        'stage_write_two_topics_s': round(t_write, 3),
+        'stage_write_two_topics_s': round(t_write, 3),  # corrected Imu + drift
         'python_start_and_cli_import_s': round(t_py, 3),
         'compensator_breakdown_s': breakdown,
         'chunk_size': CHUNK,
