@@ -117,7 +117,7 @@ def drls_run_reference(H: ArrayLike, d: ArrayLike, w: np.ndarray, U: np.ndarray,
 
 # ---------------------------------------------------------------------------- compiled kernels
 
-@njit(cache=True, fastmath=False, error_model='numpy')
+@njit(cache=True, fastmath=False, error_model='numpy', inline='always')
 def _drls_step(w, U, h, d, lam, gain_limit, normalised):
     # Loop order chosen for speed, arithmetic unchanged (every product and sum in the same
     # order as before, so the results are bit for bit those of the fused loop): the
@@ -126,7 +126,8 @@ def _drls_step(w, U, h, d, lam, gain_limit, normalised):
     # 30 divisions were the cost), then the normalisation sums, then (15a).
     # error_model='numpy': IEEE division instead of numba's ZeroDivisionError check, whose
     # branch kept the division loop scalar; no denominator here can be 0 (1 + U h^2 with
-    # U > 0; den > 1; lam > 0), so nothing else changes.
+    # U > 0; den > 1; lam > 0), so nothing else changes. inline='always': inlined into the
+    # per-sample loops (no call and no row-view construction per sample; 64 -> 54 ns).
     L = w.shape[0]
     y = 0.0
     for i in range(L):
