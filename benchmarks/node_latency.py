@@ -355,6 +355,9 @@ def main(argv=None) -> int:
     # other processes on the machine compete with all three processes measured here
     result['load_average_1min_start'] = load_start
     result['load_average_1min_end'] = os.getloadavg()[0]
+    import shutil
+
+    shutil.rmtree(tmp_dir, ignore_errors=True)
     print(json.dumps(result, indent=2))
     return 0
 
