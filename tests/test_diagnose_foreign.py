@@ -158,3 +158,38 @@ def test_overlapping_temperature_bias_and_warmup_two_findings(tmp_path):
     assert got['warmup_transient']['amplitude_dph'] == pytest.approx(6.0, rel=0.25)
     assert got['warmup_transient']['tau_s'] == pytest.approx(300.0, rel=0.35)
     assert got['temperature_bias']['coef_dph_per_degC'] == pytest.approx(0.05, rel=0.25)
+
+
+def test_warmup_under_flicker_and_random_walk_is_found(tmp_path):
+    """A warm-up (0.8 deg/h, 300 s) under flicker bias instability (colorednoise), a rate
+    random walk (allantools), quantization and a vibration line on both sides (the
+    long-memory family of benchmarks/diagnose_families.py), 1 h at 100 Hz, the true rate on
+    /reference/angular_rate. With the slow shapes left out of its largest model
+    (``slow_in_noise_fit=False``, the earlier round 0) the noise model takes the decay for
+    a random walk and nothing is reported; the same pair without the warm-up stays
+    consistent."""
+    pytest.importorskip('colorednoise')
+    pytest.importorskip('allantools')
+    from fog_drift_compensator.diagnose.engine import DiagnoseOptions
+
+    long = {**BASE, 'bi_dph': 0.02, 'rrw_dph_rt_h': 0.002, 'q_urad': 0.05,
+            'vib_amplitude_dph': 2.0, 'vib_frequency_hz': 12.5}
+
+    def spec(z=None):
+        axes = {'all': dict(long), **({'z': dict(z)} if z else {})}
+        return {'rate_hz': 100.0, 'duration_s': 3600.0, 'motion': {'type': 'static'},
+                'latitude_deg': 45.0, 'axes': axes, 'noise_source': 'library'}
+
+    warm = {'warmup_amplitude_dph': 0.8, 'warmup_tau_s': 300.0}
+    pair = _bags(tmp_path, spec(warm), spec(), '/reference/angular_rate')
+    result, _ = diagnose(pair, axes=('z',))
+    assert [f['effect'] for f in result['findings']][:1] == ['warmup_transient'], (
+        result['findings'], result['not_identifiable'])
+    found = result['findings'][0]['parameters']
+    assert abs(found['amplitude_dph'] - 0.8) <= 0.25 * 0.8
+    assert abs(found['tau_s'] - 300.0) <= 0.35 * 300.0
+    old, _ = diagnose(pair, axes=('z',), opts=DiagnoseOptions(slow_in_noise_fit=False))
+    assert not old['findings']
+    null, _ = diagnose(_bags(tmp_path, spec(), spec(), '/reference/angular_rate'),
+                       axes=('z',))
+    assert null['verdict'] == 'consistent', (null['findings'], null['not_identifiable'])
