@@ -406,7 +406,11 @@ def test_committed_broad_bag_matches_fresh_conversion():
     trial = read_broad(TRIAL)
     c = read_bag(COMMITTED)
     assert_array_equal(c.imu['/imu/data_raw'].angular_velocity, trial.imu.angular_velocity)
-    assert_array_equal(c.vector3['/truth/angular_velocity'].xyz, trial.truth_rate.xyz)
+    # the truth rate is computed (quaternion log, arctan2): equal to the last bit with the
+    # numpy that converted it, within a few ulp with another (numpy 2.5.5 differs in 12 of
+    # 181 800 values by at most 6.7e-16 rad/s); the raw gyro above is copied, bit for bit
+    assert_allclose(c.vector3['/truth/angular_velocity'].xyz, trial.truth_rate.xyz,
+                    rtol=4 * np.finfo(float).eps, atol=1e-15)
     assert 'CC BY 4.0' in read_metadata(COMMITTED)['attribution']['license']
     readme = (COMMITTED.parent / 'README.md').read_text()
     assert 'CC BY 4.0' in readme and 'Laidig' in readme and COMMITTED.name in readme
