@@ -827,16 +827,16 @@ def _parse_cli(argv: list[str]) -> argparse.Namespace:
         '--executor',
         choices=EXECUTORS,
         default=DEFAULT_EXECUTOR,
-        help='rclpy executor: events (rclpy.experimental.EventsExecutor, the default: about '
-        'half the CPU and p50 latency in benchmarks/node_latency.py; see docs/ros.md) or '
-        'single (SingleThreadedExecutor, rclpy.spin)',
+        help='rclpy executor: single (SingleThreadedExecutor, rclpy.spin; the default: the '
+        'lower p99 latency on an idle machine) or events (rclpy.experimental.EventsExecutor: '
+        'about half the CPU at the same p50; see docs/ros.md)',
     )
     return parser.parse_args(argv)
 
 
 #: executors ``--executor`` selects (docs/ros.md "Executor": measured side by side)
 EXECUTORS = ('events', 'single')
-DEFAULT_EXECUTOR = 'events'
+DEFAULT_EXECUTOR = 'single'
 
 
 def _spin(node: Node, kind: str) -> None:
