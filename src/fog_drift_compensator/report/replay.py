@@ -342,8 +342,9 @@ def summary_table(rep: dict) -> str:
             ('compensator state', rep['compensator_stats']['state']),
             ('training fraction', f'{rep["training_fraction"]:.3f}')]
 
-    def xyz(v, fmt='{:.3g}'):
-        return ' / '.join(fmt.format(x) for x in v)
+    def xyz(v, fmt='{:.3g}'):  # '-' for an axis left out (no gyro: null in the report)
+        return ' / '.join('-' if x is None or not np.isfinite(x) else fmt.format(x)
+                          for x in v)
     rows.append(('training residual (deg/h) x/y/z', xyz(rep['training_residual_dph'])))
     ie = rep.get('identification_error')
     if ie:
