@@ -13,11 +13,12 @@ the measuring side does not limit what is measured.
 Each target runs under each of ``--executors`` (default both): rclpy's
 ``SingleThreadedExecutor`` (``rclpy.spin``) and ``rclpy.experimental.EventsExecutor``; the
 targets are then named ``echo_single``, ``node_single``, ``echo_events``, ``node_events``
-and the node runs through ``NODE_SOURCE`` (the node class under that executor, as its
-main() runs it). Both spin with ``spin_once`` in a ``rclpy.ok()`` loop: measured with the
-Jazzy wheel here, ``EventsExecutor.spin()`` in a process fed by another process dispatched
-no callback at all (0 of 5000 messages echoed, the process busy at ~30 % CPU and deaf to
-SIGTERM), while ``spin_once`` in a loop dispatches every one.
+and the node is the shipped entry point, ``fog-drift-node --executor single|events``. The
+echo spins with ``spin_once`` in a ``rclpy.ok()`` loop under both (what ``rclpy.spin`` does
+for the single-threaded executor; the node's ``events`` path does the same): measured with
+the Jazzy wheel here, ``EventsExecutor.spin()`` in a process fed by another process
+dispatched no callback at all (0 of 5000 messages echoed, the process busy at ~30 % CPU and
+deaf to SIGTERM), while ``spin_once`` in a loop dispatches every one.
 
 Prints JSON: per rate, per target ``latency_p50_ms``, ``latency_p99_ms``, ``drops`` (published
 minus received), ``received``, ``cpu_percent`` (target process, user+system over the window,
@@ -81,36 +82,8 @@ finally:
     rclpy.try_shutdown()
 """
 
-#: The node under a chosen executor, as ``fog-drift-node``'s main() runs it (for node builds
-#: whose main() has no executor choice yet): argv[1] = single | events.
-NODE_SOURCE = r"""
-import gc, sys
-import rclpy
-from rclpy.executors import ExternalShutdownException
-from fog_drift_compensator.ros.node import FogDriftCompensatorNode
-
-kind = sys.argv.pop(1)
-rclpy.init(args=sys.argv)
-node = FogDriftCompensatorNode()
-gc.collect()
-gc.freeze()
-if kind == 'events':
-    from rclpy.experimental import EventsExecutor
-    executor = EventsExecutor()
-else:
-    from rclpy.executors import SingleThreadedExecutor
-    executor = SingleThreadedExecutor()
-executor.add_node(node)
-try:
-    while rclpy.ok():  # EventsExecutor.spin() of the Jazzy wheel dispatches nothing here
-        executor.spin_once(timeout_sec=0.1)
-except (KeyboardInterrupt, ExternalShutdownException):
-    pass
-finally:
-    node.close()
-    node.destroy_node()
-    rclpy.try_shutdown()
-"""
+#: the shipped node entry point of this interpreter's environment
+NODE_EXE = Path(sys.executable).with_name('fog-drift-node')
 
 DPH = np.pi / 180.0 / 3600.0
 #: Frame id of the input stream; the subscriber counts only messages carrying it.
@@ -325,7 +298,7 @@ def main(argv=None) -> int:
     for ex in args.executors:
         sfx = '' if ex == 'single' and len(args.executors) == 1 else f'_{ex}'
         targets[f'echo{sfx}'] = [sys.executable, '-c', ECHO_SOURCE, ex]
-        targets[f'node{sfx}'] = [sys.executable, '-c', NODE_SOURCE, ex, *node_args]
+        targets[f'node{sfx}'] = [str(NODE_EXE), '--executor', ex, *node_args]
     import tempfile
 
     tmp_dir = tempfile.mkdtemp(prefix='fogdc_latency_')
