@@ -15,7 +15,7 @@ from test_ros_node import NODE_EXE, SRE, Driver, _outputs, simulate_fog, stop_no
 
 
 def test_executor_option_parsed():
-    assert _parse_cli([]).executor == DEFAULT_EXECUTOR == 'single'
+    assert _parse_cli([]).executor == DEFAULT_EXECUTOR == 'events'
     assert _parse_cli(['--executor', 'events']).executor == 'events'
     assert set(EXECUTORS) == {'events', 'single'}
     with pytest.raises(SystemExit):

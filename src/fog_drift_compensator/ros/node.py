@@ -827,16 +827,16 @@ def _parse_cli(argv: list[str]) -> argparse.Namespace:
         '--executor',
         choices=EXECUTORS,
         default=DEFAULT_EXECUTOR,
-        help='rclpy executor: single (SingleThreadedExecutor, rclpy.spin; the default: the '
-        'lower p99 latency on an idle machine) or events (rclpy.experimental.EventsExecutor: '
-        'about half the CPU at the same p50; see docs/ros.md)',
+        help='rclpy executor: events (rclpy.experimental.EventsExecutor, the default: the '
+        'lower p99 latency and about half the CPU in benchmarks/node_latency.py) or single '
+        '(SingleThreadedExecutor, rclpy.spin); see docs/ros.md',
     )
     return parser.parse_args(argv)
 
 
 #: executors ``--executor`` selects (docs/ros.md "Executor": measured side by side)
 EXECUTORS = ('events', 'single')
-DEFAULT_EXECUTOR = 'single'
+DEFAULT_EXECUTOR = 'events'
 
 
 def _spin(node: Node, kind: str) -> None:
