@@ -142,3 +142,51 @@ def test_support_radius_db4_level3():
     # (dec_len - 1) * (2^3 - 1) / 2 = 24.5 -> 25, + 1
     assert support_radius('db4', 3) == 26
     assert issubclass(ConfigError, ValueError)
+
+
+@pytest.mark.parametrize('wavelet,level,mode,window,hop,lag,channels', [
+    ('db4', 3, 'soft', 512, 64, 64, 3),   # the default: the compiled batch path
+    ('db4', 3, 'hard', 512, 64, 64, 3),
+    ('db2', 2, 'soft', 200, 17, 40, 1),
+    ('sym8', 3, 'soft', 700, 33, 120, 2),
+    ('haar', 4, 'soft', 300, 1, 40, 3),
+])
+def test_compiled_windows_equal_pywavelets_bit_for_bit(rng, wavelet, level, mode, window,
+                                                       hop, lag, channels):
+    """The compiled window denoiser (which computes only the coefficients the emitted samples
+    depend on) gives PyWavelets' values exactly, in push (batch) and denoise_window."""
+    n = 4000
+    x = rng.standard_normal((n, channels)) + np.where(np.arange(n) > n // 2, 4.0, 0.0)[:, None]
+    fast = StreamingDenoiser(window, hop, lag, channels=channels, wavelet=wavelet,
+                             level=level, mode=mode)
+    slow = StreamingDenoiser(window, hop, lag, channels=channels, wavelet=wavelet,
+                             level=level, mode=mode)
+    slow._kernel_ok = False  # the PyWavelets path
+    ends, idx, val = fast.push(x)
+    ends2, idx2, val2 = slow.push(x)
+    assert fast._kernel_ok is True
+    assert val.shape[0] > 10
+    assert_array_equal(ends, ends2)
+    assert_array_equal(idx, idx2)
+    assert_array_equal(val, val2)
+    k = int(ends[-1])
+    assert_array_equal(fast.denoise_window(x[k - window + 1:k + 1]), val[-1])
+
+
+def test_select_kth_equals_numpy_partition(rng):
+    from fog_drift_compensator.denoise.streaming import _select_kth
+
+    for n in (1, 2, 3, 5, 258, 259):
+        for trial in range(40):
+            x = np.abs(rng.standard_normal(n))
+            if trial % 4 == 1:
+                x = np.round(x, 1)  # ties
+            elif trial % 4 == 2:
+                x = np.round(x)  # few distinct values
+            elif trial % 4 == 3:
+                x[:] = 0.0  # a constant channel
+            for k in range(0, n, max(1, n // 7)):
+                buf = x.copy()
+                assert _select_kth(buf, n, k) == np.partition(x, k)[k]
+                assert np.all(buf[:k] <= buf[k]) and np.all(buf[k + 1:] >= buf[k])
+                assert_array_equal(np.sort(buf), np.sort(x))

@@ -159,7 +159,9 @@ class StreamingDenoiser:
         return np.arange(k0, stop, h, dtype=np.int64)
 
     def push(self, x: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Append samples ``x`` (N, C) and denoise every window completed by them.
+        """Append samples ``x`` (N, C) and denoise every window completed by them (with the
+        compiled :func:`_denoise_windows_kernel` where :meth:`denoise_window` uses it, checked
+        bit for bit against PyWavelets; else with PyWavelets on all windows at once).
 
         Returns
         -------
@@ -185,7 +187,14 @@ class StreamingDenoiser:
         self._len += n
         buf_start = g0 + n - self._len  # global index of _store[0]
         cat = self._store[:self._len]
-        if ends.size:
+        if self._kernel_ok is None and ends.size:
+            self._kernel_ok = self._check_kernel()
+        if ends.size and self._kernel_ok:
+            starts = ends - (w - 1) - buf_start
+            value = np.empty((ends.size, h, self.channels))
+            _denoise_windows_kernel(cat, starts, w, w - d - h, value, *self._kernel_args)
+            index = (ends[:, None] - d - h + 1) + np.arange(h)[None, :]
+        elif ends.size:
             starts = ends - (w - 1) - buf_start  # local index of each window's first sample
             # (C, n_samples) -> sliding windows (C, n_win_all, W); pick the hop ends
             win = sliding_window_view(cat.T, w, axis=1)[:, starts, :]  # (C, M, W)
@@ -202,12 +211,12 @@ class StreamingDenoiser:
 # --------------------------------------------------------------------------- compiled window
 
 @njit(cache=True)
-def _dwt_step3(x, lo, hi, ca, cd):
+def _dwt_step3(x, lo, hi, ca, cd, o0, o1, do_lo):
     """:func:`_dwt_step` for C = 3 with scalar accumulators (the same sums in the same
     order)."""
     N = x.shape[0]
     F = lo.shape[0]
-    for o in range(ca.shape[0]):
+    for o in range(o0, o1):
         i = 2 * o + 1
         a0 = 0.0
         a1 = 0.0
@@ -224,9 +233,10 @@ def _dwt_step3(x, lo, hi, ca, cd):
                 v0 = x[r, 0]
                 v1 = x[r, 1]
                 v2 = x[r, 2]
-                a0 += fl * v0
-                a1 += fl * v1
-                a2 += fl * v2
+                if do_lo:
+                    a0 += fl * v0
+                    a1 += fl * v1
+                    a2 += fl * v2
                 d0 += fh * v0
                 d1 += fh * v1
                 d2 += fh * v2
@@ -238,9 +248,10 @@ def _dwt_step3(x, lo, hi, ca, cd):
                 v0 = x[r, 0]
                 v1 = x[r, 1]
                 v2 = x[r, 2]
-                a0 += fl * v0
-                a1 += fl * v1
-                a2 += fl * v2
+                if do_lo:
+                    a0 += fl * v0
+                    a1 += fl * v1
+                    a2 += fl * v2
                 d0 += fh * v0
                 d1 += fh * v1
                 d2 += fh * v2
@@ -251,28 +262,29 @@ def _dwt_step3(x, lo, hi, ca, cd):
                 v0 = x[r, 0]
                 v1 = x[r, 1]
                 v2 = x[r, 2]
-                a0 += fl * v0
-                a1 += fl * v1
-                a2 += fl * v2
+                if do_lo:
+                    a0 += fl * v0
+                    a1 += fl * v1
+                    a2 += fl * v2
                 d0 += fh * v0
                 d1 += fh * v1
                 d2 += fh * v2
-        ca[o, 0] = a0
-        ca[o, 1] = a1
-        ca[o, 2] = a2
+        if do_lo:
+            ca[o, 0] = a0
+            ca[o, 1] = a1
+            ca[o, 2] = a2
         cd[o, 0] = d0
         cd[o, 1] = d1
         cd[o, 2] = d2
 
 
 @njit(cache=True)
-def _idwt_step3(ca, cd, lo, hi, out):
+def _idwt_step3(ca, cd, lo, hi, out, i0, i1):
     """:func:`_idwt_step` for C = 3 with scalar accumulators (the same sums in the same
     order)."""
-    N = ca.shape[0]
     F2 = lo.shape[0] // 2
-    o = 0
-    for i in range(F2 - 1, N):
+    for i in range(i0, i1):
+        o = 2 * (i - F2 + 1)
         ae0 = 0.0
         ae1 = 0.0
         ae2 = 0.0
@@ -333,24 +345,24 @@ def _idwt_step3(ca, cd, lo, hi, out):
         e += ao2
         e += do2
         out[o + 1, 2] = e
-        o += 2
 
 
 @njit(cache=True)
-def _dwt_step(x, lo, hi, ca, cd):
+def _dwt_step(x, lo, hi, ca, cd, o0, o1, do_lo):
     """One DWT level of the C channels of x (N, C) with half-sample symmetric extension
-    (PyWavelets mode 'symmetric'): c[o] = sum_p f[p] x~[2 o + 1 - p], o < (N + F - 1) // 2,
-    x~ the extended signal; ca, cd (M, C). Each channel's products are summed in
-    PyWavelets' order, so that the result is bit-identical to ``pywt.dwt``: taps
-    ascending, except where the filter overhangs the right end (taps on the extension
-    first, from the one nearest the signal outwards, then the others ascending); the
-    channels run side by side (independent sums). Needs N >= F."""
+    (PyWavelets mode 'symmetric'): c[o] = sum_p f[p] x~[2 o + 1 - p] for o in [o0, o1)
+    (all: o < (N + F - 1) // 2), x~ the extended signal; ca, cd (M, C), ca only if
+    ``do_lo``. Each channel's products are summed in PyWavelets' order, so that every
+    coefficient is bit-identical to ``pywt.dwt``'s: taps ascending, except where the
+    filter overhangs the right end (taps on the extension first, from the one nearest the
+    signal outwards, then the others ascending); the channels run side by side
+    (independent sums). Needs N >= F."""
     N, C = x.shape
     F = lo.shape[0]
     if C == 3:  # the gyro triad: the six sums in registers
-        _dwt_step3(x, lo, hi, ca, cd)
+        _dwt_step3(x, lo, hi, ca, cd, o0, o1, do_lo)
         return
-    for o in range(ca.shape[0]):
+    for o in range(o0, o1):
         i = 2 * o + 1
         for c in range(C):
             ca[o, c] = 0.0
@@ -379,18 +391,19 @@ def _dwt_step(x, lo, hi, ca, cd):
 
 
 @njit(cache=True)
-def _idwt_step(ca, cd, lo, hi, out, acc):
+def _idwt_step(ca, cd, lo, hi, out, acc, i0, i1):
     """One inverse level of C channels (the 'valid' upsampling convolution of PyWavelets'
     idwt): per channel the approximation's even and odd sums added to a zero output, then
     the detail's, in PyWavelets' order; ca, cd (N, C), out (2 N - F + 2, C), acc (4, C)
-    scratch."""
+    scratch. Only the outputs 2 (i - F/2 + 1) and the next, i in [i0, i1) (all:
+    [F/2 - 1, N)), are computed."""
     N, C = ca.shape
     F2 = lo.shape[0] // 2
     if C == 3:  # the gyro triad: the twelve sums in registers
-        _idwt_step3(ca, cd, lo, hi, out)
+        _idwt_step3(ca, cd, lo, hi, out, i0, i1)
         return
-    o = 0
-    for i in range(F2 - 1, N):
+    for i in range(i0, i1):
+        o = 2 * (i - F2 + 1)
         for c in range(C):
             acc[0, c] = 0.0
             acc[1, c] = 0.0
@@ -414,7 +427,6 @@ def _idwt_step(ca, cd, lo, hi, out, acc):
             od += acc[3, c]
             out[o, c] = e
             out[o + 1, c] = od
-        o += 2
 
 
 @njit(cache=True)
@@ -425,37 +437,108 @@ def _denoise_window_kernel(win, first, out, dec_lo, dec_hi, rec_lo, rec_hi, leve
     soft- (or hard-) thresholded, the inverse DWT; out[i, c] = the denoised sample
     first + i. The arithmetic of :func:`~fog_drift_compensator.denoise.wavelet.denoise`
     (PyWavelets' DWT, numpy's median and clip), bit for bit."""
-    W, C = win.shape
-    F = dec_lo.shape[0]
+    s = _window_scratch(win.shape[0], win.shape[1], dec_lo.shape[0], level, first,
+                        out.shape[0])
+    _denoise_window_into(win, first, out, dec_lo, dec_hi, rec_lo, rec_hi, level, soft,
+                         sqrt2ln, mad, *s)
+
+
+@njit(cache=True)
+def _denoise_windows_kernel(x, starts, W, first, out, dec_lo, dec_hi, rec_lo, rec_hi, level,
+                            soft, sqrt2ln, mad):
+    """:func:`_denoise_window_kernel` of the M windows ``x[starts[m]:starts[m] + W]`` of
+    ``x`` (n, C) into ``out`` (M, H, C): the batch path of :meth:`StreamingDenoiser.push`,
+    the scratch allocated once."""
+    s = _window_scratch(W, x.shape[1], dec_lo.shape[0], level, first, out.shape[1])
+    for m in range(starts.shape[0]):
+        k = starts[m]
+        _denoise_window_into(x[k:k + W], first, out[m], dec_lo, dec_hi, rec_lo, rec_hi, level,
+                             soft, sqrt2ln, mad, *s)
+
+
+@njit(cache=True)
+def _window_scratch(W, C, F, level, first, H):
+    """Work arrays of :func:`_denoise_window_into` for windows of W samples, C channels,
+    filters of F taps, the output samples [first, first + H): the coefficient lengths, and
+    per level the ranges that the output depends on (``need``: coefficients computed by
+    the forward transform; ``rng``: detail coefficients thresholded and the inverse's
+    output range), so that the work outside them is skipped."""
+    F2 = F // 2
     lens = np.empty(level + 1, dtype=np.int64)
     lens[0] = W
     for lv in range(level):
         lens[lv + 1] = (lens[lv] + F - 1) // 2
+    # rng[l] = [lo, hi) of the signal at level l (l = 0 the window) the output needs
+    rng = np.zeros((level + 1, 2), dtype=np.int64)
+    rng[0, 0] = first
+    rng[0, 1] = first + H
+    for lv in range(level):  # inverse at lv reads coefficients i - j, i in the loop range
+        lo_i = rng[lv, 0] // 2 + F2 - 1
+        hi_i = (rng[lv, 1] - 1) // 2 + F2 - 1
+        rng[lv + 1, 0] = max(0, lo_i - F2 + 1)
+        rng[lv + 1, 1] = min(lens[lv + 1], hi_i + 1)
+    # need[l] = coefficients at level l the forward pass computes (l >= 1)
+    need = np.zeros((level + 1, 2), dtype=np.int64)
+    need[level, 0] = rng[level, 0]
+    need[level, 1] = rng[level, 1]
+    for lv in range(level - 1, 0, -1):
+        # inputs of coefficients need[lv + 1]: x~[2 o + 1 - p], reflected into [0, N)
+        N = lens[lv]
+        a = 2 * need[lv + 1, 0] + 1 - (F - 1)
+        b = 2 * (need[lv + 1, 1] - 1) + 1
+        lo_x = max(a, 0)
+        hi_x = min(b, N - 1)
+        if a < 0:
+            hi_x = max(hi_x, -1 - a)
+        if b >= N:
+            lo_x = min(lo_x, 2 * N - 1 - b)
+        need[lv, 0] = min(lo_x, rng[lv, 0])
+        need[lv, 1] = max(hi_x + 1, rng[lv, 1])
     m1 = lens[1]
-    det = np.empty((level, m1, C))
-    a = np.empty((m1 + 2, C))
-    a2 = np.empty((m1 + 2, C))
-    rec = np.empty((2 * m1 + 2, C))
-    acc = np.empty((4, C))
-    col = np.empty(m1)
-    mu = np.empty(C)
+    return (lens, rng, need, np.empty((level, m1, C)), np.empty((m1 + 2, C)),
+            np.empty((m1 + 2, C)), np.empty((2 * m1 + 2, C)), np.empty((4, C)),
+            np.empty(m1), np.empty(C))
+
+
+@njit(cache=True)
+def _denoise_window_into(win, first, out, dec_lo, dec_hi, rec_lo, rec_hi, level, soft,
+                         sqrt2ln, mad, lens, rng, need, det, a, a2, rec, acc, col, mu):
+    """The body of :func:`_denoise_window_kernel` on preallocated work arrays; only the
+    coefficients the output samples depend on are computed (each with the same sums as
+    the full transform, so the output is unchanged bit for bit), except the finest
+    details, all of which enter sigma."""
+    C = win.shape[1]
+    F = dec_lo.shape[0]
+    F2 = F // 2
+    m1 = lens[1]
     cur = win
     for lv in range(level):
         m = lens[lv + 1]
-        _dwt_step(cur, dec_lo, dec_hi, a[:m], det[lv, :m])
-        a2[:m] = a[:m]
+        if lv == 0:  # every finest detail (sigma), the approximation where needed
+            _dwt_step(cur, dec_lo, dec_hi, a[:m], det[lv, :m], 0, need[1, 0], False)
+            _dwt_step(cur, dec_lo, dec_hi, a[:m], det[lv, :m], need[1, 0], need[1, 1], True)
+            _dwt_step(cur, dec_lo, dec_hi, a[:m], det[lv, :m], need[1, 1], m, False)
+        else:
+            _dwt_step(cur, dec_lo, dec_hi, a[:m], det[lv, :m], need[lv + 1, 0],
+                      need[lv + 1, 1], True)
+        a2[need[lv + 1, 0]:need[lv + 1, 1]] = a[need[lv + 1, 0]:need[lv + 1, 1]]
         cur = a2[:m]
     # sigma from the finest details (level 1), as numpy's median, per channel
     h = m1 // 2
     for c in range(C):
+        finite = True
         for i in range(m1):
             col[i] = abs(det[0, i, c])
-        srt = np.partition(col, h)  # srt[h] the (h+1)-th smallest, srt[:h] the smaller
-        med = srt[h] if m1 % 2 == 1 else (np.max(srt[:h]) + srt[h]) / 2.0
+            finite &= col[i] == col[i]
+        if finite:  # the same element(s) numpy's median takes, found by quickselect
+            mid = _select_kth(col, m1, h)  # col[:h] now the h smaller
+            med = mid if m1 % 2 == 1 else (np.max(col[:h]) + mid) / 2.0
+        else:  # NaN: numpy's ordering (NaN last)
+            srt = np.partition(col, h)  # srt[h] the (h+1)-th smallest, srt[:h] the smaller
+            med = srt[h] if m1 % 2 == 1 else (np.max(srt[:h]) + srt[h]) / 2.0
         mu[c] = (med / mad) * sqrt2ln
     for lv in range(level):
-        m = lens[lv + 1]
-        for i in range(m):
+        for i in range(rng[lv + 1, 0], rng[lv + 1, 1]):
             for c in range(C):
                 v = det[lv, i, c]
                 if soft:
@@ -464,14 +547,70 @@ def _denoise_window_kernel(win, first, out, dec_lo, dec_hi, rec_lo, rec_hi, leve
                 elif not abs(v) >= mu[c]:
                     det[lv, i, c] = 0.0
     # inverse, coarsest first; the approximation trimmed to the detail's length
-    n_a = lens[level]
-    a[:n_a] = cur[:n_a]
+    a[rng[level, 0]:rng[level, 1]] = cur[rng[level, 0]:rng[level, 1]]
     for lv in range(level - 1, -1, -1):
         m = lens[lv + 1]
         n_out = 2 * m - F + 2
-        _idwt_step(a[:m], det[lv, :m], rec_lo, rec_hi, rec[:n_out], acc)
+        i0 = rng[lv, 0] // 2 + F2 - 1
+        i1 = (rng[lv, 1] - 1) // 2 + F2
+        _idwt_step(a[:m], det[lv, :m], rec_lo, rec_hi, rec[:n_out], acc, i0, i1)
         if lv > 0:
-            a[:n_out] = rec[:n_out]
+            a[rng[lv, 0]:rng[lv, 1]] = rec[rng[lv, 0]:rng[lv, 1]]
     for i in range(out.shape[0]):
         for c in range(C):
             out[i, c] = rec[first + i, c]
+
+
+@njit(cache=True)
+def _select_kth(buf, n, k):
+    """The k-th smallest (0-based) of ``buf[:n]`` (no NaN), by quickselect with a
+    branch-free Lomuto partition (median-of-three pivot; a run of values equal to the pivot
+    is split off when a partition is lopsided, so constant inputs stay linear). ``buf`` is
+    reordered in place so that ``buf[:k]`` holds the k smaller values. The median's element
+    without :func:`numpy.partition`'s per-call copy, 3-4x faster on the window's details
+    (the partition's comparisons do not branch)."""
+    lo = 0
+    hi = n - 1
+    while hi > lo:
+        mid = (lo + hi) >> 1
+        a = buf[lo]
+        b = buf[mid]
+        c = buf[hi]
+        if (a <= b) == (b <= c):
+            pi = mid
+        elif (b <= a) == (a <= c):
+            pi = lo
+        else:
+            pi = hi
+        p = buf[pi]
+        buf[pi] = buf[hi]
+        buf[hi] = p
+        store = lo
+        for i in range(lo, hi):
+            v = buf[i]
+            w = buf[store]
+            less = v < p
+            buf[i] = w if less else v
+            buf[store] = v if less else w
+            store += less
+        buf[hi] = buf[store]
+        buf[store] = p
+        if k == store:
+            return p
+        if k < store:
+            hi = store - 1
+        elif (store - lo) * 8 < hi - lo:  # lopsided: gather the values equal to p
+            s2 = store + 1
+            for i in range(store + 1, hi + 1):
+                v = buf[i]
+                w = buf[s2]
+                eq = v <= p
+                buf[i] = w if eq else v
+                buf[s2] = v if eq else w
+                s2 += eq
+            if k < s2:
+                return p
+            lo = s2
+        else:
+            lo = store + 1
+    return buf[k]

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 import struct
-import zlib
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +16,11 @@ from pathlib import Path
 import numpy as np
 
 from fog_drift_compensator.errors import BagReadError
+
+try:  # ISA-L's CRC-32 (the zlib polynomial, same values): ~6x zlib's on this machine
+    from isal.isal_zlib import crc32
+except ImportError:  # pragma: no cover - isal is a dependency; zlib is the fallback
+    from zlib import crc32
 from fog_drift_compensator.io.cdr import _gather
 
 #: File magic, at the start and the end of every MCAP file.
@@ -167,7 +171,7 @@ def _load_chunk(
         raise BagReadError(
             f'{path}: corrupt MCAP chunk at byte {chunk.offset} ({chunk.compression}: {err})'
         ) from err
-    if verify_crc and crc and zlib.crc32(records) != crc:
+    if verify_crc and crc and crc32(records) != crc:
         raise BagReadError(f'{path}: corrupt MCAP chunk at byte {chunk.offset} (CRC mismatch)')
     return blob, records
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import os
 import struct
-import zlib
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from types import TracebackType
@@ -45,6 +44,7 @@ from fog_drift_compensator.io.mcap import (
     MAGIC,
     _record,
     _s,
+    crc32,
 )
 from fog_drift_compensator.io.types import ImuArrays, ScalarArrays, Vector3Arrays
 
@@ -56,6 +56,10 @@ try:  # pragma: no cover
     import lz4.frame as _lz4
 except ImportError:  # pragma: no cover
     _lz4 = None
+
+#: LZ4 frame compression level of the chunks (< 0: fast acceleration; measured in
+#: benchmarks/write_compression.py).
+_LZ4_LEVEL = -4
 
 __all__ = ['McapWriter', 'MAGIC', 'cdr_fixed_dtype', 'msgdef']
 
@@ -247,11 +251,12 @@ class McapWriter:
 
     def _compress(self, raw: bytes) -> tuple[int, bytes]:
         """(CRC-32 of the uncompressed records, compressed records); thread-safe."""
-        crc = zlib.crc32(raw)
+        crc = crc32(raw)
         if self.compression == 'zstd':
             return crc, _zstd.ZstdCompressor(level=self._zstd_level).compress(raw)
         if self.compression == 'lz4':
-            return crc, _lz4.compress(raw)
+            # independent blocks with fast acceleration: LZ4 frames every reader decodes
+            return crc, _lz4.compress(raw, compression_level=_LZ4_LEVEL, block_linked=False)
         return crc, raw
 
     def _write_chunk(self, cid: int, records: bytes, rec_offsets: np.ndarray,
@@ -471,7 +476,7 @@ class McapWriter:
                 return
             blob = b''.join(recs)
             groups.append((opcode, self._pos, len(blob)))
-            crc = zlib.crc32(blob, crc)
+            crc = crc32(blob, crc)
             self._emit(blob)
 
         group(_OP_SCHEMA, [rec for _, rec in self._schemas.values()])
@@ -485,10 +490,10 @@ class McapWriter:
         group(_OP_CHUNK_INDEX, self._chunk_indexes)
         summary_offset_start = self._pos
         offs = b''.join(_record(_OP_SUMMARY_OFFSET, struct.pack('<BQQ', *g)) for g in groups)
-        crc = zlib.crc32(offs, crc)
+        crc = crc32(offs, crc)
         self._emit(offs)
         footer_head = struct.pack('<BQQQ', _OP_FOOTER, 20, summary_start, summary_offset_start)
-        crc = zlib.crc32(footer_head, crc)
+        crc = crc32(footer_head, crc)
         self._emit(footer_head + struct.pack('<I', crc) + MAGIC)
         self._closed = True
         try:
