@@ -53,7 +53,7 @@ from fog_drift_compensator.denoise.wavelet import support_radius
 from fog_drift_compensator.errors import ConfigError, StateFileError
 from fog_drift_compensator.fileio import atomic_path
 from fog_drift_compensator.frames import DPH_PER_RADPS, earth_rate_sensor
-from fog_drift_compensator.wnn.drls import DRLS, _drls_step
+from fog_drift_compensator.wnn.drls import DRLS, _drls_gain_step
 from fog_drift_compensator.wnn.network import WaveletNetwork
 
 __all__ = [
@@ -278,7 +278,7 @@ def _quietest(v0, v1, v2):
     return q if np.isfinite(q) else np.nan
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _stationary_kernel(t, g, an, ring_g, ring_a, sum_g, sum_gg, floor_g, best, sum_a, sum_aa,
                        pos, count, pushes, accel_seen, floor_a, have_floor, t_mark, dt_w,
                        grade, std_g, max_g, std_a, fixed_grade, chi2_factor, floor_rise,
@@ -421,7 +421,7 @@ def _stationary_kernel(t, g, an, ring_g, ring_a, sum_g, sum_gg, floor_g, best, s
             dt_w, grade)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _shrink_kernel(pred, e, at, sse, n, n_cap, kappa, out):
     """out[i] = pred[i] p^2 / (p^2 + s_b^2) with s_b^2 = kappa (sse / n) / min(n, n_cap)
     from the finite a-priori errors e[u] of the updates with at[u] <= i, summed in order
@@ -442,7 +442,7 @@ def _shrink_kernel(pred, e, at, sse, n, n_cap, kappa, out):
         out[i] = p * (p2 / (p2 + var_b)) if p2 + var_b > 0.0 else p
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise, lam,
                        gain_limit, step_mode, sse, n_errors, shrink, n_cap, kappa, level, tau,
                        tau_r, plaus, kf, y, e):
@@ -497,7 +497,11 @@ def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise
             yu = 0.0
             for a in range(L):
                 yu += w[a] * H_src[r, a]
-            eu = _drls_step(w, U, H_src[r], d_upd[u], lam, gain_limit, step_mode)  # (15)
+            eu = d_upd[u] - yu  # (15c), the sum of _drls_step (computed once)
+            if np.isfinite(eu):
+                _drls_gain_step(w, U, H_src[r], eu, lam, gain_limit, step_mode)  # (15b, a)
+            else:
+                eu = np.nan  # state untouched
             e[u] = eu
             if np.isfinite(eu):
                 sse += eu * eu
@@ -555,7 +559,7 @@ def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise
     return sse, n_errors
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _frozen_kernel(g, ok, last, run, have_last, lim, out):
     """out[k] = sample k repeats the previous accepted gyro triad bit for bit, from the
     lim-th repetition on. last (3,) previous triad (in place); returns (run, have_last)."""
@@ -618,7 +622,7 @@ def _hidden_row(x, owner, gain, bias, mexican, bias_unit, h):
         h[L] = 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _temperature_features(t, T, tau, have, T_f, rate_f, t_prev, T_last):
     """Causal smoothed temperature and its rate (degC/min).
 

@@ -90,7 +90,7 @@ def stamps_s(stamp_ns) -> np.ndarray:
 
 # ------------------------------------------------------------------------------ time base
 # state: [offset_s, last_s (NaN = none), nominal_dt_s (NaN = none), off_count, off_sum, epoch]
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _timebase_kernel(t, state, jump, gap_factor, tol, confirm, out_t, out_code, out_epoch):
     offset, last, nominal = state[0], state[1], state[2]
     off_count, off_sum, epoch = state[3], state[4], state[5]

@@ -443,7 +443,7 @@ def _denoise_window_kernel(win, first, out, dec_lo, dec_hi, rec_lo, rec_hi, leve
                          sqrt2ln, mad, *s)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _denoise_windows_kernel(x, starts, W, first, out, dec_lo, dec_hi, rec_lo, rec_hi, level,
                             soft, sqrt2ln, mad):
     """:func:`_denoise_window_kernel` of the M windows ``x[starts[m]:starts[m] + W]`` of

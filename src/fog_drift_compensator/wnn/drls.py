@@ -135,6 +135,15 @@ def _drls_step(w, U, h, d, lam, gain_limit, normalised):
     e = d - y  # (15c); NaN/Inf anywhere in h or d makes e non-finite
     if not np.isfinite(e):
         return np.nan  # state untouched
+    _drls_gain_step(w, U, h, e, lam, gain_limit, normalised)
+    return e
+
+
+@njit(cache=True, fastmath=False, error_model='numpy', inline='always')
+def _drls_gain_step(w, U, h, e, lam, gain_limit, normalised):
+    """Eqs. (15b) and (15a) of :func:`_drls_step` for a given finite a-priori error e (for
+    a caller that has the prediction w . h already)."""
+    L = w.shape[0]
     inv_lam = 1.0 / lam
     for i in range(L):
         hi = h[i]
@@ -163,7 +172,6 @@ def _drls_step(w, U, h, d, lam, gain_limit, normalised):
     else:
         for i in range(L):
             w[i] += U[i] * h[i] * e  # (15a)
-    return e
 
 
 @njit(cache=True, error_model='numpy')
@@ -221,7 +229,7 @@ def train_batch(H: ArrayLike, d: ArrayLike, w: ArrayLike | None = None,
     return w, U, hist
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, error_model='numpy', nogil=True)
 def _update_predict(w, U, H_src, rows, d_upd, at, H_pred, lam, gain_limit, normalised, y, e,
                     sse, n_errors):
     """Compiled core of :meth:`DRLS.update_predict` for one output: w, U (L,) in place;

@@ -43,7 +43,7 @@ def gaussian(t: np.ndarray) -> np.ndarray:
     return np.exp(-0.5 * t * t)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _hidden_additive(x, owner, gain, bias, mexican, bias_unit):
     """Compiled eq. (5) for the additive layout: t_l = gain_l x_owner(l) + bias_l."""
     n = x.shape[0]
