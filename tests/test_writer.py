@@ -204,3 +204,37 @@ def test_compressions(tmp_path, rng, compression):
     rows = _read_rosbags(path)['/imu']
     assert_array_equal([m.linear_acceleration.z for _, m, _ in rows],
                        imu.linear_acceleration[:, 2])
+
+
+def test_prefetch_keeps_order_raises_in_place_and_stops_early():
+    import threading
+
+    from fog_drift_compensator.io.background import prefetch
+
+    assert list(prefetch(iter(range(50)), depth=3)) == list(range(50))
+
+    def failing():
+        yield 1
+        yield 2
+        raise ValueError('bad chunk')
+
+    got = []
+    with pytest.raises(ValueError, match='bad chunk'):
+        for item in prefetch(failing()):
+            got.append(item)
+    assert got == [1, 2]
+
+    produced = []
+
+    def endless():
+        k = 0
+        while True:
+            produced.append(k)
+            yield k
+            k += 1
+
+    gen = prefetch(endless(), depth=2)
+    assert next(gen) == 0
+    gen.close()  # the consumer stops early: the thread ends
+    assert not any(t.name == 'fogdc-prefetch' and t.is_alive() for t in threading.enumerate())
+    assert len(produced) <= 5

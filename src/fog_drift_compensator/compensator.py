@@ -443,6 +443,52 @@ def _shrink_kernel(pred, e, at, sse, n, n_cap, kappa, out):
 
 
 @njit(cache=True, nogil=True)
+def _support_kernel(X, gate, lo, hi, clamp, Xc, changed):
+    """Training support of the network inputs over a chunk (``input_support``): lo, hi
+    (n_in,) the range of the inputs over the samples with the training gate open so far,
+    extended in place by the chunk's gated rows X (n, n_in); with ``clamp`` every row
+    clipped to the support as it is at that row (including the row itself), Xc, and
+    ``changed`` where the clip moved an input. Returns False (nothing changed) if X holds a
+    non-finite value (the caller then follows numpy's NaN rules)."""
+    n, m = X.shape
+    inside = True
+    for k in range(n):
+        for j in range(m):
+            x = X[k, j]
+            if not np.isfinite(x):
+                return False
+            if not (x >= lo[j] and x <= hi[j]):
+                inside = False
+    if inside or not clamp:
+        for k in range(n):
+            if gate[k]:
+                for j in range(m):
+                    x = X[k, j]
+                    if x < lo[j]:
+                        lo[j] = x
+                    if x > hi[j]:
+                        hi[j] = x
+        return True
+    for k in range(n):
+        if gate[k]:
+            for j in range(m):
+                x = X[k, j]
+                if x < lo[j]:
+                    lo[j] = x
+                if x > hi[j]:
+                    hi[j] = x
+        for j in range(m):
+            x = X[k, j]
+            xc = x
+            if np.isfinite(lo[j]) and np.isfinite(hi[j]):
+                xc = min(max(x, lo[j]), hi[j])
+            Xc[k, j] = xc
+            if xc != x:
+                changed[k] = True
+    return True
+
+
+@njit(cache=True, nogil=True)
 def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise, lam,
                        gain_limit, step_mode, sse, n_errors, shrink, n_cap, kappa, level, tau,
                        tau_r, plaus, kf, y, e):
@@ -1671,40 +1717,54 @@ class Compensator:
             s.support_lo = np.full((R, nin), np.inf)
             s.support_hi = np.full((R, nin), -np.inf)
         assert s.support_hi is not None
+        clamp = self.config.input_support == 'clamp'
+        gate_c = np.ascontiguousarray(gate, dtype=np.bool_)
         out = []
         for r in range(R):
-            lo_c, hi_c = s.support_lo[r], s.support_hi[r]
-            if np.all(X[r] >= lo_c) and np.all(X[r] <= hi_c):  # inside: nothing to clip
-                if gate.any():
-                    Xg = X[r][gate]
-                    s.support_lo[r] = np.minimum(lo_c, Xg.min(axis=0))
-                    s.support_hi[r] = np.maximum(hi_c, Xg.max(axis=0))
-                out.append(H[r])
-                continue
-            Xg = X[r][gate]
-            if Xg.shape[0]:
-                lo = np.minimum.accumulate(np.where(gate[:, None], X[r], np.inf), axis=0)
-                hi = np.maximum.accumulate(np.where(gate[:, None], X[r], -np.inf), axis=0)
-                lo = np.minimum(lo, s.support_lo[r])
-                hi = np.maximum(hi, s.support_hi[r])
-            else:
-                lo = np.broadcast_to(s.support_lo[r], X[r].shape)
-                hi = np.broadcast_to(s.support_hi[r], X[r].shape)
-            if self.config.input_support == 'clamp':
-                have = np.isfinite(lo) & np.isfinite(hi)
-                Xc = np.where(have, np.minimum(np.maximum(X[r], lo), hi), X[r])
-                changed = np.any(Xc != X[r], axis=1)
-                if changed.any():
-                    Hr = H[r].copy()
-                    Hr[changed] = self.net.hidden_output(Xc[changed])
-                    out.append(Hr)
-                else:
-                    out.append(H[r])
+            Xr = np.ascontiguousarray(X[r], dtype=np.float64)
+            Xc = np.empty_like(Xr)
+            changed = np.zeros(Xr.shape[0], dtype=np.bool_)
+            lo_r, hi_r = s.support_lo[r].copy(), s.support_hi[r].copy()
+            if not _support_kernel(Xr, gate_c, lo_r, hi_r, clamp, Xc, changed):
+                # non-finite inputs: numpy's NaN rules
+                lo_r, hi_r = s.support_lo[r].copy(), s.support_hi[r].copy()
+                Xc, changed = self._support_numpy(Xr, gate_c, lo_r, hi_r, clamp)
+            s.support_lo[r], s.support_hi[r] = lo_r, hi_r
+            if changed.any():
+                Hr = H[r].copy()
+                Hr[changed] = self.net.hidden_output(Xc[changed])
+                out.append(Hr)
             else:
                 out.append(H[r])
-            s.support_lo[r] = lo[-1]
-            s.support_hi[r] = hi[-1]
         return out
+
+    @staticmethod
+    def _support_numpy(X: np.ndarray, gate: np.ndarray, lo_c: np.ndarray, hi_c: np.ndarray,
+                       clamp: bool) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`_support_kernel` with numpy (inputs with NaN/Inf); lo_c, hi_c in place."""
+        if np.all(X >= lo_c) and np.all(X <= hi_c):  # inside: nothing to clip
+            if gate.any():
+                Xg = X[gate]
+                lo_c[:] = np.minimum(lo_c, Xg.min(axis=0))
+                hi_c[:] = np.maximum(hi_c, Xg.max(axis=0))
+            return X, np.zeros(X.shape[0], dtype=np.bool_)
+        if gate.any():
+            lo = np.minimum.accumulate(np.where(gate[:, None], X, np.inf), axis=0)
+            hi = np.maximum.accumulate(np.where(gate[:, None], X, -np.inf), axis=0)
+            lo = np.minimum(lo, lo_c)
+            hi = np.maximum(hi, hi_c)
+        else:
+            lo = np.broadcast_to(lo_c, X.shape)
+            hi = np.broadcast_to(hi_c, X.shape)
+        changed = np.zeros(X.shape[0], dtype=np.bool_)
+        Xc = X
+        if clamp:
+            have = np.isfinite(lo) & np.isfinite(hi)
+            Xc = np.where(have, np.minimum(np.maximum(X, lo), hi), X)
+            changed = np.any(Xc != X, axis=1)
+        lo_c[:] = lo[-1]
+        hi_c[:] = hi[-1]
+        return Xc, changed
 
     def _train_predict(self, Hp: list[np.ndarray], Hcat: list[np.ndarray], tg: _Targets,
                        g0: int, source: np.ndarray, tcat: np.ndarray, ncat: np.ndarray

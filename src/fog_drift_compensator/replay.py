@@ -74,6 +74,7 @@ from fog_drift_compensator.inputs import (
     stamps_s,
 )
 from fog_drift_compensator.io.background import BackgroundWriter as _BackgroundWriter
+from fog_drift_compensator.io.background import prefetch
 from fog_drift_compensator.io.index import message_count
 from fog_drift_compensator.io.reorder import stamp_ordered
 from fog_drift_compensator.io.reorder import take_imu as _take
@@ -478,8 +479,8 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
     q_first = None
     t0 = time.perf_counter()
     try:
-        for ch in _epoch_ordered(iter_imu_chunks(in_path, imu_topic, chunk_size), jump_s,
-                                 reorder_window, chunk_size):
+        for ch in prefetch(_epoch_ordered(iter_imu_chunks(in_path, imu_topic, chunk_size),
+                                          jump_s, reorder_window, chunk_size)):
             n = len(ch)
             quat = _orientation_of(ch, mounting)
             if n_in == 0 and quat is not None:

@@ -26,7 +26,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numba import njit
-from scipy.special import binom, chdtri
 
 from fog_drift_compensator.errors import ConfigError
 from fog_drift_compensator.frames import DPH_PER_RADPS
@@ -285,6 +284,8 @@ def edf_oadev(alpha: int, m: int, n_phase: int) -> float:
     if alpha == 2:  # case 4
         if math.ceil(r) <= d:
             return max(1.0, float(big_m) / 2.0)  # no closed form: conservative
+        from scipy.special import binom  # imported here: scipy costs 0.2 s at replay start
+
         a0 = binom(4 * d, 2 * d) / binom(2 * d, d) ** 2
         return 1.0 / ((a0 - d / 2.0 / r) / big_m)
     if alpha == 1:  # case 3
@@ -321,6 +322,8 @@ def chi2_interval(dev, edf, confidence: float = ONE_SIGMA):
     edf = np.asarray(edf, dtype=np.float64)
     p = (1.0 - confidence) / 2.0
     # chi2.ppf(q, edf) = chdtri(edf, 1 - q) (inverse survival function; scipy.special only)
+    from scipy.special import chdtri  # imported here: scipy costs 0.2 s at replay start
+
     low = dev * np.sqrt(edf / chdtri(edf, p))
     high = dev * np.sqrt(edf / chdtri(edf, 1.0 - p))
     return low, high

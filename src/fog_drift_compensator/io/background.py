@@ -1,10 +1,12 @@
-"""A bag writer driven from a background thread (overlaps writing with computing)."""
+"""Background threads of the replay: a bag writer driven from a thread, and a prefetching
+iterator for the reader (both overlap I/O and decoding with computing)."""
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator
 from typing import Any
 
-__all__ = ['BackgroundWriter']
+__all__ = ['BackgroundWriter', 'prefetch']
 
 
 class BackgroundWriter:
@@ -54,3 +56,50 @@ class BackgroundWriter:
         self._q.put(None)
         self._thread.join()
         self.writer.abort()
+
+
+def prefetch(items: Iterable[Any], depth: int = 2) -> Iterator[Any]:
+    """Iterate ``items`` in a background thread, ``depth`` items ahead of the consumer (the
+    replay's reader: decoding and stamp re-sorting overlap the compensator, whose compiled
+    kernels release the GIL). Items come in order; an exception raised by ``items`` is
+    raised here at the item where it occurred; closing this generator early stops the
+    thread at its next item."""
+    import queue
+    import threading
+
+    q: queue.Queue = queue.Queue(maxsize=max(1, int(depth)))
+    stop = threading.Event()
+    done = object()
+
+    def run() -> None:
+        try:
+            for item in items:
+                while not stop.is_set():
+                    try:
+                        q.put((True, item), timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            q.put((True, done))
+        except BaseException as err:  # noqa: BLE001 - re-raised in the consumer
+            q.put((False, err))
+
+    thread = threading.Thread(target=run, name='fogdc-prefetch', daemon=True)
+    thread.start()
+    try:
+        while True:
+            ok, item = q.get()
+            if not ok:
+                raise item
+            if item is done:
+                return
+            yield item
+    finally:
+        stop.set()
+        while thread.is_alive():  # unblock a put waiting for room
+            try:
+                q.get_nowait()
+            except queue.Empty:
+                thread.join(0.05)
