@@ -8,7 +8,9 @@ directory. Then, each the best of ``--repeat`` runs:
 - ``fogdc replay BAG -o OUT.mcap`` as a subprocess (process start, imports, numba cache load,
   read, compensate, write two topics, atomic rename: everything);
 - ``replay_bag(BAG, OUT)`` in this process (read, compensate, write the outputs; imports and
-  the compiled kernels already loaded: the in-process figure, target >= 10^6 msgs/s);
+  the compiled kernels already loaded: the in-process figure, target >= 10^6 msgs/s), with
+  its CPU time (all threads), and again with ``copy_inputs=False`` (the corrected Imu and
+  the drift only);
 - rosbags ``Reader.messages()`` iterating the raw records of the same bag (no decoding), the
   issue's yardstick (target: replay <= 2x this time);
 - the stages in this process: streaming read + stamp re-sort only, ``Compensator.process``
@@ -161,6 +163,11 @@ def main(argv: list[str] | None = None) -> int:
 
         Compensator().process(np.arange(1000) * 0.01, np.zeros((1000, 3)))  # kernels loaded
         t_inproc, _ = best_of(args.repeat, lambda: replay_bag(bag, out))
+        cpu0 = time.process_time()
+        replay_bag(bag, out)
+        cpu_inproc = time.process_time() - cpu0
+        # the outputs alone (corrected Imu + drift), as before the inputs were copied
+        t_nocopy, _ = best_of(args.repeat, lambda: replay_bag(bag, out, copy_inputs=False))
 
         def read_only():
             return list(stamp_ordered(iter_imu_chunks(bag, '/imu/data_raw', CHUNK), 4096,
@@ -217,6 +224,9 @@ def main(argv: list[str] | None = None) -> int:
         'replay_in_process_msgs_per_s': round(n / t_inproc),
         'ratio_in_process_vs_rosbags_raw_iter': round(t_inproc / t_rosbags, 2),
         'target_in_process_1M_msgs_per_s_met': bool(n / t_inproc >= 1_000_000),
+        'replay_in_process_cpu_s': round(cpu_inproc, 3),  # all threads of this process
+        'replay_in_process_no_copy_inputs_s': round(t_nocopy, 3),
+        'replay_in_process_no_copy_inputs_msgs_per_s': round(n / t_nocopy),
         'output_compression': OUTPUT_COMPRESSION,
         'stage_read_and_sort_s': round(t_read, 3),
         'stage_compensator_s': round(t_comp, 3),

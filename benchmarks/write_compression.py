@@ -4,7 +4,8 @@
 Writes what ``fogdc replay`` writes for ``--n`` (default 10^6) samples -- the corrected
 ``sensor_msgs/Imu`` topic and the ``geometry_msgs/Vector3Stamped`` drift, plus the copied
 input Imu topic -- with ``io.writer.McapWriter`` for each compression: zstd levels 1, 3 and
-6, lz4 (frame format, as the MCAP spec requires) and none; then reads the corrected topic
+6, lz4 (frame format, as the MCAP spec requires; independent blocks) at levels 0, the
+writer's default (acceleration 4) and acceleration 8, and none; then reads the corrected topic
 back with ``io.reader.read_bag`` and checks that rosbags (``AnyReader``) and the ``mcap``
 package (with ``mcap-ros2-support``, the decoder family Foxglove's own readers belong to)
 decode its first and last message. The same-run yardstick is the uncompressed write.
@@ -35,7 +36,8 @@ from fog_drift_compensator.io.types import ImuArrays, Vector3Arrays
 from fog_drift_compensator.io.writer import McapWriter
 
 BATCH = 1 << 16
-MODES = (('zstd', 1), ('zstd', 3), ('zstd', 6), ('lz4', None), ('none', None))
+MODES = (('zstd', 1), ('zstd', 3), ('zstd', 6), ('lz4', 0), ('lz4', None), ('lz4', -8),
+         ('none', None))
 
 
 def _data(n: int, seed: int = 3):
@@ -57,7 +59,7 @@ def _write(path: Path, data, compression: str, level: int | None) -> float:
     n = st.shape[0]
     kw = {'compression': compression}
     if level is not None:
-        kw['zstd_level'] = level
+        kw['zstd_level' if compression == 'zstd' else 'lz4_level'] = level
     t0 = time.perf_counter()
     with McapWriter(path, **kw) as w:
         for i in range(0, n, BATCH):

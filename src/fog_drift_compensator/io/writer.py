@@ -151,6 +151,8 @@ class McapWriter:
     chunk_size : target uncompressed chunk size in bytes (bounded memory per channel).
     zstd_level : zstd level (1 is several times faster than the default 3 for similar size
         on noisy float data).
+    lz4_level : LZ4 frame compression level (default ``_LZ4_LEVEL``, -4: fast acceleration;
+        blocks are independent). ``benchmarks/write_compression.py`` measures the choice.
 
     Notes
     -----
@@ -160,7 +162,8 @@ class McapWriter:
     """
 
     def __init__(self, path: str | os.PathLike, *, compression: str = 'auto',
-                 chunk_size: int = 4 << 20, zstd_level: int = 1) -> None:
+                 chunk_size: int = 4 << 20, zstd_level: int = 1,
+                 lz4_level: int | None = None) -> None:
         self.path = Path(path)
         if compression == 'auto':
             compression = 'zstd' if _zstd is not None else ('lz4' if _lz4 is not None else '')
@@ -175,6 +178,7 @@ class McapWriter:
         self.compression = compression
         self.chunk_size = int(chunk_size)
         self._zstd_level = int(zstd_level)
+        self._lz4_level = _LZ4_LEVEL if lz4_level is None else int(lz4_level)
         self._pool = ThreadPoolExecutor(max_workers=max(1, min(4, os.cpu_count() or 1)))
         self._jobs: list = []
         self._max_jobs = 8
@@ -256,7 +260,8 @@ class McapWriter:
             return crc, _zstd.ZstdCompressor(level=self._zstd_level).compress(raw)
         if self.compression == 'lz4':
             # independent blocks with fast acceleration: LZ4 frames every reader decodes
-            return crc, _lz4.compress(raw, compression_level=_LZ4_LEVEL, block_linked=False)
+            return crc, _lz4.compress(raw, compression_level=self._lz4_level,
+                                      block_linked=False)
         return crc, raw
 
     def _write_chunk(self, cid: int, records: bytes, rec_offsets: np.ndarray,
