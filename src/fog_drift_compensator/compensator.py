@@ -40,6 +40,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
 
+from fog_drift_compensator.aiding import AidingState, _aiding_kernel
 from fog_drift_compensator.config import (
     GRADE_PRESETS,
     PARAMETER_SPECS,
@@ -1071,6 +1072,7 @@ class Compensator:
         # bias state per axis: [b rad/s, P00 (rad/s)^2, stamp of its last update s,
         # r rad/s^2, P01 rad^2/s^3, P11 (rad/s^2)^2] (r, P01, P11 used with a rate state)
         self._bias_kf = np.tile(self._bias_kf0(), (3, 1))
+        self._aiding = AidingState()
         self._samples_seen = 0
         self._samples_trained = 0
         self.rejected: dict[str, int] = {}
@@ -1180,6 +1182,8 @@ class Compensator:
             tcat = np.concatenate([self._history.t, v.t])
             ncat = np.concatenate([self._history.noise, noise], axis=0)
             drift_v = self._train_predict(Hp, Hcat, tg, g0, source, tcat, ncat)  # 4. (15), (4)
+            if self.config.accel_aiding:  # 4b. accelerometer-aided bias in motion
+                drift_v = self._aid(v, drift_v, gate, source, noise)
             self._carry(Hcat, tg.gate_all, tcat, ncat)  # 5. carry
             self._samples_seen += sel.size
             drift[sel] = drift_v
@@ -1197,7 +1201,7 @@ class Compensator:
         (one feature matrix for all axes) and a bias state (its kernel carries the output)."""
         c = self.config
         return (not self._per_axis_features and self.net._owner is not None
-                and c.bias_state != 'off')
+                and c.bias_state != 'off' and not c.accel_aiding)
 
     def _process_one(self, t_s: np.ndarray, gyro: Any, accel: Any, temp: Any,
                      orientation: Any, stationary: Any) -> CompensationResult | None:
@@ -1766,6 +1770,25 @@ class Compensator:
                 if trained:  # last hop end of this chunk at which a gated target was used
                     self._stream.last_train_index = int(g0 + at[-1])
         return drift
+
+    def _aid(self, v: _Inputs, drift: np.ndarray, gate: np.ndarray, source: np.ndarray,
+             noise: np.ndarray) -> np.ndarray:
+        """Stage 4b, ``accel_aiding``: the drift (n, 3) corrected in motion by the
+        accelerometer-aided bias observation of :mod:`fog_drift_compensator.aiding` (drift
+        unchanged without an accelerometer until one is seen)."""
+        c = self.config
+        s = self._aiding
+        n = v.n
+        a = np.full((n, 3), np.nan) if v.accel is None else np.ascontiguousarray(v.accel)
+        mask = np.zeros(3, dtype=np.bool_)
+        mask[self.axis_idx] = True
+        out = np.empty((n, 3))
+        _aiding_kernel(v.t, np.ascontiguousarray(v.gyro), a, np.ascontiguousarray(drift),
+                       np.ascontiguousarray(gate), np.ascontiguousarray(source),
+                       np.ascontiguousarray(noise), mask, s.q, s.alp, s.delta, s.P, s.Fs, s.f,
+                       c.accel_aiding_bias_rw, c.accel_aiding_tilt_std_rad, c.bias_state_tau_s,
+                       c.drift_max_radps, c.drift_max_radps ** 2, out)
+        return out
 
     def _bias_kf0(self) -> np.ndarray:
         """Initial bias state of one axis: b = r = 0 with the variance of the plausibility

@@ -126,6 +126,19 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
        'temperature ramp is followed without the lag (rate x bias_state_tau_s) of a random '
        'walk; nothing is extrapolated while the training gate is closed.', 0.0, 1e9,
        runtime=True),
+    _S('accel_aiding', False, 'bool',
+       'Accelerometer-aided bias observation in motion (fog_drift_compensator.aiding): a '
+       'gravity-direction tracker on the compensated rate whose tilt innovation (low-passed '
+       'level-frame specific force, gated on |a| near g) corrects the drift\'s components '
+       'perpendicular to gravity while the training gate is closed; the correction fades as '
+       'the bias state learns at the next rest. Needs the accelerometer.', runtime=True),
+    _S('accel_aiding_bias_rw', 1.7e-4, 'double',
+       'Random walk of the bias in motion assumed by the aiding, rad/s/sqrt(s) '
+       '(1.7e-4: 0.1 deg/s in 100 s).', 0.0, 1.0, runtime=True),
+    _S('accel_aiding_tilt_std_rad', 0.01, 'double',
+       'Standard deviation of one independent tilt measurement of the aiding (low-passed '
+       'specific force direction over 2 x its 3 s time constant), rad.', 1e-6, 1.0,
+       runtime=True),
     _S('axes', ('x', 'y', 'z'), 'string_array', 'Gyro axes to compensate (others pass through).',
        choices=AXIS_CHOICES),
     _S('training_mode', 'auto', 'string',
@@ -204,6 +217,9 @@ class CompensatorConfig:
     bias_state: str = 'level'
     bias_state_tau_s: float = 30.0
     bias_state_rate_tau_s: float = 50.0
+    accel_aiding: bool = False
+    accel_aiding_bias_rw: float = 1.7e-4
+    accel_aiding_tilt_std_rad: float = 0.01
     axes: tuple = ('x', 'y', 'z')
     training_mode: str = 'auto'
     stationary_window: int = 100
