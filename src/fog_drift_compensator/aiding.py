@@ -50,8 +50,10 @@ AID_ACCEL_TAU_S = 3.0
 AID_INTERVAL_S = 0.1
 #: tilt updates only while the low-passed | |a| - g | stays below this fraction of g
 AID_ACCEL_GATE = 0.05
-#: standard gravity used by the gate, m/s^2
-AID_G = 9.80665
+#: time constant of the mean |a| at rest (the gate's gravity), s
+AID_GREF_TAU_S = 10.0
+#: innovation gate: chi-square quantile of 2 degrees of freedom (p = 0.999)
+AID_CHI2 = 13.8
 #: initial tilt variance, rad^2 (the first specific force is not exactly gravity)
 AID_TILT_VAR0 = 0.05 ** 2
 
@@ -66,9 +68,9 @@ class AidingState:
     P: np.ndarray = field(default_factory=lambda: np.zeros((5, 5)))  # error covariance
     Fs: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))  # sum R[:2] dt
     # [have q, t_last, time accumulated since the last update, phi noise accumulated,
-    #  shadow P of the compensator's bias state, stamp of its last update]
+    #  shadow P of the compensator's bias state, stamp of its last update, |a| at rest]
     f: np.ndarray = field(default_factory=lambda: np.array(
-        [0.0, math.nan, 0.0, 0.0, math.nan, math.nan]))
+        [0.0, math.nan, 0.0, 0.0, math.nan, math.nan, 0.0]))
 
 
 @njit(cache=True, inline='always')
@@ -84,13 +86,16 @@ def _rot(q, v, out):
 
 
 @njit(cache=True)
-def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs, f, bias_rw,
-                   tilt_std, tau_b, plaus, p0, out):
+def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs, f, bias_tau,
+                   tilt_std, tau_b, plaus, p0, fixed_grade, grade_arw, grade_tau, out):
     """The aiding stage over the n valid samples of a chunk (module docstring): t (n,),
     g (n, 3) rad/s, a (n, 3) m/s^2 (NaN rows = none), drift (n, 3) the compensator's drift,
     gate (n,) raw training gate, src (n, 3) training source, noise (n, 4) the rest
     detector's measured noise, mask (3,) compensated axes; state q, alp, delta, P, Fs, f in
-    place (:class:`AidingState`); out (n, 3) = drift + delta."""
+    place (:class:`AidingState`); bias_tau the aiding's random-walk time (0 = that of the
+    grade: ``fixed_grade`` >= 0, else inferred per sample from the measured angle random
+    walk against ``grade_arw``, as the rest detector does; ``grade_tau`` per grade, 0 = no
+    tilt updates); out (n, 3) = drift + delta."""
     n = t.shape[0]
     ab = np.empty(3)
     aw = np.empty(3)
@@ -186,6 +191,12 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
                 if mask[j] and not (np.isfinite(src[k, j])
                                     and abs(src[k, j]) < plaus + 5.0 * np.sqrt(var)):
                     rest = False
+        if have_a and (gate[k] or not f[6] > 0.0):  # |a| at rest: the local gravity
+            an = np.sqrt(a[k, 0] ** 2 + a[k, 1] ** 2 + a[k, 2] ** 2)
+            if not f[6] > 0.0:
+                f[6] = an
+            elif dt > 0.0:
+                f[6] += (1.0 - np.exp(-dt / AID_GREF_TAU_S)) * (an - f[6])
         if rest:
             Ps = f[4]
             if not np.isfinite(Ps):
@@ -220,8 +231,21 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
                     P[i, j] = Pn[i, j]
             P[0, 0] += f[3]
             P[1, 1] += f[3]
-            for j in range(2, 5):
-                P[j, j] += bias_rw * bias_rw * T
+            tau_a = bias_tau
+            if not tau_a > 0.0 and np.isfinite(var) and np.isfinite(dts) and dts > 0.0:
+                gi = fixed_grade
+                if gi < 0:  # the grade of the measured angle random walk (rest detector)
+                    arw = np.sqrt(var * dts) * (180.0 / np.pi) * 60.0
+                    gi = grade_arw.shape[0] - 1
+                    for i in range(grade_arw.shape[0] - 1):
+                        if arw < grade_arw[i]:
+                            gi = i
+                            break
+                tau_a = grade_tau[gi]
+            aid = tau_a > 0.0 and np.isfinite(var) and np.isfinite(dts)
+            if aid:
+                for j in range(2, 5):  # random walk of density ARW / tau
+                    P[j, j] += var * dts / (tau_a * tau_a) * T
             if rest:  # the bias error is what the compensator's bias state has left
                 for i in range(5):
                     for j in range(2, 5):
@@ -236,10 +260,16 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
             f[2] = 0.0
             f[3] = 0.0
             an = np.sqrt(alp[0] * alp[0] + alp[1] * alp[1] + alp[2] * alp[2])
-            if an > 0.0 and abs(an - AID_G) < AID_ACCEL_GATE * AID_G and alp[2] > 0.0:
+            gr = f[6]
+            dev = abs(an - gr) / gr if gr > 0.0 else np.inf
+            if aid and an > 0.0 and dev < AID_ACCEL_GATE and alp[2] > 0.0:
                 z0 = alp[0] / an
                 z1 = alp[1] / an
-                Rm = tilt_std * tilt_std * max(1.0, 2.0 * AID_ACCEL_TAU_S / T)
+                # a sustained horizontal acceleration h (a turn) tilts the low-passed
+                # specific force by h / g and lengthens it by h^2 / (2 g): its variance,
+                # (h / g)^2 = 2 dev, joins the measurement noise
+                Rd = 2.0 * dev
+                Rm = tilt_std * tilt_std * max(1.0, 2.0 * AID_ACCEL_TAU_S / T) + Rd
                 # H = [[0, 1, 0, 0, 0], [-1, 0, 0, 0, 0]]: P H' columns
                 for i in range(5):
                     PHt[i, 0] = P[i, 1]
@@ -249,8 +279,13 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
                 S10 = -PHt[0, 0]
                 S11 = -PHt[0, 1] + Rm
                 det = S00 * S11 - S01 * S10
-                if det > 0.0:
-                    i00, i01, i10, i11 = S11 / det, -S01 / det, -S10 / det, S00 / det
+                i00, i01, i10, i11 = S11 / det, -S01 / det, -S10 / det, S00 / det
+                # the gate on the innovation against one independent measurement's noise
+                R1 = tilt_std * tilt_std - Rm
+                G00, G11 = S00 + R1, S11 + R1
+                gdet = G00 * G11 - S01 * S10
+                d2 = (z0 * (G11 * z0 - S01 * z1) + z1 * (-S10 * z0 + G00 * z1)) / gdet
+                if det > 0.0 and d2 < AID_CHI2:
                     for i in range(5):
                         Kg[i, 0] = PHt[i, 0] * i00 + PHt[i, 1] * i10
                         Kg[i, 1] = PHt[i, 0] * i01 + PHt[i, 1] * i11

@@ -80,6 +80,7 @@ _GRADE_ARW = np.array([GRADE_PRESETS[g]['arw_below_deg_rt_h'] for g in _GRADES])
 _GRADE_STD = np.array([GRADE_PRESETS[g]['gyro_std_radps'] for g in _GRADES])
 _GRADE_MAX = np.array([GRADE_PRESETS[g]['gyro_max_radps'] for g in _GRADES])
 _GRADE_ACC = np.array([GRADE_PRESETS[g]['accel_std_mps2'] for g in _GRADES])
+_GRADE_AID_TAU = np.array([GRADE_PRESETS[g]['accel_aiding_tau_s'] for g in _GRADES])
 
 
 def _explicit(v: float) -> float:
@@ -1786,8 +1787,10 @@ class Compensator:
         _aiding_kernel(v.t, np.ascontiguousarray(v.gyro), a, np.ascontiguousarray(drift),
                        np.ascontiguousarray(gate), np.ascontiguousarray(source),
                        np.ascontiguousarray(noise), mask, s.q, s.alp, s.delta, s.P, s.Fs, s.f,
-                       c.accel_aiding_bias_rw, c.accel_aiding_tilt_std_rad, c.bias_state_tau_s,
-                       c.drift_max_radps, c.drift_max_radps ** 2, out)
+                       c.accel_aiding_tau_s, c.accel_aiding_tilt_std_rad, c.bias_state_tau_s,
+                       c.drift_max_radps, c.drift_max_radps ** 2,
+                       -1 if c.sensor_grade == 'auto' else _GRADES.index(c.sensor_grade),
+                       _GRADE_ARW, _GRADE_AID_TAU, out)
         return out
 
     def _bias_kf0(self) -> np.ndarray:

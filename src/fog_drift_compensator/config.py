@@ -25,14 +25,15 @@ BIAS_STATES = ('off', 'residual', 'level')
 #: (bias + Earth rate of the grade); ``gyro_std_radps`` / ``accel_std_mps2`` are the window
 #: std thresholds of a fixed grade and the caps of the self-calibrated chi-square test in
 #: ``sensor_grade: auto``, which infers the grade from the measured angle random walk: the
-#: first grade whose ``arw_below_deg_rt_h`` it is below.
+#: first grade whose ``arw_below_deg_rt_h`` it is below. ``accel_aiding_tau_s`` is the
+#: aiding's bias random walk of the grade (``accel_aiding_tau_s: 0``; 0 = no aiding).
 GRADE_PRESETS: dict[str, dict[str, float]] = {
     'fog': {'arw_below_deg_rt_h': 0.08, 'gyro_std_radps': 2e-3, 'gyro_max_radps': 3e-4,
-            'accel_std_mps2': 0.05},
+            'accel_std_mps2': 0.05, 'accel_aiding_tau_s': 0.0},
     'tactical': {'arw_below_deg_rt_h': 0.25, 'gyro_std_radps': 5e-3, 'gyro_max_radps': 5e-3,
-                 'accel_std_mps2': 0.1},
+                 'accel_std_mps2': 0.1, 'accel_aiding_tau_s': 3.0},
     'mems': {'arw_below_deg_rt_h': float('inf'), 'gyro_std_radps': 0.01,
-             'gyro_max_radps': 0.02, 'accel_std_mps2': 0.15},
+             'gyro_max_radps': 0.02, 'accel_std_mps2': 0.15, 'accel_aiding_tau_s': 1.0},
 }
 
 
@@ -132,9 +133,12 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
        'level-frame specific force, gated on |a| near g) corrects the drift\'s components '
        'perpendicular to gravity while the training gate is closed; the correction fades as '
        'the bias state learns at the next rest. Needs the accelerometer.', runtime=True),
-    _S('accel_aiding_bias_rw', 1.7e-4, 'double',
-       'Random walk of the bias in motion assumed by the aiding, rad/s/sqrt(s) '
-       '(1.7e-4: 0.1 deg/s in 100 s).', 0.0, 1.0, runtime=True),
+    _S('accel_aiding_tau_s', 0.0, 'double',
+       'Random walk of the bias in motion assumed by the aiding, as a time: its density is '
+       'the measured angle random walk over this (sqrt(sigma^2 dt) / tau, rad/s/sqrt(s)). '
+       '0 = from the sensor grade (detected or sensor_grade): mems 1 s, tactical 3 s, fog no '
+       'aiding (a FOG\'s bias is far below what the tilt shows against vehicle '
+       'accelerations).', 0.0, 1e9, runtime=True),
     _S('accel_aiding_tilt_std_rad', 0.01, 'double',
        'Standard deviation of one independent tilt measurement of the aiding (low-passed '
        'specific force direction over 2 x its 3 s time constant), rad.', 1e-6, 1.0,
@@ -218,7 +222,7 @@ class CompensatorConfig:
     bias_state_tau_s: float = 30.0
     bias_state_rate_tau_s: float = 50.0
     accel_aiding: bool = False
-    accel_aiding_bias_rw: float = 1.7e-4
+    accel_aiding_tau_s: float = 0.0
     accel_aiding_tilt_std_rad: float = 0.01
     axes: tuple = ('x', 'y', 'z')
     training_mode: str = 'auto'
