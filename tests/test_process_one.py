@@ -211,3 +211,22 @@ def test_drift_std_includes_the_bias_state_variance(rng):
     off = Compensator(CompensatorConfig(bias_state='off'))
     r = off.process(t, gyro, accel_mps2=accel, temperature_degC=temp)
     assert_allclose(r.drift_std_radps, off.training_residual_radps, rtol=0, atol=0)
+
+
+def test_accel_aiding_one_sample_path_bit_for_bit(rng):
+    """The aiding stage (stage 4b) on the one-sample path: the same kernel, bit for bit,
+    with tilt updates on (an explicit aiding time: the FOG grade alone has none)."""
+    t, gyro, accel, temp = _record(rng, 6000)
+    accel[:, 0] += 0.3 * np.sin(t / 7.0)  # a slowly changing specific force
+    cfg = CompensatorConfig(accel_aiding=True, accel_aiding_tau_s=1.0)
+    whole = Compensator(cfg).process(t, gyro, accel_mps2=accel, temperature_degC=temp)
+    ref = Compensator(cfg)
+    _one_by_one(ref, t, gyro, accel, temp, array_path=True)
+    comp = Compensator(cfg)
+    res = _one_by_one(comp, t, gyro, accel, temp)
+    _assert_same(comp, whole, ref, res)
+    assert_array_equal(comp._aiding.delta, ref._aiding.delta)
+    assert np.any(comp._aiding.delta != 0.0)  # the aiding acted
+    off = Compensator(CompensatorConfig()).process(t, gyro, accel_mps2=accel,
+                                                    temperature_degC=temp)
+    assert not np.array_equal(off.drift_radps, whole.drift_radps)

@@ -18,18 +18,22 @@ drift, drift'(k) = drift(k) + delta(k):
 
       phi' = R(q) e                     (the tilt error grows with the bias error)
       z = [a_x, a_y] / |a| = [phi_y, -phi_x] + v     (low-passed specific force)
-      Q: e a random walk of density ``aiding_bias_rw`` (rad/s/sqrt(s)), phi the gyro's
-         white noise (the rest detector's measured variance)
-      R: ``aiding_tilt_std_rad``^2 times 2 tau / interval (the low-passed measurement is
-         correlated over tau: one independent measurement per 2 tau)
+      Q: e a random walk of density sqrt(sigma^2 dt) / ``accel_aiding_tau_s`` (the
+         measured angle random walk over a time; 0 = the grade's, ``GRADE_PRESETS``: a
+         FOG gets no tilt updates), phi the gyro's white noise (sigma^2 the rest
+         detector's measured variance, dt its sample interval)
+      R: ``accel_aiding_tilt_std_rad``^2 times 2 tau / interval (the low-passed
+         measurement is correlated over tau: one independent measurement per 2 tau), plus
+         2 | |a| - g | / g: a sustained horizontal acceleration h (a turn) tilts the
+         low-passed specific force by h / g and lengthens it by h^2 / (2 g)
 
-  gated on | |a| - g | < ``AID_ACCEL_GATE`` g; the estimate is injected (attitude
-  corrected, delta += e) and the error state reset;
+  only while | |a| - g | < ``AID_ACCEL_GATE`` g (g: the mean |a| at rest); the estimate
+  is injected (attitude corrected, delta += e) and the error state reset;
 - with the training gate open the compensator's own bias state learns the bias directly,
-  much better than the tilt does: delta fades with the same Kalman gain as that state's
-  random walk, K = P / (P + sigma^2) (a shadow of its variance P, propagated as in
-  :func:`~fog_drift_compensator.compensator._bias_state_kernel`), and the bias error's
-  variance in this filter is reset to that P.
+  much better than the tilt does: delta fades with the larger of the Kalman gain of that
+  state's random walk, K = P / (P + sigma^2) (a shadow of its variance P, propagated as in
+  :func:`~fog_drift_compensator.compensator._bias_state_kernel`), and a fade of
+  ``AID_REST_FADE_S``; the bias error's variance in this filter is reset to that P.
 
 The heading component (bias along gravity) is not observable here and is left to the rest
 phases. The tracker is initialised from the first specific force (tilt only) and is not
@@ -52,8 +56,8 @@ AID_INTERVAL_S = 0.1
 AID_ACCEL_GATE = 0.05
 #: time constant of the mean |a| at rest (the gate's gravity), s
 AID_GREF_TAU_S = 10.0
-#: innovation gate: chi-square quantile of 2 degrees of freedom (p = 0.999)
-AID_CHI2 = 13.8
+#: at rest the correction fades at least with this time constant, s
+AID_REST_FADE_S = 0.3
 #: initial tilt variance, rad^2 (the first specific force is not exactly gravity)
 AID_TILT_VAR0 = 0.05 ** 2
 
@@ -70,7 +74,7 @@ class AidingState:
     # [have q, t_last, time accumulated since the last update, phi noise accumulated,
     #  shadow P of the compensator's bias state, stamp of its last update, |a| at rest]
     f: np.ndarray = field(default_factory=lambda: np.array(
-        [0.0, math.nan, 0.0, 0.0, math.nan, math.nan, 0.0]))
+        [0.0, math.nan, 0.0, 0.0, math.nan, math.nan, 0.0, math.nan]))
 
 
 @njit(cache=True, inline='always')
@@ -207,8 +211,13 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
             K = Ps / (Ps + var)
             Ps = (1.0 - K) * Ps
             f[4] = Ps
+            if np.isfinite(f[7]) and t[k] > f[7]:  # at least the fade of AID_REST_FADE_S
+                K = max(K, 1.0 - np.exp(-(t[k] - f[7]) / AID_REST_FADE_S))
             for j in range(3):
                 delta[j] *= 1.0 - K
+            f[7] = t[k]
+        else:
+            f[7] = np.nan
         if f[2] >= AID_INTERVAL_S:
             T = f[2]
             # propagate: F = [[I2, Fs], [0, I3]], Q = diag(phi noise, phi noise, rw^2 T)
@@ -279,13 +288,8 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
                 S10 = -PHt[0, 0]
                 S11 = -PHt[0, 1] + Rm
                 det = S00 * S11 - S01 * S10
-                i00, i01, i10, i11 = S11 / det, -S01 / det, -S10 / det, S00 / det
-                # the gate on the innovation against one independent measurement's noise
-                R1 = tilt_std * tilt_std - Rm
-                G00, G11 = S00 + R1, S11 + R1
-                gdet = G00 * G11 - S01 * S10
-                d2 = (z0 * (G11 * z0 - S01 * z1) + z1 * (-S10 * z0 + G00 * z1)) / gdet
-                if det > 0.0 and d2 < AID_CHI2:
+                if det > 0.0:
+                    i00, i01, i10, i11 = S11 / det, -S01 / det, -S10 / det, S00 / det
                     for i in range(5):
                         Kg[i, 0] = PHt[i, 0] * i00 + PHt[i, 1] * i10
                         Kg[i, 1] = PHt[i, 0] * i01 + PHt[i, 1] * i11

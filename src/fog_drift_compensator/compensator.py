@@ -1202,7 +1202,7 @@ class Compensator:
         (one feature matrix for all axes) and a bias state (its kernel carries the output)."""
         c = self.config
         return (not self._per_axis_features and self.net._owner is not None
-                and c.bias_state != 'off' and not c.accel_aiding)
+                and c.bias_state != 'off')
 
     def _process_one(self, t_s: np.ndarray, gyro: Any, accel: Any, temp: Any,
                      orientation: Any, stationary: Any) -> CompensationResult | None:
@@ -1248,6 +1248,9 @@ class Compensator:
                 W = self.denoiser.window
                 vals = self.denoiser.denoise_window(f.den[dl - W:dl])
                 _one_back(True, vals, gyro, drift, corrected, valid, training, std, *f.back)
+            if self.config.accel_aiding:  # stage 4b, the same kernel as the array path
+                self._aid_one(t_s, gyro, accel if has_a else f.no_a, drift, corrected,
+                              training, f)
         else:
             reason = _REJECT[-status - 1]
             self.rejected[reason] = self.rejected.get(reason, 0) + 1
@@ -1255,6 +1258,20 @@ class Compensator:
             corrected[0] = 0.0
             std[:] = self.drift_std_radps
         return CompensationResult(drift, corrected, valid, training, std)
+
+    def _aid_one(self, t_s: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
+                 drift: np.ndarray, corrected: np.ndarray, training: np.ndarray,
+                 f: _OnePath) -> None:
+        """Stage 4b (:meth:`_aid`) for the one sample :func:`_one_back` compensated: drift,
+        corrected and the held drift of the packed state replaced, in place (the training
+        source is the gyro on this path: no reference, no Earth rate)."""
+        r = int(f.iv[_I_HB_LEN]) - 1
+        out = self._aid_arrays(t_s, gyro, accel, drift, training, gyro,
+                               f.hb_noise[r:r + 1])
+        drift[0] = out[0]
+        c = gyro[0] - out[0]
+        corrected[0] = np.where(np.isfinite(c), c, 0.0)
+        f.fs[_F_DRIFT_LAST:_F_DRIFT_LAST + 3] = out[0]
 
     def _one_pull(self) -> None:
         """Enter the one-sample path: its packed state and configuration from the state
@@ -1777,16 +1794,24 @@ class Compensator:
         """Stage 4b, ``accel_aiding``: the drift (n, 3) corrected in motion by the
         accelerometer-aided bias observation of :mod:`fog_drift_compensator.aiding` (drift
         unchanged without an accelerometer until one is seen)."""
+        a = (np.full((v.n, 3), np.nan) if v.accel is None
+             else np.ascontiguousarray(v.accel))
+        return self._aid_arrays(np.ascontiguousarray(v.t), np.ascontiguousarray(v.gyro), a,
+                                np.ascontiguousarray(drift), np.ascontiguousarray(gate),
+                                np.ascontiguousarray(source), np.ascontiguousarray(noise))
+
+    def _aid_arrays(self, t: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
+                    drift: np.ndarray, gate: np.ndarray, source: np.ndarray,
+                    noise: np.ndarray) -> np.ndarray:
+        """:func:`~fog_drift_compensator.aiding._aiding_kernel` on contiguous arrays of n
+        samples with the configuration; (n, 3) the corrected drift."""
         c = self.config
         s = self._aiding
-        n = v.n
-        a = np.full((n, 3), np.nan) if v.accel is None else np.ascontiguousarray(v.accel)
         mask = np.zeros(3, dtype=np.bool_)
         mask[self.axis_idx] = True
-        out = np.empty((n, 3))
-        _aiding_kernel(v.t, np.ascontiguousarray(v.gyro), a, np.ascontiguousarray(drift),
-                       np.ascontiguousarray(gate), np.ascontiguousarray(source),
-                       np.ascontiguousarray(noise), mask, s.q, s.alp, s.delta, s.P, s.Fs, s.f,
+        out = np.empty((t.shape[0], 3))
+        _aiding_kernel(t, gyro, accel, drift, gate, source, noise, mask, s.q, s.alp, s.delta,
+                       s.P, s.Fs, s.f,
                        c.accel_aiding_tau_s, c.accel_aiding_tilt_std_rad, c.bias_state_tau_s,
                        c.drift_max_radps, c.drift_max_radps ** 2,
                        -1 if c.sensor_grade == 'auto' else _GRADES.index(c.sensor_grade),

@@ -1,0 +1,114 @@
+"""Accelerometer-aided bias observation in motion (``accel_aiding``, module
+fog_drift_compensator.aiding): a MEMS gyro whose bias changes while it moves (the rest
+phases cannot see it) is tracked in its components perpendicular to gravity; chunking does
+not change the result; a FOG gets no tilt updates from its grade preset; without an
+accelerometer nothing changes."""
+
+import numpy as np
+import pytest
+from numpy.testing import assert_array_equal
+
+from fog_drift_compensator.compensator import Compensator, CompensatorConfig
+
+FS = 200.0
+G = 9.80665
+
+
+def _qmul(a, b):
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+
+
+def _rot_t(q, v):
+    """R(q)^T v (world -> body), q = [w, x, y, z] body -> world."""
+    w, x, y, z = q
+    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                  [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                  [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    return R.T @ v
+
+
+def _mems_record(rng, rest_s=20.0, move_s=120.0, bias_step=(0.001, -0.0008, 0.0006)):
+    """MEMS IMU: rest, then a turn about z (0.06 rad/s) wobbling by up to ~15 deg of tilt,
+    with the bias stepping at the start of the motion, then rest again. Returns t, gyro, accel,
+    true bias (n, 3), motion mask."""
+    n = int((2 * rest_s + move_s) * FS)
+    t = np.arange(n) / FS
+    moving = (t >= rest_s) & (t < rest_s + move_s)
+    tm = t - rest_s
+    w = np.zeros((n, 3))
+    w[moving, 0] = 0.05 * np.sin(2 * np.pi * tm[moving] / 30.0)
+    w[moving, 1] = 0.05 * np.sin(2 * np.pi * tm[moving] / 40.0)
+    w[moving, 2] = 0.06
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    acc = np.empty((n, 3))
+    for k in range(n):
+        acc[k] = _rot_t(q, np.array([0.0, 0.0, G]))
+        th = w[k] / FS
+        a = np.linalg.norm(th)
+        dq = (np.array([np.cos(a / 2), *(np.sin(a / 2) * th / a)]) if a > 0
+              else np.array([1.0, 0.0, 0.0, 0.0]))
+        q = _qmul(q, dq)
+        q /= np.linalg.norm(q)
+    bias = np.tile([0.003, -0.002, 0.004], (n, 1))
+    bias[t >= rest_s + 5.0] += bias_step  # steps in motion: unseen at rest until the end
+    gyro = w + bias + 0.002 * rng.standard_normal((n, 3))
+    acc = acc + 0.02 * rng.standard_normal((n, 3))
+    return t, gyro, acc, bias, moving
+
+
+def _run(cfg, t, gyro, acc, chunk=None):
+    comp = Compensator(cfg)
+    if chunk is None:
+        return comp.process(t, gyro, accel_mps2=acc).drift_radps, comp
+    out = [comp.process(t[i:i + chunk], gyro[i:i + chunk],
+                        accel_mps2=None if acc is None else acc[i:i + chunk]).drift_radps
+           for i in range(0, t.size, chunk)]
+    return np.concatenate(out), comp
+
+
+def test_aiding_tracks_a_bias_change_in_motion(rng):
+    t, gyro, acc, bias, moving = _mems_record(rng)
+    base = CompensatorConfig()
+    off, c_off = _run(base, t, gyro, acc)
+    on, c_on = _run(base.replace(accel_aiding=True), t, gyro, acc)
+    assert c_on.rest_thresholds()['grade'] == 'mems'
+    late = moving & (t > t[moving][0] + 60.0)  # after the step, well into the motion
+    # x and y: near the horizontal plane (z, near the vertical, is not observable)
+    e_off = np.sqrt(np.mean((off[late, :2] - bias[late, :2]) ** 2))
+    e_on = np.sqrt(np.mean((on[late, :2] - bias[late, :2]) ** 2))
+    assert e_on < 0.5 * e_off, (e_on, e_off)
+    rest_end = t > t[moving][-1] + 5.0  # back at rest: the rest estimate takes over
+    assert np.sqrt(np.mean((on[rest_end, :2] - bias[rest_end, :2]) ** 2)) < 0.5 * e_off
+
+
+def test_aiding_chunk_invariant_and_inert_without_accel_or_for_a_fog(rng):
+    t, gyro, acc, _, _ = _mems_record(rng, move_s=40.0)
+    cfg = CompensatorConfig(accel_aiding=True)
+    whole, _ = _run(cfg, t, gyro, acc)
+    chunked, _ = _run(cfg, t, gyro, acc, chunk=777)
+    assert_array_equal(whole, chunked)
+    no_acc_on, _ = _run(cfg, t, gyro, None)
+    no_acc_off, _ = _run(CompensatorConfig(), t, gyro, None)
+    assert_array_equal(no_acc_on, no_acc_off)
+    # a FOG (ARW 0.01 deg/sqrt(h)): its grade preset has no tilt updates
+    sig = 0.01 / 60.0 * np.pi / 180.0 * np.sqrt(FS)
+    fog = 5e-6 + sig * rng.standard_normal(gyro.shape)
+    fog[int(25 * FS):int(45 * FS), 2] += 0.2
+    on, comp = _run(cfg, t, fog, acc)
+    off, _ = _run(CompensatorConfig(), t, fog, acc)
+    assert comp.rest_thresholds()['grade'] == 'fog'
+    assert_array_equal(on, off)
+
+
+@pytest.mark.parametrize('bad', [{'accel_aiding_tau_s': -1.0},
+                                 {'accel_aiding_tilt_std_rad': 0.0}])
+def test_aiding_parameters_validated(bad):
+    from fog_drift_compensator.errors import ConfigError
+
+    with pytest.raises(ConfigError):
+        CompensatorConfig(**bad)
