@@ -99,6 +99,8 @@ ABLATION = {
     'extrapolate': {'input_support': 'extrapolate'},
     'neither_shrink_nor_clamp': {'evidence_shrink': False, 'input_support': 'extrapolate'},
     'fixed_thresholds': None,  # FIXED_THRESHOLDS of the group
+    'no_accel_aiding': {'accel_aiding': False},
+    'accel_aiding_tau_0.3s': {'accel_aiding_tau_s': 0.3},
 }
 SIM = (('static', 11), ('thermal_ramp', 12), ('vehicle', 13))
 CHUNK = 1 << 17
@@ -473,7 +475,10 @@ def markdown(out: dict, cmd: str) -> str:
               '`no_evidence_shrink`: the network output as it is; `extrapolate`: inputs not '
               'clipped to the training support; `neither_shrink_nor_clamp`: both; '
               '`fixed_thresholds`: the rest detector with the fixed thresholds of '
-              '`FIXED_THRESHOLDS` instead of self-calibrated). Simulated: drift RMS error '
+              '`FIXED_THRESHOLDS` instead of self-calibrated; `no_accel_aiding`: without the '
+              'accelerometer-aided bias observation in motion; `accel_aiding_tau_0.3s`: its '
+              'bias random walk 0.3 s instead of the grade\'s (MEMS 1 s; on a FOG an explicit '
+              'time turns the aiding on)). Simulated: drift RMS error '
               '(deg/h); BROAD: orientation error RMS over the movement phase (deg).', '']
     for group, key in (('simulated', 'drift_rms_error_dph'),
                        ('broad', 'orientation_error_rms_deg')):

@@ -80,6 +80,20 @@ fog_drift_compensator:
     # without the lag (rate x bias_state_tau_s) of a random walk; nothing is extrapolated while
     # the training gate is closed. [double, runtime]
     bias_state_rate_tau_s: 50.0
+    # Accelerometer-aided bias observation in motion (fog_drift_compensator.aiding): a gravity-
+    # direction tracker on the compensated rate whose tilt innovation (low-passed level-frame
+    # specific force, gated on |a| near g) corrects the drift's components perpendicular to
+    # gravity while the training gate is closed; at rest the correction fades (0.3 s) and the
+    # bias state learns directly. Needs the accelerometer; paper: false. [bool, runtime]
+    accel_aiding: true
+    # Random walk of the bias in motion assumed by the aiding, as a time: its density is the
+    # measured angle random walk over this (sqrt(sigma^2 dt) / tau, rad/s/sqrt(s)). 0 = from the
+    # sensor grade (detected or sensor_grade): mems 1 s, tactical 3 s, fog no aiding (a FOG's
+    # bias is far below what the tilt shows against vehicle accelerations). [double, runtime]
+    accel_aiding_tau_s: 0.0
+    # Standard deviation of one independent tilt measurement of the aiding (low-passed specific
+    # force direction over 2 x its 3 s time constant), rad. [double, runtime]
+    accel_aiding_tilt_std_rad: 0.01
     # Gyro axes to compensate (others pass through). [string_array, read-only]
     axes: ['x', 'y', 'z']
     # When to train: auto (reference if fresh, else while stationary), always, never, stationary,

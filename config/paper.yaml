@@ -27,4 +27,5 @@ fog_drift_compensator:
     input_support: 'extrapolate'  # eqs. (4)-(5) evaluated as they are, outside the training range too
     evidence_shrink: false        # the network output as it is
     bias_state: 'off'             # the network alone (no random-walk bias state)
+    accel_aiding: false           # no accelerometer-aided bias in motion
     training_mode: 'auto'

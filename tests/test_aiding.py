@@ -73,7 +73,7 @@ def _run(cfg, t, gyro, acc, chunk=None):
 
 def test_aiding_tracks_a_bias_change_in_motion(rng):
     t, gyro, acc, bias, moving = _mems_record(rng)
-    base = CompensatorConfig()
+    base = CompensatorConfig(accel_aiding=False)
     off, c_off = _run(base, t, gyro, acc)
     on, c_on = _run(base.replace(accel_aiding=True), t, gyro, acc)
     assert c_on.rest_thresholds()['grade'] == 'mems'
@@ -93,14 +93,14 @@ def test_aiding_chunk_invariant_and_inert_without_accel_or_for_a_fog(rng):
     chunked, _ = _run(cfg, t, gyro, acc, chunk=777)
     assert_array_equal(whole, chunked)
     no_acc_on, _ = _run(cfg, t, gyro, None)
-    no_acc_off, _ = _run(CompensatorConfig(), t, gyro, None)
+    no_acc_off, _ = _run(CompensatorConfig(accel_aiding=False), t, gyro, None)
     assert_array_equal(no_acc_on, no_acc_off)
     # a FOG (ARW 0.01 deg/sqrt(h)): its grade preset has no tilt updates
     sig = 0.01 / 60.0 * np.pi / 180.0 * np.sqrt(FS)
     fog = 5e-6 + sig * rng.standard_normal(gyro.shape)
     fog[int(25 * FS):int(45 * FS), 2] += 0.2
     on, comp = _run(cfg, t, fog, acc)
-    off, _ = _run(CompensatorConfig(), t, fog, acc)
+    off, _ = _run(CompensatorConfig(accel_aiding=False), t, fog, acc)
     assert comp.rest_thresholds()['grade'] == 'fog'
     assert_array_equal(on, off)
 

@@ -227,6 +227,6 @@ def test_accel_aiding_one_sample_path_bit_for_bit(rng):
     _assert_same(comp, whole, ref, res)
     assert_array_equal(comp._aiding.delta, ref._aiding.delta)
     assert np.any(comp._aiding.delta != 0.0)  # the aiding acted
-    off = Compensator(CompensatorConfig()).process(t, gyro, accel_mps2=accel,
-                                                    temperature_degC=temp)
+    off = Compensator(CompensatorConfig(accel_aiding=False)).process(
+        t, gyro, accel_mps2=accel, temperature_degC=temp)
     assert not np.array_equal(off.drift_radps, whole.drift_radps)

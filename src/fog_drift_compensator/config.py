@@ -127,12 +127,13 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
        'temperature ramp is followed without the lag (rate x bias_state_tau_s) of a random '
        'walk; nothing is extrapolated while the training gate is closed.', 0.0, 1e9,
        runtime=True),
-    _S('accel_aiding', False, 'bool',
+    _S('accel_aiding', True, 'bool',
        'Accelerometer-aided bias observation in motion (fog_drift_compensator.aiding): a '
        'gravity-direction tracker on the compensated rate whose tilt innovation (low-passed '
        'level-frame specific force, gated on |a| near g) corrects the drift\'s components '
-       'perpendicular to gravity while the training gate is closed; the correction fades as '
-       'the bias state learns at the next rest. Needs the accelerometer.', runtime=True),
+       'perpendicular to gravity while the training gate is closed; at rest the correction '
+       'fades (0.3 s) and the bias state learns directly. Needs the accelerometer; paper: '
+       'false.', runtime=True),
     _S('accel_aiding_tau_s', 0.0, 'double',
        'Random walk of the bias in motion assumed by the aiding, as a time: its density is '
        'the measured angle random walk over this (sqrt(sigma^2 dt) / tau, rad/s/sqrt(s)). '
@@ -221,7 +222,7 @@ class CompensatorConfig:
     bias_state: str = 'level'
     bias_state_tau_s: float = 30.0
     bias_state_rate_tau_s: float = 50.0
-    accel_aiding: bool = False
+    accel_aiding: bool = True
     accel_aiding_tau_s: float = 0.0
     accel_aiding_tilt_std_rad: float = 0.01
     axes: tuple = ('x', 'y', 'z')
