@@ -94,6 +94,10 @@ fog_drift_compensator:
     # Standard deviation of one independent tilt measurement of the aiding (low-passed specific
     # force direction over 2 x its 3 s time constant), rad. [double, runtime]
     accel_aiding_tilt_std_rad: 0.01
+    # Prior standard deviation of a per-axis gyro scale-factor error estimated by the aiding
+    # beside the bias (0 = none): the tilt error also grows with it times the rate, and the drift
+    # then includes it times the compensated rate. [double, runtime]
+    accel_aiding_scale_std: 0.01
     # Gyro axes to compensate (others pass through). [string_array, read-only]
     axes: ['x', 'y', 'z']
     # When to train: auto (reference if fresh, else while stationary), always, never, stationary,

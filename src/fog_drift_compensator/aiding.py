@@ -58,6 +58,10 @@ AID_ACCEL_GATE = 0.05
 AID_GREF_TAU_S = 10.0
 #: at rest the correction fades at least with this time constant, s
 AID_REST_FADE_S = 0.3
+#: error states: tilt (2), bias (3), scale factor (3)
+AID_NS = 8
+#: the scale-factor error's variance regrows to its prior over this time, s
+AID_SCALE_RENEW_S = 3600.0
 #: initial tilt variance, rad^2 (the first specific force is not exactly gravity)
 AID_TILT_VAR0 = 0.05 ** 2
 
@@ -68,9 +72,11 @@ class AidingState:
 
     q: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0, 0.0]))  # wxyz
     alp: np.ndarray = field(default_factory=lambda: np.zeros(3))  # low-passed level accel
-    delta: np.ndarray = field(default_factory=lambda: np.zeros(3))  # drift correction rad/s
-    P: np.ndarray = field(default_factory=lambda: np.zeros((5, 5)))  # error covariance
-    Fs: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))  # sum R[:2] dt
+    # drift correction: bias rad/s (3), scale-factor error (3)
+    delta: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    P: np.ndarray = field(default_factory=lambda: np.zeros((AID_NS, AID_NS)))  # covariance
+    # tilt sensitivity: sum R[:2] dt (bias), sum R[:2] diag(omega) dt (scale factor)
+    Fs: np.ndarray = field(default_factory=lambda: np.zeros((2, 6)))
     # [have q, t_last, time accumulated since the last update, phi noise accumulated,
     #  shadow P of the compensator's bias state, stamp of its last update, |a| at rest]
     f: np.ndarray = field(default_factory=lambda: np.array(
@@ -91,7 +97,8 @@ def _rot(q, v, out):
 
 @njit(cache=True)
 def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs, f, bias_tau,
-                   tilt_std, tau_b, plaus, p0, fixed_grade, grade_arw, grade_tau, out):
+                   tilt_std, tau_b, plaus, p0, fixed_grade, grade_arw, grade_tau, scale_std,
+                   out):
     """The aiding stage over the n valid samples of a chunk (module docstring): t (n,),
     g (n, 3) rad/s, a (n, 3) m/s^2 (NaN rows = none), drift (n, 3) the compensator's drift,
     gate (n,) raw training gate, src (n, 3) training source, noise (n, 4) the rest
@@ -105,11 +112,14 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
     aw = np.empty(3)
     w = np.empty(3)
     r = np.empty(3)
-    PHt = np.empty((5, 2))
-    Kg = np.empty((5, 2))
-    xs = np.empty(5)
-    Pn = np.empty((5, 5))
+    NS = AID_NS
+    wc = np.empty(3)
+    PHt = np.empty((NS, 2))
+    Kg = np.empty((NS, 2))
+    xs = np.empty(NS)
+    Pn = np.empty((NS, NS))
     qc = np.empty(4)
+    Rr = np.empty((2, 3))
     for k in range(n):
         have_a = np.isfinite(a[k, 0]) and np.isfinite(a[k, 1]) and np.isfinite(a[k, 2])
         var = np.inf
@@ -135,13 +145,15 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
                     for j in range(3):
                         ab[j] = a[k, j]
                     _rot(q, ab, alp)
-                    for i in range(5):
-                        for j in range(5):
+                    for i in range(NS):
+                        for j in range(NS):
                             P[i, j] = 0.0
                     P[0, 0] = AID_TILT_VAR0
                     P[1, 1] = AID_TILT_VAR0
                     for j in range(2, 5):
                         P[j, j] = p0
+                    for j in range(5, 8):
+                        P[j, j] = scale_std * scale_std
                     f[0] = 1.0
                     f[1] = t[k]
                     f[2] = 0.0
@@ -153,7 +165,12 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
         f[1] = t[k]
         # attitude: q <- q (x) exp(w dt / 2), w the compensated rate
         for j in range(3):
-            w[j] = (g[k, j] - drift[k, j] - delta[j]) * dt if mask[j] else g[k, j] * dt
+            if mask[j]:
+                wc[j] = g[k, j] - drift[k, j] - delta[j]
+                w[j] = (wc[j] - delta[3 + j] * wc[j]) * dt
+            else:
+                wc[j] = g[k, j]
+                w[j] = g[k, j] * dt
         th = np.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
         if th > 1e-12:
             s = np.sin(th / 2) / th
@@ -176,14 +193,18 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
             al = 1.0 - np.exp(-dt / AID_ACCEL_TAU_S)
             for j in range(3):
                 alp[j] += al * (aw[j] - alp[j])
-        # tilt sensitivity to the bias error: sum R[:2] dt
+        # tilt sensitivity to the bias and scale-factor errors: sum R[:2] (1, omega) dt
         w0, x0, y0, z0 = q[0], q[1], q[2], q[3]
-        Fs[0, 0] += (1 - 2 * (y0 * y0 + z0 * z0)) * dt
-        Fs[0, 1] += 2 * (x0 * y0 - w0 * z0) * dt
-        Fs[0, 2] += 2 * (x0 * z0 + w0 * y0) * dt
-        Fs[1, 0] += 2 * (x0 * y0 + w0 * z0) * dt
-        Fs[1, 1] += (1 - 2 * (x0 * x0 + z0 * z0)) * dt
-        Fs[1, 2] += 2 * (y0 * z0 - w0 * x0) * dt
+        Rr[0, 0] = 1 - 2 * (y0 * y0 + z0 * z0)
+        Rr[0, 1] = 2 * (x0 * y0 - w0 * z0)
+        Rr[0, 2] = 2 * (x0 * z0 + w0 * y0)
+        Rr[1, 0] = 2 * (x0 * y0 + w0 * z0)
+        Rr[1, 1] = 1 - 2 * (x0 * x0 + z0 * z0)
+        Rr[1, 2] = 2 * (y0 * z0 - w0 * x0)
+        for i in range(2):
+            for m in range(3):
+                Fs[i, m] += Rr[i, m] * dt
+                Fs[i, 3 + m] += Rr[i, m] * wc[m] * dt
         f[2] += dt
         if np.isfinite(var):
             f[3] += var * dts * dt  # angle random walk over dt (var dts = ARW^2)
@@ -213,7 +234,7 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
             f[4] = Ps
             if np.isfinite(f[7]) and t[k] > f[7]:  # at least the fade of AID_REST_FADE_S
                 K = max(K, 1.0 - np.exp(-(t[k] - f[7]) / AID_REST_FADE_S))
-            for j in range(3):
+            for j in range(3):  # the bias only: a scale-factor error stays
                 delta[j] *= 1.0 - K
             f[7] = t[k]
         else:
@@ -221,22 +242,22 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
         if f[2] >= AID_INTERVAL_S:
             T = f[2]
             # propagate: F = [[I2, Fs], [0, I3]], Q = diag(phi noise, phi noise, rw^2 T)
-            for i in range(5):
-                for j in range(5):
+            for i in range(NS):
+                for j in range(NS):
                     Pn[i, j] = P[i, j]
             for i in range(2):
-                for j in range(5):
+                for j in range(NS):
                     acc = P[i, j]
-                    for m in range(3):
+                    for m in range(6):
                         acc += Fs[i, m] * P[2 + m, j]
                     Pn[i, j] = acc
-            for i in range(5):
+            for i in range(NS):
                 for j in range(2):
                     acc = Pn[i, j]
-                    for m in range(3):
+                    for m in range(6):
                         acc += Pn[i, 2 + m] * Fs[j, m]
                     P[i, j] = acc
-                for j in range(2, 5):
+                for j in range(2, NS):
                     P[i, j] = Pn[i, j]
             P[0, 0] += f[3]
             P[1, 1] += f[3]
@@ -255,8 +276,10 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
             if aid:
                 for j in range(2, 5):  # random walk of density ARW / tau
                     P[j, j] += var * dts / (tau_a * tau_a) * T
+                for j in range(5, 8):
+                    P[j, j] += scale_std * scale_std * T / AID_SCALE_RENEW_S
             if rest:  # the bias error is what the compensator's bias state has left
-                for i in range(5):
+                for i in range(NS):
                     for j in range(2, 5):
                         if i != j:
                             P[i, j] = 0.0
@@ -264,7 +287,7 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
                 for j in range(2, 5):
                     P[j, j] = f[4]
             for i in range(2):
-                for j in range(3):
+                for j in range(6):
                     Fs[i, j] = 0.0
             f[2] = 0.0
             f[3] = 0.0
@@ -280,7 +303,7 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
                 Rd = 2.0 * dev
                 Rm = tilt_std * tilt_std * max(1.0, 2.0 * AID_ACCEL_TAU_S / T) + Rd
                 # H = [[0, 1, 0, 0, 0], [-1, 0, 0, 0, 0]]: P H' columns
-                for i in range(5):
+                for i in range(NS):
                     PHt[i, 0] = P[i, 1]
                     PHt[i, 1] = -P[i, 0]
                 S00 = PHt[1, 0] + Rm
@@ -290,16 +313,16 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
                 det = S00 * S11 - S01 * S10
                 if det > 0.0:
                     i00, i01, i10, i11 = S11 / det, -S01 / det, -S10 / det, S00 / det
-                    for i in range(5):
+                    for i in range(NS):
                         Kg[i, 0] = PHt[i, 0] * i00 + PHt[i, 1] * i10
                         Kg[i, 1] = PHt[i, 0] * i01 + PHt[i, 1] * i11
                         xs[i] = Kg[i, 0] * z0 + Kg[i, 1] * z1
                     # P = (I - K H) P: (K H)[:, 0] = -K[:, 1], (K H)[:, 1] = K[:, 0]
-                    for i in range(5):
-                        for j in range(5):
+                    for i in range(NS):
+                        for j in range(NS):
                             Pn[i, j] = P[i, j] + Kg[i, 1] * P[0, j] - Kg[i, 0] * P[1, j]
-                    for i in range(5):
-                        for j in range(i, 5):
+                    for i in range(NS):
+                        for j in range(i, NS):
                             v = 0.5 * (Pn[i, j] + Pn[j, i])
                             P[i, j] = v
                             P[j, i] = v
@@ -324,5 +347,10 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
                     for j in range(3):
                         if mask[j]:
                             delta[j] += xs[2 + j]
+                            delta[3 + j] += xs[5 + j]
         for j in range(3):
-            out[k, j] = drift[k, j] + delta[j] if mask[j] else drift[k, j]
+            if mask[j]:
+                c = g[k, j] - drift[k, j] - delta[j]
+                out[k, j] = drift[k, j] + delta[j] + delta[3 + j] * c
+            else:
+                out[k, j] = drift[k, j]

@@ -1815,7 +1815,7 @@ class Compensator:
                        c.accel_aiding_tau_s, c.accel_aiding_tilt_std_rad, c.bias_state_tau_s,
                        c.drift_max_radps, c.drift_max_radps ** 2,
                        -1 if c.sensor_grade == 'auto' else _GRADES.index(c.sensor_grade),
-                       _GRADE_ARW, _GRADE_AID_TAU, out)
+                       _GRADE_ARW, _GRADE_AID_TAU, c.accel_aiding_scale_std, out)
         return out
 
     def _bias_kf0(self) -> np.ndarray:
