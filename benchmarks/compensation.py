@@ -101,7 +101,7 @@ ABLATION = {
     'fixed_thresholds': None,  # FIXED_THRESHOLDS of the group
     'no_accel_aiding': {'accel_aiding': False},
     'accel_aiding_tau_0.3s': {'accel_aiding_tau_s': 0.3},
-    'aiding_bias_only': {'accel_aiding_scale_std': 0.0},
+    'aiding_scale_factor': {'accel_aiding_scale_std': 0.01},
 }
 SIM = (('static', 11), ('thermal_ramp', 12), ('vehicle', 13))
 CHUNK = 1 << 17
@@ -479,8 +479,8 @@ def markdown(out: dict, cmd: str) -> str:
               '`FIXED_THRESHOLDS` instead of self-calibrated; `no_accel_aiding`: without the '
               'accelerometer-aided bias observation in motion; `accel_aiding_tau_0.3s`: its '
               'bias random walk 0.3 s instead of the grade\'s (MEMS 1 s; on a FOG an explicit '
-              'time turns the aiding on); `aiding_bias_only`: the aiding without its '
-              'scale-factor states). Simulated: drift RMS error '
+              'time turns the aiding on); `aiding_scale_factor`: the aiding also '
+              'estimating a per-axis scale-factor error, prior std 0.01 (off by default)). Simulated: drift RMS error '
               '(deg/h); BROAD: orientation error RMS over the movement phase (deg).', '']
     for group, key in (('simulated', 'drift_rms_error_dph'),
                        ('broad', 'orientation_error_rms_deg')):

@@ -96,8 +96,10 @@ fog_drift_compensator:
     accel_aiding_tilt_std_rad: 0.01
     # Prior standard deviation of a per-axis gyro scale-factor error estimated by the aiding
     # beside the bias (0 = none): the tilt error also grows with it times the rate, and the drift
-    # then includes it times the compensated rate. [double, runtime]
-    accel_aiding_scale_std: 0.01
+    # then includes it times the compensated rate. Off by default: on the BROAD trials it lowers
+    # the orientation error but raises the rate error against the optical truth
+    # (docs/compensation.md). [double, runtime]
+    accel_aiding_scale_std: 0.0
     # Gyro axes to compensate (others pass through). [string_array, read-only]
     axes: ['x', 'y', 'z']
     # When to train: auto (reference if fresh, else while stationary), always, never, stationary,

@@ -144,10 +144,12 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
        'Standard deviation of one independent tilt measurement of the aiding (low-passed '
        'specific force direction over 2 x its 3 s time constant), rad.', 1e-6, 1.0,
        runtime=True),
-    _S('accel_aiding_scale_std', 0.01, 'double',
+    _S('accel_aiding_scale_std', 0.0, 'double',
        'Prior standard deviation of a per-axis gyro scale-factor error estimated by the aiding '
        'beside the bias (0 = none): the tilt error also grows with it times the rate, and the '
-       'drift then includes it times the compensated rate.', 0.0, 1.0, runtime=True),
+       'drift then includes it times the compensated rate. Off by default: on the BROAD '
+       'trials it lowers the orientation error but raises the rate error against the optical '
+       'truth (docs/compensation.md).', 0.0, 1.0, runtime=True),
     _S('axes', ('x', 'y', 'z'), 'string_array', 'Gyro axes to compensate (others pass through).',
        choices=AXIS_CHOICES),
     _S('training_mode', 'auto', 'string',
@@ -229,7 +231,7 @@ class CompensatorConfig:
     accel_aiding: bool = True
     accel_aiding_tau_s: float = 0.0
     accel_aiding_tilt_std_rad: float = 0.01
-    accel_aiding_scale_std: float = 0.01
+    accel_aiding_scale_std: float = 0.0
     axes: tuple = ('x', 'y', 'z')
     training_mode: str = 'auto'
     stationary_window: int = 100
