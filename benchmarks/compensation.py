@@ -79,7 +79,10 @@ PROFILES = {
         'vqf_tuned': {'restThGyr': 0.02},
         'imufusion_bias_tuned': {'stationary_threshold_dps': 0.02},
     },
-    'broad': {'compensator': {}, 'detector': None},
+    'broad': {'compensator': {}, 'detector': None,
+              # VQF without its motion bias estimation (bias learned at rest only): how much
+              # of its advantage is the accelerometer in motion
+              'vqf_rest_only': {'motionBiasEstEnabled': False}},
 }
 #: The fixed thresholds the compensator needed before its rest detector calibrated itself
 #: (the 'fixed_thresholds' ablation row).
@@ -273,6 +276,8 @@ def methods(group: str) -> dict:
     if 'imufusion_bias_tuned' in prof:
         m['imufusion_bias_tuned'] = partial(PEERS['imufusion_bias'],
                                             **prof['imufusion_bias_tuned'])
+    if 'vqf_rest_only' in prof:
+        m['vqf_rest_only'] = partial(PEERS['vqf'], **prof['vqf_rest_only'])
     return m
 
 
@@ -415,7 +420,30 @@ def markdown(out: dict, cmd: str) -> str:
              'lengthened to '
              '1800 s (the same configs as the choosing set, so not independent), the five '
              'shared BROAD trials (in the choosing set) and, when `--broad-holdout` is given, '
-             'the BROAD trials outside `shared/` (held out: not used for any choice).', '']
+             'the BROAD trials outside `shared/`.', '',
+             'Split for the accelerometer-aided bias observation in motion (`accel_aiding`, '
+             '`fog_drift_compensator/aiding.py`): chosen on the 25 BROAD trials outside '
+             '`shared/` (median orientation error RMS, the deciding figure; heading error, '
+             'rest drift and the rate error against raw read beside it), reported on the five '
+             'shared trials and the simulated recordings. On: 4.17 -> 3.30 deg. Its bias random '
+             'walk for the MEMS grade, `accel_aiding_tau_s` (as a time over the measured angle '
+             'random walk): 1 s among 0.1, 0.3, 0.5, 1, 3 and 10 s (medians 3.37, 3.30, 3.28, '
+             '3.30, 3.82, 3.95 deg in intermediate versions; 0.3 s ties 1 s on the median and '
+             'has the lower mean, but 4 % more heading error and 2 % more rest drift error: 1 s '
+             'taken); tilt noise 0.01 rad among 0.003-0.03; the low-pass 3 s among 1, 3 and 10 '
+             's; the fade at rest 0.3 s among 0.3 s, 3 s and the bias state\'s gain alone (rest '
+             'drift error +9 % with the gain alone); no innovation gate (chi-square gate: 3.39 '
+             'deg); the turn term in the tilt noise kept (without: 3.27 deg, within 1 %); the '
+             'aiding\'s bias variance reset to the bias state\'s at rest (without: 3.71 deg). '
+             'The per-axis scale-factor states (`accel_aiding_scale_std` 0.01 among 0.005-0.03: '
+             'median 3.13 deg) are off by default: on these trials they raise the rate error '
+             'against the optical rate above raw on 10 of 25 trials (up to 1.38x; 8 of 25, up to '
+             '1.03x, without), which the do-no-harm requirement forbids; row '
+             '`aiding_scale_factor` of the ablation. The FOG grade gets no tilt updates '
+             '(`GRADE_PRESETS`): decided after seeing the harm of 1 s on the simulated vehicle '
+             'recordings (demo `vehicle` 0.997 -> 3.9 deg/h, `vehicle.yaml` 5.06 -> 19 deg/h, '
+             'sustained accelerations of a car), so these two are not independent for that '
+             'choice; the tactical preset (3 s) is an interpolation, not measured.', '']
 
     def table(title, group, keys):
         lines.append(f'## {title}')
@@ -502,6 +530,7 @@ def markdown(out: dict, cmd: str) -> str:
 
 
 HOLDOUT_COLUMNS = ('startup_bias_10s', 'last_stationary_window', 'kalman_random_walk', 'vqf',
+                   'vqf_rest_only',
                    'imufusion_bias', 'compensator')
 
 
@@ -516,8 +545,9 @@ def holdout_markdown(out: dict) -> list[str]:
     med = broad_medians(out, 'broad_holdout')
     key = 'orientation_error_rms_deg'
     lines = [f'## BROAD trials not in shared/ (held out: {len(ho)} trials)', '',
-             'The same defaults; none of these trials was used to choose anything (their '
-             'figures were first read after the defaults were fixed). Source: `data_mat/` of '
+             'The same defaults. These trials chose the settings of the accelerometer-aided '
+             'bias observation (`accel_aiding`, see Split above): for it they are in-sample; '
+             'nothing else was chosen on them. Source: `data_mat/` of '
              'https://github.com/dlaidig/broad (same dataset, licence and attribution as '
              'above), every trial not in `shared/` whose file the snapshot holds: '
              + ', '.join(k[:2] for k in ho) + '.', '',
@@ -582,10 +612,11 @@ def findings(out: dict) -> str:
             f'samples trained on {min(fr):.2f}-{max(fr):.2f}); median orientation error RMS '
             f'{c:.3g} deg against VQF {vqf:.3g} and the startup mean (`startup_bias_10s`) '
             f'{start:.3g}: {100.0 * (c / vqf - 1.0):+.1f} % against VQF, '
-            f'{100.0 * (c / start - 1.0):+.1f} % against the startup mean. Every estimator that '
-            f'learns from the later rests (kalman_random_walk {med["kalman_random_walk"]:.3g}, '
-            'VQF, the compensator) is above the startup mean on these five trials (in the '
-            'choosing set).')
+            f'{100.0 * (c / start - 1.0):+.1f} % against the startup mean. Of the estimators '
+            'that learn from the later rests, ' + (', '.join(
+                f'{n} {med[n]:.3g}' for n in ('kalman_random_walk', 'vqf', 'compensator')
+                if med[n] > start) or 'none') + ' above the startup mean on these five '
+            'trials.')
     if out.get('broad_holdout'):
         med = {k: v['orientation_error_rms_deg']
                for k, v in broad_medians(out, 'broad_holdout').items()}
@@ -596,6 +627,22 @@ def findings(out: dict) -> str:
             f'{100.0 * (c / vqf - 1.0):+.1f} % against VQF, '
             f'{100.0 * (c / start - 1.0):+.1f} % against the startup mean.')
     ab = out.get('ablation', {})
+    for group, label in (('broad', 'shared'), ('broad_holdout', 'held-out')):
+        if not out.get(group) or not ab.get(group):
+            continue
+        med = {k: v['orientation_error_rms_deg'] for k, v in broad_medians(out, group).items()}
+        key = 'orientation_error_rms_deg'
+        va = {nm: float(np.median([r[nm][key] for r in ab[group].values()]))
+              for nm in ('no_accel_aiding', 'aiding_scale_factor') if nm in ABLATION}
+        if 'vqf_rest_only' in med and 'no_accel_aiding' in va:
+            lines.append(
+                f'- The accelerometer in motion, BROAD {label} trials (median orientation error '
+                f'RMS): VQF {med["vqf"]:.3g} deg, without its motion bias estimation '
+                f'(`vqf_rest_only`) {med["vqf_rest_only"]:.3g}; the compensator '
+                f'{med["compensator"]:.3g}, without `accel_aiding` {va["no_accel_aiding"]:.3g}'
+                + (f', with the scale-factor states (`aiding_scale_factor`, off by default) '
+                   f'{va["aiding_scale_factor"]:.3g}' if 'aiding_scale_factor' in va else '')
+                + '.')
     if ab.get('broad_holdout') and ab.get('simulated'):
         def med(group, variant, key):
             return float(np.median([r[variant][key] for r in ab[group].values()]))

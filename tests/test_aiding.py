@@ -2,7 +2,8 @@
 fog_drift_compensator.aiding): a MEMS gyro whose bias changes while it moves (the rest
 phases cannot see it) is tracked in its components perpendicular to gravity; chunking does
 not change the result; a FOG gets no tilt updates from its grade preset; without an
-accelerometer nothing changes."""
+accelerometer nothing changes; the optional scale-factor states find the sign of a
+scale-factor error and lower the rate error in motion."""
 
 import numpy as np
 import pytest
@@ -32,18 +33,26 @@ def _rot_t(q, v):
     return R.T @ v
 
 
-def _mems_record(rng, rest_s=20.0, move_s=120.0, bias_step=(0.001, -0.0008, 0.0006)):
-    """MEMS IMU: rest, then a turn about z (0.06 rad/s) wobbling by up to ~15 deg of tilt,
-    with the bias stepping at the start of the motion, then rest again. Returns t, gyro, accel,
+def _mems_record(rng, rest_s=20.0, move_s=120.0, bias_step=(0.001, -0.0008, 0.0006),
+                 motion='turn'):
+    """MEMS IMU: rest, then a turn about z (0.06 rad/s) wobbling by up to ~15 deg of tilt
+    (``motion='rock'``: rocking about x, y, z in turn), with the bias stepping at the start
+    of the motion, then rest again. Returns t, gyro, accel,
     true bias (n, 3), motion mask."""
     n = int((2 * rest_s + move_s) * FS)
     t = np.arange(n) / FS
     moving = (t >= rest_s) & (t < rest_s + move_s)
     tm = t - rest_s
     w = np.zeros((n, 3))
-    w[moving, 0] = 0.05 * np.sin(2 * np.pi * tm[moving] / 30.0)
-    w[moving, 1] = 0.05 * np.sin(2 * np.pi * tm[moving] / 40.0)
-    w[moving, 2] = 0.06
+    if motion == 'turn':
+        w[moving, 0] = 0.05 * np.sin(2 * np.pi * tm[moving] / 30.0)
+        w[moving, 1] = 0.05 * np.sin(2 * np.pi * tm[moving] / 40.0)
+        w[moving, 2] = 0.06
+    else:  # rocking about every axis in turn (+-30 deg), the rates up to ~0.5 rad/s
+        for j, (lo, hi) in enumerate(((0.0, 40.0), (40.0, 80.0), (80.0, 120.0))):
+            sel = moving & (tm >= lo) & (tm < hi)
+            w[sel, j] = 0.5 * np.sin(2 * np.pi * (tm[sel] - lo) / 4.0)
+        w[moving] += 0.03  # never at rest
     q = np.array([1.0, 0.0, 0.0, 0.0])
     acc = np.empty((n, 3))
     for k in range(n):
@@ -112,3 +121,19 @@ def test_aiding_parameters_validated(bad):
 
     with pytest.raises(ConfigError):
         CompensatorConfig(**bad)
+
+
+def test_scale_factor_states(rng):
+    t, gyro, acc, bias, moving = _mems_record(rng, bias_step=(0.0, 0.0, 0.0), motion='rock')
+    w_true = gyro - bias
+    sf = np.array([0.01, -0.008, 0.006])
+    meas = bias + w_true * (1.0 + sf)
+    cfg = CompensatorConfig(accel_aiding=True)
+    d0, c0 = _run(cfg, t, meas, acc)
+    d1, c1 = _run(cfg.replace(accel_aiding_scale_std=0.01), t, meas, acc)
+    assert np.all(c0._aiding.delta[3:] == 0.0)
+    est = c1._aiding.delta[3:]
+    assert np.all(np.sign(est) == np.sign(sf)), est
+    e0 = np.sqrt(np.mean(((meas - d0) - w_true)[moving] ** 2, axis=0))
+    e1 = np.sqrt(np.mean(((meas - d1) - w_true)[moving] ** 2, axis=0))
+    assert np.all(e1 < 0.9 * e0), (e0, e1)
