@@ -615,7 +615,7 @@ def findings(out: dict) -> str:
             f'{100.0 * (c / start - 1.0):+.1f} % against the startup mean. Of the estimators '
             'that learn from the later rests, ' + (', '.join(
                 f'{n} {med[n]:.3g}' for n in ('kalman_random_walk', 'vqf', 'compensator')
-                if med[n] > start) or 'none') + ' above the startup mean on these five '
+                if med[n] > start) or 'none') + ': above the startup mean on these five '
             'trials.')
     if out.get('broad_holdout'):
         med = {k: v['orientation_error_rms_deg']
