@@ -508,8 +508,9 @@ def markdown(out: dict, cmd: str) -> str:
               'accelerometer-aided bias observation in motion; `accel_aiding_tau_0.3s`: its '
               'bias random walk 0.3 s instead of the grade\'s (MEMS 1 s; on a FOG an explicit '
               'time turns the aiding on); `aiding_scale_factor`: the aiding also '
-              'estimating a per-axis scale-factor error, prior std 0.01 (off by default)). Simulated: drift RMS error '
-              '(deg/h); BROAD: orientation error RMS over the movement phase (deg).', '']
+              'estimating a per-axis scale-factor error, prior std 0.01 (off by default)). '
+              'Simulated: drift RMS error (deg/h); BROAD: orientation error RMS over the '
+              'movement phase (deg).', '']
     for group, key in (('simulated', 'drift_rms_error_dph'),
                        ('broad', 'orientation_error_rms_deg')):
         ab = out.get('ablation', {}).get(group, {})

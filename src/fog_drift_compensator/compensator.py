@@ -22,6 +22,9 @@ axis (DESIGN.md data flow):
    :class:`~fog_drift_compensator.wnn.drls.DRLS` estimator (one output per axis) takes
    eq. (15) on every gated (h(j), d(j)) that became ready, then drift(k) = w . h(k)
    (eq. 4, current weights).
+4b. **aid** (:meth:`Compensator._aid`, ``accel_aiding``): in motion, the drift's components
+   perpendicular to gravity corrected from the tilt of a gravity-direction tracker against
+   the accelerometer (:mod:`fog_drift_compensator.aiding`); faded at rest.
 5. **carry** (:meth:`Compensator._carry`): the wavelons and gate of the last W samples are
    kept for the targets of the next chunk; corrected(k) = omega(k) - drift(k).
 
@@ -1249,8 +1252,8 @@ class Compensator:
                 vals = self.denoiser.denoise_window(f.den[dl - W:dl])
                 _one_back(True, vals, gyro, drift, corrected, valid, training, std, *f.back)
             if self.config.accel_aiding:  # stage 4b, the same kernel as the array path
-                self._aid_one(t_s, gyro, accel if has_a else f.no_a, drift, corrected,
-                              training, f)
+                self._aid_one(t_s, gyro, accel if accel is not None else f.no_a, drift,
+                              corrected, training, f)
         else:
             reason = _REJECT[-status - 1]
             self.rejected[reason] = self.rejected.get(reason, 0) + 1
