@@ -14,7 +14,8 @@ drift, drift'(k) = drift(k) + delta(k):
   ``AID_ACCEL_TAU_S``): linear accelerations average out over it (the velocity stays
   bounded), gravity does not;
 - every ``AID_INTERVAL_S`` an update of the error state x = [phi_x, phi_y, e_x, e_y, e_z]
-  (level-frame tilt error; bias error of the compensated rate, sensor frame):
+  (level-frame tilt error; bias error of the compensated rate, sensor frame; below: the
+  scale-factor states):
 
       phi' = R(q) e                     (the tilt error grows with the bias error)
       z = [a_x, a_y] / |a| = [phi_y, -phi_x] + v     (low-passed specific force)
@@ -34,6 +35,11 @@ drift, drift'(k) = drift(k) + delta(k):
   state's random walk, K = P / (P + sigma^2) (a shadow of its variance P, propagated as in
   :func:`~fog_drift_compensator.compensator._bias_state_kernel`), and a fade of
   ``AID_REST_FADE_S``; the bias error's variance in this filter is reset to that P.
+
+With ``accel_aiding_scale_std`` > 0 the error state also holds a per-axis scale-factor error
+s (x = [phi, e, s], phi' = R(q) (e + diag(omega) s), prior std ``accel_aiding_scale_std``,
+kept through rests) and the drift includes s times the compensated rate; off by default
+(docs/compensation.md).
 
 The heading component (bias along gravity) is not observable here and is left to the rest
 phases. The tracker is initialised from the first specific force (tilt only) and is not
