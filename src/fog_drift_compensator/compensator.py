@@ -22,6 +22,9 @@ axis (DESIGN.md data flow):
    :class:`~fog_drift_compensator.wnn.drls.DRLS` estimator (one output per axis) takes
    eq. (15) on every gated (h(j), d(j)) that became ready, then drift(k) = w . h(k)
    (eq. 4, current weights).
+4b. **aid** (:meth:`Compensator._aid`, ``accel_aiding``): in motion, the drift's components
+   perpendicular to gravity corrected from the tilt of a gravity-direction tracker against
+   the accelerometer (:mod:`fog_drift_compensator.aiding`); faded at rest.
 5. **carry** (:meth:`Compensator._carry`): the wavelons and gate of the last W samples are
    kept for the targets of the next chunk; corrected(k) = omega(k) - drift(k).
 
@@ -40,6 +43,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
 
+from fog_drift_compensator.aiding import AidingState, _aiding_kernel
 from fog_drift_compensator.config import (
     GRADE_PRESETS,
     PARAMETER_SPECS,
@@ -79,6 +83,7 @@ _GRADE_ARW = np.array([GRADE_PRESETS[g]['arw_below_deg_rt_h'] for g in _GRADES])
 _GRADE_STD = np.array([GRADE_PRESETS[g]['gyro_std_radps'] for g in _GRADES])
 _GRADE_MAX = np.array([GRADE_PRESETS[g]['gyro_max_radps'] for g in _GRADES])
 _GRADE_ACC = np.array([GRADE_PRESETS[g]['accel_std_mps2'] for g in _GRADES])
+_GRADE_AID_TAU = np.array([GRADE_PRESETS[g]['accel_aiding_tau_s'] for g in _GRADES])
 
 
 def _explicit(v: float) -> float:
@@ -1121,6 +1126,7 @@ class Compensator:
         # bias state per axis: [b rad/s, P00 (rad/s)^2, stamp of its last update s,
         # r rad/s^2, P01 rad^2/s^3, P11 (rad/s^2)^2] (r, P01, P11 used with a rate state)
         self._bias_kf = np.tile(self._bias_kf0(), (3, 1))
+        self._aiding = AidingState()
         self._samples_seen = 0
         self._samples_trained = 0
         self.rejected: dict[str, int] = {}
@@ -1230,6 +1236,8 @@ class Compensator:
             tcat = np.concatenate([self._history.t, v.t])
             ncat = np.concatenate([self._history.noise, noise], axis=0)
             drift_v = self._train_predict(Hp, Hcat, tg, g0, source, tcat, ncat)  # 4. (15), (4)
+            if self.config.accel_aiding:  # 4b. accelerometer-aided bias in motion
+                drift_v = self._aid(v, drift_v, gate, source, noise)
             self._carry(Hcat, tg.gate_all, tcat, ncat)  # 5. carry
             self._samples_seen += sel.size
             drift[sel] = drift_v
@@ -1293,6 +1301,9 @@ class Compensator:
                 W = self.denoiser.window
                 vals = self.denoiser.denoise_window(f.den[dl - W:dl])
                 _one_back(True, vals, gyro, drift, corrected, valid, training, std, *f.back)
+            if self.config.accel_aiding:  # stage 4b, the same kernel as the array path
+                self._aid_one(t_s, gyro, accel if accel is not None else f.no_a, drift,
+                              corrected, training, f)
         else:
             reason = _REJECT[-status - 1]
             self.rejected[reason] = self.rejected.get(reason, 0) + 1
@@ -1300,6 +1311,20 @@ class Compensator:
             corrected[0] = 0.0
             std[:] = self.drift_std_radps
         return CompensationResult(drift, corrected, valid, training, std)
+
+    def _aid_one(self, t_s: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
+                 drift: np.ndarray, corrected: np.ndarray, training: np.ndarray,
+                 f: _OnePath) -> None:
+        """Stage 4b (:meth:`_aid`) for the one sample :func:`_one_back` compensated: drift,
+        corrected and the held drift of the packed state replaced, in place (the training
+        source is the gyro on this path: no reference, no Earth rate)."""
+        r = int(f.iv[_I_HB_LEN]) - 1
+        out = self._aid_arrays(t_s, gyro, accel, drift, training, gyro,
+                               f.hb_noise[r:r + 1])
+        drift[0] = out[0]
+        c = gyro[0] - out[0]
+        corrected[0] = np.where(np.isfinite(c), c, 0.0)
+        f.fs[_F_DRIFT_LAST:_F_DRIFT_LAST + 3] = out[0]
 
     def _one_pull(self) -> None:
         """Enter the one-sample path: its packed state and configuration from the state
@@ -1830,6 +1855,35 @@ class Compensator:
                 if trained:  # last hop end of this chunk at which a gated target was used
                     self._stream.last_train_index = int(g0 + at[-1])
         return drift
+
+    def _aid(self, v: _Inputs, drift: np.ndarray, gate: np.ndarray, source: np.ndarray,
+             noise: np.ndarray) -> np.ndarray:
+        """Stage 4b, ``accel_aiding``: the drift (n, 3) corrected in motion by the
+        accelerometer-aided bias observation of :mod:`fog_drift_compensator.aiding` (drift
+        unchanged without an accelerometer until one is seen)."""
+        a = (np.full((v.n, 3), np.nan) if v.accel is None
+             else np.ascontiguousarray(v.accel))
+        return self._aid_arrays(np.ascontiguousarray(v.t), np.ascontiguousarray(v.gyro), a,
+                                np.ascontiguousarray(drift), np.ascontiguousarray(gate),
+                                np.ascontiguousarray(source), np.ascontiguousarray(noise))
+
+    def _aid_arrays(self, t: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
+                    drift: np.ndarray, gate: np.ndarray, source: np.ndarray,
+                    noise: np.ndarray) -> np.ndarray:
+        """:func:`~fog_drift_compensator.aiding._aiding_kernel` on contiguous arrays of n
+        samples with the configuration; (n, 3) the corrected drift."""
+        c = self.config
+        s = self._aiding
+        mask = np.zeros(3, dtype=np.bool_)
+        mask[self.axis_idx] = True
+        out = np.empty((t.shape[0], 3))
+        _aiding_kernel(t, gyro, accel, drift, gate, source, noise, mask, s.q, s.alp, s.delta,
+                       s.P, s.Fs, s.f,
+                       c.accel_aiding_tau_s, c.accel_aiding_tilt_std_rad, c.bias_state_tau_s,
+                       c.drift_max_radps, c.drift_max_radps ** 2,
+                       -1 if c.sensor_grade == 'auto' else _GRADES.index(c.sensor_grade),
+                       _GRADE_ARW, _GRADE_AID_TAU, c.accel_aiding_scale_std, out)
+        return out
 
     def _bias_kf0(self) -> np.ndarray:
         """Initial bias state of one axis: b = r = 0 with the variance of the plausibility

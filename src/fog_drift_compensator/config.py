@@ -25,14 +25,15 @@ BIAS_STATES = ('off', 'residual', 'level')
 #: (bias + Earth rate of the grade); ``gyro_std_radps`` / ``accel_std_mps2`` are the window
 #: std thresholds of a fixed grade and the caps of the self-calibrated chi-square test in
 #: ``sensor_grade: auto``, which infers the grade from the measured angle random walk: the
-#: first grade whose ``arw_below_deg_rt_h`` it is below.
+#: first grade whose ``arw_below_deg_rt_h`` it is below. ``accel_aiding_tau_s`` is the
+#: aiding's bias random walk of the grade (``accel_aiding_tau_s: 0``; 0 = no aiding).
 GRADE_PRESETS: dict[str, dict[str, float]] = {
     'fog': {'arw_below_deg_rt_h': 0.08, 'gyro_std_radps': 2e-3, 'gyro_max_radps': 3e-4,
-            'accel_std_mps2': 0.05},
+            'accel_std_mps2': 0.05, 'accel_aiding_tau_s': 0.0},
     'tactical': {'arw_below_deg_rt_h': 0.25, 'gyro_std_radps': 5e-3, 'gyro_max_radps': 5e-3,
-                 'accel_std_mps2': 0.1},
+                 'accel_std_mps2': 0.1, 'accel_aiding_tau_s': 3.0},
     'mems': {'arw_below_deg_rt_h': float('inf'), 'gyro_std_radps': 0.01,
-             'gyro_max_radps': 0.02, 'accel_std_mps2': 0.15},
+             'gyro_max_radps': 0.02, 'accel_std_mps2': 0.15, 'accel_aiding_tau_s': 1.0},
 }
 
 
@@ -126,6 +127,29 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
        'temperature ramp is followed without the lag (rate x bias_state_tau_s) of a random '
        'walk; nothing is extrapolated while the training gate is closed.', 0.0, 1e9,
        runtime=True),
+    _S('accel_aiding', True, 'bool',
+       'Accelerometer-aided bias observation in motion (fog_drift_compensator.aiding): a '
+       'gravity-direction tracker on the compensated rate whose tilt innovation (low-passed '
+       'level-frame specific force, gated on |a| near g) corrects the drift\'s components '
+       'perpendicular to gravity while the training gate is closed; at rest the correction '
+       'fades (0.3 s) and the bias state learns directly. Needs the accelerometer; paper: '
+       'false.', runtime=True),
+    _S('accel_aiding_tau_s', 0.0, 'double',
+       'Random walk of the bias in motion assumed by the aiding, as a time: its density is '
+       'the measured angle random walk over this (sqrt(sigma^2 dt) / tau, rad/s/sqrt(s)). '
+       '0 = from the sensor grade (detected or sensor_grade): mems 1 s, tactical 3 s, fog no '
+       'aiding (a FOG\'s bias is far below what the tilt shows against vehicle '
+       'accelerations).', 0.0, 1e9, runtime=True),
+    _S('accel_aiding_tilt_std_rad', 0.01, 'double',
+       'Standard deviation of one independent tilt measurement of the aiding (low-passed '
+       'specific force direction over 2 x its 3 s time constant), rad.', 1e-6, 1.0,
+       runtime=True),
+    _S('accel_aiding_scale_std', 0.0, 'double',
+       'Prior standard deviation of a per-axis gyro scale-factor error estimated by the aiding '
+       'beside the bias (0 = none): the tilt error also grows with it times the rate, and the '
+       'drift then includes it times the compensated rate. Off by default: on the BROAD '
+       'trials it lowers the orientation error but raises the rate error against the optical '
+       'truth (docs/compensation.md).', 0.0, 1.0, runtime=True),
     _S('axes', ('x', 'y', 'z'), 'string_array', 'Gyro axes to compensate (others pass through).',
        choices=AXIS_CHOICES),
     _S('training_mode', 'auto', 'string',
@@ -204,6 +228,10 @@ class CompensatorConfig:
     bias_state: str = 'level'
     bias_state_tau_s: float = 30.0
     bias_state_rate_tau_s: float = 50.0
+    accel_aiding: bool = True
+    accel_aiding_tau_s: float = 0.0
+    accel_aiding_tilt_std_rad: float = 0.01
+    accel_aiding_scale_std: float = 0.0
     axes: tuple = ('x', 'y', 'z')
     training_mode: str = 'auto'
     stationary_window: int = 100
