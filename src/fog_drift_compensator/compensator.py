@@ -998,6 +998,23 @@ def _one_back(has_targets, vals, g, drift, corrected, valid, training, std, fs, 
 
 
 @njit(cache=True)
+def _aid_one_kernel(t_s, gyro, accel, drift, corrected, training, hb_noise, r, mask, q, alp,
+                    delta, P, Fs, f, bias_tau, tilt_std, tau_b, plaus, p0, fixed_grade,
+                    grade_arw, grade_tau, scale_std, out, fs):
+    """Stage 4b on the one-sample path: :func:`~fog_drift_compensator.aiding._aiding_kernel`
+    on the sample (measured noise of history row r), then drift, corrected (non-finite as
+    0) and the packed held drift replaced by its output, in place."""
+    _aiding_kernel(t_s, gyro, accel, drift, training, gyro, hb_noise[r:r + 1], mask, q, alp,
+                   delta, P, Fs, f, bias_tau, tilt_std, tau_b, plaus, p0, fixed_grade,
+                   grade_arw, grade_tau, scale_std, out)
+    for j in range(3):
+        drift[0, j] = out[0, j]
+        cj = gyro[0, j] - out[0, j]
+        corrected[0, j] = cj if np.isfinite(cj) else 0.0
+        fs[_F_DRIFT_LAST + j] = out[0, j]
+
+
+@njit(cache=True)
 def _one_step(t, g, a, T, st, has_a, has_T, has_st, drift, corrected, valid, training, std,
               fs, iv, cf, ci, ring_g, ring_a, sum_g, sum_gg, floor_g, best, frz_last, bools, sc,
               owner, gain, bias, in_code, x, xc, sup_lo, sup_hi, hp, hb_H, hb_gate, hb_t,
@@ -1317,14 +1334,28 @@ class Compensator:
                  f: _OnePath) -> None:
         """Stage 4b (:meth:`_aid`) for the one sample :func:`_one_back` compensated: drift,
         corrected and the held drift of the packed state replaced, in place (the training
-        source is the gyro on this path: no reference, no Earth rate)."""
-        r = int(f.iv[_I_HB_LEN]) - 1
-        out = self._aid_arrays(t_s, gyro, accel, drift, training, gyro,
-                               f.hb_noise[r:r + 1])
-        drift[0] = out[0]
-        c = gyro[0] - out[0]
-        corrected[0] = np.where(np.isfinite(c), c, 0.0)
-        f.fs[_F_DRIFT_LAST:_F_DRIFT_LAST + 3] = out[0]
+        source is the gyro on this path: no reference, no Earth rate). One compiled call
+        (:func:`_aid_one_kernel`); its arguments that depend only on the configuration are
+        built once per configuration."""
+        c = self.config
+        key = (c.accel_aiding_tau_s, c.accel_aiding_tilt_std_rad, c.bias_state_tau_s,
+               c.drift_max_radps, c.sensor_grade, c.accel_aiding_scale_std,
+               tuple(self.axis_idx))
+        cached = getattr(self, '_aid_one_args', None)
+        if cached is None or cached[0] != key:
+            mask = np.zeros(3, dtype=np.bool_)
+            mask[self.axis_idx] = True
+            grade = -1 if c.sensor_grade == 'auto' else _GRADES.index(c.sensor_grade)
+            cached = (key, mask, (c.accel_aiding_tau_s, c.accel_aiding_tilt_std_rad,
+                                  c.bias_state_tau_s, c.drift_max_radps,
+                                  c.drift_max_radps ** 2, grade, _GRADE_ARW, _GRADE_AID_TAU,
+                                  c.accel_aiding_scale_std), np.empty((1, 3)))
+            self._aid_one_args = cached
+        _key, mask, params, out = cached
+        s = self._aiding
+        _aid_one_kernel(t_s, gyro, accel, drift, corrected, training, f.hb_noise,
+                        int(f.iv[_I_HB_LEN]) - 1, mask, s.q, s.alp, s.delta, s.P, s.Fs, s.f,
+                        *params, out, f.fs)
 
     def _one_pull(self) -> None:
         """Enter the one-sample path: its packed state and configuration from the state
