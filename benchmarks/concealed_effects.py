@@ -155,6 +155,14 @@ def _param_error(finding, params):
         got = finding['parameters'][name]
         errs[name] = {'true': true, 'found': got, 'rel_error': abs(got - true) / abs(true),
                       'tolerance': tol}
+        if name in finding.get('parameters_not_identifiable', []):
+            # the diagnosis says the record does not bound this parameter: kept as a miss
+            # of the tolerance, with whether the truth lies in the interval it states
+            lo, hi = (finding.get('intervals_95') or {}).get(name, (None, None))
+            errs[name]['stated_not_identifiable'] = True
+            errs[name]['interval_95'] = [lo, hi]
+            errs[name]['truth_in_interval'] = ((lo is None or lo <= true)
+                                               and (hi is None or true <= hi))
     return errs
 
 
@@ -180,6 +188,16 @@ def score_case(result: dict, expect: dict) -> dict:
     wanted = expect.get('effects') or [expect['effect']]
     got = [f['effect'] for f in findings[: len(wanted)]]
     rec['right_first'] = sorted(got) == sorted(wanted)
+    # a missed effect whose true magnitude lies below the detection limit the diagnosis
+    # states for this record (result['detection_limits']): still a miss, counted apart
+    limits = {(d['axis'], d['effect']): d['parameters']
+              for d in result.get('detection_limits', [])}
+    below = [eff for eff in wanted if eff not in got and any(
+        name in limits.get((expect.get('axis'), eff), {})
+        and true < limits[(expect.get('axis'), eff)][name]
+        for name, (true, _) in expect.get('params', {}).items())]
+    if below:
+        rec['below_stated_detection_limit'] = below
     errs = {}
     for eff in wanted:
         f = next((f for f in findings if f['effect'] == eff), None)
@@ -188,6 +206,10 @@ def score_case(result: dict, expect: dict) -> dict:
     rec['params_ok'] = bool(errs) and all(e['rel_error'] <= e['tolerance']
                                           for e in errs.values()) and len(errs) == len(
         expect['params'])
+    # within tolerance, or stated not identifiable with the truth in the stated interval
+    rec['params_ok_or_bounded'] = bool(errs) and len(errs) == len(expect['params']) and all(
+        e['rel_error'] <= e['tolerance'] or e.get('truth_in_interval', False)
+        for e in errs.values())
     return rec
 
 

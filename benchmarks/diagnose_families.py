@@ -262,8 +262,15 @@ def _summary(recs: dict) -> dict:
     nul = [r for r in recs.values() if 'null_clean' in r]
     return {'cases': len(pos), 'right_first': sum(r['right_first'] for r in pos),
             'params_ok': f"{sum(bool(r['params_ok']) for r in par)}/{len(par)}",
+            # a parameter the diagnosis states not identifiable, with the truth inside the
+            # interval it reports, counted apart (never in params_ok)
+            'params_ok_or_bounded':
+                f"{sum(bool(r.get('params_ok_or_bounded')) for r in par)}/{len(par)}",
             'nulls_clean': f"{sum(r['null_clean'] for r in nul)}/{len(nul)}",
             'misses': [k for k, r in recs.items() if r.get('right_first') is False],
+            'misses_below_stated_detection_limit': [
+                k for k, r in recs.items()
+                if r.get('right_first') is False and r.get('below_stated_detection_limit')],
             'param_misses': [k for k, r in recs.items() if r.get('params_ok') is False],
             'dirty_nulls': [k for k, r in recs.items() if r.get('null_clean') is False]}
 
@@ -272,6 +279,7 @@ def _record(result, expect, extra):
     rec = score_case(result, expect)
     if 'params' in expect and not expect['params']:
         rec['params_ok'] = None  # the real sensor's own value is unknown
+        rec['params_ok_or_bounded'] = None
     rec['negligible'] = [(f['axis'], f['effect'], round(f['size']['relative'], 4))
                          for f in result.get('negligible', [])]
     rec.update(extra)

@@ -759,6 +759,23 @@ def _det_size(pair, axis, effect, params, contrib, y_after, block_s, threshold) 
     return out
 
 
+def _flat_tau(whittle: dict, span_s: float) -> str | None:
+    """The reason a Gauss-Markov correlation time is not identifiable, or None: its
+    profile likelihood stays within 1.92 nats (95 %) of the maximum up to the end of the
+    search (8 times the estimate either way), so the record does not bound it on that side
+    (a record of a few tens of correlation times: var(log tau_c) is about 2 tau_c / T)."""
+    lo, hi = whittle['tau_s_ci95']
+    if lo is not None and hi is not None:
+        return None
+    tc = whittle['tau_s']
+    side = 'above' if hi is None else 'below'
+    return (f'tau_c = {tc:.4g} s is the maximum of a flat profile likelihood: within 1.92 '
+            f'nats of it up to 8x the estimate {side} (95 % interval '
+            f'{"0" if lo is None else f"{lo:.4g}"} s to '
+            f'{"unbounded" if hi is None else f"{hi:.4g} s"}); the record of '
+            f'{span_s / tc:.3g} correlation times does not bound tau_c; sigma is reported')
+
+
 def _noise_size(c0: float, c: float, g: np.ndarray, av_s: np.ndarray, threshold: float
                 ) -> dict:
     """Practical size of a stochastic term: the largest relative change of the sim's Allan
@@ -911,6 +928,65 @@ def _nnls_sim_coeffs(a: stats.Adev) -> dict:
     return {c.effect: float(v) for c, v in zip(cands, coef, strict=False)}
 
 
+def _sim_avar_model(a_s: stats.Adev, sim_c: dict | None = None) -> np.ndarray:
+    """The sim's Allan variance as a smooth sum of IEEE 952 terms (CI-weighted NNLS of its
+    ADEV unless ``sim_c`` gives the squared magnitudes); the empirical value where the sum
+    is 0."""
+    ref_c = sim_c or _nnls_sim_coeffs(a_s)
+    tau = a_s.tau_s
+    av = np.zeros_like(tau)
+    for c_ref in stochastic_candidates({}, float(tau[-1])):
+        if c_ref.effect in ref_c:
+            av += ref_c[c_ref.effect] * c_ref.shape(tau)
+    return np.where(av > 0, av, a_s.adev ** 2)
+
+
+#: Long-tau noise terms whose detection limit a record states (``compare.<axis>``).
+DETECTION_LIMIT_TERMS = ('rate_random_walk',)
+
+
+def _detection_limits(a_r: stats.Adev, a_s: stats.Adev, sim_model_axis: dict) -> dict:
+    """The smallest excess of each long-tau noise term over the sim's that this record's
+    Allan intervals would separate, in its PHYSICS.md unit.
+
+    At each τ: the real ADEV expected with the excess, ``sqrt(avar_sim(τ) + K² g(τ))``
+    (``avar_sim`` the sim's smooth IEEE 952 fit, ``g`` the catalog shape at unit
+    magnitude), times the relative lower 95 % bound of the real ADEV there (its EDF on this
+    record), must exceed the sim ADEV's upper 95 % bound; the limit is the smallest K over
+    τ. An excess below it is not identifiable from this record: its expected ADEV stays
+    inside the intervals (a realisation at the limit separates about half the time).
+    """
+    tau = a_r.tau_s
+    k = min(tau.shape[0], a_s.tau_s.shape[0])
+    # the relative bounds of the two errors' ADEVs at each tau come from their EDFs (noise
+    # type identified per tau on this record); the sim's level from its smooth fit, so that
+    # the limit does not follow the sim realisation's dips
+    if k == 0:
+        return {}
+    av_ref = _sim_avar_model(a_s)[:k]
+    lo_r = a_r.ci_low[:k] / np.maximum(a_r.adev[:k], 1e-300)
+    hi_s = a_s.ci_high[:k] / np.maximum(a_s.adev[:k], 1e-300)
+    need = av_ref * ((hi_s / np.maximum(lo_r, 1e-300)) ** 2 - 1.0)
+    out = {}
+    for effect in DETECTION_LIMIT_TERMS:
+        eff = get_effect(effect)
+        g = eff.avar(tau[:k], {eff.magnitude: 1.0})
+        c = np.where(g > 0, np.maximum(need, 0.0) / np.maximum(g, 1e-300), np.inf)
+        j = int(np.argmin(c))
+        if not np.isfinite(c[j]):
+            continue
+        out[effect] = {
+            eff.magnitude: float(np.sqrt(c[j])), 'tau_s': float(tau[j]),
+            'sim_adev_dph': float(np.sqrt(av_ref[j])),
+            'sim_upper_factor': float(hi_s[j]), 'real_lower_factor': float(lo_r[j]),
+            'basis': ('smallest excess over the sim whose expected real ADEV, times the '
+                      'relative lower 95 % bound of the real ADEV, clears the sim ADEV (IEEE '
+                      '952 fit) times its relative upper 95 % bound, at some tau (EDFs of '
+                      'this record)'),
+            'sim_value': float((sim_model_axis.get(effect) or {}).get(eff.magnitude, 0.0))}
+    return out
+
+
 def _stochastic(pair, res, i, n_r, n_s, fs, opts):
     axis = AXES[i]
     n = n_r.shape[0]
@@ -925,6 +1001,8 @@ def _stochastic(pair, res, i, n_r, n_s, fs, opts):
     res.compare['adev_separated_tau_s'] = bands
     res.plots['adev_real'] = a_r
     res.plots['adev_sim'] = a_s
+    sim_model = (pair.sim_model or {}).get(axis) or {}
+    res.compare['detection_limits'] = _detection_limits(a_r, a_s, sim_model)
     if not bands:
         return
     tau = a_r.tau_s
@@ -939,19 +1017,13 @@ def _stochastic(pair, res, i, n_r, n_s, fs, opts):
 
     d_full, v_full = dvar(a_r)
     d_h = [tuple(x[:kh] for x in dvar(h)) for h in halves]
-    sim_model = (pair.sim_model or {}).get(axis) or {}
     sim_known = any(key in sim_model for key in (
         'angle_random_walk', 'rate_random_walk', 'bias_instability', 'quantization',
         'gauss_markov'))
     sim_c = None if sim_known else _nnls_sim_coeffs(a_s)
     # the sim's Allan variance as a smooth sum of IEEE 952 terms: the reference of the
     # practical size (the empirical curve is noisy at long tau)
-    ref_c = sim_c or _nnls_sim_coeffs(a_s)
-    av_ref = np.zeros_like(tau)
-    for c_ref in stochastic_candidates({}, float(tau[-1])):
-        if c_ref.effect in ref_c:
-            av_ref += ref_c[c_ref.effect] * c_ref.shape(tau)
-    av_ref = np.where(av_ref > 0, av_ref, av_s)
+    av_ref = _sim_avar_model(a_s, sim_c)
     cands = stochastic_candidates(sim_model, float(tau[-1]))
     chosen: list[tuple] = []
 
@@ -1017,7 +1089,7 @@ def _stochastic(pair, res, i, n_r, n_s, fs, opts):
         params = cand.params(c0 + float(c), th)
         if params is None:
             continue
-        whittle = None
+        whittle = flat = None
         if cand.effect == 'gauss_markov' and c0 == 0.0:
             # the Allan-variance grid point is a coarse estimate (few EDF at tau ~ T_c):
             # the maximum-likelihood sigma and correlation time of the real error's
@@ -1025,6 +1097,12 @@ def _stochastic(pair, res, i, n_r, n_s, fs, opts):
             whittle = spectral.gm_fit(n_r, n_s, fs, params['sigma_dph'], params['tau_s'])
             if whittle is not None:
                 params = {'sigma_dph': whittle['sigma_dph'], 'tau_s': whittle['tau_s']}
+                flat = _flat_tau(whittle, float(pair.t_s[-1] - pair.t_s[0]))
+                if flat:
+                    res.not_identifiable.append({
+                        'axis': axis, 'effects': ['gauss_markov'], 'parameters': ['tau_s'],
+                        'why': flat, 'tau_s_ci95': whittle['tau_s_ci95'],
+                        'held_out_gain_nats': float(gain)})
         contrib = np.abs(c * g)
         where_mask = contrib >= 0.25 * np.abs(d_full)
         tb = [b for b in bands if np.any(where_mask & (tau >= b[0]) & (tau <= b[1]))]
@@ -1034,10 +1112,13 @@ def _stochastic(pair, res, i, n_r, n_s, fs, opts):
                               1e-300)
         before = float(np.sqrt(np.mean(np.log(halves[1].adev[:kh] / a_s.adev[:kh]) ** 2)))
         after = float(np.sqrt(np.mean(np.log(halves[1].adev[:kh] / np.sqrt(model_h1)) ** 2)))
+        intervals = ({'tau_s': whittle['tau_s_ci95']} if whittle else {})
         res.findings.append({
             'axis': axis,
             'effect': cand.effect,
             'parameters': params,
+            'intervals_95': intervals,
+            'parameters_not_identifiable': ['tau_s'] if flat else [],
             'where': {'tau_s': [tb[0][0], tb[-1][1]], 'frequency_hz': None, 'time_s': None,
                       'channel': None},
             'evidence': {'statistic': 'ci_weighted_avar_chi2_gain', 'value': float(gain),
@@ -1112,11 +1193,28 @@ def _diagnose(pair, axes, opts):
         small = size is not None and abs(size['relative']) < size['threshold']
         (negligible if small else findings).append(clean)
     nid = [d for a in per_axis.values() for d in a.not_identifiable]
+    limits = []
+    for a, res in per_axis.items():
+        found = {f['effect'] for f in res.findings}
+        for effect, lim in res.compare.get('detection_limits', {}).items():
+            if effect in found:
+                continue
+            eff = get_effect(effect)
+            k = lim[eff.magnitude]
+            limits.append({
+                'axis': a, 'effect': effect, 'parameters': {eff.magnitude: k},
+                'why': (f'not found; this record separates an excess over the sim only from '
+                        f'{eff.magnitude} = {k:.3g} ({eff.parameters[eff.magnitude].unit}, '
+                        f'at tau = {lim["tau_s"]:.4g} s: sim ADEV {lim["sim_adev_dph"]:.3g} '
+                        f'deg/h, 95 % bounds x{lim["sim_upper_factor"]:.2f} (sim) and '
+                        f'x{lim["real_lower_factor"]:.2f} (real)); a smaller one is not '
+                        'identifiable from it')})
     out = {
         'verdict': 'mismatch' if (findings or nid) else 'consistent',
         'findings': findings,
         'not_identifiable': nid,
         'negligible': negligible,
+        'detection_limits': limits,
         'compare': {a: per_axis[a].compare for a in axes},
         'axes': list(axes),
         'notes': list(pair.notes) + axis_notes,
