@@ -155,6 +155,10 @@ def _param_error(finding, params):
         got = finding['parameters'][name]
         errs[name] = {'true': true, 'found': got, 'rel_error': abs(got - true) / abs(true),
                       'tolerance': tol}
+        iv = (finding.get('intervals_95') or {}).get(name)
+        if iv is not None:  # the diagnosis' own 95 % interval: does it hold the truth?
+            errs[name]['in_interval_95'] = ((iv[0] is None or iv[0] <= true)
+                                            and (iv[1] is None or true <= iv[1]))
         if name in finding.get('parameters_not_identifiable', []):
             # the diagnosis says the record does not bound this parameter: kept as a miss
             # of the tolerance, with whether the truth lies in the interval it states

@@ -267,6 +267,9 @@ def _summary(recs: dict) -> dict:
             'params_ok_or_bounded':
                 f"{sum(bool(r.get('params_ok_or_bounded')) for r in par)}/{len(par)}",
             'nulls_clean': f"{sum(r['null_clean'] for r in nul)}/{len(nul)}",
+            'truth_in_stated_interval_95': '{}/{}'.format(*(lambda v: (sum(v), len(v)))([
+                e['in_interval_95'] for r in par for e in r.get('param_errors', {}).values()
+                if 'in_interval_95' in e])),
             'misses': [k for k, r in recs.items() if r.get('right_first') is False],
             'misses_below_stated_detection_limit': [
                 k for k, r in recs.items()

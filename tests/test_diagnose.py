@@ -252,6 +252,11 @@ def test_scale_factor_only_in_motion():
     top = result['findings'][0]
     assert top['effect'] == 'scale_factor'
     np.testing.assert_allclose(top['parameters']['sf_ppm'], 150.0, rtol=0.1)
+    # the 95 % interval of a one-coefficient parameter: the estimate +- 1.96 GLS SE
+    lo, hi = top['intervals_95']['sf_ppm']
+    assert lo < top['parameters']['sf_ppm'] < hi
+    np.testing.assert_allclose(0.5 * (lo + hi), top['parameters']['sf_ppm'], rtol=1e-9)
+    assert 0.0 < hi - lo < 0.5 * 150.0
 
 
 def test_sinusoid_ten_times_below_per_sample_noise():
@@ -318,6 +323,11 @@ def test_null_pair_is_consistent(scenario, temperature, extra):
     result, _ = diagnose(_pair(cfg, cfg))
     assert result['verdict'] == 'consistent'
     assert result['findings'] == [] and result['not_identifiable'] == []
+    # the record's RRW detection limit is stated per axis and does not flip the verdict
+    limits = {d['axis']: d for d in result['detection_limits']}
+    assert set(limits) == {'x', 'y', 'z'}
+    for d in limits.values():
+        assert d['effect'] == 'rate_random_walk' and d['parameters']['rrw_dph_rt_h'] > 0
 
 
 # ------------------------------------------------------------------ CLI
@@ -509,8 +519,48 @@ def test_gauss_markov_of_a_few_correlation_times_found_by_whittle(rng):
     f = result['findings'][0]
     np.testing.assert_allclose(f['parameters']['tau_s'], tc, rtol=0.35)
     assert f['evidence']['whittle']['loglik_gain_nats'] >= 20.0
+    lo, hi = f['intervals_95']['tau_s']
+    assert lo is not None and lo < tc and (hi is None or hi > tc)
+    # 26 correlation times bound tau_c on both sides: identified, no not-identifiable entry
+    assert hi is not None and f['parameters_not_identifiable'] == []
+    assert result['not_identifiable'] == []
     null, _ = diagnose(DiagnosisPair(t_s=t, real_dph=real - gm[:, None] * [0, 0, 1],
                                      ref_dph=sim, true_rate_dph=np.zeros((n, 3)),
                                      real_error_dph=real - gm[:, None] * [0, 0, 1],
                                      sim_error_dph=sim, ref_noise_factor=2), axes=('z',))
     assert null['verdict'] == 'consistent', null['findings']
+
+
+def test_flat_gauss_markov_tau_is_stated_not_identifiable():
+    """A profile interval open on one side: tau_c not identifiable, with the reason; a
+    bounded interval: identified."""
+    from fog_drift_compensator.diagnose.engine import _flat_tau
+
+    why = _flat_tau({'tau_s': 184.0, 'tau_s_ci95': [65.0, None]}, 3600.0)
+    assert why is not None and 'unbounded' in why and '19.6 correlation times' in why
+    assert 'below' in _flat_tau({'tau_s': 10.0, 'tau_s_ci95': [None, 30.0]}, 3600.0)
+    assert _flat_tau({'tau_s': 120.0, 'tau_s_ci95': [60.0, 300.0]}, 3600.0) is None
+
+
+def test_rrw_detection_limit_from_the_record(rng):
+    """The smallest RRW excess the ADEV intervals would separate: at its tau the expected
+    real ADEV times the real's lower factor equals the sim ADEV times its upper factor; a
+    record four times longer states a smaller limit; a sim RRW is reported as the sim's."""
+    from fog_drift_compensator.diagnose.engine import _detection_limits, _sim_avar_model
+
+    fs = 10.0
+    lims = []
+    for n in (36_000, 144_000):
+        ms = stats.adev_cluster_sizes(n, min_clusters=2)
+        a_r = stats.oadev(rng.standard_normal(n) * 6.0, fs, ms=ms)
+        a_s = stats.oadev(rng.standard_normal(n) * 6.0, fs, ms=ms)
+        lim = _detection_limits(a_r, a_s, {'rate_random_walk': {'rrw_dph_rt_h': 0.01}})
+        d = lim['rate_random_walk']
+        k = int(np.flatnonzero(a_r.tau_s == d['tau_s'])[0])
+        g = get_effect('rate_random_walk').avar(a_r.tau_s[k:k + 1], {'rrw_dph_rt_h': 1.0})[0]
+        av = _sim_avar_model(a_s)[k]
+        lhs = np.sqrt(av + d['rrw_dph_rt_h'] ** 2 * g) * d['real_lower_factor']
+        np.testing.assert_allclose(lhs, np.sqrt(av) * d['sim_upper_factor'], rtol=1e-9)
+        assert d['sim_value'] == 0.01
+        lims.append(d['rrw_dph_rt_h'])
+    assert lims[1] < lims[0]

@@ -632,6 +632,7 @@ def diagnose_axis(pair: DiagnosisPair, axis: str, opts: DiagnoseOptions) -> Axis
                 {'effect': term.cand.effect, 'parameters': params, 'why': implausible})
             continue
         params = {k: v for k, v in params.items() if not k.startswith('_')}
+        intervals = _linear_intervals(term, full_beta, final.cov[np.ix_(idx, idx)], params)
         beta_a = np.zeros(term.mask.shape[0])
         beta_a[term.mask] = fit_a.beta[idx]
         params_a = {k: v for k, v in term.cand.params(beta_a, term.theta).items()
@@ -648,6 +649,8 @@ def diagnose_axis(pair: DiagnosisPair, axis: str, opts: DiagnoseOptions) -> Axis
             'axis': axis,
             'effect': term.cand.effect,
             'parameters': params,
+            'intervals_95': intervals,
+            'parameters_not_identifiable': [],
             'where': {
                 'tau_s': [bands[0][0], bands[-1][1]] if bands else None,
                 'frequency_hz': None,
@@ -757,6 +760,31 @@ def _det_size(pair, axis, effect, params, contrib, y_after, block_s, threshold) 
     if rel:
         out['relative_to_sim'] = rel
     return out
+
+
+def _linear_intervals(term: _Term, full_beta: np.ndarray, cov: np.ndarray, params: dict
+                      ) -> dict:
+    """95 % intervals (GLS covariance under the noise model, nonlinear parameters such as
+    a lag held at their selected value) of the parameters that follow one fitted
+    coefficient each: the catalog mapping evaluated at the coefficient +-1.96 standard
+    errors. Parameters that depend on several coefficients (Earth-rate latitude) get none."""
+    cols = np.flatnonzero(term.mask)
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    hits: dict = {}
+    for j, col in enumerate(cols):
+        ends = []
+        for sign in (-1.0, 1.0):
+            b = full_beta.copy()
+            b[col] += sign * 1.96 * se[j]
+            ends.append(term.cand.params(b, term.theta))
+        for name, v in params.items():
+            if not isinstance(v, float):
+                continue
+            lo, hi = ends[0].get(name), ends[1].get(name)
+            if isinstance(lo, float) and isinstance(hi, float) and (lo != v or hi != v):
+                hits.setdefault(name, []).append(sorted((lo, hi)))
+    return {name: [float(iv[0][0]), float(iv[0][1])] for name, iv in hits.items()
+            if len(iv) == 1}
 
 
 def _flat_tau(whittle: dict, span_s: float) -> str | None:
