@@ -157,6 +157,7 @@ def _param_error(finding, params):
                       'tolerance': tol}
         iv = (finding.get('intervals_95') or {}).get(name)
         if iv is not None:  # the diagnosis' own 95 % interval: does it hold the truth?
+            errs[name]['interval_95'] = list(iv)
             errs[name]['in_interval_95'] = ((iv[0] is None or iv[0] <= true)
                                             and (iv[1] is None or true <= iv[1]))
         if name in finding.get('parameters_not_identifiable', []):
