@@ -564,3 +564,32 @@ def test_rrw_detection_limit_from_the_record(rng):
         assert d['sim_value'] == 0.01
         lims.append(d['rrw_dph_rt_h'])
     assert lims[1] < lims[0]
+
+
+def test_spectral_cov_matches_white_and_widens_for_unmodelled_slow_noise():
+    """The frequency-domain sandwich: on white residuals it equals the model variance on
+    average; with a slow Gauss-Markov component the model took for white, it follows the
+    true sampling variance of the coefficient instead of the white-noise one."""
+    from scipy.signal import lfilter
+
+    rng = np.random.default_rng(7)
+    n = 4000
+    t = np.arange(n)
+    x = np.stack([np.sin(2 * np.pi * 2.4 * t / n), np.ones(n)], 1)
+    ratio, est, rob, naive = [], [], [], []
+    phi = np.exp(-1.0 / 300.0)
+    for _ in range(120):
+        e = rng.standard_normal(n)
+        b = np.linalg.lstsq(x, e, rcond=None)[0]
+        r = e - x @ b
+        ratio.append(stats.spectral_cov(x, r)[0, 0] / (np.var(r) * np.linalg.inv(x.T @ x)[0, 0]))
+        slow = e + lfilter([1.0], [1.0, -phi], rng.standard_normal(n) * 0.1)
+        b = np.linalg.lstsq(x, slow, rcond=None)[0]
+        r = slow - x @ b
+        est.append(b[0])
+        rob.append(stats.spectral_cov(x, r)[0, 0])
+        naive.append(np.var(r) * np.linalg.inv(x.T @ x)[0, 0])
+    assert 0.85 < np.mean(ratio) < 1.15
+    true_var = np.var(est)
+    assert np.mean(naive) < 0.5 * true_var  # the white model is over-confident here
+    assert 0.6 < np.mean(rob) / true_var < 1.5

@@ -601,6 +601,14 @@ def diagnose_axis(pair: DiagnosisPair, axis: str, opts: DiagnoseOptions) -> Axis
     all_terms = selected + nuisance
     x_all = sel._x(all_terms)
     final = stats.gls(sel.y, x_all, iterations=3)
+    # interval standard errors: the larger of the model-based and the spectral sandwich
+    # (a slow noise component the noise model did not detect widens them)
+    se_iv = np.sqrt(np.clip(np.diag(final.cov), 0.0, None))
+    if x_all.shape[1]:
+        xw = stats.whiten(x_all, final.ar)
+        rw = stats.whiten(sel.y, final.ar) - xw @ final.beta
+        se_iv = np.maximum(se_iv, np.sqrt(np.clip(np.diag(stats.spectral_cov(xw, rw)),
+                                                  0.0, None)))
     rms_none = _fold_rms(sel, nuisance)
     rms_all = _fold_rms(sel, all_terms)
     # the same terms fitted on fold A only: the model re-simulated and scored on fold B
@@ -632,7 +640,7 @@ def diagnose_axis(pair: DiagnosisPair, axis: str, opts: DiagnoseOptions) -> Axis
                 {'effect': term.cand.effect, 'parameters': params, 'why': implausible})
             continue
         params = {k: v for k, v in params.items() if not k.startswith('_')}
-        intervals = _linear_intervals(term, full_beta, final.cov[np.ix_(idx, idx)], params)
+        intervals = _linear_intervals(term, full_beta, se_iv[idx], params)
         beta_a = np.zeros(term.mask.shape[0])
         beta_a[term.mask] = fit_a.beta[idx]
         params_a = {k: v for k, v in term.cand.params(beta_a, term.theta).items()
@@ -762,14 +770,14 @@ def _det_size(pair, axis, effect, params, contrib, y_after, block_s, threshold) 
     return out
 
 
-def _linear_intervals(term: _Term, full_beta: np.ndarray, cov: np.ndarray, params: dict
+def _linear_intervals(term: _Term, full_beta: np.ndarray, se: np.ndarray, params: dict
                       ) -> dict:
-    """95 % intervals (GLS covariance under the noise model, nonlinear parameters such as
-    a lag held at their selected value) of the parameters that follow one fitted
-    coefficient each: the catalog mapping evaluated at the coefficient +-1.96 standard
-    errors. Parameters that depend on several coefficients (Earth-rate latitude) get none."""
+    """95 % intervals (standard errors ``se`` of the term's coefficients; nonlinear
+    parameters such as a lag held at their selected value) of the parameters that follow
+    one fitted coefficient each: the catalog mapping evaluated at the coefficient +-1.96
+    standard errors. Parameters that depend on several coefficients (Earth-rate latitude)
+    get none."""
     cols = np.flatnonzero(term.mask)
-    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     hits: dict = {}
     for j, col in enumerate(cols):
         ends = []

@@ -350,6 +350,40 @@ def _wls(y, x, model, segments):
     return beta, xtx_inv, float(r @ r), int(yw.shape[0])
 
 
+def spectral_cov(xw: np.ndarray, rw: np.ndarray) -> np.ndarray:
+    """Covariance of the least-squares coefficients of whitened data (design ``xw``,
+    residual ``rw``) that does not trust the whitening: the frequency-domain sandwich
+    B⁻¹ M B⁻¹, B = X'X, M = Σ_j Re(X_j* X_jᵀ) Ŝ_j / n over the Fourier ordinates (HAC
+    in the frequency domain), with Ŝ_j the residual periodogram averaged over the
+    ordinates within a factor of two of j and divided by its expected deflation under
+    locally flat noise (the fitted columns remove Σ_c |Q_cj|²/n of each ordinate, Q an
+    orthonormal basis of X). Equal to the model covariance σ²B⁻¹ in expectation when the
+    whitened residual is white; larger where the noise model left slow power under a
+    slow regressor."""
+    xw = np.asarray(xw, dtype=np.float64).reshape(rw.shape[0], -1)
+    n, k = xw.shape
+    if k == 0:
+        return np.zeros((0, 0))
+    xf = np.fft.rfft(xw, axis=0)
+    per = np.abs(np.fft.rfft(rw)) ** 2 / n
+    q, _ = np.linalg.qr(xw)
+    defl = 1.0 - np.sum(np.abs(np.fft.rfft(q, axis=0)) ** 2, axis=1) / n
+    j = np.arange(per.shape[0])
+    lo = np.maximum(np.floor(j / 2.0).astype(int), 1)
+    hi = np.minimum(2 * j, per.shape[0] - 1)
+    lo[0], hi[0] = 1, min(2, per.shape[0] - 1)
+    c_p = np.concatenate(([0.0], np.cumsum(per)))
+    c_d = np.concatenate(([0.0], np.cumsum(np.maximum(defl, 0.0))))
+    s_hat = (c_p[hi + 1] - c_p[lo]) / np.maximum(c_d[hi + 1] - c_d[lo], 1e-12)
+    w = np.full(per.shape[0], 2.0)
+    w[0] = 1.0
+    if n % 2 == 0:
+        w[-1] = 1.0
+    meat = np.real((np.conj(xf) * (w * s_hat)[:, None]).T @ xf) / n
+    b_inv = np.linalg.pinv(xw.T @ xw)
+    return b_inv @ meat @ b_inv
+
+
 def wald_test(fit: GlsFit, idx: np.ndarray) -> tuple[float, float]:
     """Wald chi-square statistic and p-value that ``beta[idx] = 0``."""
     idx = np.asarray(idx, dtype=int)
