@@ -987,16 +987,16 @@ def _detection_limits(a_r: stats.Adev, a_s: stats.Adev, sim_model_axis: dict) ->
 
     At each τ: the real ADEV expected with the excess, ``sqrt(avar_sim(τ) + K² g(τ))``
     (``avar_sim`` the sim's smooth IEEE 952 fit, ``g`` the catalog shape at unit
-    magnitude), times the relative lower 95 % bound of the real ADEV there (its EDF on this
-    record), must exceed the sim ADEV's upper 95 % bound; the limit is the smallest K over
-    τ. An excess below it is not identifiable from this record: its expected ADEV stays
-    inside the intervals (a realisation at the limit separates about half the time).
+    magnitude), times the relative lower 95 % bound of the real ADEV there, must exceed
+    ``sqrt(avar_sim(τ))`` times the relative upper 95 % bound of the sim ADEV (both
+    relative bounds from the EDFs of this record, noise type identified per τ); the limit
+    is the smallest K over τ. An excess below it is not identifiable from this record: its
+    expected ADEV stays inside the intervals (a realisation at the limit separates about
+    half the time). The sim's level is its smooth fit, so that the limit does not follow
+    the sim realisation's dips.
     """
     tau = a_r.tau_s
     k = min(tau.shape[0], a_s.tau_s.shape[0])
-    # the relative bounds of the two errors' ADEVs at each tau come from their EDFs (noise
-    # type identified per tau on this record); the sim's level from its smooth fit, so that
-    # the limit does not follow the sim realisation's dips
     if k == 0:
         return {}
     av_ref = _sim_avar_model(a_s)[:k]
