@@ -167,7 +167,8 @@ def main(argv: list[str] | None = None) -> int:
         replay_bag(bag, out)
         cpu_inproc = time.process_time() - cpu0
         # the outputs alone (corrected Imu + drift), as before the inputs were copied
-        t_nocopy, _ = best_of(args.repeat, lambda: replay_bag(bag, out, copy_inputs=False))
+        out_nc = Path(tmp) / 'out_no_copy.mcap'
+        t_nocopy, _ = best_of(args.repeat, lambda: replay_bag(bag, out_nc, copy_inputs=False))
 
         def read_only():
             return list(stamp_ordered(iter_imu_chunks(bag, '/imu/data_raw', CHUNK), 4096,
@@ -207,12 +208,14 @@ def main(argv: list[str] | None = None) -> int:
         breakdown = profile_compensator(chunks, temps)
         size_mb = bag.stat().st_size / 1e6
         out_mb = out.stat().st_size / 1e6
+        out_nc_mb = out_nc.stat().st_size / 1e6
 
     rate = n / t_replay
     result = {
         'messages': n,
         'bag_size_mb': round(size_mb, 1),
         'output_size_mb': round(out_mb, 1),
+        'output_no_copy_inputs_size_mb': round(out_nc_mb, 1),
         'replay_end_to_end_s': round(t_replay, 3),
         'replay_end_to_end_msgs_per_s': round(rate),
         'rosbags_raw_iter_s': round(t_rosbags, 3),
