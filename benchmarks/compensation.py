@@ -102,9 +102,9 @@ ABLATION = {
     'extrapolate': {'input_support': 'extrapolate'},
     'neither_shrink_nor_clamp': {'evidence_shrink': False, 'input_support': 'extrapolate'},
     'fixed_thresholds': None,  # FIXED_THRESHOLDS of the group
-    'no_accel_aiding': {'accel_aiding': False},
-    'accel_aiding_tau_0.3s': {'accel_aiding_tau_s': 0.3},
-    'aiding_scale_factor': {'accel_aiding_scale_std': 0.01},
+    'accel_aiding': {'accel_aiding': True},
+    'accel_aiding_tau_0.3s': {'accel_aiding': True, 'accel_aiding_tau_s': 0.3},
+    'aiding_scale_factor': {'accel_aiding': True, 'accel_aiding_scale_std': 0.01},
 }
 SIM = (('static', 11), ('thermal_ramp', 12), ('vehicle', 13))
 CHUNK = 1 << 17
@@ -118,14 +118,21 @@ CHUNK = 1 << 17
 #: (it then removes Earth rate from its training target) and adds the known Earth rate to
 #: its drift estimate, as a navigation system with a latitude would.
 SIM_YAML = ('config/sim/static.yaml', 'config/sim/vehicle.yaml')
+#: A MEMS-grade gyro in the simulated car (lengthened to 1800 s, three seeds): the default
+#: compensator against the accelerometer aiding (``accel_aiding``), per axis, with the
+#: latitude given (the do-no-harm test's setting). Not a comparison with the baselines, whose
+#: rest thresholds are a FOG's here.
+MEMS_VEHICLE = ('config/sim/vehicle_mems.yaml', (4, 5, 6))
 
 
-def sim_yaml_recording(path, duration_s):
+def sim_yaml_recording(path, duration_s, seed=None):
     from fog_drift_compensator.sim.config import load_config, simulate_config
     from fog_drift_compensator.sim.model import earth_rate_latitude
 
     cfg = load_config(path)
     cfg['duration_s'] = float(duration_s)
+    if seed is not None:
+        cfg['seed'] = int(seed)
     ctx, out = simulate_config(cfg)
     earth = (out.true_dph - ctx.true_rate_dph) / DPH_PER_RADPS
     return {
@@ -333,6 +340,27 @@ def run(args) -> dict:
             'simulated', cfgs['simulated'], lambda c, rec=rec: score_sim(rec, compensator_bias(
                 rec['t_s'], rec['gyro_radps'], rec['accel_mps2'], rec['temperature_degC'],
                 c)[0]))
+    path, seeds = MEMS_VEHICLE
+    if os.path.exists(path):
+        for seed in seeds[:1] if args.quick else seeds:
+            rec = sim_yaml_recording(path, dur, seed)
+            row = {}
+            for vname, change in (('default', {}), ('accel_aiding', {'accel_aiding': True})):
+                cfg = cfgs['simulated'].replace(latitude_deg=float(rec['latitude_deg']),
+                                                **change)
+                b, _ = compensator_bias(rec['t_s'], rec['gyro_radps'], rec['accel_mps2'],
+                                        rec['temperature_degC'], cfg, rec['orientation_xyzw'])
+                e = b + rec['earth_radps'] - rec['truth_drift_radps']
+                sc = score_sim(rec, b + rec['earth_radps'])
+                row[vname] = {'drift_rms_error_dph_xyz': [
+                    float(v) for v in np.sqrt(np.mean(e * e, axis=0)) * DPH_PER_RADPS],
+                    'heading_error_end_deg': sc['heading_error_end_deg']}
+            e0 = rec['truth_drift_radps']
+            row['none'] = {'drift_rms_error_dph_xyz': [
+                float(v) for v in np.sqrt(np.mean(e0 * e0, axis=0)) * DPH_PER_RADPS],
+                'heading_error_end_deg': score_sim(rec, np.zeros_like(e0))[
+                    'heading_error_end_deg']}
+            out.setdefault('mems_vehicle', {})[f'seed {seed}'] = row
     files = sorted(glob.glob(os.path.join(args.broad, '*.mat')))
     if args.quick:
         files = files[:2]
@@ -425,7 +453,11 @@ def markdown(out: dict, cmd: str) -> str:
              '`fog_drift_compensator/aiding.py`): chosen on the 25 BROAD trials outside '
              '`shared/` (median orientation error RMS, the deciding figure; heading error, '
              'rest drift and the rate error against raw read beside it), reported on the five '
-             'shared trials and the simulated recordings. On: 4.17 -> 3.30 deg. Its bias random '
+             'shared trials and the simulated recordings. On: 4.17 -> 3.30 deg. Off by default '
+             'since: on a MEMS IMU in a simulated car (`config/sim/vehicle_mems.yaml`, table '
+             '"Accelerometer aiding on a MEMS vehicle") the speed changes and turns tilt the '
+             'specific force without a rotation and the aiding learns them as bias (x/y drift '
+             'error 2-4x that without it); ablation row `accel_aiding`. Its bias random '
              'walk for the MEMS grade, `accel_aiding_tau_s` (as a time over the measured angle '
              'random walk): 1 s among 0.1, 0.3, 0.5, 1, 3 and 10 s (medians 3.37, 3.30, 3.28, '
              '3.30, 3.82, 3.95 deg in intermediate versions; 0.3 s ties 1 s on the median and '
@@ -472,6 +504,26 @@ def markdown(out: dict, cmd: str) -> str:
         ('drift_rms_error_dph', 'Drift RMS error (deg/h)'),
         ('heading_error_end_deg', 'Heading error at the end (deg)'),
         ('heading_error_rms_deg', 'Heading error RMS over time (deg)')])
+    if out.get('mems_vehicle'):
+        lines += ['## Accelerometer aiding on a MEMS vehicle', '',
+                  f'`{MEMS_VEHICLE[0]}` (a MEMS-grade gyro in the simulated car: speed ramps, '
+                  'turns, stops) lengthened to 1800 s, `latitude_deg` given. Drift RMS error '
+                  'per axis (deg/h) and heading error at the end (deg): the defaults '
+                  '(`accel_aiding: false`) against the aiding on. The car\'s sustained '
+                  'accelerations tilt the specific force without a rotation, which the aiding '
+                  'takes for a bias on the horizontal axes; heading (z, along gravity) is not '
+                  'observed by it.', '',
+                  '| recording | none x / y / z | default x / y / z | accel_aiding x / y / z '
+                  '| heading end: none / default / accel_aiding |', '|---|---|---|---|---|']
+        for rec_name, row in out['mems_vehicle'].items():
+            def xyz(v):
+                return ' / '.join(f'{x:.3g}' for x in v['drift_rms_error_dph_xyz'])
+            lines.append(f'| {rec_name} | {xyz(row["none"])} | {xyz(row["default"])} | '
+                         f'{xyz(row["accel_aiding"])} | '
+                         f'{row["none"]["heading_error_end_deg"]:.3g} / '
+                         f'{row["default"]["heading_error_end_deg"]:.3g} / '
+                         f'{row["accel_aiding"]["heading_error_end_deg"]:.3g} |')
+        lines.append('')
     if out['broad']:
         table('BROAD (real MEMS IMU, optical truth)', 'broad', [
             ('drift_rms_error_dph', 'Rate error RMS (deg/h), 1 s means vs optical rate, whole '
@@ -504,11 +556,12 @@ def markdown(out: dict, cmd: str) -> str:
               '`no_evidence_shrink`: the network output as it is; `extrapolate`: inputs not '
               'clipped to the training support; `neither_shrink_nor_clamp`: both; '
               '`fixed_thresholds`: the rest detector with the fixed thresholds of '
-              '`FIXED_THRESHOLDS` instead of self-calibrated; `no_accel_aiding`: without the '
-              'accelerometer-aided bias observation in motion; `accel_aiding_tau_0.3s`: its '
+              '`FIXED_THRESHOLDS` instead of self-calibrated; `accel_aiding`: with the '
+              'accelerometer-aided bias observation in motion (off by default); '
+              '`accel_aiding_tau_0.3s`: the aiding on with its '
               'bias random walk 0.3 s instead of the grade\'s (MEMS 1 s; on a FOG an explicit '
-              'time turns the aiding on); `aiding_scale_factor`: the aiding also '
-              'estimating a per-axis scale-factor error, prior std 0.01 (off by default)). '
+              'time turns the aiding on); `aiding_scale_factor`: the aiding on and also '
+              'estimating a per-axis scale-factor error, prior std 0.01). '
               'Simulated: drift RMS error (deg/h); BROAD: orientation error RMS over the '
               'movement phase (deg).', '']
     for group, key in (('simulated', 'drift_rms_error_dph'),
@@ -634,14 +687,14 @@ def findings(out: dict) -> str:
         med = {k: v['orientation_error_rms_deg'] for k, v in broad_medians(out, group).items()}
         key = 'orientation_error_rms_deg'
         va = {nm: float(np.median([r[nm][key] for r in ab[group].values()]))
-              for nm in ('no_accel_aiding', 'aiding_scale_factor') if nm in ABLATION}
-        if 'vqf_rest_only' in med and 'no_accel_aiding' in va:
+              for nm in ('accel_aiding', 'aiding_scale_factor') if nm in ABLATION}
+        if 'vqf_rest_only' in med and 'accel_aiding' in va:
             lines.append(
                 f'- The accelerometer in motion, BROAD {label} trials (median orientation error '
                 f'RMS): VQF {med["vqf"]:.3g} deg, without its motion bias estimation '
                 f'(`vqf_rest_only`) {med["vqf_rest_only"]:.3g}; the compensator '
-                f'{med["compensator"]:.3g}, without `accel_aiding` {va["no_accel_aiding"]:.3g}'
-                + (f', with the scale-factor states (`aiding_scale_factor`, off by default) '
+                f'{med["compensator"]:.3g}, with `accel_aiding` {va["accel_aiding"]:.3g}'
+                + (f', with the aiding\'s scale-factor states (`aiding_scale_factor`) '
                    f'{va["aiding_scale_factor"]:.3g}' if 'aiding_scale_factor' in va else '')
                 + '.')
     if ab.get('broad_holdout') and ab.get('simulated'):
