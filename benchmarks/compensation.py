@@ -104,6 +104,7 @@ ABLATION = {
     'fixed_thresholds': None,  # FIXED_THRESHOLDS of the group
     'accel_aiding': {'accel_aiding': True},
     'accel_aiding_tau_0.3s': {'accel_aiding': True, 'accel_aiding_tau_s': 0.3},
+    'accel_aiding_tau_10s': {'accel_aiding': True, 'accel_aiding_tau_s': 10.0},
     'aiding_scale_factor': {'accel_aiding': True, 'accel_aiding_scale_std': 0.01},
 }
 SIM = (('static', 11), ('thermal_ramp', 12), ('vehicle', 13))
@@ -345,7 +346,9 @@ def run(args) -> dict:
         for seed in seeds[:1] if args.quick else seeds:
             rec = sim_yaml_recording(path, dur, seed)
             row = {}
-            for vname, change in (('default', {}), ('accel_aiding', {'accel_aiding': True})):
+            for vname, change in (('default', {}), ('accel_aiding', {'accel_aiding': True}),
+                                  ('accel_aiding_tau_10s', {'accel_aiding': True,
+                                                            'accel_aiding_tau_s': 10.0})):
                 cfg = cfgs['simulated'].replace(latitude_deg=float(rec['latitude_deg']),
                                                 **change)
                 b, _ = compensator_bias(rec['t_s'], rec['gyro_radps'], rec['accel_mps2'],
@@ -512,14 +515,17 @@ def markdown(out: dict, cmd: str) -> str:
                   '(`accel_aiding: false`) against the aiding on. The car\'s sustained '
                   'accelerations tilt the specific force without a rotation, which the aiding '
                   'takes for a bias on the horizontal axes; heading (z, along gravity) is not '
-                  'observed by it.', '',
+                  'observed by it. With a bias random walk slow enough not to follow them '
+                  '(`accel_aiding_tau_s: 10`) it does no harm here but gains little on BROAD '
+                  '(ablation row `accel_aiding_tau_10s`).', '',
                   '| recording | none x / y / z | default x / y / z | accel_aiding x / y / z '
-                  '| heading end: none / default / accel_aiding |', '|---|---|---|---|---|']
+                  '| accel_aiding, tau 10 s x / y / z '
+                  '| heading end: none / default / accel_aiding |', '|---|---|---|---|---|---|']
         for rec_name, row in out['mems_vehicle'].items():
             def xyz(v):
                 return ' / '.join(f'{x:.3g}' for x in v['drift_rms_error_dph_xyz'])
             lines.append(f'| {rec_name} | {xyz(row["none"])} | {xyz(row["default"])} | '
-                         f'{xyz(row["accel_aiding"])} | '
+                         f'{xyz(row["accel_aiding"])} | {xyz(row["accel_aiding_tau_10s"])} | '
                          f'{row["none"]["heading_error_end_deg"]:.3g} / '
                          f'{row["default"]["heading_error_end_deg"]:.3g} / '
                          f'{row["accel_aiding"]["heading_error_end_deg"]:.3g} |')
@@ -558,9 +564,9 @@ def markdown(out: dict, cmd: str) -> str:
               '`fixed_thresholds`: the rest detector with the fixed thresholds of '
               '`FIXED_THRESHOLDS` instead of self-calibrated; `accel_aiding`: with the '
               'accelerometer-aided bias observation in motion (off by default); '
-              '`accel_aiding_tau_0.3s`: the aiding on with its '
-              'bias random walk 0.3 s instead of the grade\'s (MEMS 1 s; on a FOG an explicit '
-              'time turns the aiding on); `aiding_scale_factor`: the aiding on and also '
+              '`accel_aiding_tau_0.3s`, `accel_aiding_tau_10s`: the aiding on with its '
+              'bias random walk 0.3 s or 10 s instead of the grade\'s (MEMS 1 s; on a FOG an '
+              'explicit time turns the aiding on); `aiding_scale_factor`: the aiding on and also '
               'estimating a per-axis scale-factor error, prior std 0.01). '
               'Simulated: drift RMS error (deg/h); BROAD: orientation error RMS over the '
               'movement phase (deg).', '']
