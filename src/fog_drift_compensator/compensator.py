@@ -464,16 +464,7 @@ def _support_kernel(X, gate, lo, hi, clamp, Xc, changed):
                 return False
             if not (x >= lo[j] and x <= hi[j]):
                 inside = False
-    if inside or not clamp:
-        for k in range(n):
-            if gate[k]:
-                for j in range(m):
-                    x = X[k, j]
-                    if x < lo[j]:
-                        lo[j] = x
-                    if x > hi[j]:
-                        hi[j] = x
-        return True
+    clip = clamp and not inside
     for k in range(n):
         if gate[k]:
             for j in range(m):
@@ -482,6 +473,8 @@ def _support_kernel(X, gate, lo, hi, clamp, Xc, changed):
                     lo[j] = x
                 if x > hi[j]:
                     hi[j] = x
+        if not clip:
+            continue
         for j in range(m):
             x = X[k, j]
             xc = x
