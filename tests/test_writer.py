@@ -238,3 +238,29 @@ def test_prefetch_keeps_order_raises_in_place_and_stops_early():
     gen.close()  # the consumer stops early: the thread ends
     assert not any(t.name == 'fogdc-prefetch' and t.is_alive() for t in threading.enumerate())
     assert len(produced) <= 5
+
+
+def test_prefetch_closes_a_generator_stopped_early():
+    import time
+
+    from fog_drift_compensator.io.background import prefetch
+
+    closed = []
+
+    def source():
+        try:
+            k = 0
+            while True:
+                yield k
+                k += 1
+        finally:
+            closed.append(True)
+
+    gen = prefetch(source(), depth=1)
+    assert next(gen) == 0
+    gen.close()
+    for _ in range(50):
+        if closed:
+            break
+        time.sleep(0.02)
+    assert closed == [True]

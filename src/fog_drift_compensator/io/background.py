@@ -85,6 +85,10 @@ def prefetch(items: Iterable[Any], depth: int = 2) -> Iterator[Any]:
             q.put((True, done))
         except BaseException as err:  # noqa: BLE001 - re-raised in the consumer
             q.put((False, err))
+        finally:  # a generator stopped early releases what it holds (open files) here
+            close = getattr(items, 'close', None)
+            if close is not None:
+                close()
 
     thread = threading.Thread(target=run, name='fogdc-prefetch', daemon=True)
     thread.start()
