@@ -1346,9 +1346,10 @@ class Compensator:
             self._aid_one_args = cached
         _key, mask, params, out = cached
         s = self._aiding
+        tail = (*params, out, f.fs)
         _aid_one_kernel(t_s, gyro, accel, drift, corrected, training, f.hb_noise,
                         int(f.iv[_I_HB_LEN]) - 1, mask, s.q, s.alp, s.delta, s.P, s.Fs, s.f,
-                        *params, out, f.fs)
+                        *tail)
 
     def _one_pull(self) -> None:
         """Enter the one-sample path: its packed state and configuration from the state
