@@ -1,4 +1,8 @@
-"""Accelerometer-aided bias observation in motion (optional stage of the compensator).
+"""Accelerometer-aided bias observation in motion (optional stage of the compensator,
+``accel_aiding``, off by default: the low-passed specific force cannot tell a tilt from a
+sustained linear acceleration, so on a vehicle the speed changes and turns are learned as
+bias, see ``config/sim/vehicle_mems.yaml`` and docs/compensation.md; for hand-held or
+slowly moved IMUs).
 
 The compensator learns its bias state only while the training gate is open (at rest or
 against a reference). In motion the horizontal components of the gyro bias are still
