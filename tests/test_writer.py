@@ -264,3 +264,44 @@ def test_prefetch_closes_a_generator_stopped_early():
             break
         time.sleep(0.02)
     assert closed == [True]
+
+
+def test_embedded_definitions_equal_rosbags():
+    """The schema texts composed from the embedded definitions (no typestore at start-up)
+    are rosbags' Jazzy ones; any other type still comes from rosbags."""
+    from fog_drift_compensator.io.writer import _DEFINITIONS, msgdef
+
+    store = TS
+    for name in _DEFINITIONS:
+        pkg, typ = name.split('/')
+        msgtype = f'{pkg}/msg/{typ}'
+        assert msgdef(msgtype) == store.generate_msgdef(msgtype, ros_version=2)[0], msgtype
+    other = 'nav_msgs/msg/Odometry'
+    assert msgdef(other) == store.generate_msgdef(other, ros_version=2)[0]
+    with pytest.raises(BagWriteError, match='unknown message type'):
+        msgdef('no_msgs/msg/Nothing')
+
+
+@pytest.mark.parametrize('statuses', [
+    [],
+    [(0, 'fog: drift compensation', 'training', 'imu', [])],
+    [(1, 'a', 'gyro axis x dead (stuck or NaN)', '', [('state', 'ok'), ('k', '')]),
+     (2, 'b\u00b0', '\u00e9chec', 'hw\u00b5', [('w', 'x' * 7), ('temperature_degC', '25.5')])],
+])
+def test_diagnostic_array_cdr_matches_rosbags(statuses):
+    from fog_drift_compensator.io.cdr import diagnostic_array_cdr
+
+    store = TS
+    T = store.types
+    msg = T['diagnostic_msgs/msg/DiagnosticArray'](
+        header=T['std_msgs/msg/Header'](
+            stamp=T['builtin_interfaces/msg/Time'](sec=1_700_000_123, nanosec=999_999_999),
+            frame_id='base_link'),
+        status=[T['diagnostic_msgs/msg/DiagnosticStatus'](
+            level=lv, name=nm, message=ms, hardware_id=hw,
+            values=[T['diagnostic_msgs/msg/KeyValue'](key=k, value=v) for k, v in vals])
+            for lv, nm, ms, hw, vals in statuses])
+    want = bytes(store.serialize_cdr(msg, 'diagnostic_msgs/msg/DiagnosticArray'))
+    assert diagnostic_array_cdr(1_700_000_123, 999_999_999, 'base_link', statuses) == want
+    back = store.deserialize_cdr(want, 'diagnostic_msgs/msg/DiagnosticArray')
+    assert [s.message for s in back.status] == [s[2] for s in statuses]

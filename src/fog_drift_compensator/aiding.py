@@ -56,7 +56,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
+
+from fog_drift_compensator.jit import njit
 
 #: time constant of the low-pass of the level-frame specific force, s
 AID_ACCEL_TAU_S = 3.0

@@ -47,11 +47,11 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike
 
 from fog_drift_compensator.errors import ConfigError
 from fog_drift_compensator.frames import DPH_PER_RADPS
+from fog_drift_compensator.jit import njit
 
 __all__ = [
     'BASELINES',

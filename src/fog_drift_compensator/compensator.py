@@ -40,7 +40,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike
 
 from fog_drift_compensator.aiding import AidingState, _aiding_kernel
@@ -57,6 +56,7 @@ from fog_drift_compensator.denoise.wavelet import support_radius
 from fog_drift_compensator.errors import ConfigError, StateFileError
 from fog_drift_compensator.fileio import atomic_path
 from fog_drift_compensator.frames import DPH_PER_RADPS, earth_rate_sensor
+from fog_drift_compensator.jit import njit
 from fog_drift_compensator.wnn.drls import DRLS, _drls_gain_step
 from fog_drift_compensator.wnn.network import WaveletNetwork
 

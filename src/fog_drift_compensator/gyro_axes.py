@@ -19,10 +19,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
 
 from fog_drift_compensator.errors import ConfigError
 from fog_drift_compensator.frames import AXES
+from fog_drift_compensator.jit import njit
 
 __all__ = ['FIRST_WINDOW_MIN_SAMPLES', 'FIRST_WINDOW_S', 'AxisCheck', 'AxisGate', 'GateStep',
            'check_axes', 'fill_nonfinite', 'parse_gyro_axes']

@@ -39,7 +39,8 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from numba import njit
+
+from fog_drift_compensator.jit import njit
 
 __all__ = [
     'EVENTS',

@@ -75,6 +75,7 @@ from fog_drift_compensator.inputs import (
 )
 from fog_drift_compensator.io.background import BackgroundWriter as _BackgroundWriter
 from fog_drift_compensator.io.background import prefetch
+from fog_drift_compensator.io.cdr import diagnostic_array_cdr
 from fog_drift_compensator.io.index import message_count
 from fog_drift_compensator.io.reorder import stamp_ordered
 from fog_drift_compensator.io.reorder import take_imu as _take
@@ -284,7 +285,6 @@ OUTPUT_COMPRESSION = 'lz4'
 #: Topic of the diagnostics status replay writes with ``copy_inputs`` (the node's).
 DIAGNOSTICS_TOPIC = '/diagnostics'
 _DIAG_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
-_STORE = None
 
 
 def _diagnostics_cdr(stamp_ns: int, comp: Compensator, gate: AxisGate, hardware_id: str,
@@ -292,13 +292,6 @@ def _diagnostics_cdr(stamp_ns: int, comp: Compensator, gate: AxisGate, hardware_
     """One DiagnosticArray (CDR) with the node's status for the samples replayed so far:
     level WARN for a dead gyro axis or a training warning, else OK; the message as the
     node's."""
-    global _STORE
-    if _STORE is None:
-        from rosbags.typesys import Stores, get_typestore
-
-        _STORE = get_typestore(Stores.ROS2_JAZZY)
-    store = _STORE
-    T = store.types
     st = comp.stats
     state = str(st.get('state', 'unknown'))
     warns = comp.warnings()
@@ -323,14 +316,9 @@ def _diagnostics_cdr(stamp_ns: int, comp: Compensator, gate: AxisGate, hardware_
               ('gyro_axes_status', ', '.join(f'{a}: {v}' for a, v in gate.status().items())),
               ('warnings', ' | '.join(warns) or 'none')]
     sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-    status = T['diagnostic_msgs/msg/DiagnosticStatus'](
-        level=level, name=f'{NODE_NAME}: drift compensation', message=message,
-        hardware_id=hardware_id,
-        values=[T['diagnostic_msgs/msg/KeyValue'](key=k, value=str(v)) for k, v in values])
-    msg = T[_DIAG_TYPE](header=T['std_msgs/msg/Header'](
-        stamp=T['builtin_interfaces/msg/Time'](sec=sec, nanosec=nsec), frame_id=''),
-        status=[status])
-    return bytes(store.serialize_cdr(msg, _DIAG_TYPE))
+    return diagnostic_array_cdr(sec, nsec, '', [(
+        level, f'{NODE_NAME}: drift compensation', message, hardware_id,
+        [(k, str(v)) for k, v in values])])
 
 
 # ------------------------------------------------------------------------------ replay

@@ -25,10 +25,10 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
 
 from fog_drift_compensator.errors import ConfigError
 from fog_drift_compensator.frames import DPH_PER_RADPS
+from fog_drift_compensator.jit import njit
 
 #: 1-sigma two-sided confidence (Stable32 "Confidence Factor = 0.683").
 ONE_SIGMA = math.erf(1.0 / math.sqrt(2.0))

@@ -10,7 +10,6 @@ against ``scipy.spatial.transform.Rotation`` in ``tests/test_rotations.py``.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike
 
 from fog_drift_compensator.frames import (
@@ -19,6 +18,7 @@ from fog_drift_compensator.frames import (
     quat_multiply,
     yaw_twist_deg,
 )
+from fog_drift_compensator.jit import njit
 
 __all__ = ['block_mean', 'heading_error_deg', 'rms', 'strapdown']
 

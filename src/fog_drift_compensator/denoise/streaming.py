@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import numpy as np
 import pywt
-from numba import njit
 from numpy.lib.stride_tricks import sliding_window_view
 from numpy.typing import ArrayLike
 
@@ -28,6 +27,7 @@ from fog_drift_compensator.denoise.wavelet import (
     validate_wavelet,
 )
 from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.jit import njit
 
 
 class StreamingDenoiser:

@@ -38,6 +38,7 @@ __all__ = [
     'imu_cdr_offset',
     'imu_cdr_unpack',
     'imu_cdr_with_rate',
+    'diagnostic_array_cdr',
     'vector3_stamped_cdr',
 ]
 
@@ -98,6 +99,41 @@ def vector3_stamped_cdr(raw_imu: bytes, off: int, x: float, y: float, z: float) 
     """
     end = 16 + _HEAD.unpack_from(raw_imu, 4)[2]
     return raw_imu[:end] + _PAD[: off - end] + _D3.pack(x, y, z)
+
+
+def diagnostic_array_cdr(sec: int, nanosec: int, frame_id: str,
+                         statuses: list[tuple[int, str, str, str, list[tuple[str, str]]]]
+                         ) -> bytes:
+    """CDR diagnostic_msgs/DiagnosticArray (little endian, the rule above) without the
+    rosbags typestore: header (sec, nanosec, frame_id), then each status as (level, name,
+    message, hardware_id, [(key, value), ...]). Strings are UTF-8, length-prefixed (uint32
+    incl. the NUL), a uint32 aligned to 4; ``level`` is one byte. Equal byte for byte to
+    rosbags' ``serialize_cdr`` (tests/test_writer.py)."""
+    out = bytearray(CDR_LE)
+
+    def u32(v: int) -> None:
+        out.extend(bytes(-(len(out) - 4) % 4))
+        out.extend(struct.pack('<I', v))
+
+    def string(text: str) -> None:
+        b = text.encode('utf-8')
+        u32(len(b) + 1)
+        out.extend(b)
+        out.append(0)
+
+    out.extend(struct.pack('<iI', sec, nanosec))
+    string(frame_id)
+    u32(len(statuses))
+    for level, name, message, hardware_id, values in statuses:
+        out.append(level & 0xFF)
+        string(name)
+        string(message)
+        string(hardware_id)
+        u32(len(values))
+        for key, value in values:
+            string(key)
+            string(value)
+    return bytes(out)
 
 
 # ---------------------------------------------------------------- vectorised decoding (reader)

@@ -84,14 +84,75 @@ def _typestore():
     return _TYPESTORE
 
 
+#: ROS 2 Jazzy definitions (field and constant lines, as rosbags' typestore states them)
+#: of the types this package writes: :func:`msgdef` composes their schema text without
+#: building the typestore, which costs ~0.1 s of every ``fogdc`` start (tests/test_writer.py
+#: checks the texts against rosbags).
+_DEFINITIONS: dict[str, tuple[str, ...]] = {
+    'builtin_interfaces/Time': ('int32 sec', 'uint32 nanosec'),
+    'std_msgs/Header': ('builtin_interfaces/Time stamp', 'string frame_id'),
+    'geometry_msgs/Quaternion': ('float64 x', 'float64 y', 'float64 z', 'float64 w'),
+    'geometry_msgs/Vector3': ('float64 x', 'float64 y', 'float64 z'),
+    'geometry_msgs/Vector3Stamped': ('std_msgs/Header header', 'geometry_msgs/Vector3 vector'),
+    'sensor_msgs/Imu': ('std_msgs/Header header', 'geometry_msgs/Quaternion orientation',
+                        'float64[9] orientation_covariance',
+                        'geometry_msgs/Vector3 angular_velocity',
+                        'float64[9] angular_velocity_covariance',
+                        'geometry_msgs/Vector3 linear_acceleration',
+                        'float64[9] linear_acceleration_covariance'),
+    'sensor_msgs/Temperature': ('std_msgs/Header header', 'float64 temperature',
+                                'float64 variance'),
+    'sensor_msgs/MagneticField': ('std_msgs/Header header',
+                                  'geometry_msgs/Vector3 magnetic_field',
+                                  'float64[9] magnetic_field_covariance'),
+    'diagnostic_msgs/KeyValue': ('string key', 'string value'),
+    'diagnostic_msgs/DiagnosticStatus': ('byte OK=0', 'byte WARN=1', 'byte ERROR=2',
+                                         'byte STALE=3', 'byte level', 'string name',
+                                         'string message', 'string hardware_id',
+                                         'diagnostic_msgs/KeyValue[] values'),
+    'diagnostic_msgs/DiagnosticArray': ('std_msgs/Header header',
+                                        'diagnostic_msgs/DiagnosticStatus[] status'),
+}
+
+
+def _composed_msgdef(name: str) -> str | None:
+    """``ros2msg`` text of ``name`` (``pkg/Type``) from :data:`_DEFINITIONS`: its lines, then
+    each dependency once, depth first in field order, after a line of 80 ``=`` and
+    ``MSG: pkg/Type``; None when a type is not in the table."""
+    order: list[str] = []
+
+    def visit(t: str) -> bool:
+        for line in _DEFINITIONS[t]:
+            dep = line.split()[0].split('[')[0]
+            if '/' in dep and dep not in order:
+                if dep not in _DEFINITIONS:
+                    return False
+                order.append(dep)
+                if not visit(dep):
+                    return False
+        return True
+
+    if name not in _DEFINITIONS or not visit(name):
+        return None
+    parts = ['\n'.join(_DEFINITIONS[name]) + '\n']
+    parts += [f'{"=" * 80}\nMSG: {d}\n' + '\n'.join(_DEFINITIONS[d]) + '\n' for d in order]
+    return ''.join(parts)
+
+
 def msgdef(msgtype: str) -> str:
-    """Full ``ros2msg`` definition text of ``msgtype`` (dependencies appended), Jazzy.
+    """Full ``ros2msg`` definition text of ``msgtype`` (dependencies appended), Jazzy:
+    composed from :data:`_DEFINITIONS` for the types written here, else from the rosbags
+    Jazzy typestore.
 
     Raises
     ------
     BagWriteError
         If the type is unknown to the rosbags Jazzy typestore.
     """
+    pkg, _, name = msgtype.partition('/msg/')
+    text = _composed_msgdef(f'{pkg}/{name}') if name else None
+    if text is not None:
+        return text
     store = _typestore()
     try:
         text, _ = store.generate_msgdef(msgtype, ros_version=2)

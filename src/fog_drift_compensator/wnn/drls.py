@@ -46,10 +46,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike
 
 from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.jit import njit
 
 DEFAULT_GAIN_LIMIT = 1.0e6
 

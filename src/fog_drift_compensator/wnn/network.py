@@ -23,10 +23,10 @@ wavelons that couple the inputs (eq. 5 in its general form).
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 from numpy.typing import ArrayLike
 
 from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.jit import njit
 
 ACTIVATIONS = ('mexican_hat', 'gaussian')
 LAYOUTS = ('additive', 'ridge')
