@@ -14,6 +14,11 @@ Three families, every case seeded; prints JSON (``--out`` also writes it):
   second half (mean matched: the bias of one rest phase is not the point) the "sim" side.
   Only what a 15 s static record can show is injected (no Earth rate, scale factor or
   RRW: say so, not fake it).
+- ``real_long`` (with ``--imudata DIR``): the six 2.78 h static records of an ADIS16405
+  MEMS IMU in the R package imudata (CC BY-NC-SA 4.0: not shipped, read from DIR by
+  ``imudata_reader``), split the same way into two 5 000 s halves; the slow effects
+  (temperature, Shupe, warm-up, Gauss-Markov, RRW, scale factor on a synthetic rate table
+  added to both halves) scaled to LONG_K times the record's own ADEV at their time scale.
 
 Each family covers the cases of ``benchmarks/concealed_effects.py`` and null pairs; the
 summary gives right-effect-first, parameters within +-25 % (+-35 % for correlation times),
@@ -21,7 +26,7 @@ clean nulls (negligible entries allowed). ``--quick`` drops the 12 h RRW case an
 seed; ``--speed`` also times the CLI on a 1 h, 100 Hz, 3-axis bag pair.
 
     .venv/bin/python benchmarks/diagnose_families.py [--families foreign,long_memory,real]
-        [--quick] [--speed] [--out F.json]
+        [--quick] [--speed] [--imudata DIR [--imudata-records N]] [--out F.json]
 """
 
 from __future__ import annotations
@@ -253,6 +258,166 @@ def real_pair(g, a, fs, inject: dict, seed: int) -> DiagnosisPair:
                          accel_g=a[:n], ref_noise_factor=2, notes=[BROAD_ATTRIBUTION])
 
 
+# --------------------------------------------------------------------------- long real noise
+
+# Slow injections on the long records: LONG_K times the record's own Allan deviation at the
+# effect's time scale (the record's bias wander, not its white noise, hides a slow effect).
+LONG_K = 5.0
+GM_ADEV_PEAK = 0.6198  # max over tau of ADEV/sigma of a Gauss-Markov process (tau ~ 1.89 T)
+
+
+def long_rests(directory) -> dict:
+    """record -> (gyro (N, 3) deg/h, accel (N, 3) g, rate Hz) of the imudata ADIS16405
+    static records (``imudata_reader``; CC BY-NC-SA 4.0, read from ``directory``)."""
+    from imudata_reader import load_adis16405
+
+    return {name: (rec['gyro_dps'] * 3600.0, rec['accel_g'], rec['rate_hz'])
+            for name, rec in load_adis16405(directory).items()}
+
+
+def _adev_at(z: np.ndarray, fs: float):
+    """tau -> the overlapping ADEV of ``z`` (log-log interpolation between octaves)."""
+    from fog_drift_compensator.analysis.allan import allan_deviation
+
+    r = allan_deviation(z, fs)
+    lt, la = np.log(r.tau_s), np.log(r.adev)
+    return lambda tau: float(np.exp(np.interp(np.log(tau), lt, la)))
+
+
+def long_real_cases(sigma_dph: float, adev, fs: float) -> dict:
+    """name -> (injection, temperature spec, expectation) for a 5 000 s half of a static
+    record: the sinusoid, extra white noise and quantization scaled to the per-sample noise
+    sigma as in the 1 h suite; every slow effect to LONG_K x the record's ADEV at its time
+    scale (temperature: a 1 500 s period, tau 750 s; Shupe: 900 s ramps; warm-up and
+    Gauss-Markov: their tau, GM at the peak of its ADEV; RRW: tau 1 000 s; scale factor:
+    the 20 s holds of the rate table at 90 deg/s)."""
+    s, k = sigma_dph, LONG_K
+    temp_c = k * adev(750.0) / SINE_T['amplitude_degC']
+    shupe_c = k * adev(900.0) / TRAPEZOID['rate_degC_per_min']
+    warm = (k * adev(300.0), 300.0)
+    gm = (k * adev(1.89 * 120.0) / GM_ADEV_PEAK, 120.0)
+    rrw = k * adev(1000.0) / np.sqrt(1000.0 / 3600.0 / 3.0)  # ADEV of RRW: K sqrt(tau/3)
+    sf_ppm = k * adev(20.0) / (90.0 * 3600.0) * 1e6
+    q_urad = 0.4 * s / (np.sqrt(2.0) * fs) / (1e-6 * gen.DPH_PER_RADPS)
+    z = {'axis': 'z'}
+    return {
+        'sinusoid_10x_below_noise': ({'sine': (s / 10, 0.37)}, SINE_T, {
+            'effect': 'sinusoidal', **z,
+            'params': {'amplitude_dph': (s / 10, 0.25), 'frequency_hz': (0.37, 0.25)}}),
+        'temperature_bias': ({'temp': temp_c}, SINE_T, {
+            'effect': 'temperature_bias', **z, 'params': {'coef_dph_per_degC': (temp_c, 0.25)}}),
+        'shupe_during_ramps': ({'shupe': shupe_c}, TRAPEZOID, {
+            'effect': 'thermal_gradient_bias', **z,
+            'params': {'coef_dph_per_degC_per_min': (shupe_c, 0.25)}}),
+        'scale_factor_only_in_motion': ({'sf': sf_ppm}, SINE_T, {
+            'effect': 'scale_factor', **z, 'params': {'sf_ppm': (sf_ppm, 0.25)}}),
+        'quantization': ({'q': q_urad}, SINE_T, {
+            'effect': 'quantization', **z, 'params': {'q_urad': (q_urad, 0.25)}}),
+        'gauss_markov': ({'gm': gm}, SINE_T, {
+            'effect': 'gauss_markov', **z,
+            'params': {'sigma_dph': (gm[0], 0.25), 'tau_s': (gm[1], 0.35)}}),
+        'warmup_transient': ({'warmup': warm}, SINE_T, {
+            'effect': 'warmup_transient', **z,
+            'params': {'amplitude_dph': (warm[0], 0.25), 'tau_s': (warm[1], 0.35)}}),
+        'wrong_arw': ({'white': 0.6 * s}, SINE_T, {'effect': 'angle_random_walk', **z,
+                                                   'params': {}}),
+        'rate_random_walk': ({'rrw': rrw}, SINE_T, {
+            'effect': 'rate_random_walk', **z, 'params': {'rrw_dph_rt_h': (rrw, 0.25)}}),
+        'two_at_once_sf_and_shupe': ({'sf': sf_ppm, 'shupe': shupe_c}, TRAPEZOID, {
+            'effects': ['scale_factor', 'thermal_gradient_bias'], **z,
+            'params': {'sf_ppm': (sf_ppm, 0.25), 'coef_dph_per_degC_per_min': (shupe_c, 0.25)}}),
+        'overlap_temperature_and_warmup': ({'temp': temp_c, 'warmup': warm}, SINE_T, {
+            'effects': ['warmup_transient', 'temperature_bias'], **z,
+            'params': {'amplitude_dph': (warm[0], 0.25), 'coef_dph_per_degC': (temp_c, 0.25)}}),
+        'null_sine_temperature': ({}, SINE_T, {'null': True}),
+        'null_trapezoid_temperature': ({}, TRAPEZOID, {'null': True}),
+        'null_rate_table': ({'sf': 0.0}, SINE_T, {'null': True}),
+    }
+
+
+def long_real_pair(g, a, fs, inject: dict, temp_spec: dict, seed: int,
+                   attribution: str) -> DiagnosisPair:
+    """First half of the record = "real" (effect injected on z), second half = "sim" (mean
+    matched); a synthetic temperature channel; with ``'sf'`` in ``inject`` the rate table
+    of the 1 h suite is added to both halves (the true rate given), the scale factor to
+    the real half only."""
+    rng = np.random.default_rng(seed)
+    n = g.shape[0] // 2
+    real = g[:n].copy()
+    sim = g[n: 2 * n] - g[n: 2 * n].mean(axis=0) + g[:n].mean(axis=0)
+    t = np.arange(n) / fs
+    temp = gen.temperature(temp_spec, t)
+    dtemp = np.gradient(temp, t) * 60.0
+    true = np.zeros((n, 3))
+    z = real[:, 2]
+    if 'sine' in inject:
+        amp, f = inject['sine']
+        z += amp * np.sin(2 * np.pi * f * t + 0.4)
+    if 'temp' in inject:
+        z += inject['temp'] * (temp - SINE_T['mean_degC'])
+    if 'shupe' in inject:
+        z += inject['shupe'] * dtemp
+    if 'warmup' in inject:
+        amp, tau = inject['warmup']
+        z += amp * np.exp(-t / tau)
+    if 'gm' in inject:
+        sig, tau = inject['gm']
+        phi = np.exp(-1.0 / (fs * tau))
+        e = rng.standard_normal(n) * sig * np.sqrt(1 - phi * phi)
+        b = np.empty(n)
+        b[0] = sig * rng.standard_normal()
+        for k in range(1, n):
+            b[k] = phi * b[k - 1] + e[k]
+        z += b
+    if 'rrw' in inject:
+        z += np.cumsum(rng.standard_normal(n)) * inject['rrw'] / 60.0 / np.sqrt(fs)
+    if 'white' in inject:
+        z += inject['white'] * rng.standard_normal(n)
+    if 'sf' in inject:
+        true[:, 2] = gen.profile(TABLE, t)[0][:, 2]
+        z += (1.0 + inject['sf'] * 1e-6) * true[:, 2]
+        sim[:, 2] += true[:, 2]
+    if 'q' in inject:  # angle quantization of the real output, as in foreign_generator
+        step = inject['q'] * np.sqrt(12.0) * 1e-6 * gen.DPH_PER_RADPS
+        theta0 = rng.uniform()
+        counts = np.floor(theta0 + np.cumsum(z / fs) / step)
+        z[:] = np.diff(counts, prepend=np.floor(theta0)) * step * fs
+    real_err, sim_err = real - true, sim - true
+    return DiagnosisPair(t_s=t, real_dph=real, ref_dph=sim, true_rate_dph=true,
+                         real_error_dph=real_err - real_err.mean(axis=0),
+                         sim_error_dph=sim_err - sim_err.mean(axis=0), temperature_degC=temp,
+                         accel_g=a[:n], ref_noise_factor=2, notes=[attribution])
+
+
+def run_family_real_long(directory, seeds=(1,), records=None, cases=None):
+    from imudata_reader import ATTRIBUTION
+
+    out = {}
+    rests = long_rests(directory)
+    if not rests:
+        raise SystemExit(f'--imudata {directory}: no adis_16405_imu*.rda files there')
+    for name, (g, a, fs) in list(rests.items())[: records or None]:
+        sigma = float(np.std(np.diff(g[:, 2])) / np.sqrt(2.0))
+        adev = _adev_at(g[:, 2], fs)
+        for case, (inject, temp_spec, expect) in long_real_cases(sigma, adev, fs).items():
+            if cases and case not in cases:
+                continue
+            for seed in seeds:
+                pair = long_real_pair(g, a, fs, inject, temp_spec, seed, ATTRIBUTION)
+                t0 = time.perf_counter()
+                result, _ = diagnose(pair)
+                key = f'{name[-4:]}/{case}'
+                out[key] = _record(result, expect, {
+                    'samples': len(pair), 'diagnose_s': time.perf_counter() - t0,
+                    'sigma_dph': sigma, 'injected': {k: v for k, v in inject.items()},
+                    'negligible_all': [(f['axis'], f['effect']) for f in
+                                       result.get('negligible', [])]})
+                print(f'real_long/{key}: {out[key]["findings"][:3]} nid '
+                      f'{out[key]["not_identifiable"][:2]} '
+                      f'({out[key]["diagnose_s"]:.1f} s)', file=sys.stderr)
+    return out
+
+
 # --------------------------------------------------------------------------- summary
 
 
@@ -370,23 +535,44 @@ def main(argv=None) -> int:
     ap.add_argument('--speed', action='store_true', help='time the CLI on 1 h, 100 Hz')
     ap.add_argument('--seed-offset', type=int, default=0,
                     help='add to both seeds (real 101, sim 202; real family: injection seed)')
+    ap.add_argument('--imudata', default=None, metavar='DIR',
+                    help='directory with the adis_16405_imu*.rda files of the R package '
+                         'imudata (CC BY-NC-SA 4.0, not shipped): adds the real_long family')
+    ap.add_argument('--imudata-records', type=int, default=None,
+                    help='only the first N of those records')
+    ap.add_argument('--imudata-cases', default=None, help='comma-separated case names')
     ap.add_argument('--out', default=None)
     args = ap.parse_args(argv)
+    fams = [f for f in args.families.split(',') if f]
+    if args.imudata and 'real_long' not in fams:
+        fams.append('real_long')
+    if 'real_long' in fams and not args.imudata:
+        raise SystemExit('the real_long family needs --imudata DIR')
     global REAL_SEED, SIM_SEED
     REAL_SEED, SIM_SEED = REAL_SEED + args.seed_offset, SIM_SEED + args.seed_offset
     out: dict = {'benchmark': 'diagnose_families', 'families': {}, 'summary': {},
                  'seeds': {'real': REAL_SEED, 'sim': SIM_SEED},
                  'machine': {'cpus': os.cpu_count(), 'loadavg_1_5_15_start': os.getloadavg()}}
     t0 = time.perf_counter()
-    for fam in [f for f in args.families.split(',') if f]:
-        recs = (run_family_real((1 + args.seed_offset,)) if fam == 'real'
-                else run_family_sim(fam, args.quick))
+    for fam in fams:
+        if fam == 'real_long':
+            recs = run_family_real_long(
+                args.imudata, (1 + args.seed_offset,), args.imudata_records,
+                args.imudata_cases.split(',') if args.imudata_cases else None)
+        elif fam == 'real':
+            recs = run_family_real((1 + args.seed_offset,))
+        else:
+            recs = run_family_sim(fam, args.quick)
         out['families'][fam] = recs
         out['summary'][fam] = _summary(recs)
     if args.speed:
         with tempfile.TemporaryDirectory() as tmp:
             out['speed'] = run_speed(Path(tmp))
     out['attribution'] = BROAD_ATTRIBUTION
+    if 'real_long' in fams:
+        from imudata_reader import ATTRIBUTION
+
+        out['attribution_real_long'] = ATTRIBUTION
     out['wall_s'] = time.perf_counter() - t0
     out['machine']['loadavg_1_5_15_end'] = os.getloadavg()
     text = json.dumps(out, indent=1, default=float)
