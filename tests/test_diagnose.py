@@ -108,6 +108,43 @@ def test_noise_model_has_flicker(rng):
     assert np.max(av_raw * mf / av_raw[0]) > 10.0
 
 
+def _model_psd(ar, w):
+    """Two-sided PSD (per sample) of the long-memory stage's white + GM + RW components."""
+    c = ar.components
+    z = np.exp(-1j * w)
+    s = np.full(w.shape, c['white_var'])
+    for gm in c['gm']:
+        r = np.exp(-1.0 / gm['tc_blocks'])
+        s = s + gm['var'] * (1 - r * r) / np.abs(1 - r * z) ** 2
+    return s + c['rw_var'] / np.abs(1 - z) ** 2
+
+
+def test_long_memory_whitening_filter_matches_its_model_with_flicker(rng):
+    """With flicker (a GM per decade up to 4n samples) and a random walk, eight poles lie
+    within 1e-2 of 1; the whitening filter must still be the model's inverse spectral
+    factor: |H(f)|^2 S(f) = the innovation variance at every frequency (the roots of the
+    expanded covariance polynomial lost them: H removed the low frequencies entirely)."""
+    from scipy import signal
+
+    from fog_drift_compensator.physics.effects import flicker_noise
+
+    n = 20000
+    x = (390.0 * rng.standard_normal(n) + 60.0 * flicker_noise(n, rng)
+         + np.cumsum(rng.standard_normal(n)) * 1.5)
+    ar = stats.fit_ar(x)
+    assert ar.components.get('flicker_var', 0.0) > 0 and ar.components['rw_var'] > 0
+    w = 2 * np.pi * np.geomspace(1e-5, 0.5, 12)
+    _, h = signal.sosfreqz(ar.long_sos, worN=w)
+    flat = np.abs(h) ** 2 * _model_psd(ar, w)
+    np.testing.assert_allclose(flat, flat[-1], rtol=1e-6)
+    # and the filter applied by whiten_full is that one
+    imp = np.zeros(4096)
+    imp[0] = 1.0
+    ar0 = stats.ArModel(np.zeros(0), ar.sigma2, ar.long_b, ar.long_a, ar.components,
+                        ar.long_sos)
+    np.testing.assert_allclose(stats.whiten_full(imp, ar0), signal.sosfilt(ar.long_sos, imp))
+
+
 def test_oadev_white_slope_and_ci(rng):
     x = rng.standard_normal(100000) * 6.0
     a = stats.oadev(x, 100.0)

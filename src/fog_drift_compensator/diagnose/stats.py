@@ -47,7 +47,8 @@ class ArModel:
     the moving-average part. The short stage ``v(k) = sum_i phi_i v(k-i) + u(k)``,
     ``var(u) = sigma2``. The whitening filter ``A(B) P(B) / Theta(B)`` is monic, so the
     innovation sums of squares of different models are comparable one-step prediction
-    errors.
+    errors. ``long_sos``, when set, is ``P/Theta`` as second-order sections (each root
+    kept on its own: the expanded polynomials lose the roots that cluster near 1).
     """
 
     phi: np.ndarray
@@ -55,6 +56,7 @@ class ArModel:
     long_b: np.ndarray = field(default_factory=lambda: np.ones(1))
     long_a: np.ndarray = field(default_factory=lambda: np.ones(1))
     components: dict = field(default_factory=dict)
+    long_sos: np.ndarray | None = None
 
     @property
     def order(self) -> int:
@@ -159,8 +161,9 @@ def _octave_avar(x: np.ndarray, max_frac: int = 2):
 def _long_memory(x: np.ndarray):
     """White + Gauss-Markov + random walk + (a second GM or flicker) fitted to the octave
     Allan variance of ``x`` (CI-weighted NNLS per correlation time: the GMWM idea of
-    Guerrier et al., JASA 2013), returned as the ARMA whitening polynomials
-    ``(P, Theta, components)`` or None.
+    Guerrier et al., JASA 2013), returned as the ARMA whitening polynomials with the same
+    filter as second-order sections, ``(P, Theta, components, sos)`` (sos None when the
+    Riccati solution fails and Theta comes from polynomial roots), or None.
 
     Flicker (bias instability, 1/f) is one column of fixed shape (:func:`_flicker_shape`,
     one coefficient): real gyros have it, and a freely placed second Gauss-Markov term
@@ -209,6 +212,48 @@ def _long_memory(x: np.ndarray):
     poly = np.array([1.0])
     for p_i, _ in comps:
         poly = np.convolve(poly, [1.0, -p_i])
+    info = {'white_var': float(s_w2), 'rw_var': float(q_rw), 'flicker_var': flicker,
+            'gm': [{'tc_blocks': float(tc), 'var': float(var)} for tc, var in gms if var > 0]}
+    theta_roots = _ma_roots_kalman(comps, s_w2)
+    if theta_roots is not None:
+        sos = signal.zpk2sos(np.array([p_i for p_i, _ in comps]), theta_roots, 1.0)
+        return poly, np.real(np.poly(theta_roots)), info, sos
+    return _ma_factor_roots(comps, s_w2, poly) + (info, None)
+
+
+def _ma_roots_kalman(comps, s_w2: float):
+    """Roots of the invertible MA factor ``Theta`` of white (variance ``s_w2``) plus the
+    first-order components ``comps`` = [(p_i, innovation variance q_i)], as the poles of
+    the steady-state Kalman innovations filter (Theta's roots are the eigenvalues of
+    ``A - K H``; discrete algebraic Riccati equation), or None when it has no solution.
+
+    Equivalent to the stable half of the roots of the covariance generating function, but
+    without the roots of a degree-2q polynomial: with flicker (one Gauss-Markov term per
+    decade) up to eight roots lie within 1e-2 of 1, where the polynomial's roots are lost
+    to rounding and the whitening filter no longer matched the model (it removed the low
+    frequencies entirely: slow deterministic terms scored zero gain).
+    """
+    if s_w2 <= 0:
+        return None
+    p = np.array([c[0] for c in comps], dtype=np.float64)
+    qv = np.array([c[1] for c in comps], dtype=np.float64)
+    a = np.diag(p)
+    h = np.ones((1, p.shape[0]))
+    try:
+        x = linalg.solve_discrete_are(a, h.T, np.diag(qv), np.array([[float(s_w2)]]))
+    except (linalg.LinAlgError, ValueError):
+        return None
+    s_in = float((h @ x @ h.T)[0, 0]) + float(s_w2)
+    k = a @ x @ h.T / s_in
+    roots = np.linalg.eigvals(a - k @ h)
+    if not np.all(np.isfinite(roots)) or np.any(np.abs(roots) >= 1.0):
+        return None
+    return roots
+
+
+def _ma_factor_roots(comps, s_w2: float, poly: np.ndarray) -> tuple:
+    """(P, Theta) from the roots of the covariance generating function (fallback of
+    :func:`_ma_roots_kalman`)."""
     q = len(comps)
     gam = np.zeros(q + 1)
 
@@ -232,9 +277,7 @@ def _long_memory(x: np.ndarray):
     roots = roots.astype(complex)
     roots[outside] = roots[outside] / mod[outside] * (1 - 1e-9)  # keep Theta invertible
     theta = np.real(np.poly(roots))
-    info = {'white_var': float(s_w2), 'rw_var': float(q_rw), 'flicker_var': flicker,
-            'gm': [{'tc_blocks': float(tc), 'var': float(var)} for tc, var in gms if var > 0]}
-    return poly, theta, info
+    return poly, theta
 
 
 def fit_ar(x: np.ndarray, max_order: int = AR_MAX_ORDER, long_memory: bool = True) -> ArModel:
@@ -255,10 +298,16 @@ def fit_ar(x: np.ndarray, max_order: int = AR_MAX_ORDER, long_memory: bool = Tru
     # a long-memory component barely changes one-step prediction errors (so BIC would drop
     # it) but dominates the uncertainty of slow deterministic terms: it is kept whenever
     # the Allan variance shows it
-    poly, theta, info = lm
-    v = signal.lfilter(poly, theta, x)
+    poly, theta, info, sos = lm
+    v = signal.sosfilt(sos, x) if sos is not None else signal.lfilter(poly, theta, x)
     phi2, s22, _ = _yule_walker(v, max_order)
-    return ArModel(phi2, s22, poly, theta, info)
+    return ArModel(phi2, s22, poly, theta, info, sos)
+
+
+def _long_filter(ar: ArModel, x: np.ndarray) -> np.ndarray:
+    if ar.long_sos is not None:
+        return signal.sosfilt(ar.long_sos, x, axis=0)
+    return signal.lfilter(ar.long_b, ar.long_a, x, axis=0)
 
 
 def whiten(x: np.ndarray, ar: ArModel, segments: list[tuple[int, int]] | None = None):
@@ -282,7 +331,7 @@ def whiten(x: np.ndarray, ar: ArModel, segments: list[tuple[int, int]] | None = 
         if seg.shape[0] <= p:
             continue
         if ar.has_long:
-            seg = signal.lfilter(ar.long_b, ar.long_a, seg, axis=0)
+            seg = _long_filter(ar, seg)
         if p == 0:
             out.append(seg)
         else:
@@ -296,7 +345,7 @@ def whiten_full(x: np.ndarray, ar: ArModel) -> np.ndarray:
     """Whitening filter over the whole series, same length (no rows dropped)."""
     x = np.asarray(x, dtype=np.float64)
     if ar.has_long:
-        x = signal.lfilter(ar.long_b, ar.long_a, x, axis=0)
+        x = _long_filter(ar, x)
     if ar.order:
         x = signal.lfilter(ar.filter_b, [1.0], x, axis=0)
     return x
