@@ -319,6 +319,10 @@ def long_real_cases(sigma_dph: float, adev, fs: float) -> dict:
         'warmup_transient': ({'warmup': warm}, SINE_T, {
             'effect': 'warmup_transient', **z,
             'params': {'amplitude_dph': (warm[0], 0.25), 'tau_s': (warm[1], 0.35)}}),
+        # the same warm-up four times larger: where the record starts to show it
+        'warmup_transient_20x': ({'warmup': (4 * warm[0], warm[1])}, SINE_T, {
+            'effect': 'warmup_transient', **z,
+            'params': {'amplitude_dph': (4 * warm[0], 0.25), 'tau_s': (warm[1], 0.35)}}),
         'wrong_arw': ({'white': 0.6 * s}, SINE_T, {'effect': 'angle_random_walk', **z,
                                                    'params': {}}),
         'rate_random_walk': ({'rrw': rrw}, SINE_T, {
@@ -411,7 +415,10 @@ def run_family_real_long(directory, seeds=(1,), records=None, cases=None):
                     'samples': len(pair), 'diagnose_s': time.perf_counter() - t0,
                     'sigma_dph': sigma, 'injected': {k: v for k, v in inject.items()},
                     'negligible_all': [(f['axis'], f['effect']) for f in
-                                       result.get('negligible', [])]})
+                                       result.get('negligible', [])],
+                    'detection_limits_z': {d['effect']: d['parameters'] for d in
+                                           result.get('detection_limits', [])
+                                           if d['axis'] == 'z'}})
                 print(f'real_long/{key}: {out[key]["findings"][:3]} nid '
                       f'{out[key]["not_identifiable"][:2]} '
                       f'({out[key]["diagnose_s"]:.1f} s)', file=sys.stderr)
