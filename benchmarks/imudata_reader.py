@@ -68,7 +68,8 @@ def read_rda(path) -> dict:
     i4()  # writer's R version
     i4()  # minimal reader version
     if version == 3:
-        pos += i4()  # native encoding name
+        n_enc = i4()  # native encoding name
+        pos += n_enc
 
     def item():
         nonlocal pos
