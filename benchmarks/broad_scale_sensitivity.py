@@ -77,8 +77,9 @@ def trial_scores(path: str) -> dict:
     grid = {}
     for s in GRID:
         sc = cb.score_broad(tr, b0 + s * (g - b0))  # drift such that g - drift = (1-s)(g-b0)
-        grid[f'{s:+.4f}'] = {'orientation_error_rms_deg': round(sc['orientation_error_rms_deg'], 3),
-                             'rate_error_ratio_to_raw': round(sc['drift_rms_error_dph'] / raw, 4)}
+        grid[f'{s:+.4f}'] = {
+            'orientation_error_rms_deg': round(sc['orientation_error_rms_deg'], 3),
+            'rate_error_ratio_to_raw': round(sc['drift_rms_error_dph'] / raw, 4)}
     best = min(grid, key=lambda k: grid[k]['orientation_error_rms_deg'])
     ok = [float(k) for k, v in grid.items() if v['rate_error_ratio_to_raw'] <= 1.0]
     b, _ = cb.compensator_bias(tr['t_s'], g, tr['accel'], None, CompensatorConfig(**AIDING_SCALE))
