@@ -95,6 +95,14 @@ fog_drift_compensator:
     # sensor grade (detected or sensor_grade): mems 1 s, tactical 3 s, fog no aiding (a FOG's
     # bias is far below what the tilt shows against vehicle accelerations). [double, runtime]
     accel_aiding_tau_s: 0.0
+    # Random walk of the bias in motion assumed by the aiding per rotation about the horizontal
+    # axes instead of in time (0 = none): density this times the mean horizontal rotation rate
+    # (rad/s/sqrt(s) per rad/s); where > 0 the grade's time (accel_aiding_tau_s 0) is not used. A
+    # level vehicle does not excite it, so its speed changes and turns are not learned as bias
+    # (config/sim/vehicle_mems.yaml: x/y drift error within 0.2 % of that without aiding at 1e-4;
+    # BROAD trials outside shared/: median orientation error 3.32 deg against 3.30 with the MEMS
+    # preset, but more heading and rest drift error, docs/compensation.md). [double, runtime]
+    accel_aiding_rotation_rw: 0.0
     # Standard deviation of one independent tilt measurement of the aiding (low-passed specific
     # force direction over 2 x its 3 s time constant), rad. [double, runtime]
     accel_aiding_tilt_std_rad: 0.01

@@ -3,7 +3,10 @@ fog_drift_compensator.aiding): a MEMS gyro whose bias changes while it moves (th
 phases cannot see it) is tracked in its components perpendicular to gravity; chunking does
 not change the result; a FOG gets no tilt updates from its grade preset; without an
 accelerometer nothing changes; the optional scale-factor states find the sign of a
-scale-factor error and lower the rate error in motion."""
+scale-factor error and lower the rate error in motion; with the bias random walk per
+horizontal rotation (``accel_aiding_rotation_rw``) a bias change is tracked while the sensor
+rocks, and a level car's sustained accelerations, which tilt the specific force without a
+rotation, are not learned as bias (the grade preset's random walk in time learns them)."""
 
 import numpy as np
 import pytest
@@ -95,11 +98,75 @@ def test_aiding_tracks_a_bias_change_in_motion(rng):
     assert np.sqrt(np.mean((on[rest_end, :2] - bias[rest_end, :2]) ** 2)) < 0.5 * e_off
 
 
+ROTATION = CompensatorConfig(accel_aiding=True, accel_aiding_rotation_rw=1e-4)
+
+
+def test_rotation_random_walk_tracks_a_bias_change_while_rocking(rng):
+    t, gyro, acc, bias, moving = _mems_record(rng, motion='rock')
+    off, _ = _run(CompensatorConfig(accel_aiding=False), t, gyro, acc)
+    on, c_on = _run(ROTATION, t, gyro, acc)
+    assert c_on.rest_thresholds()['grade'] == 'mems'
+    late = moving & (t > t[moving][0] + 60.0)
+    e_off = np.sqrt(np.mean((off[late, :2] - bias[late, :2]) ** 2))
+    e_on = np.sqrt(np.mean((on[late, :2] - bias[late, :2]) ** 2))
+    assert e_on < 0.5 * e_off, (e_on, e_off)
+
+
+def _car_record(rng, rest_s=20.0, drive_s=200.0):
+    """MEMS IMU in a level car: rest, then every 60 s a speed ramp of 1.2 m/s^2 over 10 s,
+    a turn of 0.2 rad/s (lateral acceleration v omega) and a braking ramp, with 0.3 deg of
+    pitch / roll vibration; constant bias; rest again."""
+    n = int((2 * rest_s + drive_s) * FS)
+    t = np.arange(n) / FS
+    moving = (t >= rest_s) & (t < rest_s + drive_s)
+    ph = np.mod(t - rest_s, 60.0)
+    a_long = np.zeros(n)
+    a_long[moving & (ph < 10.0)] = 1.2
+    a_long[moving & (ph >= 40.0) & (ph < 50.0)] = -1.2
+    w = np.zeros((n, 3))
+    w[moving & (ph >= 15.0) & (ph < 30.0), 2] = 0.2
+    w[moving & (ph >= 30.0) & (ph < 35.0), 2] = -0.2
+    vib = np.deg2rad(0.3) * 2 * np.pi * 1.5
+    tm = t[moving] - rest_s
+    w[moving, 0] = vib * np.cos(2 * np.pi * 1.5 * tm)
+    w[moving, 1] = vib * np.sin(2 * np.pi * 1.7 * tm)
+    acc = np.zeros((n, 3))
+    acc[:, 0] = a_long
+    acc[:, 1] = np.cumsum(a_long) / FS * w[:, 2]
+    acc[:, 2] = G
+    bias = np.tile([0.003, -0.002, 0.004], (n, 1))
+    gyro = w + bias + 0.002 * rng.standard_normal((n, 3))
+    acc = acc + 0.02 * rng.standard_normal((n, 3))
+    return t, gyro, acc, bias, moving
+
+
+def test_rotation_random_walk_does_not_learn_a_cars_accelerations(rng):
+    """The MEMS preset (a random walk in time, 1 s) learns the car's speed ramps and turns
+    as x/y bias (several times the error without aiding); the random walk per horizontal
+    rotation does not (the car stays level): what remains (here +14 %, on
+    config/sim/vehicle_mems.yaml over 1800 s within 0.2 %) is the rest estimate's remaining
+    variance spent on the first tilt innovations."""
+    t, gyro, acc, bias, moving = _car_record(rng)
+    err = {}
+    for name, cfg in (('off', CompensatorConfig(accel_aiding=False)),
+                      ('preset', CompensatorConfig(accel_aiding=True)),
+                      ('rotation', ROTATION)):
+        d, comp = _run(cfg, t, gyro, acc)
+        assert comp.rest_thresholds()['grade'] == 'mems'
+        err[name] = np.sqrt(np.mean((d[moving, :2] - bias[moving, :2]) ** 2))
+    assert err['preset'] > 3.0 * err['off'], err
+    assert err['rotation'] < 0.2 * err['preset'], err
+    assert err['rotation'] < 1.5 * err['off'], err
+
+
 def test_aiding_chunk_invariant_and_inert_without_accel_or_for_a_fog(rng):
     t, gyro, acc, _, _ = _mems_record(rng, move_s=40.0)
     cfg = CompensatorConfig(accel_aiding=True)
     whole, _ = _run(cfg, t, gyro, acc)
     chunked, _ = _run(cfg, t, gyro, acc, chunk=777)
+    assert_array_equal(whole, chunked)
+    whole, _ = _run(ROTATION, t, gyro, acc)
+    chunked, _ = _run(ROTATION, t, gyro, acc, chunk=777)
     assert_array_equal(whole, chunked)
     no_acc_on, _ = _run(cfg, t, gyro, None)
     no_acc_off, _ = _run(CompensatorConfig(accel_aiding=False), t, gyro, None)

@@ -213,12 +213,18 @@ def test_drift_std_includes_the_bias_state_variance(rng):
     assert_allclose(r.drift_std_radps, off.training_residual_radps, rtol=0, atol=0)
 
 
-def test_accel_aiding_one_sample_path_bit_for_bit(rng):
+@pytest.mark.parametrize('change', [{'accel_aiding_tau_s': 1.0},
+                                    {'accel_aiding_rotation_rw': 1e-4}],
+                         ids=['time', 'rotation'])
+def test_accel_aiding_one_sample_path_bit_for_bit(rng, change):
     """The aiding stage (stage 4b) on the one-sample path: the same kernel, bit for bit,
-    with tilt updates on (an explicit aiding time: the FOG grade alone has none)."""
+    with tilt updates on (an explicit aiding time or rotation random walk: the FOG grade
+    alone has none)."""
     t, gyro, accel, temp = _record(rng, 6000)
     accel[:, 0] += 0.3 * np.sin(t / 7.0)  # a slowly changing specific force
-    cfg = CompensatorConfig(accel_aiding=True, accel_aiding_tau_s=1.0)
+    for s in range(1000, 6000, 1500):  # tilting bursts about x
+        gyro[s:s + 100, 0] += 0.1
+    cfg = CompensatorConfig(accel_aiding=True, **change)
     whole = Compensator(cfg).process(t, gyro, accel_mps2=accel, temperature_degC=temp)
     ref = Compensator(cfg)
     _one_by_one(ref, t, gyro, accel, temp, array_path=True)

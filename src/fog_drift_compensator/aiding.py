@@ -1,8 +1,9 @@
 """Accelerometer-aided bias observation in motion (optional stage of the compensator,
 ``accel_aiding``, off by default: the low-passed specific force cannot tell a tilt from a
 sustained linear acceleration, so on a vehicle the speed changes and turns are learned as
-bias, see ``config/sim/vehicle_mems.yaml`` and docs/compensation.md; for hand-held or
-slowly moved IMUs).
+bias by the grade presets' random walk in time, see ``config/sim/vehicle_mems.yaml`` and
+docs/compensation.md; for hand-held or slowly moved IMUs; ``accel_aiding_rotation_rw``
+offers a random walk per rotation instead, which a level vehicle does not excite).
 
 The compensator learns its bias state only while the training gate is open (at rest or
 against a reference). In motion the horizontal components of the gyro bias are still
@@ -25,8 +26,13 @@ drift, drift'(k) = drift(k) + delta(k):
       z = [a_x, a_y] / |a| = [phi_y, -phi_x] + v     (low-passed specific force)
       Q: e a random walk of density sqrt(sigma^2 dt) / ``accel_aiding_tau_s`` (the
          measured angle random walk over a time; 0 = the grade's, ``GRADE_PRESETS``: a
-         FOG gets no tilt updates), phi the gyro's white noise (sigma^2 the rest
-         detector's measured variance, dt its sample interval)
+         FOG gets no tilt updates), or, with ``accel_aiding_rotation_rw`` > 0 (and no time
+         given), one of density ``accel_aiding_rotation_rw`` |omega_h| instead (omega_h
+         the mean rotation rate about the horizontal axes over the interval: the error
+         that moves in motion is taken as the rate-dependent one, scale factor and
+         misalignment, as the rotation changes; a level vehicle gives it none, so its
+         speed changes and turns are not learned as bias); phi the gyro's white noise
+         (sigma^2 the rest detector's measured variance, dt its sample interval)
       R: ``accel_aiding_tilt_std_rad``^2 times 2 tau / interval (the low-passed
          measurement is correlated over tau: one independent measurement per 2 tau), plus
          2 | |a| - g | / g: a sustained horizontal acceleration h (a turn) tilts the
@@ -108,7 +114,7 @@ def _rot(q, v, out):
 @njit(cache=True)
 def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs, f, bias_tau,
                    tilt_std, tau_b, plaus, p0, fixed_grade, grade_arw, grade_tau, scale_std,
-                   out):
+                   rot_rw, out):
     """The aiding stage over the n valid samples of a chunk (module docstring): t (n,),
     g (n, 3) rad/s, a (n, 3) m/s^2 (NaN rows = none), drift (n, 3) the compensator's drift,
     gate (n,) raw training gate, src (n, 3) training source, noise (n, 4) the rest
@@ -116,7 +122,8 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
     place (:class:`AidingState`); bias_tau the aiding's random-walk time (0 = that of the
     grade: ``fixed_grade`` >= 0, else inferred per sample from the measured angle random
     walk against ``grade_arw``, as the rest detector does; ``grade_tau`` per grade, 0 = no
-    tilt updates); out (n, 3) = drift + delta."""
+    tilt updates); rot_rw > 0 the random walk per horizontal rotation (then the grade's
+    time is not used, only an explicit bias_tau); out (n, 3) = drift + delta."""
     n = t.shape[0]
     ab = np.empty(3)
     aw = np.empty(3)
@@ -272,7 +279,8 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
             P[0, 0] += f[3]
             P[1, 1] += f[3]
             tau_a = bias_tau
-            if not tau_a > 0.0 and np.isfinite(var) and np.isfinite(dts) and dts > 0.0:
+            if not tau_a > 0.0 and not rot_rw > 0.0 and np.isfinite(var) \
+                    and np.isfinite(dts) and dts > 0.0:
                 gi = fixed_grade
                 if gi < 0:  # the grade of the measured angle random walk (rest detector)
                     arw = np.sqrt(var * dts) * (180.0 / np.pi) * 60.0
@@ -282,10 +290,19 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
                             gi = i
                             break
                 tau_a = grade_tau[gi]
-            aid = tau_a > 0.0 and np.isfinite(var) and np.isfinite(dts)
+            aid = (tau_a > 0.0 or rot_rw > 0.0) and np.isfinite(var) and np.isfinite(dts)
             if aid:
-                for j in range(2, 5):  # random walk of density ARW / tau
-                    P[j, j] += var * dts / (tau_a * tau_a) * T
+                # the rotation about the horizontal axes over the interval (level frame):
+                # sum R[:2] omega dt, i.e. T times its mean rate
+                hx = Fs[0, 3] + Fs[0, 4] + Fs[0, 5]
+                hy = Fs[1, 3] + Fs[1, 4] + Fs[1, 5]
+                qb = 0.0
+                if tau_a > 0.0:  # random walk of density ARW / tau
+                    qb = var * dts / (tau_a * tau_a) * T
+                if rot_rw > 0.0:  # and of density rot_rw |omega_h|
+                    qb += rot_rw * rot_rw * (hx * hx + hy * hy) / T
+                for j in range(2, 5):
+                    P[j, j] += qb
                 for j in range(5, 8):
                     P[j, j] += scale_std * scale_std * T / AID_SCALE_RENEW_S
             if rest:  # the bias error is what the compensator's bias state has left

@@ -143,6 +143,15 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
        '0 = from the sensor grade (detected or sensor_grade): mems 1 s, tactical 3 s, fog no '
        'aiding (a FOG\'s bias is far below what the tilt shows against vehicle '
        'accelerations).', 0.0, 1e9, runtime=True),
+    _S('accel_aiding_rotation_rw', 0.0, 'double',
+       'Random walk of the bias in motion assumed by the aiding per rotation about the '
+       'horizontal axes instead of in time (0 = none): density this times the mean '
+       'horizontal rotation rate (rad/s/sqrt(s) per rad/s); where > 0 the grade\'s time '
+       '(accel_aiding_tau_s 0) is not used. A level vehicle does not excite it, so its '
+       'speed changes and turns are not learned as bias (config/sim/vehicle_mems.yaml: x/y '
+       'drift error within 0.2 % of that without aiding at 1e-4; BROAD trials outside '
+       'shared/: median orientation error 3.32 deg against 3.30 with the MEMS preset, but '
+       'more heading and rest drift error, docs/compensation.md).', 0.0, 1.0, runtime=True),
     _S('accel_aiding_tilt_std_rad', 0.01, 'double',
        'Standard deviation of one independent tilt measurement of the aiding (low-passed '
        'specific force direction over 2 x its 3 s time constant), rad.', 1e-6, 1.0,
@@ -233,6 +242,7 @@ class CompensatorConfig:
     bias_state_rate_tau_s: float = 50.0
     accel_aiding: bool = False
     accel_aiding_tau_s: float = 0.0
+    accel_aiding_rotation_rw: float = 0.0
     accel_aiding_tilt_std_rad: float = 0.01
     accel_aiding_scale_std: float = 0.0
     axes: tuple = ('x', 'y', 'z')
