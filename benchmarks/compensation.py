@@ -106,6 +106,7 @@ ABLATION = {
     'accel_aiding_tau_0.3s': {'accel_aiding': True, 'accel_aiding_tau_s': 0.3},
     'accel_aiding_tau_10s': {'accel_aiding': True, 'accel_aiding_tau_s': 10.0},
     'aiding_scale_factor': {'accel_aiding': True, 'accel_aiding_scale_std': 0.01},
+    'aiding_rotation_rw': {'accel_aiding': True, 'accel_aiding_rotation_rw': 1e-4},
 }
 SIM = (('static', 11), ('thermal_ramp', 12), ('vehicle', 13))
 CHUNK = 1 << 17
@@ -348,7 +349,8 @@ def run(args) -> dict:
             row = {}
             for vname, change in (('default', {}), ('accel_aiding', {'accel_aiding': True}),
                                   ('accel_aiding_tau_10s', {'accel_aiding': True,
-                                                            'accel_aiding_tau_s': 10.0})):
+                                                            'accel_aiding_tau_s': 10.0}),
+                                  ('aiding_rotation_rw', ABLATION['aiding_rotation_rw'])):
                 cfg = cfgs['simulated'].replace(latitude_deg=float(rec['latitude_deg']),
                                                 **change)
                 b, _ = compensator_bias(rec['t_s'], rec['gyro_radps'], rec['accel_mps2'],
@@ -478,7 +480,38 @@ def markdown(out: dict, cmd: str) -> str:
              '(`GRADE_PRESETS`): decided after seeing the harm of 1 s on the simulated vehicle '
              'recordings (demo `vehicle` 0.997 -> 3.9 deg/h, `vehicle.yaml` 5.06 -> 19 deg/h, '
              'sustained accelerations of a car), so these two are not independent for that '
-             'choice; the tactical preset (3 s) is an interpolation, not measured.', '']
+             'choice; the tactical preset (3 s) is an interpolation, not measured. '
+             'Afterwards, on the same 25 and the MEMS car (1800 s, seeds 4-6, x/y drift RMS '
+             'error; without aiding 22.1-22.6 / 20.9-22.3 deg/h), to keep the car from '
+             'learning its accelerations: the bias random walk per rotation about the '
+             'horizontal axes (`accel_aiding_rotation_rw`, density it times the mean '
+             'horizontal rotation rate over the 0.1 s interval, no random walk in time), row '
+             '`aiding_rotation_rw`: 1e-4 among 7e-5, 1e-4 and 1.3e-4 (held-out medians 3.64, '
+             '3.32, 3.31 deg; largest rate error against raw 1.030x, 1.036x, 1.051x; without '
+             'aiding 1.031x) and 3e-5, 5e-5, 8e-5, 1e-4, 1.5e-4, 5e-4 beside a 10 s random walk '
+             'in time (3.54, 3.65, 3.46, 3.32, 3.37, 3.31 deg; the car +0-1 %, with 5e-4 '
+             '+10-20 %); the rotation rate low-passed over 0.3, 1 or 3 s instead of the '
+             'interval mean: 3.53, 3.75, 3.84 deg. The car within 0.2 % of its error without '
+             'aiding, but not made the default: on the 25 the heading error RMS median is 3.17 '
+             'deg against 3.00 without aiding and 3.00 with the MEMS preset, and on the shared '
+             'trials the correction learned in fast rotation persists into the rests (rest '
+             'drift error of trial 08 63 -> 420 deg/h, see the ablation); fading it whenever '
+             'the horizontal rotation rate is below 0.02-0.1 rad/s restores both but loses the '
+             'gain (held-out 3.74-3.77 deg); a random walk per change of the horizontal rate '
+             '(1e-4, with that fade: 3.37 deg, heading 3.00 deg, but it follows no bias change '
+             'in the rocking unit test) not adopted either. Tried before, none adopted (MEMS '
+             'preset): the acceleration term of the tilt noise (2 | |a| - g | / g) taken as '
+             'correlated over the low-pass like the tilt noise (times 2 tau / interval): car '
+             '24.9-26.5 / 23.6-24.2 deg/h, held-out 3.76 deg; a gate on the tilt innovation at '
+             '0.01, 0.02 or 0.05 rad: car x 22.2-23.1, 25.7-29.8, 51.8-63.7 deg/h, held-out '
+             '4.07, 3.74, 3.38 deg. For the scale-factor states, none passing do no harm: a 10 s '
+             'random walk in time (held-out 3.39 deg, shared 2.95 deg, rate error above raw on '
+             '11 of 25, up to 1.38x, trial 08 1.067x); a centripetal term for a lever arm of '
+             '0.05 or 0.2 m in the tilt noise (up to 1.25x or 1.16x, trial 08 1.08x); the '
+             'scale-factor error applied to the rate clipped at 1-3 rad/s (up to 1.2-2.1x); a '
+             'prior std of 0.001 or 0.002 (shared 7.83 or 6.36 deg, trial 08 1.035x or '
+             '1.052x). Why no scale-factor estimate can pass: see the findings '
+             '(`benchmarks/broad_scale_sensitivity.py`).', '']
 
     def table(title, group, keys):
         lines.append(f'## {title}')
@@ -517,15 +550,20 @@ def markdown(out: dict, cmd: str) -> str:
                   'takes for a bias on the horizontal axes; heading (z, along gravity) is not '
                   'observed by it. With a bias random walk slow enough not to follow them '
                   '(`accel_aiding_tau_s: 10`) it does no harm here but gains little on BROAD '
-                  '(ablation row `accel_aiding_tau_10s`).', '',
+                  '(ablation row `accel_aiding_tau_10s`). With the bias a random walk per '
+                  'rotation about the horizontal axes instead (`accel_aiding_rotation_rw: '
+                  '1e-4`), which the level car does not excite, it does no harm here and keeps '
+                  'the gain on BROAD (ablation row `aiding_rotation_rw`).', '',
                   '| recording | none x / y / z | default x / y / z | accel_aiding x / y / z '
-                  '| accel_aiding, tau 10 s x / y / z '
-                  '| heading end: none / default / accel_aiding |', '|---|---|---|---|---|---|']
+                  '| accel_aiding, tau 10 s x / y / z | aiding_rotation_rw x / y / z '
+                  '| heading end: none / default / accel_aiding |',
+                  '|---|---|---|---|---|---|---|']
         for rec_name, row in out['mems_vehicle'].items():
             def xyz(v):
                 return ' / '.join(f'{x:.3g}' for x in v['drift_rms_error_dph_xyz'])
             lines.append(f'| {rec_name} | {xyz(row["none"])} | {xyz(row["default"])} | '
                          f'{xyz(row["accel_aiding"])} | {xyz(row["accel_aiding_tau_10s"])} | '
+                         f'{xyz(row["aiding_rotation_rw"])} | '
                          f'{row["none"]["heading_error_end_deg"]:.3g} / '
                          f'{row["default"]["heading_error_end_deg"]:.3g} / '
                          f'{row["accel_aiding"]["heading_error_end_deg"]:.3g} |')
@@ -567,7 +605,9 @@ def markdown(out: dict, cmd: str) -> str:
               '`accel_aiding_tau_0.3s`, `accel_aiding_tau_10s`: the aiding on with its '
               'bias random walk 0.3 s or 10 s instead of the grade\'s (MEMS 1 s; on a FOG an '
               'explicit time turns the aiding on); `aiding_scale_factor`: the aiding on and also '
-              'estimating a per-axis scale-factor error, prior std 0.01). '
+              'estimating a per-axis scale-factor error, prior std 0.01; `aiding_rotation_rw`: '
+              'the aiding on with its bias a random walk per rotation about the horizontal '
+              'axes, 1e-4, instead of in time). '
               'Simulated: drift RMS error (deg/h); BROAD: orientation error RMS over the '
               'movement phase (deg).', '']
     for group, key in (('simulated', 'drift_rms_error_dph'),
@@ -693,7 +733,8 @@ def findings(out: dict) -> str:
         med = {k: v['orientation_error_rms_deg'] for k, v in broad_medians(out, group).items()}
         key = 'orientation_error_rms_deg'
         va = {nm: float(np.median([r[nm][key] for r in ab[group].values()]))
-              for nm in ('accel_aiding', 'aiding_scale_factor') if nm in ABLATION}
+              for nm in ('accel_aiding', 'aiding_scale_factor', 'aiding_rotation_rw')
+              if nm in ABLATION}
         if 'vqf_rest_only' in med and 'accel_aiding' in va:
             lines.append(
                 f'- The accelerometer in motion, BROAD {label} trials (median orientation error '
@@ -702,6 +743,9 @@ def findings(out: dict) -> str:
                 f'{med["compensator"]:.3g}, with `accel_aiding` {va["accel_aiding"]:.3g}'
                 + (f', with the aiding\'s scale-factor states (`aiding_scale_factor`) '
                    f'{va["aiding_scale_factor"]:.3g}' if 'aiding_scale_factor' in va else '')
+                + (f', with its bias a random walk per horizontal rotation '
+                   f'(`aiding_rotation_rw`) {va["aiding_rotation_rw"]:.3g}'
+                   if 'aiding_rotation_rw' in va else '')
                 + '.')
     if ab.get('broad_holdout') and ab.get('simulated'):
         def med(group, variant, key):
@@ -743,6 +787,23 @@ def findings(out: dict) -> str:
         lines.append(f'- Simulated: the compensator (with latitude where Earth rate is '
                      f'simulated) has the lowest drift RMS error on {", ".join(wins) or "none"} '
                      f'of {len(sim)} recordings; the margins where it does not are listed above.')
+    if out['broad']:
+        lines.append(
+            '- Scale factor against do no harm on BROAD: `benchmarks/broad_scale_sensitivity.py` '
+            'scores the startup mean with a scale-factor correction common to the three axes '
+            '(steps of 0.25 % within +-1 %). The orientation-optimal one takes the shared five '
+            'from a median of 9.74 to 2.33 deg (trial 08 30.4 -> 6.0 deg at -0.5 %), but raises '
+            'the 1 s rate error against the optical rate above the raw rate\'s on 10 of the 30 '
+            'trials, shared trial 08 among them (1.034x raw; within the range where it stays '
+            'below raw, -0.25 to 0 %, the best is 15.5 deg), while that rate error is smallest '
+            'near a correction of 0 on the fast trials (per-axis least squares on trial 08: '
+            '-0.08 to -0.12 %): the two metrics disagree about the scale factor of this MEMS in '
+            'fast motion, and the done-when on the shared five (below the startup mean) is '
+            'within the reach of bias estimates only by fractions of a percent (the ablation\'s '
+            'variants without scale-factor states: 9.74-10.7 deg against 9.74). On 8 of the 25 '
+            'held-out '
+            'trials (21, 28-31, 34-36) the startup mean itself, without a scale factor, is '
+            'above raw on that rate error (up to 1.03x).')
     return '\n'.join(lines) + '\n'
 
 
