@@ -103,6 +103,13 @@ fog_drift_compensator:
     # BROAD trials outside shared/: median orientation error 3.32 deg against 3.30 with the MEMS
     # preset, but more heading and rest drift error, docs/compensation.md). [double, runtime]
     accel_aiding_rotation_rw: 0.0
+    # The aiding's bias random walk in time grows only over update intervals (0.1 s) whose mean
+    # rotation rate about the horizontal axes is at least this, rad/s (0 = always): while the
+    # sensor does not tilt, the tilt cannot tell a change of the bias from a sustained
+    # acceleration (a car's speed changes and turns), so the estimate is held. 0.1 among 0.05,
+    # 0.1 and 0.2 (config/sim/vehicle_mems.yaml: x/y drift error at most 0.4 % above that without
+    # aiding at 0.1 and 0.2, 1.2-1.7x at 0.05, 2-4x at 0). [double, runtime]
+    accel_aiding_tilt_rate_radps: 0.1
     # Standard deviation of one independent tilt measurement of the aiding (low-passed specific
     # force direction over 2 x its 3 s time constant), rad. [double, runtime]
     accel_aiding_tilt_std_rad: 0.01

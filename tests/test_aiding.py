@@ -6,7 +6,9 @@ accelerometer nothing changes; the optional scale-factor states find the sign of
 scale-factor error and lower the rate error in motion; with the bias random walk per
 horizontal rotation (``accel_aiding_rotation_rw``) a bias change is tracked while the sensor
 rocks, and a level car's sustained accelerations, which tilt the specific force without a
-rotation, are not learned as bias (the grade preset's random walk in time learns them)."""
+rotation, are not learned as bias; nor by the grade preset's random walk in time, which
+grows only while the sensor tilts (``accel_aiding_tilt_rate_radps``; without that gate it
+learns them)."""
 
 import numpy as np
 import pytest
@@ -84,10 +86,14 @@ def _run(cfg, t, gyro, acc, chunk=None):
 
 
 def test_aiding_tracks_a_bias_change_in_motion(rng):
+    """The random walk in time without the tilt gate: a step of the bias during a slow
+    turn is followed (with the gate it is held there: a turn that hardly tilts the sensor
+    cannot tell a bias change from a sustained acceleration)."""
     t, gyro, acc, bias, moving = _mems_record(rng)
     base = CompensatorConfig(accel_aiding=False)
     off, c_off = _run(base, t, gyro, acc)
-    on, c_on = _run(base.replace(accel_aiding=True), t, gyro, acc)
+    on, c_on = _run(base.replace(accel_aiding=True, accel_aiding_tilt_rate_radps=0.0), t,
+                    gyro, acc)
     assert c_on.rest_thresholds()['grade'] == 'mems'
     late = moving & (t > t[moving][0] + 60.0)  # after the step, well into the motion
     # x and y: near the horizontal plane (z, near the vertical, is not observable)
@@ -99,6 +105,18 @@ def test_aiding_tracks_a_bias_change_in_motion(rng):
 
 
 ROTATION = CompensatorConfig(accel_aiding=True, accel_aiding_rotation_rw=1e-4)
+
+
+def test_preset_tracks_a_bias_change_while_rocking(rng):
+    """The MEMS preset with its tilt gate: while the sensor rocks the random walk grows."""
+    t, gyro, acc, bias, moving = _mems_record(rng, motion='rock')
+    off, _ = _run(CompensatorConfig(accel_aiding=False), t, gyro, acc)
+    on, c_on = _run(CompensatorConfig(accel_aiding=True), t, gyro, acc)
+    assert c_on.rest_thresholds()['grade'] == 'mems'
+    late = moving & (t > t[moving][0] + 60.0)
+    e_off = np.sqrt(np.mean((off[late, :2] - bias[late, :2]) ** 2))
+    e_on = np.sqrt(np.mean((on[late, :2] - bias[late, :2]) ** 2))
+    assert e_on < 0.5 * e_off, (e_on, e_off)
 
 
 def test_rotation_random_walk_tracks_a_bias_change_while_rocking(rng):
@@ -140,23 +158,27 @@ def _car_record(rng, rest_s=20.0, drive_s=200.0):
     return t, gyro, acc, bias, moving
 
 
-def test_rotation_random_walk_does_not_learn_a_cars_accelerations(rng):
-    """The MEMS preset (a random walk in time, 1 s) learns the car's speed ramps and turns
-    as x/y bias (several times the error without aiding); the random walk per horizontal
-    rotation does not (the car stays level): what remains (here +14 %, on
-    config/sim/vehicle_mems.yaml over 1800 s within 0.2 %) is the rest estimate's remaining
-    variance spent on the first tilt innovations."""
+def test_a_cars_accelerations_are_not_learned(rng):
+    """Without the tilt gate the MEMS preset (a random walk in time, 1 s) learns the car's
+    speed ramps and turns as x/y bias (several times the error without aiding); with it
+    (the default) and with the random walk per horizontal rotation they are not (the car
+    stays level): what remains (here +6 % and +14 %, on config/sim/vehicle_mems.yaml over
+    1800 s within 0.4 %) is the rest estimate's remaining variance spent on the first tilt
+    innovations."""
     t, gyro, acc, bias, moving = _car_record(rng)
     err = {}
     for name, cfg in (('off', CompensatorConfig(accel_aiding=False)),
+                      ('ungated', CompensatorConfig(accel_aiding=True,
+                                                    accel_aiding_tilt_rate_radps=0.0)),
                       ('preset', CompensatorConfig(accel_aiding=True)),
                       ('rotation', ROTATION)):
         d, comp = _run(cfg, t, gyro, acc)
         assert comp.rest_thresholds()['grade'] == 'mems'
         err[name] = np.sqrt(np.mean((d[moving, :2] - bias[moving, :2]) ** 2))
-    assert err['preset'] > 3.0 * err['off'], err
-    assert err['rotation'] < 0.2 * err['preset'], err
-    assert err['rotation'] < 1.5 * err['off'], err
+    assert err['ungated'] > 3.0 * err['off'], err
+    for name in ('preset', 'rotation'):
+        assert err[name] < 0.2 * err['ungated'], err
+        assert err[name] < 1.5 * err['off'], err
 
 
 def test_aiding_chunk_invariant_and_inert_without_accel_or_for_a_fog(rng):

@@ -26,7 +26,11 @@ drift, drift'(k) = drift(k) + delta(k):
       z = [a_x, a_y] / |a| = [phi_y, -phi_x] + v     (low-passed specific force)
       Q: e a random walk of density sqrt(sigma^2 dt) / ``accel_aiding_tau_s`` (the
          measured angle random walk over a time; 0 = the grade's, ``GRADE_PRESETS``: a
-         FOG gets no tilt updates), or, with ``accel_aiding_rotation_rw`` > 0 (and no time
+         FOG gets no tilt updates), growing only over intervals whose mean rotation rate
+         about the horizontal axes is at least ``accel_aiding_tilt_rate_radps``: while the
+         sensor does not tilt, the tilt cannot tell a change of the bias from a sustained
+         acceleration (a car's speed changes and turns, ``config/sim/vehicle_mems.yaml``),
+         so the estimate is held; or, with ``accel_aiding_rotation_rw`` > 0 (and no time
          given), one of density ``accel_aiding_rotation_rw`` |omega_h| instead (omega_h
          the mean rotation rate about the horizontal axes over the interval: the error
          that moves in motion is taken as the rate-dependent one, scale factor and
@@ -114,7 +118,7 @@ def _rot(q, v, out):
 @njit(cache=True)
 def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs, f, bias_tau,
                    tilt_std, tau_b, plaus, p0, fixed_grade, grade_arw, grade_tau, scale_std,
-                   rot_rw, out):
+                   rot_rw, tilt_rate, out):
     """The aiding stage over the n valid samples of a chunk (module docstring): t (n,),
     g (n, 3) rad/s, a (n, 3) m/s^2 (NaN rows = none), drift (n, 3) the compensator's drift,
     gate (n,) raw training gate, src (n, 3) training source, noise (n, 4) the rest
@@ -123,7 +127,9 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
     grade: ``fixed_grade`` >= 0, else inferred per sample from the measured angle random
     walk against ``grade_arw``, as the rest detector does; ``grade_tau`` per grade, 0 = no
     tilt updates); rot_rw > 0 the random walk per horizontal rotation (then the grade's
-    time is not used, only an explicit bias_tau); out (n, 3) = drift + delta."""
+    time is not used, only an explicit bias_tau); the random walk in time only over
+    intervals whose mean horizontal rotation rate is at least tilt_rate (rad/s);
+    out (n, 3) = drift + delta."""
     n = t.shape[0]
     ab = np.empty(3)
     aw = np.empty(3)
@@ -297,7 +303,8 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
                 hx = Fs[0, 3] + Fs[0, 4] + Fs[0, 5]
                 hy = Fs[1, 3] + Fs[1, 4] + Fs[1, 5]
                 qb = 0.0
-                if tau_a > 0.0:  # random walk of density ARW / tau
+                if tau_a > 0.0 and hx * hx + hy * hy >= (tilt_rate * T) ** 2:
+                    # random walk of density ARW / tau, while the sensor tilts
                     qb = var * dts / (tau_a * tau_a) * T
                 if rot_rw > 0.0:  # and of density rot_rw |omega_h|
                     qb += rot_rw * rot_rw * (hx * hx + hy * hy) / T

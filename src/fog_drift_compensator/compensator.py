@@ -993,13 +993,13 @@ def _one_back(has_targets, vals, g, drift, corrected, valid, training, std, fs, 
 @njit(cache=True)
 def _aid_one_kernel(t_s, gyro, accel, drift, corrected, training, hb_noise, r, mask, q, alp,
                     delta, P, Fs, f, bias_tau, tilt_std, tau_b, plaus, p0, fixed_grade,
-                    grade_arw, grade_tau, scale_std, rot_rw, out, fs):
+                    grade_arw, grade_tau, scale_std, rot_rw, tilt_rate, out, fs):
     """Stage 4b on the one-sample path: :func:`~fog_drift_compensator.aiding._aiding_kernel`
     on the sample (measured noise of history row r), then drift, corrected (non-finite as
     0) and the packed held drift replaced by its output, in place."""
     _aiding_kernel(t_s, gyro, accel, drift, training, gyro, hb_noise[r:r + 1], mask, q, alp,
                    delta, P, Fs, f, bias_tau, tilt_std, tau_b, plaus, p0, fixed_grade,
-                   grade_arw, grade_tau, scale_std, rot_rw, out)
+                   grade_arw, grade_tau, scale_std, rot_rw, tilt_rate, out)
     for j in range(3):
         drift[0, j] = out[0, j]
         cj = gyro[0, j] - out[0, j]
@@ -1333,7 +1333,8 @@ class Compensator:
         c = self.config
         key = (c.accel_aiding_tau_s, c.accel_aiding_tilt_std_rad, c.bias_state_tau_s,
                c.drift_max_radps, c.sensor_grade, c.accel_aiding_scale_std,
-               c.accel_aiding_rotation_rw, tuple(self.axis_idx))
+               c.accel_aiding_rotation_rw, c.accel_aiding_tilt_rate_radps,
+               tuple(self.axis_idx))
         cached = getattr(self, '_aid_one_args', None)
         if cached is None or cached[0] != key:
             mask = np.zeros(3, dtype=np.bool_)
@@ -1342,8 +1343,8 @@ class Compensator:
             cached = (key, mask, (c.accel_aiding_tau_s, c.accel_aiding_tilt_std_rad,
                                   c.bias_state_tau_s, c.drift_max_radps,
                                   c.drift_max_radps ** 2, grade, _GRADE_ARW, _GRADE_AID_TAU,
-                                  c.accel_aiding_scale_std, c.accel_aiding_rotation_rw),
-                           np.empty((1, 3)))
+                                  c.accel_aiding_scale_std, c.accel_aiding_rotation_rw,
+                                  c.accel_aiding_tilt_rate_radps), np.empty((1, 3)))
             self._aid_one_args = cached
         _key, mask, params, out = cached
         s = self._aiding
@@ -1909,7 +1910,7 @@ class Compensator:
                        c.drift_max_radps, c.drift_max_radps ** 2,
                        -1 if c.sensor_grade == 'auto' else _GRADES.index(c.sensor_grade),
                        _GRADE_ARW, _GRADE_AID_TAU, c.accel_aiding_scale_std,
-                       c.accel_aiding_rotation_rw, out)
+                       c.accel_aiding_rotation_rw, c.accel_aiding_tilt_rate_radps, out)
         return out
 
     def _bias_kf0(self) -> np.ndarray:
