@@ -102,11 +102,12 @@ ABLATION = {
     'extrapolate': {'input_support': 'extrapolate'},
     'neither_shrink_nor_clamp': {'evidence_shrink': False, 'input_support': 'extrapolate'},
     'fixed_thresholds': None,  # FIXED_THRESHOLDS of the group
-    'accel_aiding': {'accel_aiding': True},
-    'accel_aiding_tau_0.3s': {'accel_aiding': True, 'accel_aiding_tau_s': 0.3},
-    'accel_aiding_tau_10s': {'accel_aiding': True, 'accel_aiding_tau_s': 10.0},
-    'aiding_scale_factor': {'accel_aiding': True, 'accel_aiding_scale_std': 0.01},
-    'aiding_rotation_rw': {'accel_aiding': True, 'accel_aiding_rotation_rw': 1e-4},
+    'no_accel_aiding': {'accel_aiding': False},
+    'aiding_ungated': {'accel_aiding_tilt_rate_radps': 0.0},
+    'accel_aiding_tau_0.3s': {'accel_aiding_tau_s': 0.3},
+    'accel_aiding_tau_10s': {'accel_aiding_tau_s': 10.0},
+    'aiding_scale_factor': {'accel_aiding_scale_std': 0.01},
+    'aiding_rotation_rw': {'accel_aiding_rotation_rw': 1e-4},
 }
 SIM = (('static', 11), ('thermal_ramp', 12), ('vehicle', 13))
 CHUNK = 1 << 17
@@ -121,7 +122,7 @@ CHUNK = 1 << 17
 #: its drift estimate, as a navigation system with a latitude would.
 SIM_YAML = ('config/sim/static.yaml', 'config/sim/vehicle.yaml')
 #: A MEMS-grade gyro in the simulated car (lengthened to 1800 s, three seeds): the default
-#: compensator against the accelerometer aiding (``accel_aiding``), per axis, with the
+#: compensator (accelerometer aiding on) against variants of the aiding, per axis, with the
 #: latitude given (the do-no-harm test's setting). Not a comparison with the baselines, whose
 #: rest thresholds are a FOG's here.
 MEMS_VEHICLE = ('config/sim/vehicle_mems.yaml', (4, 5, 6))
@@ -347,10 +348,9 @@ def run(args) -> dict:
         for seed in seeds[:1] if args.quick else seeds:
             rec = sim_yaml_recording(path, dur, seed)
             row = {}
-            for vname, change in (('default', {}), ('accel_aiding', {'accel_aiding': True}),
-                                  ('accel_aiding_tau_10s', {'accel_aiding': True,
-                                                            'accel_aiding_tau_s': 10.0}),
-                                  ('aiding_rotation_rw', ABLATION['aiding_rotation_rw'])):
+            for vname in ('default', 'no_accel_aiding', 'aiding_ungated',
+                          'aiding_rotation_rw'):
+                change = ABLATION.get(vname, {})
                 cfg = cfgs['simulated'].replace(latitude_deg=float(rec['latitude_deg']),
                                                 **change)
                 b, _ = compensator_bias(rec['t_s'], rec['gyro_radps'], rec['accel_mps2'],
@@ -457,62 +457,61 @@ def markdown(out: dict, cmd: str) -> str:
              'Split for the accelerometer-aided bias observation in motion (`accel_aiding`, '
              '`fog_drift_compensator/aiding.py`): chosen on the 25 BROAD trials outside '
              '`shared/` (median orientation error RMS, the deciding figure; heading error, '
-             'rest drift and the rate error against raw read beside it), reported on the five '
-             'shared trials and the simulated recordings. On: 4.17 -> 3.30 deg. Off by default '
-             'since: on a MEMS IMU in a simulated car (`config/sim/vehicle_mems.yaml`, table '
-             '"Accelerometer aiding on a MEMS vehicle") the speed changes and turns tilt the '
-             'specific force without a rotation and the aiding learns them as bias (x/y drift '
-             'error 2-4x that without it); ablation row `accel_aiding`. Its bias random '
-             'walk for the MEMS grade, `accel_aiding_tau_s` (as a time over the measured angle '
-             'random walk): 1 s among 0.1, 0.3, 0.5, 1, 3 and 10 s (medians 3.37, 3.30, 3.28, '
-             '3.30, 3.82, 3.95 deg in intermediate versions; 0.3 s ties 1 s on the median and '
-             'has the lower mean, but 4 % more heading error and 2 % more rest drift error: 1 s '
-             'taken); tilt noise 0.01 rad among 0.003-0.03; the low-pass 3 s among 1, 3 and 10 '
-             's; the fade at rest 0.3 s among 0.3 s, 3 s and the bias state\'s gain alone (rest '
-             'drift error +9 % with the gain alone); no innovation gate (chi-square gate: 3.39 '
-             'deg); the turn term in the tilt noise kept (without: 3.27 deg, within 1 %); the '
-             'aiding\'s bias variance reset to the bias state\'s at rest (without: 3.71 deg). '
-             'The per-axis scale-factor states (`accel_aiding_scale_std` 0.01 among 0.005-0.03: '
-             'median 3.13 deg) are off by default: on these trials they raise the rate error '
-             'against the optical rate above raw on 10 of 25 trials (up to 1.38x; 8 of 25, up to '
-             '1.03x, without), which the do-no-harm requirement forbids; row '
-             '`aiding_scale_factor` of the ablation. The FOG grade gets no tilt updates '
-             '(`GRADE_PRESETS`): decided after seeing the harm of 1 s on the simulated vehicle '
-             'recordings (demo `vehicle` 0.997 -> 3.9 deg/h, `vehicle.yaml` 5.06 -> 19 deg/h, '
-             'sustained accelerations of a car), so these two are not independent for that '
-             'choice; the tactical preset (3 s) is an interpolation, not measured. '
-             'Afterwards, on the same 25 and the MEMS car (1800 s, seeds 4-6, x/y drift RMS '
-             'error; without aiding 22.1-22.6 / 20.9-22.3 deg/h), to keep the car from '
-             'learning its accelerations: the bias random walk per rotation about the '
-             'horizontal axes (`accel_aiding_rotation_rw`, density it times the mean '
-             'horizontal rotation rate over the 0.1 s interval, no random walk in time), row '
-             '`aiding_rotation_rw`: 1e-4 among 7e-5, 1e-4 and 1.3e-4 (held-out medians 3.64, '
-             '3.32, 3.31 deg; largest rate error against raw 1.030x, 1.036x, 1.051x; without '
-             'aiding 1.031x: 1e-4 taken, 1.3e-4 within 0.3 % with more rate error) and 3e-5, '
-             '5e-5, 8e-5, 1e-4, 1.5e-4, 5e-4 beside a 10 s random walk in time (3.54, 3.65, '
-             '3.46, 3.32, 3.37, 3.31 deg; the car +0-2 %, with 5e-4 +8-20 %); the rotation rate '
-             'low-passed over 0.3, 1 or 3 s instead of the '
-             'interval mean: 3.53, 3.75, 3.84 deg. The car within 0.2 % of its error without '
-             'aiding, but not made the default: on the 25 the heading error RMS median is 3.17 '
-             'deg against 3.00 without aiding and 3.00 with the MEMS preset, and on the shared '
-             'trials the correction learned in fast rotation persists into the rests (rest '
-             'drift error of trial 08 63 -> 420 deg/h, see the ablation); fading it whenever '
-             'the horizontal rotation rate is below 0.02, 0.05 or 0.1 rad/s restores the rest '
-             'drift error (heading error RMS 3.17, 3.06, 3.01 deg) but loses the gain '
-             '(held-out 3.74, 3.76, 3.77 deg); a random walk per change of the horizontal rate '
-             '(1e-4, with that fade: 3.37 deg, heading 3.00 deg, but it follows no bias change '
-             'in the rocking unit test) not adopted either. Tried first, with the MEMS preset, '
-             'none adopted: the acceleration term of the tilt noise (2 | |a| - g | / g) taken as '
-             'correlated over the low-pass like the tilt noise (times 2 tau / interval): car '
-             '24.9-26.5 / 23.6-24.2 deg/h, held-out 3.76 deg; a gate on the tilt innovation at '
-             '0.01, 0.02 or 0.05 rad: car x 22.2-23.1, 25.7-29.8, 51.8-63.7 deg/h, held-out '
-             '4.07, 3.74, 3.38 deg. For the scale-factor states, none passing do no harm: a 10 s '
-             'random walk in time (held-out 3.39 deg, shared 2.95 deg, rate error above raw on '
-             '11 of 25, up to 1.38x, trial 08 1.067x); a centripetal term for a lever arm of '
-             '0.05 or 0.2 m in the tilt noise (up to 1.25x or 1.16x, trial 08 1.08x); the '
-             'scale-factor error applied to the rate clipped at 1-3 rad/s (up to 1.2-2.1x); a '
-             'prior std of 0.001 or 0.002 (shared 7.83 or 6.36 deg, trial 08 1.035x or '
-             '1.052x). Why no scale-factor estimate can pass: see the findings '
+             'rest drift and the rate error against raw read beside it) and on the MEMS car '
+             '(`config/sim/vehicle_mems.yaml` at 1800 s, seeds 4-6, table "Accelerometer aiding '
+             'on a MEMS vehicle", x/y drift RMS error; without aiding 22.1-22.6 / 20.9-22.3 '
+             'deg/h), reported on the five shared trials (printed beside in the same runs, not '
+             'used to choose) and the simulated recordings. On by default: 4.17 -> 3.30 deg on '
+             'the 25. Its bias random walk for the MEMS grade, `accel_aiding_tau_s` (as a time '
+             'over the measured angle random walk): 1 s among 0.1, 0.3, 0.5, 1, 3 and 10 s '
+             '(medians 3.37, 3.30, 3.28, 3.30, 3.82, 3.95 deg in intermediate versions; 0.3 s '
+             'ties 1 s on the median and has the lower mean, but 4 % more heading error and 2 % '
+             'more rest drift error: 1 s taken); tilt noise 0.01 rad among 0.003-0.03; the '
+             'low-pass 3 s among 1, 3 and 10 s; the fade at rest 0.3 s among 0.3 s, 3 s and the '
+             'bias state\'s gain alone (rest drift error +9 % with the gain alone); no '
+             'innovation gate (chi-square gate: 3.39 deg); the turn term in the tilt noise kept '
+             '(without: 3.27 deg, within 1 %); the aiding\'s bias variance reset to the bias '
+             'state\'s at rest (without: 3.71 deg). Until the tilt gate it was off by default: '
+             'on the MEMS car the speed changes and turns tilt the specific force without a '
+             'rotation and the aiding learned them as bias (x/y 72-81 / 46-51 deg/h; ablation '
+             'row `aiding_ungated`). The tilt gate (`accel_aiding_tilt_rate_radps`): the random '
+             'walk grows only over update intervals whose mean rotation rate about the '
+             'horizontal axes is at least 0.1 rad/s (without tilting the tilt cannot tell a '
+             'change of the bias from a sustained acceleration, so the estimate is held): 0.1 '
+             'among 0.05, 0.1 and 0.2 rad/s (car x/y 35.5-37.4 / 26.4-28.0 deg/h at 0.05, its '
+             'vibration passing; at 0.1 and 0.2 at most 0.4 % above no aiding; held-out 3.301, '
+             '3.300, 3.299 deg; heading error RMS 2.994 deg at all three against 2.999 without '
+             'aiding). The FOG grade gets no tilt updates (`GRADE_PRESETS`): decided after '
+             'seeing the harm of 1 s on the simulated vehicle recordings (demo `vehicle` 0.997 -> '
+             '3.9 deg/h, `vehicle.yaml` 5.06 -> 19 deg/h, sustained accelerations of a car), so '
+             'these two are not independent for that choice; the tactical preset (3 s) is an '
+             'interpolation, not measured. Tried against the car before the gate, none adopted: '
+             'the acceleration term of the tilt noise (2 | |a| - g | / g) taken as correlated '
+             'over the low-pass like the tilt noise (times 2 tau / interval): car 24.9-26.5 / '
+             '23.6-24.2 deg/h, held-out 3.76 deg; a gate on the tilt innovation at 0.01, 0.02 or '
+             '0.05 rad: car x 22.2-23.1, 25.7-29.8, 51.8-63.7 deg/h, held-out 4.07, 3.74, 3.38 '
+             'deg; the bias a random walk per rotation about the horizontal axes instead of in '
+             'time (`accel_aiding_rotation_rw`, kept as an option, row `aiding_rotation_rw`; '
+             'density it times the mean horizontal rotation rate over the interval): 1e-4 among '
+             '7e-5, 1e-4 and 1.3e-4 (held-out 3.64, 3.32, 3.31 deg, largest rate error against '
+             'raw 1.030x, 1.036x, 1.051x) and 3e-5 to 5e-4 beside a 10 s random walk in time '
+             '(3.31-3.65 deg), the car within 0.2 %, but the heading error RMS on the 25 3.17 '
+             'deg and the correction learned in fast rotation persisting into the rests (shared '
+             'trial 08: rest drift error 63 -> 420 deg/h); fading it below a horizontal rate of '
+             '0.02-0.1 rad/s restores the rest drift but loses the gain (3.74-3.77 deg); a '
+             'random walk per change of the horizontal rate (1e-4 with that fade: 3.37 deg) '
+             'follows no bias change in the rocking unit test. The per-axis scale-factor states '
+             '(`accel_aiding_scale_std` 0.01 among 0.005-0.03: median 3.13 deg) are off by '
+             'default: on these trials they raise the rate error against the optical rate '
+             'above raw on 10 of 25 trials (up to 1.38x; 8 of 25, up to 1.03x, without), and on '
+             'shared trial 08, which the do-no-harm requirement forbids; row '
+             '`aiding_scale_factor` of the ablation. Tried for them, none passing: a 10 s random '
+             'walk in time (held-out 3.39 deg, shared 2.95 deg, above raw on 11 of 25, up to '
+             '1.38x, trial 08 1.067x); a centripetal term for a lever arm of 0.05 or 0.2 m in '
+             'the tilt noise (up to 1.25x or 1.16x, trial 08 1.08x); the scale-factor error '
+             'applied to the rate clipped at 1-3 rad/s (up to 1.2-2.1x); a prior std of 0.001 '
+             'or 0.002 (shared 7.83 or 6.36 deg, trial 08 1.035x or 1.052x). Why no '
+             'scale-factor estimate can pass: see the findings '
              '(`benchmarks/broad_scale_sensitivity.py`).', '']
 
     def table(title, group, keys):
@@ -546,29 +545,28 @@ def markdown(out: dict, cmd: str) -> str:
         lines += ['## Accelerometer aiding on a MEMS vehicle', '',
                   f'`{MEMS_VEHICLE[0]}` (a MEMS-grade gyro in the simulated car: speed ramps, '
                   'turns, stops) lengthened to 1800 s, `latitude_deg` given. Drift RMS error '
-                  'per axis (deg/h) and heading error at the end (deg): the defaults '
-                  '(`accel_aiding: false`) against the aiding on. The car\'s sustained '
-                  'accelerations tilt the specific force without a rotation, which the aiding '
-                  'takes for a bias on the horizontal axes; heading (z, along gravity) is not '
-                  'observed by it. With a bias random walk slow enough not to follow them '
-                  '(`accel_aiding_tau_s: 10`) it does no harm here but gains little on BROAD '
-                  '(ablation row `accel_aiding_tau_10s`). With the bias a random walk per '
-                  'rotation about the horizontal axes instead (`accel_aiding_rotation_rw: '
-                  '1e-4`), which the level car does not excite, it does no harm here and keeps '
-                  'the gain on BROAD (ablation row `aiding_rotation_rw`).', '',
-                  '| recording | none x / y / z | default x / y / z | accel_aiding x / y / z '
-                  '| accel_aiding, tau 10 s x / y / z | aiding_rotation_rw x / y / z '
-                  '| heading end: none / default / accel_aiding |',
+                  'per axis (deg/h) and heading error at the end (deg): the defaults (the '
+                  'aiding on, its bias random walk growing only while the sensor tilts) '
+                  'against the aiding off, the aiding without that tilt gate '
+                  '(`accel_aiding_tilt_rate_radps: 0`) and the aiding with its bias a random '
+                  'walk per horizontal rotation (`accel_aiding_rotation_rw: 1e-4`). The car\'s '
+                  'sustained accelerations tilt the specific force without a rotation: a bias '
+                  'free to move while the car stays level takes them for a bias on the '
+                  'horizontal axes; heading (z, along gravity) is not observed by the aiding.',
+                  '',
+                  '| recording | none x / y / z | default x / y / z | no_accel_aiding x / y / z '
+                  '| aiding_ungated x / y / z | aiding_rotation_rw x / y / z '
+                  '| heading end: none / default / no_accel_aiding |',
                   '|---|---|---|---|---|---|---|']
         for rec_name, row in out['mems_vehicle'].items():
             def xyz(v):
                 return ' / '.join(f'{x:.3g}' for x in v['drift_rms_error_dph_xyz'])
             lines.append(f'| {rec_name} | {xyz(row["none"])} | {xyz(row["default"])} | '
-                         f'{xyz(row["accel_aiding"])} | {xyz(row["accel_aiding_tau_10s"])} | '
+                         f'{xyz(row["no_accel_aiding"])} | {xyz(row["aiding_ungated"])} | '
                          f'{xyz(row["aiding_rotation_rw"])} | '
                          f'{row["none"]["heading_error_end_deg"]:.3g} / '
                          f'{row["default"]["heading_error_end_deg"]:.3g} / '
-                         f'{row["accel_aiding"]["heading_error_end_deg"]:.3g} |')
+                         f'{row["no_accel_aiding"]["heading_error_end_deg"]:.3g} |')
         lines.append('')
     if out['broad']:
         table('BROAD (real MEMS IMU, optical truth)', 'broad', [
@@ -602,14 +600,15 @@ def markdown(out: dict, cmd: str) -> str:
               '`no_evidence_shrink`: the network output as it is; `extrapolate`: inputs not '
               'clipped to the training support; `neither_shrink_nor_clamp`: both; '
               '`fixed_thresholds`: the rest detector with the fixed thresholds of '
-              '`FIXED_THRESHOLDS` instead of self-calibrated; `accel_aiding`: with the '
-              'accelerometer-aided bias observation in motion (off by default); '
-              '`accel_aiding_tau_0.3s`, `accel_aiding_tau_10s`: the aiding on with its '
-              'bias random walk 0.3 s or 10 s instead of the grade\'s (MEMS 1 s; on a FOG an '
-              'explicit time turns the aiding on); `aiding_scale_factor`: the aiding on and also '
-              'estimating a per-axis scale-factor error, prior std 0.01; `aiding_rotation_rw`: '
-              'the aiding on with its bias a random walk per rotation about the horizontal '
-              'axes, 1e-4, instead of in time). '
+              '`FIXED_THRESHOLDS` instead of self-calibrated; `no_accel_aiding`: without the '
+              'accelerometer-aided bias observation in motion; `aiding_ungated`: the aiding\'s '
+              'bias random walk growing also while the sensor does not tilt '
+              '(`accel_aiding_tilt_rate_radps: 0`, the aiding as it was before the gate); '
+              '`accel_aiding_tau_0.3s`, `accel_aiding_tau_10s`: its bias random walk 0.3 s or '
+              '10 s instead of the grade\'s (MEMS 1 s; on a FOG an explicit time turns the '
+              'aiding on); `aiding_scale_factor`: the aiding also estimating a per-axis '
+              'scale-factor error, prior std 0.01; `aiding_rotation_rw`: its bias a random walk '
+              'per rotation about the horizontal axes, 1e-4, instead of in time). '
               'Simulated: drift RMS error (deg/h); BROAD: orientation error RMS over the '
               'movement phase (deg).', '']
     for group, key in (('simulated', 'drift_rms_error_dph'),
@@ -735,14 +734,15 @@ def findings(out: dict) -> str:
         med = {k: v['orientation_error_rms_deg'] for k, v in broad_medians(out, group).items()}
         key = 'orientation_error_rms_deg'
         va = {nm: float(np.median([r[nm][key] for r in ab[group].values()]))
-              for nm in ('accel_aiding', 'aiding_scale_factor', 'aiding_rotation_rw')
+              for nm in ('no_accel_aiding', 'aiding_scale_factor', 'aiding_rotation_rw')
               if nm in ABLATION}
-        if 'vqf_rest_only' in med and 'accel_aiding' in va:
+        if 'vqf_rest_only' in med and 'no_accel_aiding' in va:
             lines.append(
                 f'- The accelerometer in motion, BROAD {label} trials (median orientation error '
                 f'RMS): VQF {med["vqf"]:.3g} deg, without its motion bias estimation '
                 f'(`vqf_rest_only`) {med["vqf_rest_only"]:.3g}; the compensator '
-                f'{med["compensator"]:.3g}, with `accel_aiding` {va["accel_aiding"]:.3g}'
+                f'{med["compensator"]:.3g} (the aiding on), without it (`no_accel_aiding`) '
+                f'{va["no_accel_aiding"]:.3g}'
                 + (f', with the aiding\'s scale-factor states (`aiding_scale_factor`) '
                    f'{va["aiding_scale_factor"]:.3g}' if 'aiding_scale_factor' in va else '')
                 + (f', with its bias a random walk per horizontal rotation '
@@ -801,8 +801,10 @@ def findings(out: dict) -> str:
             'near a correction of 0 on the fast trials (per-axis least squares on trial 08: '
             '-0.08 to -0.12 %): the two metrics disagree about the scale factor of this MEMS in '
             'fast motion, and the done-when on the shared five (below the startup mean) is '
-            'within the reach of bias estimates only by fractions of a percent (the ablation\'s '
-            'variants without scale-factor states: 9.74-10.7 deg against 9.74). On 8 of the 25 '
+            'within the reach of bias estimates only by fractions of a percent (the defaults '
+            '9.763 against 9.737 deg; of the ablation\'s variants without scale-factor states '
+            'only the aiding\'s 0.3 s random walk comes below it, 9.735 deg, a setting rejected '
+            'on the held-out trials for its heading and rest drift error). On 8 of the 25 '
             'held-out '
             'trials (21, 28-31, 34-36) the startup mean itself, without a scale factor, is '
             'above raw on that rate error (up to 1.03x).')

@@ -84,12 +84,14 @@ fog_drift_compensator:
     # direction tracker on the compensated rate whose tilt innovation (low-passed level-frame
     # specific force, gated on |a| near g) corrects the drift's components perpendicular to
     # gravity while the training gate is closed; at rest the correction fades (0.3 s) and the
-    # bias state learns directly. Needs the accelerometer. For hand-held or slowly moved MEMS
-    # IMUs (BROAD: median orientation error 4.17 -> 3.30 deg); off by default because a vehicle's
-    # sustained accelerations tilt the specific force without a rotation
-    # (config/sim/vehicle_mems.yaml: x/y drift error 3-4x that without it, docs/compensation.md);
-    # paper: false. [bool, runtime]
-    accel_aiding: false
+    # bias state learns directly. Needs the accelerometer; acts on the grades whose preset gives
+    # it a bias random walk (mems, tactical; a FOG gets no tilt updates). BROAD trials outside
+    # shared/: median orientation error 4.17 -> 3.30 deg; a vehicle's sustained accelerations,
+    # which tilt the specific force without a rotation, are not learned as bias because the
+    # random walk grows only while the sensor tilts (accel_aiding_tilt_rate_radps;
+    # config/sim/vehicle_mems.yaml: x/y drift error at most 0.4 % above that without it,
+    # docs/compensation.md); paper: false. [bool, runtime]
+    accel_aiding: true
     # Random walk of the bias in motion assumed by the aiding, as a time: its density is the
     # measured angle random walk over this (sqrt(sigma^2 dt) / tau, rad/s/sqrt(s)). 0 = from the
     # sensor grade (detected or sensor_grade): mems 1 s, tactical 3 s, fog no aiding (a FOG's

@@ -1,7 +1,7 @@
 # Ground vehicle with a MEMS-grade gyro (an automotive IMU: bias 300 deg/h, ARW
 # 0.3 deg/sqrt(h)): the drive of vehicle.yaml, no magnetometer. Its sustained speed changes and
-# turns tilt the specific force without a rotation, the case that rules out
-# accelerometer-aided bias observation by default (accel_aiding, docs/compensation.md).
+# turns tilt the specific force without a rotation: the case for the tilt gate of the
+# accelerometer-aided bias observation (accel_aiding_tilt_rate_radps, docs/compensation.md).
 description: vehicle drive with stops, MEMS-grade gyro
 rate_hz: 50.0
 duration_s: 250.0

@@ -1,9 +1,9 @@
-"""Accelerometer-aided bias observation in motion (optional stage of the compensator,
-``accel_aiding``, off by default: the low-passed specific force cannot tell a tilt from a
-sustained linear acceleration, so on a vehicle the speed changes and turns are learned as
-bias by the grade presets' random walk in time, see ``config/sim/vehicle_mems.yaml`` and
-docs/compensation.md; for hand-held or slowly moved IMUs; ``accel_aiding_rotation_rw``
-offers a random walk per rotation instead, which a level vehicle does not excite).
+"""Accelerometer-aided bias observation in motion (stage of the compensator,
+``accel_aiding``, on by default; a FOG gets no tilt updates from its grade preset). The
+low-passed specific force cannot tell a tilt from a sustained linear acceleration: the
+bias random walk grows only while the sensor tilts, so that a vehicle's speed changes and
+turns, which tilt the specific force without a rotation, are not learned as bias
+(``config/sim/vehicle_mems.yaml``, docs/compensation.md).
 
 The compensator learns its bias state only while the training gate is open (at rest or
 against a reference). In motion the horizontal components of the gyro bias are still

@@ -127,16 +127,19 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
        'temperature ramp is followed without the lag (rate x bias_state_tau_s) of a random '
        'walk; nothing is extrapolated while the training gate is closed.', 0.0, 1e9,
        runtime=True),
-    _S('accel_aiding', False, 'bool',
+    _S('accel_aiding', True, 'bool',
        'Accelerometer-aided bias observation in motion (fog_drift_compensator.aiding): a '
        'gravity-direction tracker on the compensated rate whose tilt innovation (low-passed '
        'level-frame specific force, gated on |a| near g) corrects the drift\'s components '
        'perpendicular to gravity while the training gate is closed; at rest the correction '
-       'fades (0.3 s) and the bias state learns directly. Needs the accelerometer. For '
-       'hand-held or slowly moved MEMS IMUs (BROAD: median orientation error 4.17 -> 3.30 '
-       'deg); off by default because a vehicle\'s sustained accelerations tilt the specific '
-       'force without a rotation (config/sim/vehicle_mems.yaml: x/y drift error 3-4x that '
-       'without it, docs/compensation.md); paper: false.', runtime=True),
+       'fades (0.3 s) and the bias state learns directly. Needs the accelerometer; acts on '
+       'the grades whose preset gives it a bias random walk (mems, tactical; a FOG gets no '
+       'tilt updates). BROAD trials outside shared/: median orientation error 4.17 -> 3.30 '
+       'deg; a vehicle\'s sustained accelerations, which tilt the specific force without a '
+       'rotation, are not learned as bias because the random walk grows only while the '
+       'sensor tilts (accel_aiding_tilt_rate_radps; config/sim/vehicle_mems.yaml: x/y drift '
+       'error at most 0.4 % above that without it, docs/compensation.md); paper: false.',
+       runtime=True),
     _S('accel_aiding_tau_s', 0.0, 'double',
        'Random walk of the bias in motion assumed by the aiding, as a time: its density is '
        'the measured angle random walk over this (sqrt(sigma^2 dt) / tau, rad/s/sqrt(s)). '
@@ -248,7 +251,7 @@ class CompensatorConfig:
     bias_state: str = 'level'
     bias_state_tau_s: float = 30.0
     bias_state_rate_tau_s: float = 50.0
-    accel_aiding: bool = False
+    accel_aiding: bool = True
     accel_aiding_tau_s: float = 0.0
     accel_aiding_rotation_rw: float = 0.0
     accel_aiding_tilt_rate_radps: float = 0.1
