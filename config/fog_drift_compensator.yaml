@@ -84,17 +84,34 @@ fog_drift_compensator:
     # direction tracker on the compensated rate whose tilt innovation (low-passed level-frame
     # specific force, gated on |a| near g) corrects the drift's components perpendicular to
     # gravity while the training gate is closed; at rest the correction fades (0.3 s) and the
-    # bias state learns directly. Needs the accelerometer. For hand-held or slowly moved MEMS
-    # IMUs (BROAD: median orientation error 4.17 -> 3.30 deg); off by default because a vehicle's
-    # sustained accelerations tilt the specific force without a rotation
-    # (config/sim/vehicle_mems.yaml: x/y drift error 3-4x that without it, docs/compensation.md);
-    # paper: false. [bool, runtime]
-    accel_aiding: false
+    # bias state learns directly. Needs the accelerometer; acts on the grades whose preset gives
+    # it a bias random walk (mems, tactical; a FOG gets no tilt updates). BROAD trials outside
+    # shared/: median orientation error 4.17 -> 3.30 deg; a vehicle's sustained accelerations,
+    # which tilt the specific force without a rotation, are not learned as bias because the
+    # random walk grows only while the sensor tilts (accel_aiding_tilt_rate_radps;
+    # config/sim/vehicle_mems.yaml: x/y drift error at most 0.4 % above that without it,
+    # docs/compensation.md); paper: false. [bool, runtime]
+    accel_aiding: true
     # Random walk of the bias in motion assumed by the aiding, as a time: its density is the
     # measured angle random walk over this (sqrt(sigma^2 dt) / tau, rad/s/sqrt(s)). 0 = from the
     # sensor grade (detected or sensor_grade): mems 1 s, tactical 3 s, fog no aiding (a FOG's
     # bias is far below what the tilt shows against vehicle accelerations). [double, runtime]
     accel_aiding_tau_s: 0.0
+    # Random walk of the bias in motion assumed by the aiding per rotation about the horizontal
+    # axes instead of in time (0 = none): density this times the mean horizontal rotation rate
+    # (rad/s/sqrt(s) per rad/s); where > 0 the grade's time (accel_aiding_tau_s 0) is not used. A
+    # level vehicle does not excite it, so its speed changes and turns are not learned as bias
+    # (config/sim/vehicle_mems.yaml: x/y drift error within 0.2 % of that without aiding at 1e-4;
+    # BROAD trials outside shared/: median orientation error 3.32 deg against 3.30 with the MEMS
+    # preset, but more heading and rest drift error, docs/compensation.md). [double, runtime]
+    accel_aiding_rotation_rw: 0.0
+    # The aiding's bias random walk in time grows only over update intervals (0.1 s) whose mean
+    # rotation rate about the horizontal axes is at least this, rad/s (0 = always): while the
+    # sensor does not tilt, the tilt cannot tell a change of the bias from a sustained
+    # acceleration (a car's speed changes and turns), so the estimate is held. 0.1 among 0.05,
+    # 0.1 and 0.2 (config/sim/vehicle_mems.yaml: x/y drift error at most 0.4 % above that without
+    # aiding at 0.1 and 0.2, 1.2-1.7x at 0.05, 2-4x at 0). [double, runtime]
+    accel_aiding_tilt_rate_radps: 0.1
     # Standard deviation of one independent tilt measurement of the aiding (low-passed specific
     # force direction over 2 x its 3 s time constant), rad. [double, runtime]
     accel_aiding_tilt_std_rad: 0.01
