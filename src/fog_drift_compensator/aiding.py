@@ -55,7 +55,9 @@ s (x = [phi, e, s], phi' = R(q) (e + diag(omega) s), prior std ``accel_aiding_sc
 kept through rests) and the drift includes s times the compensated rate; off by default
 (docs/compensation.md).
 
-The heading component (bias along gravity) is not observable here and is left to the rest
+While the grade (fixed, or measured) gives no tilt updates (a FOG) the tracker is off and
+its correction zero; it is initialised from the specific force when a grade with updates is
+measured. The heading component (bias along gravity) is not observable here and is left to the rest
 phases. The tracker is initialised from the first specific force (tilt only) and is not
 saved in the state file.
 """
@@ -116,6 +118,19 @@ def _rot(q, v, out):
         + (1 - 2 * (x * x + y * y)) * v[2]
 
 
+@njit(cache=True, inline='always')
+def _grade_index(var, dts, fixed_grade, grade_arw):
+    """``fixed_grade`` if >= 0, else the grade of the measured angle random walk
+    sqrt(var dts) (deg/sqrt(h)) against ``grade_arw``, as the rest detector infers it."""
+    if fixed_grade >= 0:
+        return fixed_grade
+    arw = np.sqrt(var * dts) * (180.0 / np.pi) * 60.0
+    for i in range(grade_arw.shape[0] - 1):
+        if arw < grade_arw[i]:
+            return i
+    return grade_arw.shape[0] - 1
+
+
 @njit(cache=True)
 def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs, f, bias_tau,
                    tilt_std, tau_b, plaus, p0, fixed_grade, grade_arw, grade_tau, scale_std,
@@ -154,6 +169,18 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
         if not np.isfinite(var):
             var = np.nan
         dts = noise[k, 3]
+        if not (bias_tau > 0.0 or rot_rw > 0.0) and np.isfinite(var) and np.isfinite(dts) \
+                and dts > 0.0 and not grade_tau[_grade_index(var, dts, fixed_grade,
+                                                             grade_arw)] > 0.0:
+            # a grade without tilt updates (a FOG): the tracker is off, its correction
+            # cleared; it starts anew from the specific force once a grade with updates is
+            # measured (a FOG's replay does not pay for the attitude it would not use)
+            f[0] = 0.0
+            for j in range(6):
+                delta[j] = 0.0
+            for j in range(3):
+                out[k, j] = drift[k, j]
+            continue
         if f[0] == 0.0:  # initialise the tilt from the first specific force
             if have_a:
                 an = np.sqrt(a[k, 0] ** 2 + a[k, 1] ** 2 + a[k, 2] ** 2)
@@ -288,15 +315,7 @@ def _aiding_kernel(t, g, a, drift, gate, src, noise, mask, q, alp, delta, P, Fs,
             tau_a = bias_tau
             if not tau_a > 0.0 and not rot_rw > 0.0 and np.isfinite(var) \
                     and np.isfinite(dts) and dts > 0.0:
-                gi = fixed_grade
-                if gi < 0:  # the grade of the measured angle random walk (rest detector)
-                    arw = np.sqrt(var * dts) * (180.0 / np.pi) * 60.0
-                    gi = grade_arw.shape[0] - 1
-                    for i in range(grade_arw.shape[0] - 1):
-                        if arw < grade_arw[i]:
-                            gi = i
-                            break
-                tau_a = grade_tau[gi]
+                tau_a = grade_tau[_grade_index(var, dts, fixed_grade, grade_arw)]
             aid = (tau_a > 0.0 or rot_rw > 0.0) and np.isfinite(var) and np.isfinite(dts)
             if aid:
                 # the rotation about the horizontal axes over the interval (level frame):
