@@ -1331,12 +1331,9 @@ class Compensator:
         (:func:`_aid_one_kernel`); its arguments that depend only on the configuration are
         built once per configuration."""
         c = self.config
-        key = (c.accel_aiding_tau_s, c.accel_aiding_tilt_std_rad, c.bias_state_tau_s,
-               c.drift_max_radps, c.sensor_grade, c.accel_aiding_scale_std,
-               c.accel_aiding_rotation_rw, c.accel_aiding_tilt_rate_radps,
-               tuple(self.axis_idx))
         cached = getattr(self, '_aid_one_args', None)
-        if cached is None or cached[0] != key:
+        if cached is None or cached[0] is not c:  # frozen: a change is a new object
+            key = c
             mask = np.zeros(3, dtype=np.bool_)
             mask[self.axis_idx] = True
             grade = -1 if c.sensor_grade == 'auto' else _GRADES.index(c.sensor_grade)
