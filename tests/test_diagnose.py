@@ -630,3 +630,27 @@ def test_spectral_cov_matches_white_and_widens_for_unmodelled_slow_noise():
     true_var = np.var(est)
     assert np.mean(naive) < 0.5 * true_var  # the white model is over-confident here
     assert 0.6 < np.mean(rob) / true_var < 1.5
+
+
+@pytest.mark.parametrize('seed', [1, 3])
+def test_rrw_not_named_gauss_markov_of_a_long_correlation_time(seed):
+    """A rate random walk over 5 000 s: a Gauss-Markov term of a correlation time near the
+    record's longest tau fits its Allan variance almost as well, with one parameter more
+    (tau_c). The Allan stage ranks its candidates by Akaike's criterion, so the walk is
+    named, not the Gauss-Markov term (seeds on which the plain chi^2 ranking named a GM of
+    tau_c 2 000-3 400 s)."""
+    from fog_drift_compensator.diagnose.pair import DiagnosisPair
+
+    rng = np.random.default_rng(seed)
+    fs, n, k = 10.0, 50000, 16.0
+    t = np.arange(n) / fs
+    real = 30.0 * rng.standard_normal((n, 3))
+    sim = 30.0 * rng.standard_normal((n, 3))
+    real[:, 2] += np.cumsum(rng.standard_normal(n)) * k / 60.0 / np.sqrt(fs)
+    pair = DiagnosisPair(t_s=t, real_dph=real, ref_dph=sim, true_rate_dph=np.zeros((n, 3)),
+                         real_error_dph=real - real.mean(axis=0),
+                         sim_error_dph=sim - sim.mean(axis=0), ref_noise_factor=2)
+    result, _ = diagnose(pair, axes=('z',))
+    assert _effects(result) == ['rate_random_walk'], result['findings']
+    np.testing.assert_allclose(result['findings'][0]['parameters']['rrw_dph_rt_h'], k,
+                               rtol=0.35)

@@ -1081,8 +1081,13 @@ def _stochastic(pair, res, i, n_r, n_s, fs, opts):
             for th in cand.grid:
                 g = stochastic_shape(cand, tau, th)
                 _, chi_full = fit(g0 + [g], d_full, v_full)
-                if best is None or chi_full < best[0]:
-                    best = (chi_full, cand, th, g)
+                # ranked by Akaike's criterion on the weighted chi^2 (= -2 log L of the
+                # Gaussian approximation): each free parameter (the magnitude and any
+                # searched nonlinear one, e.g. a Gauss-Markov tau_c) costs 2 units, so a
+                # term with one more parameter must fit better by more than that
+                aic = chi_full + 2.0 * (1 + len(th))
+                if best is None or aic < best[0]:
+                    best = (aic, cand, th, g)
         if best is None:
             break
         _, cand, th, g = best
