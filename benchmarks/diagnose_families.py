@@ -218,24 +218,18 @@ def real_cases(sigma_dph: float) -> dict:
     }
 
 
-def real_pair(g, a, fs, inject: dict, seed: int) -> DiagnosisPair:
-    rng = np.random.default_rng(seed)
-    n = g.shape[0] // 2
-    real = g[:n].copy()
-    sim = g[n: 2 * n] - g[n: 2 * n].mean(axis=0) + g[:n].mean(axis=0)
-    t = np.arange(n) / fs
-    span = t[-1]
-    # a synthetic temperature channel: 2 degC at one period over the record plus 1 degC at
-    # three (a single sinusoid lagged is its own derivative: temperature and Shupe terms
-    # would not be separable)
-    temp = 25.0 + 2.0 * np.sin(2 * np.pi * t / span) + np.sin(6 * np.pi * t / span + 1.0)
-    dtemp = np.gradient(temp, t) * 60.0
-    z = real[:, 2]
+def _inject(z, t, fs, temp_dev, dtemp, inject: dict, rng) -> None:
+    """Add the effects of ``inject`` to the z rate ``z`` (deg/h, in place), in this order
+    (the random ones draw from ``rng`` in it): sinusoid (amplitude, Hz), temperature
+    coefficient on ``temp_dev`` (degC from the reference), Shupe on ``dtemp`` (degC/min),
+    warm-up (amplitude, tau s), Gauss-Markov (sigma, tau_c s; AR(1)), rate random walk K
+    ((deg/h)/sqrt(h)), white noise (sigma per sample)."""
+    n = z.shape[0]
     if 'sine' in inject:
         amp, f = inject['sine']
         z += amp * np.sin(2 * np.pi * f * t + 0.4)
     if 'temp' in inject:
-        z += inject['temp'] * (temp - 25.0)
+        z += inject['temp'] * temp_dev
     if 'shupe' in inject:
         z += inject['shupe'] * dtemp
     if 'warmup' in inject:
@@ -250,8 +244,26 @@ def real_pair(g, a, fs, inject: dict, seed: int) -> DiagnosisPair:
         for k in range(1, n):
             b[k] = phi * b[k - 1] + e[k]
         z += b
+    if 'rrw' in inject:
+        z += np.cumsum(rng.standard_normal(n)) * inject['rrw'] / 60.0 / np.sqrt(fs)
     if 'white' in inject:
         z += inject['white'] * rng.standard_normal(n)
+
+
+def real_pair(g, a, fs, inject: dict, seed: int) -> DiagnosisPair:
+    rng = np.random.default_rng(seed)
+    n = g.shape[0] // 2
+    real = g[:n].copy()
+    sim = g[n: 2 * n] - g[n: 2 * n].mean(axis=0) + g[:n].mean(axis=0)
+    t = np.arange(n) / fs
+    span = t[-1]
+    # a synthetic temperature channel: 2 degC at one period over the record plus 1 degC at
+    # three (a single sinusoid lagged is its own derivative: temperature and Shupe terms
+    # would not be separable)
+    temp = 25.0 + 2.0 * np.sin(2 * np.pi * t / span) + np.sin(6 * np.pi * t / span + 1.0)
+    dtemp = np.gradient(temp, t) * 60.0
+    z = real[:, 2]
+    _inject(z, t, fs, temp - 25.0, dtemp, inject, rng)
     return DiagnosisPair(t_s=t, real_dph=real, ref_dph=sim, true_rate_dph=np.zeros((n, 3)),
                          real_error_dph=real - real.mean(axis=0),
                          sim_error_dph=sim - sim.mean(axis=0), temperature_degC=temp,
@@ -354,29 +366,7 @@ def long_real_pair(g, a, fs, inject: dict, temp_spec: dict, seed: int,
     dtemp = np.gradient(temp, t) * 60.0
     true = np.zeros((n, 3))
     z = real[:, 2]
-    if 'sine' in inject:
-        amp, f = inject['sine']
-        z += amp * np.sin(2 * np.pi * f * t + 0.4)
-    if 'temp' in inject:
-        z += inject['temp'] * (temp - SINE_T['mean_degC'])
-    if 'shupe' in inject:
-        z += inject['shupe'] * dtemp
-    if 'warmup' in inject:
-        amp, tau = inject['warmup']
-        z += amp * np.exp(-t / tau)
-    if 'gm' in inject:
-        sig, tau = inject['gm']
-        phi = np.exp(-1.0 / (fs * tau))
-        e = rng.standard_normal(n) * sig * np.sqrt(1 - phi * phi)
-        b = np.empty(n)
-        b[0] = sig * rng.standard_normal()
-        for k in range(1, n):
-            b[k] = phi * b[k - 1] + e[k]
-        z += b
-    if 'rrw' in inject:
-        z += np.cumsum(rng.standard_normal(n)) * inject['rrw'] / 60.0 / np.sqrt(fs)
-    if 'white' in inject:
-        z += inject['white'] * rng.standard_normal(n)
+    _inject(z, t, fs, temp - SINE_T['mean_degC'], dtemp, inject, rng)
     if 'sf' in inject:
         true[:, 2] = gen.profile(TABLE, t)[0][:, 2]
         z += (1.0 + inject['sf'] * 1e-6) * true[:, 2]
