@@ -32,7 +32,6 @@ JSON on stdout (orientation error RMS per trial and method, deg).
 from __future__ import annotations
 
 import argparse
-import glob
 import json
 import os
 import sys
@@ -77,14 +76,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--broad', default=str(SHARED_BROAD), help='directory of BROAD .mat trials')
     args = ap.parse_args(argv)
-    files = sorted(glob.glob(os.path.join(args.broad, '*.mat')))
-    if not files:
+    trials = cb.broad_trials(args.broad, trial_scores)
+    if not trials:
         print(f'error: no BROAD .mat trials in {args.broad}', file=sys.stderr)
         return 1
-    trials = {}
-    for i, f in enumerate(files, 1):
-        print(f'[{i}/{len(files)}] {Path(f).stem}', file=sys.stderr, flush=True)
-        trials[Path(f).stem] = trial_scores(f)
     names = list(next(iter(trials.values()))['orientation_error_rms_deg'])
     med = {k: round(float(np.median([t['orientation_error_rms_deg'][k]
                                      for t in trials.values()])), 3) for k in names}

@@ -34,7 +34,6 @@ interval of the grid where the rate ratio is <= 1.
 from __future__ import annotations
 
 import argparse
-import glob
 import json
 import os
 import sys
@@ -100,18 +99,10 @@ def main(argv=None) -> int:
     ap.add_argument('--broad-holdout', default=None,
                     help='a directory of further BROAD trials (those not in --broad are added)')
     args = ap.parse_args(argv)
-    files = sorted(glob.glob(os.path.join(args.broad, '*.mat')))
-    if args.broad_holdout:
-        have = {Path(f).name for f in files}
-        files += [f for f in sorted(glob.glob(os.path.join(args.broad_holdout, '*.mat')))
-                  if Path(f).name not in have]
-    if not files:
+    trials = cb.broad_trials(args.broad, trial_scores, args.broad_holdout)
+    if not trials:
         print(f'error: no BROAD .mat trials in {args.broad}', file=sys.stderr)
         return 1
-    trials = {}
-    for i, f in enumerate(files, 1):
-        print(f'[{i}/{len(files)}] {Path(f).stem}', file=sys.stderr, flush=True)
-        trials[Path(f).stem] = trial_scores(f)
     gain = [t for t in trials.values() if t['orientation_optimal_s'] != 0.0
             and t['orientation_optimal']['orientation_error_rms_deg']
             < 0.9 * t['grid']['+0.0000']['orientation_error_rms_deg']]

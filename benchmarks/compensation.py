@@ -216,6 +216,22 @@ def score_sim(rec, bias):
     }
 
 
+def broad_trials(broad, score, holdout=None) -> dict:
+    """``score(path)`` of every BROAD ``.mat`` trial in the directory ``broad`` and then of
+    those in ``holdout`` whose file name is not in ``broad``, by trial name (file stem), with
+    a progress line per trial on stderr; empty when there is none."""
+    files = sorted(glob.glob(os.path.join(broad, '*.mat')))
+    if holdout:
+        have = {Path(f).name for f in files}
+        files += [f for f in sorted(glob.glob(os.path.join(holdout, '*.mat')))
+                  if Path(f).name not in have]
+    trials = {}
+    for i, f in enumerate(files, 1):
+        print(f'[{i}/{len(files)}] {Path(f).stem}', file=sys.stderr, flush=True)
+        trials[Path(f).stem] = score(f)
+    return trials
+
+
 def load_broad(path):
     import scipy.io
 
