@@ -457,9 +457,19 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
     drift_topic = pf.node_value('drift_topic')
     copy_imu = writer is not None and copy_inputs and imu_topic not in (out_topic, drift_topic)
     topics_out = {imu_topic, out_topic, drift_topic, temperature_topic}
-    if (writer is not None and copy_inputs and temp_msgs is not None and len(temp_msgs)
-            and temperature_topic not in (out_topic, drift_topic)):
+    copy_temp = (writer is not None and copy_inputs and temp_msgs is not None
+                 and len(temp_msgs) > 0 and temperature_topic not in (out_topic, drift_topic))
+    plan = None
+    if copy_imu:  # the input chunks as stored when they hold only the copied topics
+        from fog_drift_compensator.io.chunkcopy import chunk_copy_plan
+
+        plan = chunk_copy_plan(in_path, [imu_topic] + ([temperature_topic] if copy_temp
+                                                      else []), compression)
+        if plan is not None:
+            writer.submit([(writer.writer.copy_chunks, (plan,))])
+    if copy_temp and plan is None:
         writer.submit([(writer.writer.write_temperature, (temperature_topic, temp_msgs))])
+    encode_imu = copy_imu and plan is None
     keep: dict[str, list] = {k: [] for k in ('stamp_ns', 'gyro_radps', 'drift_radps',
                                              'corrected_radps', 'temperature_degC',
                                              'training')}
@@ -493,7 +503,7 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
             drift = res.drift_radps if allv else res.drift_radps[v]
             n_valid += len(sub)
             w = writer.writer if writer is not None else None
-            if copy_imu:
+            if encode_imu:
                 writer.submit([(w.write_imu, (imu_topic, ch))])
             if writer is not None and len(sub):
                 cov = sub.angular_velocity_covariance

@@ -42,6 +42,9 @@ class _McapIndex:
     chunks: list[_ChunkInfo] = field(default_factory=list)
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     counts: dict[int, int] = field(default_factory=dict)  # channel id -> messages (Statistics)
+    #: the summary's Schema and Channel records as stored (opcode, length, content), by id
+    schema_records: dict[int, bytes] = field(default_factory=dict)
+    channel_records: dict[int, bytes] = field(default_factory=dict)
 
     def topics(self) -> dict[str, str]:
         out: dict[str, str] = {}
@@ -100,12 +103,14 @@ def _open_mcap_index(path: Path) -> _McapIndex:
             name = c.string()
             enc = c.string()
             index.schemas[sid] = (name, enc)
+            index.schema_records[sid] = bytes(summary[pos:c.end])
         elif op == _OP_CHANNEL:
             cid = c.u16()
             sid = c.u16()
             topic = c.string()
             enc = c.string()
             index.channels[cid] = (topic, sid, enc)
+            index.channel_records[cid] = bytes(summary[pos:c.end])
         elif op == _OP_CHUNK_INDEX:
             t0, t1, off, length = c.u64(), c.u64(), c.u64(), c.u64()
             mlen = c.u32()

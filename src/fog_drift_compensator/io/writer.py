@@ -27,8 +27,9 @@ from types import TracebackType
 import numpy as np
 
 from fog_drift_compensator import __version__
-from fog_drift_compensator.errors import BagWriteError
+from fog_drift_compensator.errors import BagReadError, BagWriteError
 from fog_drift_compensator.fileio import atomic_path
+from fog_drift_compensator.io.chunkcopy import ChunkCopyPlan, message_index_counts
 from fog_drift_compensator.io.mcap import (
     _OP_CHANNEL,
     _OP_CHUNK,
@@ -255,6 +256,11 @@ class McapWriter:
         self._closed = False
         self._schemas: dict[str, tuple[int, bytes]] = {}  # msgtype -> (id, record)
         self._channels: dict[str, tuple[int, str, bytes]] = {}  # topic -> (id, type, record)
+        # copied with their ids from an input file (copy_chunks): id -> record
+        self._copied_schemas: dict[int, bytes] = {}
+        self._copied_channels: dict[int, bytes] = {}
+        self._next_sid = 1
+        self._next_cid = 0
         self._pending: dict[int, _Pending] = {}
         self._templates: dict[tuple, np.ndarray] = {}
         self._seq: dict[int, int] = {}
@@ -296,14 +302,16 @@ class McapWriter:
                 raise BagWriteError(f'topic {topic!r} already has type {known!r}, not {msgtype!r}')
             return cid
         if msgtype not in self._schemas:
-            sid = len(self._schemas) + 1
+            sid = self._next_sid
+            self._next_sid += 1
             body = (struct.pack('<H', sid) + _s(msgtype) + _s('ros2msg')
                     + _s(msgdef(msgtype)))  # data is length-prefixed bytes, same framing
             rec = _record(_OP_SCHEMA, body)
             self._schemas[msgtype] = (sid, rec)
             self._emit(rec)
         sid = self._schemas[msgtype][0]
-        cid = len(self._channels)
+        cid = self._next_cid
+        self._next_cid += 1
         body = (struct.pack('<HH', cid, sid) + _s(topic) + _s('cdr')
                 + struct.pack('<I', 0))  # empty metadata map
         rec = _record(_OP_CHANNEL, body)
@@ -523,6 +531,58 @@ class McapWriter:
         self._seq[cid] += len(payloads)
         self._counts[cid] += len(payloads)
 
+    def copy_chunks(self, plan: ChunkCopyPlan) -> None:
+        """Copy the chunks of ``plan`` (``io.chunkcopy.chunk_copy_plan``) as they are stored:
+        chunk records with their compression and CRC, their MessageIndex records, and the
+        input's Schema and Channel records with their ids (so the copied message records
+        stay valid byte for byte). Call it before anything else is written: the ids of the
+        channels this writer creates afterwards follow the copied ones.
+
+        Raises
+        ------
+        BagWriteError : a copied id is already used here; BagReadError : the input changed.
+        """
+        self._check_open()
+        own_sids = {sid for sid, _ in self._schemas.values()}
+        own_cids = {cid for cid, _, _ in self._channels.values()}
+        clash = (set(plan.schema_records) & (own_sids | set(self._copied_schemas))
+                 or set(plan.channel_records) & (own_cids | set(self._copied_channels)))
+        if clash:
+            raise BagWriteError(f'{self.path}: cannot copy chunks of {plan.path}: ids '
+                                f'{sorted(clash)} already written')
+        for sid, rec in plan.schema_records.items():
+            self._copied_schemas[sid] = rec
+            self._emit(rec)
+        for cid, rec in plan.channel_records.items():
+            self._copied_channels[cid] = rec
+            self._counts.setdefault(cid, 0)
+            self._emit(rec)
+        self._next_sid = max([self._next_sid, *(s + 1 for s in plan.schema_records)])
+        self._next_cid = max([self._next_cid, *(c + 1 for c in plan.channel_records)])
+        try:
+            fd = os.open(plan.path, os.O_RDONLY)
+        except OSError as err:
+            raise BagReadError(f'{plan.path}: cannot read ({err.strerror})') from err
+        try:
+            for ch in plan.chunks:
+                blob = plan.read(fd, ch)
+                start = self._pos
+                self._emit(blob)
+                for cid, k in message_index_counts(blob, ch.length).items():
+                    self._counts[cid] = self._counts.get(cid, 0) + k
+                mi = b''.join(struct.pack('<HQ', cid, start + off - ch.offset)
+                              for cid, off in sorted(ch.mi_offsets.items()))
+                ci = struct.pack('<QQQQ', ch.start_time, ch.end_time, start, ch.length)
+                ci += struct.pack('<I', len(mi)) + mi
+                ci += struct.pack('<Q', ch.mi_length) + _s(ch.compression)
+                ci += struct.pack('<QQ', ch.compressed_size, ch.uncompressed_size)
+                self._chunk_indexes.append(_record(_OP_CHUNK_INDEX, ci))
+                t0, t1 = ch.start_time, ch.end_time
+                self._t_start = t0 if self._t_start is None else min(self._t_start, t0)
+                self._t_end = t1 if self._t_end is None else max(self._t_end, t1)
+        finally:
+            os.close(fd)
+
     def close(self) -> None:
         """Flush, write the summary and footer, and move the file into place."""
         if self._closed:
@@ -545,11 +605,15 @@ class McapWriter:
             crc = crc32(blob, crc)
             self._emit(blob)
 
-        group(_OP_SCHEMA, [rec for _, rec in self._schemas.values()])
-        group(_OP_CHANNEL, [rec for _, _, rec in self._channels.values()])
+        group(_OP_SCHEMA, [*self._copied_schemas.values(),
+                           *(rec for _, rec in self._schemas.values())])
+        group(_OP_CHANNEL, [*self._copied_channels.values(),
+                            *(rec for _, _, rec in self._channels.values())])
         counts = b''.join(struct.pack('<HQ', cid, c) for cid, c in self._counts.items())
-        stats = struct.pack('<QHIIIIQQ', sum(self._counts.values()), len(self._schemas),
-                            len(self._channels), 0, 0, len(self._chunk_indexes),
+        stats = struct.pack('<QHIIIIQQ', sum(self._counts.values()),
+                            len(self._schemas) + len(self._copied_schemas),
+                            len(self._channels) + len(self._copied_channels), 0, 0,
+                            len(self._chunk_indexes),
                             self._t_start or 0, self._t_end or 0)
         stats += struct.pack('<I', len(counts)) + counts
         group(_OP_STATISTICS, [_record(_OP_STATISTICS, stats)])
