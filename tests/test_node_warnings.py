@@ -75,3 +75,79 @@ def test_trained_with_latitude_is_ok(ros_env):
     status, warnings = _diagnostics(ros_env, ['-p', 'latitude_deg:=45.0'], _still)
     assert warnings == []
     assert status.level == DiagnosticStatus.OK
+
+
+_NO_NEW_KERNELS = r'''
+import json, sys, time
+import numpy as np
+import rclpy
+from rclpy.context import Context
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import Imu
+from fog_drift_compensator import aiding, compensator, gyro_axes, inputs
+from fog_drift_compensator.denoise import streaming
+from fog_drift_compensator.ros.node import FogDriftCompensatorNode
+
+def signatures():
+    out = {}
+    for mod in (aiding, compensator, gyro_axes, inputs, streaming):
+        for name, obj in vars(mod).items():
+            if hasattr(obj, 'signatures') and hasattr(obj, 'py_func'):
+                out[f'{mod.__name__}.{name}'] = {str(s) for s in obj.signatures}
+    return out
+
+ctx = Context()
+rclpy.init(args=['test', '--ros-args', '--params-file', sys.argv[1]], context=ctx)
+node = FogDriftCompensatorNode(context=ctx)
+node._pub.publish = lambda m: None
+if node._drift_pub is not None:
+    node._drift_pub.publish = lambda m: None
+before = signatures()
+rng = np.random.default_rng(3)
+m = Imu()
+m.header.frame_id = 'imu'
+m.linear_acceleration.z = 9.81
+t0 = 1_800_000_000 * 10**9
+k = 0
+def raw(with_quat):
+    global k
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(t0 + k * 1_000_000, 1_000_000_000)
+    m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z = 1e-4 * rng.standard_normal(3)
+    m.orientation_covariance[0] = 0.0 if with_quat else -1.0
+    m.orientation.w = 1.0
+    k += 1
+    return serialize_message(m)
+slow = []
+def feed(batch):
+    a = time.perf_counter()
+    node._process(batch)
+    slow.append(time.perf_counter() - a)
+for i in range(3 * node._cfg.window_size):  # one per call, past several hop ends
+    feed([raw(i % 7 == 0)])
+for size in (2, 5, node._max_batch):
+    for with_quat in (False, True):
+        feed([raw(with_quat) for _ in range(size)])
+after = signatures()
+new = {name: sorted(s - before.get(name, set())) for name, s in after.items()
+       if s - before.get(name, set())}
+node.destroy_node()
+rclpy.try_shutdown(context=ctx)
+print(json.dumps({'new': new, 'calls': len(slow)}))
+'''
+
+
+def test_live_path_loads_no_kernel_after_the_warm_up(ros_env):
+    """The warm-up covers every compiled call the live stream makes (one sample per call
+    past hop ends, batches, with and without an orientation): no kernel is built or
+    loaded from numba's cache in the stream, where each costs 20-40 ms of latency. Run in
+    a fresh interpreter, so that kernels loaded by other tests cannot hide a miss."""
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, '-c', _NO_NEW_KERNELS, str(YAML)], env=ros_env,
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    assert res['calls'] > 100
+    assert res['new'] == {}
