@@ -112,7 +112,8 @@ k = 0
 def raw(with_quat):
     global k
     m.header.stamp.sec, m.header.stamp.nanosec = divmod(t0 + k * 1_000_000, 1_000_000_000)
-    m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z = 1e-4 * rng.standard_normal(3)
+    w = 1e-4 * rng.standard_normal(3)
+    m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z = w
     m.orientation_covariance[0] = 0.0 if with_quat else -1.0
     m.orientation.w = 1.0
     k += 1
