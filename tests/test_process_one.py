@@ -236,3 +236,64 @@ def test_accel_aiding_one_sample_path_bit_for_bit(rng, change):
     off = Compensator(CompensatorConfig(accel_aiding=False)).process(
         t, gyro, accel_mps2=accel, temperature_degC=temp)
     assert not np.array_equal(off.drift_radps, whole.drift_radps)
+
+
+_WARM_THEN_LIVE = r'''
+import json, sys
+import numpy as np
+from fog_drift_compensator import aiding, compensator
+from fog_drift_compensator.compensator import Compensator, CompensatorConfig
+from fog_drift_compensator.denoise import streaming
+
+def signatures():
+    out = {}
+    for mod in (aiding, compensator, streaming):
+        for name, obj in vars(mod).items():
+            if hasattr(obj, 'signatures') and hasattr(obj, 'py_func'):
+                out[f'{mod.__name__}.{name}'] = {str(s) for s in obj.signatures}
+    return out
+
+temperature = sys.argv[1] == '1'
+cfg = CompensatorConfig()
+Compensator.warm_up(cfg, temperature=temperature, max_batch=16)
+before = signatures()
+comp = Compensator(cfg)
+rng = np.random.default_rng(1)
+n = 4 * cfg.window_size
+t = np.arange(n) * 1e-2
+g = 1e-4 * rng.standard_normal((n, 3))
+a = np.array([0.0, 0.0, 9.81]) + 1e-3 * rng.standard_normal((n, 3))
+temp = np.full(n, 25.0)
+q = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+k = 0
+def call(size, with_q):
+    global k
+    s = slice(k, k + size)
+    comp.process(t[s], g[s], accel_mps2=a[s], temperature_degC=temp[s] if temperature else None,
+                 orientation_xyzw=q[s] if with_q else None)
+    k += size
+for i in range(2 * cfg.window_size):
+    call(1, i % 5 == 0)
+for size in (3, 16):
+    call(size, False)
+    call(size, True)
+after = signatures()
+new = {name: sorted(s - before.get(name, set())) for name, s in after.items()
+       if s - before.get(name, set())}
+print(json.dumps(new))
+'''
+
+
+@pytest.mark.parametrize('temperature', [True, False])
+def test_warm_up_leaves_no_kernel_to_the_stream(temperature):
+    """``Compensator.warm_up`` loads every kernel a live stream of one-sample calls and
+    small batches uses (with and without an orientation): run in a fresh interpreter, so
+    that kernels loaded by other tests cannot hide a miss, the stream adds no signature."""
+    import json
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, '-c', _WARM_THEN_LIVE, '1' if temperature else '0'],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == {}

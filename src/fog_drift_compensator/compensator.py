@@ -55,7 +55,7 @@ from fog_drift_compensator.denoise.streaming import StreamingDenoiser
 from fog_drift_compensator.denoise.wavelet import support_radius
 from fog_drift_compensator.errors import ConfigError, StateFileError
 from fog_drift_compensator.fileio import atomic_path
-from fog_drift_compensator.frames import DPH_PER_RADPS, earth_rate_sensor
+from fog_drift_compensator.frames import DPH_PER_RADPS, G0, earth_rate_sensor
 from fog_drift_compensator.jit import njit
 from fog_drift_compensator.wnn.drls import DRLS, _drls_gain_step
 from fog_drift_compensator.wnn.network import WaveletNetwork
@@ -1117,6 +1117,54 @@ class Compensator:
                          normalised=c.drls_normalised, n_outputs=3,
                          shared_step=c.drls_shared_step)
         self.reset()
+
+    @staticmethod
+    def warm_up(config: CompensatorConfig, *, temperature: bool = True,
+                reference: bool = False, stationary: bool = False,
+                max_batch: int = 64) -> None:
+        """Build (or load from numba's cache) every compiled kernel that a live stream of
+        :meth:`process` calls uses, on a scratch instance that is then thrown away.
+
+        numba compiles a kernel, or loads it from its cache (20-40 ms each on the
+        development machine), on the first call with each combination of argument types;
+        a node calls this before it subscribes so that those pauses stay out of the stream.
+        The calls: one sample per call (the one-sample path) past several denoiser hop
+        ends, then batches of 2 and ``max_batch`` (the array path), each with and without an
+        orientation, with the optional inputs the caller will give (``temperature``,
+        ``reference``, ``stationary``; absent inputs are passed as None, as live), on noisy
+        synthetic input (a constant one is rejected as a frozen sensor, and nothing after
+        the validation would run). Training is forced on (``training_mode: always``) so
+        that the training kernels run too.
+        """
+        cfg = config.replace(training_mode='always')
+        scratch = Compensator(cfg)
+        n_one = cfg.window_size + 3 * cfg.window_hop
+        max_batch = max(2, int(max_batch))
+        n = n_one + 4 * (2 + max_batch) + 2 * cfg.window_size
+        t = np.arange(n) * 1e-3
+        rng = np.random.default_rng(0)
+        gyro = 1e-5 * rng.standard_normal((n, 3))
+        accel = np.array([0.0, 0.0, G0]) + 1e-3 * rng.standard_normal((n, 3))
+        temp = np.full(n, 20.0) if temperature else None
+        quat = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+        ref = np.zeros((n, 3)) if reference else None
+        stat = np.ones(n, dtype=bool) if stationary else None
+
+        def call(sl: slice, with_quat: bool) -> None:
+            scratch.process(t[sl], gyro[sl], accel_mps2=accel[sl],
+                            temperature_degC=None if temp is None else temp[sl],
+                            orientation_xyzw=quat[sl] if with_quat else None,
+                            reference_radps=None if ref is None else ref[sl],
+                            stationary=None if stat is None else stat[sl])
+
+        for k in range(n_one):
+            call(slice(k, k + 1), k % 2 == 1)
+        k = n_one
+        for size in (2, max_batch):
+            for with_quat in (False, True, False, True):
+                call(slice(k, k + size), with_quat)
+                k += size
+        call(slice(k, n), False)
 
     def reset(self) -> None:
         """Forget everything learned and seen (weights, gains, buffers, statistics)."""

@@ -59,7 +59,7 @@ from fog_drift_compensator.compensator import (
     CompensatorConfig,
 )
 from fog_drift_compensator.errors import ConfigError, FogDriftError, StateFileError
-from fog_drift_compensator.frames import AXES, G0
+from fog_drift_compensator.frames import AXES
 from fog_drift_compensator.gyro_axes import AxisGate
 from fog_drift_compensator.inputs import EVENTS, HeldInput, TimeBase
 from fog_drift_compensator.ros import conversions as conv
@@ -168,58 +168,18 @@ class FogDriftCompensatorNode(Node):
             self.get_logger().warning(note)
 
     def _warm_up(self) -> None:
-        """Run a scratch Compensator (same config) through every call the live stream makes,
-        before subscribing.
-
-        numba builds (or loads from its cache: 20-40 ms each here) a kernel for each new
-        combination of argument types on its first call; doing all of them here keeps those
-        pauses out of the live stream. The calls mirror :meth:`_process`: one sample per
-        call (the core's one-sample path) past several denoiser hop ends, then batches of 2
-        and ``max_batch`` (the array path), each with and without an orientation, with the
-        temperature, reference and stationary inputs the configured topics give (None when
-        not configured). ``tests/test_ros_node.py`` checks that the live path then loads no
-        new kernel. The scratch instance is thrown away: the real one has seen nothing.
-        """
+        """Load every compiled kernel the live stream uses before subscribing
+        (:meth:`Compensator.warm_up` with the side inputs the configured topics give, and
+        the time-base and gyro-axes kernels): no kernel is built or loaded from numba's
+        cache inside the stream (``tests/test_node_warnings.py``)."""
         t_start = time.monotonic()
-        cfg = self._cfg
-        if hasattr(cfg, 'replace'):  # train in the warm-up whatever the configured gate
-            cfg = cfg.replace(training_mode='always')
-        scratch = Compensator(cfg)
-        n_one = self._cfg.window_size + 3 * self._cfg.window_hop
-        n_batch = 4 * (2 + self._max_batch)
-        n = n_one + n_batch + 2 * self._cfg.window_size
-        t = np.arange(n) * 1e-3
-        # noise, not zeros: a constant input is rejected as a frozen sensor, and the
-        # kernels after the validation would then never run here
-        rng = np.random.default_rng(0)
-        gyro = 1e-5 * rng.standard_normal((n, 3))
-        accel = np.array([0.0, 0.0, G0]) + 1e-3 * rng.standard_normal((n, 3))
-        temp = np.full(n, 20.0) if self._temperature_topic else None
-        quat = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
-        ref = np.zeros((n, 3)) if self._reference_topic else None
-        stat = np.ones(n, dtype=bool) if self._stationary_topic else None
-
-        def call(sl: slice, with_quat: bool) -> None:
-            scratch.process(
-                t[sl],
-                gyro[sl],
-                accel_mps2=accel[sl],
-                temperature_degC=None if temp is None else temp[sl],
-                orientation_xyzw=quat[sl] if with_quat else None,
-                reference_radps=None if ref is None else ref[sl],
-                stationary=None if stat is None else stat[sl],
-            )
-
-        for k in range(n_one):
-            call(slice(k, k + 1), k % 2 == 1)
-        k = n_one
-        for size in (2, self._max_batch):
-            for with_quat in (False, True, False, True):
-                call(slice(k, k + size), with_quat)
-                k += size
-        call(slice(k, n), False)
-        TimeBase().map(t[:4])  # the compiled time-base kernel too
-        AxisGate('auto').step(t[:4], gyro[:4])  # and the gyro-axes kernel
+        Compensator.warm_up(self._cfg, temperature=bool(self._temperature_topic),
+                            reference=bool(self._reference_topic),
+                            stationary=bool(self._stationary_topic),
+                            max_batch=self._max_batch)
+        t = np.arange(4) * 1e-3
+        TimeBase().map(t)  # the compiled time-base kernel too
+        AxisGate('auto').step(t, np.zeros((4, 3)))  # and the gyro-axes kernel
         self.get_logger().debug(f'core warmed up in {time.monotonic() - t_start:.2f} s')
 
     # ------------------------------------------------------------------ parameters
