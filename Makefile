@@ -45,8 +45,7 @@ bench: $(STAMP)
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks
-	$(VENV)/bin/mypy src/fog_drift_compensator/physics src/fog_drift_compensator/wnn \
-	  src/fog_drift_compensator/denoise src/fog_drift_compensator/compensator.py
+	$(VENV)/bin/mypy  # the files listed in pyproject.toml [tool.mypy]
 
 clean:
 	rm -rf $(VENV) build ros_ws/build ros_ws/install ros_ws/log

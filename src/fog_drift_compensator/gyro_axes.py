@@ -16,6 +16,7 @@ Core module (no rclpy): :func:`check_axes` (a whole record) is used by ``fogdc a
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,7 +34,7 @@ FIRST_WINDOW_S = 10.0
 FIRST_WINDOW_MIN_SAMPLES = 100
 
 
-def parse_gyro_axes(text: str | None) -> str | tuple[str, ...]:
+def parse_gyro_axes(text: str | Sequence[str] | None) -> str | tuple[str, ...]:
     """``'auto'`` or a tuple of distinct axes from ``'auto'`` / ``'x,y,z'`` / ``'[z]'``."""
     if text is None:
         return 'auto'

@@ -413,7 +413,7 @@ class HeldInput:
     def _lookup_epoch(self, e: int, t: np.ndarray, out: np.ndarray) -> None:
         se = self._serving(e)
         vs = None if se is None else self._stamps[se]
-        if vs is None or vs.shape[0] == 0:
+        if se is None or vs is None or vs.shape[0] == 0:
             out.fill(np.nan)
             return
         vals = self._values[se]

@@ -465,9 +465,9 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
 
         plan = chunk_copy_plan(in_path, [imu_topic] + ([temperature_topic] if copy_temp
                                                       else []), compression)
-        if plan is not None:
+        if plan is not None and writer is not None:
             writer.submit([(writer.writer.copy_chunks, (plan,))])
-    if copy_temp and plan is None:
+    if copy_temp and plan is None and writer is not None:
         writer.submit([(writer.writer.write_temperature, (temperature_topic, temp_msgs))])
     encode_imu = copy_imu and plan is None
     keep: dict[str, list] = {k: [] for k in ('stamp_ns', 'gyro_radps', 'drift_radps',
@@ -502,33 +502,40 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
             corr = res.corrected_radps if allv else res.corrected_radps[v]
             drift = res.drift_radps if allv else res.drift_radps[v]
             n_valid += len(sub)
-            w = writer.writer if writer is not None else None
-            if encode_imu:
-                writer.submit([(w.write_imu, (imu_topic, ch))])
-            if writer is not None and len(sub):
-                cov = sub.angular_velocity_covariance
-                if cov is not None:
-                    std = res.drift_std_radps
-                    var = np.where(np.isfinite(std), std * std, UNKNOWN_VARIANCE)  # as the node
-                    cov = cov.copy()
-                    has = cov[:, 0] != -1.0
-                    if step.any_through:  # a passed-through axis: its rate is not known
-                        th = step.through if allv else step.through[v]
-                        var = np.where(th, UNKNOWN_VARIANCE, var)[has]
-                        cov[has, 0] += var[:, 0]
-                        cov[has, 4] += var[:, 1]
-                        cov[has, 8] += var[:, 2]
-                    else:
-                        cov[has, 0] += var[0]
-                        cov[has, 4] += var[1]
-                        cov[has, 8] += var[2]
-                writer.submit([
-                    (w.write_imu, (out_topic, ImuArrays(
-                        sub.stamp_ns, sub.orientation, corr, sub.linear_acceleration,
-                        sub.orientation_covariance, cov, sub.linear_acceleration_covariance,
-                        sub.frame_id))),
-                    (w.write_vector3, (drift_topic, Vector3Arrays(sub.stamp_ns, drift,
-                                                                  frame_id=sub.frame_id)))])
+            if writer is not None:
+                w = writer.writer
+                if encode_imu:
+                    writer.submit([(w.write_imu, (imu_topic, ch))])
+                if len(sub):
+                    cov = sub.angular_velocity_covariance
+                    if cov is not None:
+                        std = res.drift_std_radps
+                        var = np.where(np.isfinite(std), std * std,
+                                       UNKNOWN_VARIANCE)  # as the node
+                        cov = cov.copy()
+                        has = cov[:, 0] != -1.0
+                        if step.any_through:  # a passed-through axis: its rate is not known
+                            th = step.through if allv else step.through[v]
+                            var = np.where(th, UNKNOWN_VARIANCE, var)[has]
+                            cov[has, 0] += var[:, 0]
+                            cov[has, 4] += var[:, 1]
+                            cov[has, 8] += var[:, 2]
+                        else:
+                            cov[has, 0] += var[0]
+                            cov[has, 4] += var[1]
+                            cov[has, 8] += var[2]
+                    writer.submit([
+                        (w.write_imu, (out_topic, ImuArrays(
+                            sub.stamp_ns, sub.orientation, corr, sub.linear_acceleration,
+                            sub.orientation_covariance, cov,
+                            sub.linear_acceleration_covariance, sub.frame_id))),
+                        (w.write_vector3, (drift_topic, Vector3Arrays(
+                            sub.stamp_ns, drift, frame_id=sub.frame_id)))])
+                if copy_imu and DIAGNOSTICS_TOPIC not in topics_out:
+                    last_ns = int(st[-1])
+                    writer.submit([(w.write_raw, (DIAGNOSTICS_TOPIC, _DIAG_TYPE, [last_ns], [
+                        _diagnostics_cdr(last_ns, comp, gate, ch.frame_id or imu_topic, n_in,
+                                         n_valid)]))])
             if collect:
                 keep['stamp_ns'].append(sub.stamp_ns)
                 keep['gyro_radps'].append(sub.angular_velocity)
@@ -538,11 +545,6 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                     (temp if allv else temp[v]) if temp is not None else np.full(len(sub),
                                                                                  np.nan))
                 keep['training'].append(res.training if allv else res.training[v])
-            if copy_imu and DIAGNOSTICS_TOPIC not in topics_out:
-                last_ns = int(st[-1])
-                writer.submit([(w.write_raw, (DIAGNOSTICS_TOPIC, _DIAG_TYPE, [last_ns], [
-                    _diagnostics_cdr(last_ns, comp, gate, ch.frame_id or imu_topic, n_in,
-                                     n_valid)]))])
             if progress is not None:
                 progress.update(n)
         if writer is not None:

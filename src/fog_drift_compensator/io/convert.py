@@ -657,8 +657,8 @@ def add_mcap_metadata(src: Path, dst: Path, name: str, data: dict[str, str]) -> 
                 records.append((_OP_METADATA_INDEX, index_body))
                 crc = 0
                 groups: list[tuple[int, int, int]] = []
-                for op, body in records:
-                    blob = _record(op, body)
+                for op, rec_body in records:
+                    blob = _record(op, rec_body)
                     if groups and groups[-1][0] == op:
                         g = groups[-1]
                         groups[-1] = (op, g[1], g[2] + len(blob))

@@ -92,6 +92,11 @@ def _empty_part(key: str) -> _Part:
 class _Acc:
     """Growable arrays of one topic that chunks are decoded into (no concatenation copy)."""
 
+    stamp: np.ndarray
+    log: np.ndarray
+    seq: np.ndarray
+    values: dict[str, np.ndarray]
+
     def __init__(self, key: str, capacity: int) -> None:
         self.key = key
         self.n = 0

@@ -82,8 +82,10 @@ class RawBag:
             for conn, log_ns, raw in r.messages(connections=conns):
                 if ros1:  # ROS 1 types differ (Header.seq): decode, map onto the Jazzy type
                     msg = _to_ros2(r.deserialize(raw, conn.msgtype), ros2)
-                    raw = ros2.serialize_cdr(msg, normalize_msgtype(conn.msgtype))
-                yield log_ns, conn.topic, bytes(raw)
+                    yield log_ns, conn.topic, bytes(
+                        ros2.serialize_cdr(msg, normalize_msgtype(conn.msgtype)))
+                else:
+                    yield log_ns, conn.topic, bytes(raw)
 
 
 def _to_ros2(msg, store):

@@ -52,7 +52,7 @@ from fog_drift_compensator.io.types import ImuArrays, ScalarArrays, Vector3Array
 try:  # pragma: no cover - depends on the environment
     import zstandard as _zstd
 except ImportError:  # pragma: no cover
-    _zstd = None
+    _zstd = None  # type: ignore[assignment]
 try:  # pragma: no cover
     import lz4.frame as _lz4
 except ImportError:  # pragma: no cover
@@ -322,7 +322,7 @@ class McapWriter:
         self._counts[cid] = 0
         return cid
 
-    def _compress(self, raw: bytes) -> tuple[int, bytes]:
+    def _compress(self, raw: bytes | memoryview) -> tuple[int, bytes | memoryview]:
         """(CRC-32 of the uncompressed records, compressed records); thread-safe."""
         crc = crc32(raw)
         if self.compression == 'zstd':
@@ -333,7 +333,7 @@ class McapWriter:
                                       block_linked=False)
         return crc, raw
 
-    def _write_chunk(self, cid: int, records: bytes, rec_offsets: np.ndarray,
+    def _write_chunk(self, cid: int, records: bytes | memoryview, rec_offsets: np.ndarray,
                      times: np.ndarray) -> None:
         """Queue one chunk of channel ``cid``; compression and CRC run in the thread pool."""
         job = self._pool.submit(self._compress, records)
@@ -348,7 +348,7 @@ class McapWriter:
             crc, compressed = job.result()
             self._emit_chunk(cid, size, crc, compressed, rec_offsets, times)
 
-    def _emit_chunk(self, cid: int, size: int, crc: int, compressed: bytes,
+    def _emit_chunk(self, cid: int, size: int, crc: int, compressed: bytes | memoryview,
                     rec_offsets: np.ndarray, times: np.ndarray) -> None:
         """Chunk record, then its MessageIndex record; remember the ChunkIndex."""
         t0, t1 = int(times.min()), int(times.max())
@@ -416,7 +416,7 @@ class McapWriter:
         self._check_open()
         stamp_ns = np.asarray(stamp_ns, dtype=np.int64).reshape(-1)
         n = stamp_ns.shape[0]
-        blocks = []
+        blocks: list[int | np.ndarray] = []
         for col in columns:
             if isinstance(col, int):
                 blocks.append(col)
@@ -443,7 +443,7 @@ class McapWriter:
             template['encap'] = np.void(b'\x00\x01\x00\x00')
             name = frame_id.encode('utf-8')
             template['str_len'] = len(name) + 1
-            frame_len = dtype.fields['frame'][0].itemsize
+            frame_len = dtype['frame'].itemsize
             template['frame'] = np.void(name + b'\x00' * (frame_len - len(name)))
             self._templates[key] = template
         rec = np.empty(n, dtype=dtype)
