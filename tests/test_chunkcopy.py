@@ -172,3 +172,38 @@ def test_replay_copy_equals_the_reencoded_copy(tmp_path, rng, monkeypatch, compr
     with open(fast, 'rb') as f:
         kinds = {ci.compression for ci in make_reader(f).get_summary().chunk_indexes}
     assert kinds == ({''} if compression == 'none' else {'lz4', 'zstd'})
+
+
+def test_rosbag2_directory_of_one_mcap_is_copied(tmp_path, rng):
+    """A rosbag2 directory written by rosbags (one MCAP file, Imu + temperature in shared
+    chunks): replay copies its chunks, and the copied messages are the recorded ones."""
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer as Bag2Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    T = ts.types
+    bag = tmp_path / 'bag2'
+    with Bag2Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        ci = w.add_connection('/imu/data_raw', IMU, typestore=ts)
+        ct = w.add_connection('/imu/temperature', TEMP, typestore=ts)
+        for k in range(2000):
+            ns = T0 + k * 5_000_000
+            head = T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](
+                sec=ns // 10**9, nanosec=ns % 10**9), frame_id='imu')
+            w_ = rng.normal(0.0, 1e-4, 3)
+            msg = T[IMU](head, T['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0),
+                         np.zeros(9), T['geometry_msgs/msg/Vector3'](x=w_[0], y=w_[1], z=w_[2]),
+                         np.zeros(9), T['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=9.81),
+                         np.zeros(9))
+            w.write(ci, ns, ts.serialize_cdr(msg, IMU))
+            if k % 20 == 0:
+                w.write(ct, ns + 1, ts.serialize_cdr(T[TEMP](head, 25.0, 0.0), TEMP))
+    (mcap_file,) = bag.glob('*.mcap')
+    assert chunk_copy_plan(bag, ['/imu/data_raw', '/imu/temperature'], 'lz4') is not None
+    out = tmp_path / 'out.mcap'
+    replay_bag(bag, out, chunk_size=500)
+    src, got = _payloads(mcap_file), _payloads(out)
+    assert got['/imu/data_raw'] == src['/imu/data_raw']
+    assert got['/imu/temperature'] == src['/imu/temperature']
+    assert len(got['/imu/data_corrected']) == 2000
