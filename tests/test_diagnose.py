@@ -360,11 +360,35 @@ def test_null_pair_is_consistent(scenario, temperature, extra):
     result, _ = diagnose(_pair(cfg, cfg))
     assert result['verdict'] == 'consistent'
     assert result['findings'] == [] and result['not_identifiable'] == []
-    # the record's RRW detection limit is stated per axis and does not flip the verdict
-    limits = {d['axis']: d for d in result['detection_limits']}
-    assert set(limits) == {'x', 'y', 'z'}
-    for d in limits.values():
-        assert d['effect'] == 'rate_random_walk' and d['parameters']['rrw_dph_rt_h'] > 0
+    # the record's RRW and warm-up detection limits are stated per axis and do not flip
+    # the verdict
+    limits = {(d['axis'], d['effect']): d for d in result['detection_limits']}
+    assert set(limits) == {(a, e) for a in 'xyz'
+                           for e in ('rate_random_walk', 'warmup_transient')}
+    for (_, effect), d in limits.items():
+        name = 'rrw_dph_rt_h' if effect == 'rate_random_walk' else 'amplitude_dph'
+        assert d['parameters'][name] > 0
+
+
+def test_warm_up_detection_limit_is_stated_where_none_is_found():
+    """An axis without a warm-up finding states the smallest warm-up amplitude the record
+    would show over the searched time constants; it follows the noise (twice the ARW: about
+    twice the limit), and a warm-up well above it is found, with no limit then stated."""
+    lim = {}
+    for arw in (0.01, 0.02):
+        cfg = _cfg(STATIC, {**BASE, 'angle_random_walk': {'arw_deg_rt_h': arw}})
+        result, _ = diagnose(_pair(cfg, cfg), axes=('z',))
+        (d,) = [d for d in result['detection_limits'] if d['effect'] == 'warmup_transient']
+        lim[arw] = d['parameters']['amplitude_dph']
+        by = d['by_tau']
+        assert len(by['tau_s']) > 5 and min(by['amplitude_dph']) == lim[arw]
+        assert by['tau_s'][by['amplitude_dph'].index(lim[arw])] == d['smallest_at_tau_s']
+    assert 1.6 < lim[0.02] / lim[0.01] < 2.5
+    real = _cfg(STATIC, {**BASE, 'warmup_transient': {'amplitude_dph': 5 * lim[0.01],
+                                                      'tau_s': 120.0}})
+    result, _ = diagnose(_pair(_cfg(STATIC, BASE), real), axes=('z',))
+    assert result['findings'][0]['effect'] == 'warmup_transient'
+    assert not [d for d in result['detection_limits'] if d['effect'] == 'warmup_transient']
 
 
 # ------------------------------------------------------------------ CLI

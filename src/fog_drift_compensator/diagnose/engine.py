@@ -686,6 +686,8 @@ def diagnose_axis(pair: DiagnosisPair, axis: str, opts: DiagnoseOptions) -> Axis
         res.plots.setdefault('terms', []).append(
             (term.cand.effect, term.cand.channel, contrib))
     res.compare['held_out_block_residual_rms_dph'] = {'before': rms_none, 'after': rms_all}
+    res.compare['detection_limits_det'] = _det_limits(
+        sel, x_all, final, {f['effect'] for f in res.findings}, opts)
     res.compare['noise_model'] = {'description': final.ar.describe(),
                                   'ar_order': final.ar.order,
                                   'long_memory': final.ar.components,
@@ -979,6 +981,49 @@ def _sim_avar_model(a_s: stats.Adev, sim_c: dict | None = None) -> np.ndarray:
 
 #: Long-tau noise terms whose detection limit a record states (``compare.<axis>``).
 DETECTION_LIMIT_TERMS = ('rate_random_walk',)
+#: Deterministic shapes whose detection limit a record states when they are not found.
+DETECTION_LIMIT_DET = ('warmup_transient',)
+
+
+def _det_limits(sel: _AxisSelector, x_all: np.ndarray, final: stats.GlsFit,
+                found: set[str], opts: DiagnoseOptions) -> dict:
+    """Smallest amplitude of each :data:`DETECTION_LIMIT_DET` shape the record would show,
+    per grid value of its time constant, for the shapes not found on this axis.
+
+    The shape is added to the final model (the terms found, the nuisance terms and a
+    constant) under the final noise model; its GLS standard error ``se`` gives the limit
+    ``z * se`` with ``z = sqrt(2 * gain_min)``: the amplitude at which the in-sample
+    log-likelihood ratio (t²/2) reaches the selection's threshold. Optimistic as a limit of
+    the selection itself, which scores on held-out chunks (a transient at the record's
+    start lives in its first chunk, which the fold without it cannot predict).
+    """
+    z = float(np.sqrt(2.0 * opts.gain_min))
+    ones = np.ones((sel.nb, 1))
+    has_const = x_all.shape[1] > 0 and bool(np.any(np.ptp(x_all, axis=0) == 0.0))
+    base = x_all if has_const else np.hstack([ones, x_all])
+    out: dict = {}
+    for cand in sel.cands:
+        if cand.effect not in DETECTION_LIMIT_DET or cand.effect in found:
+            continue
+        eff = get_effect(cand.effect)
+        (mag,) = eff.linear
+        taus, amps = [], []
+        for k, theta in enumerate(cand.grid):
+            xc, _mask = sel.design(cand, k)
+            if xc.shape[1] != 1:
+                continue
+            fit = stats.gls(sel.y, np.hstack([base, xc]), ar=final.ar)
+            se = float(np.sqrt(max(fit.cov[-1, -1], 0.0)))
+            if not np.isfinite(se) or se <= 0.0:
+                continue
+            taus.append(float(theta['tau_s']))
+            amps.append(z * se)
+        if not amps:
+            continue
+        j = int(np.argmin(amps))
+        out[cand.effect] = {mag: amps[j], 'tau_s': taus[j], 'z': z,
+                            'by_tau': {'tau_s': taus, mag: amps}}
+    return out
 
 
 def _detection_limits(a_r: stats.Adev, a_s: stats.Adev, sim_model_axis: dict) -> dict:
@@ -1250,6 +1295,24 @@ def _diagnose(pair, axes, opts):
                         f'deg/h, 95 % bounds x{lim["sim_upper_factor"]:.2f} (sim) and '
                         f'x{lim["real_lower_factor"]:.2f} (real)); a smaller one is not '
                         'identifiable from it')})
+        for effect, lim in res.compare.get('detection_limits_det', {}).items():
+            if effect in found:
+                continue
+            eff = get_effect(effect)
+            (mag,) = eff.linear
+            unit = eff.parameters[mag].unit
+            limits.append({
+                'axis': a, 'effect': effect,
+                'parameters': {mag: lim[mag]},
+                'smallest_at_tau_s': lim['tau_s'],
+                'by_tau': lim['by_tau'],
+                'why': (f'not found; under the final noise model this record shows {effect} '
+                        f'of no time constant of the search below {mag} = {lim[mag]:.3g} '
+                        f'({unit}; the smallest limit, at tau = {lim["tau_s"]:.3g} s; by_tau '
+                        f'for each tau): GLS standard error x {lim["z"]:.2f}, an in-sample '
+                        'likelihood ratio at the selection threshold, optimistic for a '
+                        'transient at the record start, which the held-out selection scores '
+                        'on one chunk')})
     out = {
         'verdict': 'mismatch' if (findings or nid) else 'consistent',
         'findings': findings,
