@@ -47,3 +47,28 @@ def test_numba_blas_and_lapack_still_work():
     np.testing.assert_allclose(ab, a @ b, rtol=1e-12)
     np.testing.assert_allclose(a @ s, x, rtol=1e-10, atol=1e-12)
     assert abs(xx - x @ x) < 1e-12
+
+
+def test_loaded_signatures_lists_a_new_signature_after_a_call():
+    """``loaded_signatures`` sees a kernel's signature appear on its first call with new
+    argument types (what the warm-up tests compare)."""
+    import types
+
+    import numpy as np
+
+    from fog_drift_compensator.jit import loaded_signatures, njit
+
+    mod = types.ModuleType('scratch_kernels')
+
+    @njit
+    def twice(x):
+        return 2.0 * x
+
+    mod.twice = twice
+    before = loaded_signatures(mod)
+    assert before == {'scratch_kernels.twice': set()}
+    twice(np.ones(3))
+    after = loaded_signatures(mod)['scratch_kernels.twice']
+    assert len(after) == 1 and 'float64' in next(iter(after))
+    twice(np.ones(3))  # the same types: nothing new
+    assert loaded_signatures(mod)['scratch_kernels.twice'] == after

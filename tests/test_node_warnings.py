@@ -86,15 +86,11 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Imu
 from fog_drift_compensator import aiding, compensator, gyro_axes, inputs
 from fog_drift_compensator.denoise import streaming
+from fog_drift_compensator.jit import loaded_signatures
 from fog_drift_compensator.ros.node import FogDriftCompensatorNode
 
 def signatures():
-    out = {}
-    for mod in (aiding, compensator, gyro_axes, inputs, streaming):
-        for name, obj in vars(mod).items():
-            if hasattr(obj, 'signatures') and hasattr(obj, 'py_func'):
-                out[f'{mod.__name__}.{name}'] = {str(s) for s in obj.signatures}
-    return out
+    return loaded_signatures(aiding, compensator, gyro_axes, inputs, streaming)
 
 ctx = Context()
 rclpy.init(args=['test', '--ros-args', '--params-file', sys.argv[1]], context=ctx)

@@ -244,14 +244,10 @@ import numpy as np
 from fog_drift_compensator import aiding, compensator
 from fog_drift_compensator.compensator import Compensator, CompensatorConfig
 from fog_drift_compensator.denoise import streaming
+from fog_drift_compensator.jit import loaded_signatures
 
 def signatures():
-    out = {}
-    for mod in (aiding, compensator, streaming):
-        for name, obj in vars(mod).items():
-            if hasattr(obj, 'signatures') and hasattr(obj, 'py_func'):
-                out[f'{mod.__name__}.{name}'] = {str(s) for s in obj.signatures}
-    return out
+    return loaded_signatures(aiding, compensator, streaming)
 
 temperature = sys.argv[1] == '1'
 cfg = CompensatorConfig()

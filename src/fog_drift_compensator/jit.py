@@ -20,7 +20,7 @@ import sys
 
 from numba import njit
 
-__all__ = ['njit']
+__all__ = ['loaded_signatures', 'njit']
 
 
 def _defer_blas_probe() -> bool:
@@ -49,3 +49,19 @@ def _defer_blas_probe() -> bool:
 
 
 _defer_blas_probe()
+
+
+def loaded_signatures(*modules) -> dict[str, set[str]]:
+    """The argument-type signatures numba holds (compiled, or loaded from its cache) for
+    each compiled kernel defined in ``modules``, by ``module.name``.
+
+    A kernel called with a new combination of argument types is compiled or loaded on that
+    call (20-40 ms here); comparing this before and after a stream of calls shows whether a
+    warm-up covered them (``Compensator.warm_up``).
+    """
+    out: dict[str, set[str]] = {}
+    for mod in modules:
+        for name, obj in vars(mod).items():
+            if hasattr(obj, 'signatures') and hasattr(obj, 'py_func'):
+                out[f'{mod.__name__}.{name}'] = {str(s) for s in obj.signatures}
+    return out

@@ -55,18 +55,23 @@ class ChunkCopyPlan:
         return blob
 
 
-def message_index_counts(blob: bytes, start: int) -> dict[int, int]:
-    """Messages per channel from the MessageIndex records in ``blob[start:]`` (each entry
-    is a (log time, offset) pair of 16 bytes)."""
+def message_index_counts(path, chunk: _ChunkInfo, blob: bytes) -> dict[int, int]:
+    """Messages per channel of ``chunk`` from its MessageIndex records (``blob``: the chunk
+    record and its message indexes as stored, from ``chunk.offset``; each index entry is a
+    (log time, offset) pair of 16 bytes), located through the chunk index and checked.
+
+    Raises
+    ------
+    BagReadError : a message index is not where the chunk index says.
+    """
     counts: dict[int, int] = {}
-    pos = start
-    while pos + 9 <= len(blob):
-        op = blob[pos]
-        (rlen,) = struct.unpack_from('<Q', blob, pos + 1)
-        if op == _OP_MESSAGE_INDEX and rlen >= 6:
-            cid, nbytes = struct.unpack_from('<HI', blob, pos + 9)
-            counts[cid] = counts.get(cid, 0) + nbytes // 16
-        pos += 9 + rlen
+    for cid, off in chunk.mi_offsets.items():
+        rel = off - chunk.offset
+        if (not chunk.length <= rel <= len(blob) - 15 or blob[rel] != _OP_MESSAGE_INDEX
+                or struct.unpack_from('<H', blob, rel + 9)[0] != cid):
+            raise BagReadError(f'{path}: corrupt MCAP message index of chunk {chunk.offset}')
+        (nbytes,) = struct.unpack_from('<I', blob, rel + 11)
+        counts[cid] = nbytes // 16
     return counts
 
 

@@ -566,9 +566,10 @@ class McapWriter:
         try:
             for ch in plan.chunks:
                 blob = plan.read(fd, ch)
+                counts = message_index_counts(plan.path, ch, blob)
                 start = self._pos
                 self._emit(blob)
-                for cid, k in message_index_counts(blob, ch.length).items():
+                for cid, k in counts.items():
                     self._counts[cid] = self._counts.get(cid, 0) + k
                 mi = b''.join(struct.pack('<HQ', cid, start + off - ch.offset)
                               for cid, off in sorted(ch.mi_offsets.items()))
