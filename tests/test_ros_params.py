@@ -130,6 +130,27 @@ def test_bad_parameter_exits_with_one_line_error(ros_env, tmp_path):
     assert 'Traceback' not in proc.stderr
 
 
+@pytest.mark.parametrize('exe', ['fog-drift-node', 'fog-drift-lifecycle-node'])
+def test_malformed_ros_args_exit_with_one_line_error(ros_env, tmp_path, exe):
+    """An override rcl cannot parse (``-p name:=`` with no value) is a usage error: one
+    ``error:`` line, exit code 2, no traceback."""
+    proc = subprocess.run(
+        [str(NODE_EXE.with_name(exe)), '--ros-args', '-p', 'drift_topic:='],
+        env=ros_env, capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith('error: invalid ROS arguments') and 'drift_topic' in proc.stderr
+    assert 'Traceback' not in proc.stderr
+
+
+def test_invalid_topic_name_exits_with_one_line_error(ros_env, tmp_path):
+    proc = subprocess.run(
+        [str(NODE_EXE), '--ros-args', '-p', "output_topic:='bad topic'"],
+        env=ros_env, capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert proc.returncode == 1
+    (line,) = [ln for ln in proc.stderr.splitlines() if ln.startswith('error:')]
+    assert 'bad topic' in line and 'Traceback' not in proc.stderr
+
+
 def test_parameter_table_lists_every_parameter():
     table = P.parameter_table_markdown()
     for name in P.all_specs():

@@ -27,10 +27,9 @@ import rclpy
 import rclpy.exceptions
 from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
-from rclpy.utilities import remove_ros_args
 
 from fog_drift_compensator.errors import ConfigError
-from fog_drift_compensator.ros.node import NODE_NAME, FogDriftCompensatorNode
+from fog_drift_compensator.ros.node import NODE_NAME, FogDriftCompensatorNode, ros_args_error
 
 __all__ = ['FogDriftCompensatorLifecycleNode', 'main']
 
@@ -142,7 +141,10 @@ class FogDriftCompensatorLifecycleNode(FogDriftCompensatorNode, _Managed):
 def main(args: list[str] | None = None) -> int:
     """``python -m fog_drift_compensator.ros.lifecycle_node``: spin the managed node."""
     argv = list(sys.argv if args is None else ['fog-drift-lifecycle-node', *args])
-    remove_ros_args(argv)
+    bad = ros_args_error(argv)
+    if bad:
+        sys.stderr.write(f'error: {bad}\n')
+        return 2
     rclpy.init(args=argv)
     node = None
     try:

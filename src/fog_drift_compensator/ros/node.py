@@ -837,9 +837,36 @@ def _spin(node: Node, kind: str) -> None:
         executor.shutdown()
 
 
+def ros_args_error(argv: list[str]) -> str | None:
+    """The ``error: ...`` text for ``--ros-args`` that rcl cannot parse (a malformed
+    ``-p name:=value``, an unknown flag), else None: the node exits with it instead of a
+    traceback."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+
+    try:
+        remove_ros_args(argv)
+    except rclpy_implementation.RCLError as err:
+        return f'invalid ROS arguments: {" ".join(str(err).split())}'
+    return None
+
+
+#: rclpy's errors for names and parameter values given by the user: reported as one
+#: ``error: ...`` line and exit code 1, like a ConfigError.
+USER_ERRORS = (
+    ConfigError,
+    rclpy.exceptions.InvalidParameterTypeException,
+    rclpy.exceptions.InvalidParameterValueException,
+    rclpy.exceptions.NameValidationException,
+)
+
+
 def main(args: list[str] | None = None) -> int:
     """Entry point ``fog-drift-node`` (Jazzy shutdown pattern)."""
     argv = list(sys.argv if args is None else ['fog-drift-node', *args])
+    bad = ros_args_error(argv)
+    if bad:
+        sys.stderr.write(f'error: {bad}\n')
+        return 2
     cli = _parse_cli(remove_ros_args(argv)[1:])
     if cli.list_parameters:
         sys.stdout.write(P.parameter_table_markdown())
@@ -863,12 +890,8 @@ def main(args: list[str] | None = None) -> int:
         _spin(node, cli.executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (
-        ConfigError,
-        rclpy.exceptions.InvalidParameterTypeException,
-        rclpy.exceptions.InvalidParameterValueException,
-    ) as err:
-        sys.stderr.write(f'error: {err}\n')
+    except USER_ERRORS as err:
+        sys.stderr.write(f'error: {" ".join(str(err).split())}\n')
         rc = 1
     finally:
         if node is not None:
