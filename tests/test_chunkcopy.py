@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mcap.reader import make_reader
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType, IndexType, Writer
 from numpy.testing import assert_array_equal
 from rosbags.highlevel import AnyReader
 
@@ -44,7 +44,8 @@ def _payloads(path):
     return out
 
 
-def _foreign_bag(path, rng, *, with_other: bool, compression=CompressionType.ZSTD):
+def _foreign_bag(path, rng, *, with_other: bool, compression=CompressionType.ZSTD,
+                 index_types=IndexType.ALL):
     """An MCAP written by the mcap package (as a recorder would): the Imu and temperature
     messages interleaved in arrival order in shared chunks, optionally with a third topic."""
     imu, temp = _arrays(rng)
@@ -57,7 +58,7 @@ def _foreign_bag(path, rng, *, with_other: bool, compression=CompressionType.ZST
                 len(imu.stamp_ns[::7]), 3)), frame_id='base'))
     src = _payloads(ours)
     with open(path, 'wb') as f:
-        w = Writer(f, chunk_size=64 * 1024, compression=compression)
+        w = Writer(f, chunk_size=64 * 1024, compression=compression, index_types=index_types)
         w.start(profile='ros2', library='test')
         cids = {}
         for topic, typ in (('/imu/data_raw', IMU), ('/imu/temperature', TEMP), ('/other', TF)):
@@ -126,6 +127,11 @@ def test_copy_refused_where_it_would_carry_too_much(tmp_path, rng):
     assert chunk_copy_plan(plain, ['/nope'], 'lz4') is None
     assert chunk_copy_plan(plain, ['/imu/data_raw'], 'lz4') is None  # shares the chunks
     assert chunk_copy_plan(plain, ['/imu/data_raw', '/imu/temperature'], 'none') is None
+    no_mi = tmp_path / 'no_message_index.mcap'  # chunk indexes without message indexes
+    _foreign_bag(no_mi, rng, with_other=False, index_types=IndexType.CHUNK)
+    assert chunk_copy_plan(no_mi, ['/imu/data_raw', '/imu/temperature'], 'lz4') is None
+    replay_bag(no_mi, tmp_path / 'no_mi_out.mcap', chunk_size=700)  # re-encoded instead
+    assert len(read_bag(tmp_path / 'no_mi_out.mcap').imu['/imu/data_raw']) == 3000
     raw = tmp_path / 'raw.mcap'
     _foreign_bag(raw, rng, with_other=False, compression=CompressionType.NONE)
     assert chunk_copy_plan(raw, ['/imu/data_raw', '/imu/temperature'], 'none') is not None
