@@ -148,3 +148,17 @@ def test_live_path_loads_no_kernel_after_the_warm_up(ros_env):
     res = json.loads(out.stdout.strip().splitlines()[-1])
     assert res['calls'] > 100
     assert res['new'] == {}
+
+
+def test_state_file_in_a_missing_directory_is_said_at_start(ros_env, tmp_path):
+    """A ``state_file`` whose directory does not exist is reported when the node starts
+    (a warning and the ``state_file_save`` diagnostics value), not only at the first save
+    minutes later; the node still runs."""
+    missing = tmp_path / 'no_such_dir' / 'state.npz'
+    status, _ = _diagnostics(ros_env, ['-p', f'state_file:={missing}'], lambda comp: None)
+    values = {kv.key: kv.value for kv in status.values}
+    assert values['state_file_save'].startswith('will fail: directory')
+    assert str(missing.parent) in values['state_file_save']
+    ok, _ = _diagnostics(ros_env, ['-p', f'state_file:={tmp_path / "state.npz"}'],
+                         lambda comp: None)
+    assert {kv.key: kv.value for kv in ok.values}['state_file_save'] == 'not saved yet'

@@ -647,6 +647,12 @@ class FogDriftCompensatorNode(Node):
         if not os.path.exists(path):
             self._load_status = 'no saved state yet'
             self.get_logger().info(f'no state in {path} yet: starting from scratch')
+            parent = os.path.dirname(os.path.abspath(path))
+            if not os.path.isdir(parent):  # said now, not at the first save minutes later
+                self._save_status = f'will fail: directory {parent} does not exist'
+                self.get_logger().warning(
+                    f'state_file {path}: directory {parent} does not exist: the state '
+                    'will not be saved until it does')
             return
         try:
             self._comp.load_state(path)
