@@ -366,10 +366,19 @@ class McapWriter:
         mi_start = self._pos
         self._emit(_record(_OP_MESSAGE_INDEX, body))
         mi_length = self._pos - mi_start
-        ci = struct.pack('<QQQQ', t0, t1, chunk_start, chunk_length)
-        ci += struct.pack('<I', 10) + struct.pack('<HQ', cid, mi_start)
-        ci += struct.pack('<Q', mi_length) + _s(self.compression)
-        ci += struct.pack('<QQ', len(compressed), size)
+        self._index_chunk(t0, t1, chunk_start, chunk_length, {cid: mi_start}, mi_length,
+                          self.compression, len(compressed), size)
+
+    def _index_chunk(self, t0: int, t1: int, start: int, length: int,
+                     mi_offsets: dict[int, int], mi_length: int, compression: str,
+                     compressed_size: int, uncompressed_size: int) -> None:
+        """Remember the ChunkIndex record of a chunk written at ``start`` (MCAP spec,
+        "Chunk Index (op=0x08)") and widen the file's message time range."""
+        mi = b''.join(struct.pack('<HQ', cid, off) for cid, off in sorted(mi_offsets.items()))
+        ci = struct.pack('<QQQQ', t0, t1, start, length)
+        ci += struct.pack('<I', len(mi)) + mi
+        ci += struct.pack('<Q', mi_length) + _s(compression)
+        ci += struct.pack('<QQ', compressed_size, uncompressed_size)
         self._chunk_indexes.append(_record(_OP_CHUNK_INDEX, ci))
         self._t_start = t0 if self._t_start is None else min(self._t_start, t0)
         self._t_end = t1 if self._t_end is None else max(self._t_end, t1)
@@ -571,16 +580,11 @@ class McapWriter:
                 self._emit(blob)
                 for cid, k in counts.items():
                     self._counts[cid] = self._counts.get(cid, 0) + k
-                mi = b''.join(struct.pack('<HQ', cid, start + off - ch.offset)
-                              for cid, off in sorted(ch.mi_offsets.items()))
-                ci = struct.pack('<QQQQ', ch.start_time, ch.end_time, start, ch.length)
-                ci += struct.pack('<I', len(mi)) + mi
-                ci += struct.pack('<Q', ch.mi_length) + _s(ch.compression)
-                ci += struct.pack('<QQ', ch.compressed_size, ch.uncompressed_size)
-                self._chunk_indexes.append(_record(_OP_CHUNK_INDEX, ci))
-                t0, t1 = ch.start_time, ch.end_time
-                self._t_start = t0 if self._t_start is None else min(self._t_start, t0)
-                self._t_end = t1 if self._t_end is None else max(self._t_end, t1)
+                self._index_chunk(ch.start_time, ch.end_time, start, ch.length,
+                                  {cid: start + off - ch.offset
+                                   for cid, off in ch.mi_offsets.items()},
+                                  ch.mi_length, ch.compression, ch.compressed_size,
+                                  ch.uncompressed_size)
         finally:
             os.close(fd)
 
