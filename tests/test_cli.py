@@ -28,3 +28,44 @@ def test_console_script_error_exits_1_without_traceback(tmp_path):
     assert not (tmp_path / 'o.mcap').exists()
     usage = subprocess.run([FOGDC], capture_output=True, text=True, timeout=300)
     assert usage.returncode != 0 and 'usage' in usage.stderr.lower()
+
+
+def test_startup_imports_name_modules_that_exist():
+    import importlib
+    import importlib.util
+
+    from fog_drift_compensator.cli import COMMANDS
+
+    seen = 0
+    for name in COMMANDS:
+        module = importlib.import_module(f'fog_drift_compensator.commands.{name}')
+        for dep in getattr(module, 'STARTUP_IMPORTS', ()):
+            assert importlib.util.find_spec(dep) is not None, (name, dep)
+            seen += 1
+    assert seen >= 4
+
+
+def test_startup_imports_pause_the_collector_and_leave_it_on(tmp_path):
+    """In a fresh interpreter: the command's heavy modules are imported before it runs,
+    the collector is enabled again afterwards, what the imports created is frozen, and
+    the command's output is what it always was."""
+    out = tmp_path / 'out.mcap'
+    code = (
+        'import gc, sys\n'
+        'from fog_drift_compensator import cli\n'
+        'seen = []\n'
+        'import fog_drift_compensator.commands.replay as r\n'
+        'orig = r._run_one\n'
+        'def spy(args):\n'
+        "    seen.append(('fog_drift_compensator.replay' in sys.modules, gc.isenabled(),\n"
+        '                 gc.get_freeze_count()))\n'
+        '    return orig(args)\n'
+        'r._run_one = spy\n'
+        f'rc = cli.main(["replay", {str(BAG)!r}, "-o", {str(out)!r}])\n'
+        'print(rc, seen[0][0], seen[0][1], seen[0][2] > 10000, gc.isenabled())\n')
+    p = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.splitlines()[-1].split() == ['0', 'True', 'True', 'True', 'True']
+    assert len(read_bag(out).imu['/imu/data_corrected']) == len(
+        read_bag(BAG).imu['/imu/data_raw'])

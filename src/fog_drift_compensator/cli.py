@@ -2,8 +2,10 @@
 
 Each subcommand lives in ``fog_drift_compensator.commands.<name>`` and exposes
 ``add_parser(subparsers)`` (which registers its argparse sub-parser and sets ``func``) and a
-``run(args) -> int``. Errors cross this boundary once: a ``FogDriftError`` (or bad usage)
-becomes a one-line ``error: ...`` on stderr and a non-zero exit code, never a traceback.
+``run(args) -> int``; optionally ``STARTUP_IMPORTS``, the heavy modules its ``run`` imports
+(imported by :func:`main` with the garbage collector paused, :func:`_startup_imports`).
+Errors cross this boundary once: a ``FogDriftError`` (or bad usage) becomes a one-line
+``error: ...`` on stderr and a non-zero exit code, never a traceback.
 """
 
 from __future__ import annotations
@@ -65,6 +67,35 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
     (file or sys.stderr).write(f'warning: {text}\n')
 
 
+def _startup_imports(func) -> None:
+    """Import the command's ``STARTUP_IMPORTS`` with the garbage collector paused, then
+    freeze what they created out of later collections (``gc.freeze``).
+
+    numpy, numba and the package allocate a few million objects on import; the collector
+    traversed the growing heap again and again meanwhile: 0.04-0.06 s of the 0.4-0.45 s
+    import of ``fog_drift_compensator.replay`` on the development machine (2026-12-20, five
+    runs each). Module objects live until exit, so nothing the pause leaves uncollected is
+    garbage. Import errors are raised by the command's own import as before (here only
+    ``ImportError`` is swallowed, so that the command reports it in its own words).
+    """
+    module = sys.modules.get(getattr(func, '__module__', ''))
+    names = [n for n in getattr(module, 'STARTUP_IMPORTS', ()) if n not in sys.modules]
+    if not names:  # nothing to import (a second call in one process): nothing to freeze
+        return
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for name in names:
+            try:
+                importlib.import_module(name)
+            except ImportError:
+                break
+    finally:
+        gc.freeze()
+        if was_enabled:
+            gc.enable()
+
+
 def main(argv: list[str] | None = None) -> int:
     warnings.showwarning = _show_warning
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -74,6 +105,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help(sys.stderr)
         return EXIT_USAGE
     try:
+        _startup_imports(args.func)
         return int(args.func(args) or 0)
     except FogDriftError as err:
         sys.stderr.write(f'error: {err}\n')

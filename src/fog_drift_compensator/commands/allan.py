@@ -11,6 +11,9 @@ import sys
 
 from fog_drift_compensator.frames import AXES
 
+#: Heavy modules ``run`` imports (``cli`` imports them first with the collector paused).
+STARTUP_IMPORTS = ('fog_drift_compensator.report.allan',)
+
 DESCRIPTION = """\
 Overlapping Allan deviation (ADEV) of each gyro axis of a bag (MCAP, rosbag2 directory or
 ROS 1 .bag), with 68.3 % confidence intervals from equivalent degrees of freedom

@@ -16,6 +16,9 @@ if TYPE_CHECKING:
 
 SCENARIOS = ('static', 'thermal_ramp', 'vehicle')
 
+#: Heavy modules ``run`` imports (``cli`` imports them first with the collector paused).
+STARTUP_IMPORTS = ('fog_drift_compensator.replay', 'fog_drift_compensator.sim.config')
+
 DESCRIPTION = """\
 Simulate a 30 min, 100 Hz FOG recording in memory (static, heated from 20 to 45 degC,
 with a warm-up transient, temperature and temperature-rate sensitivities, bias instability

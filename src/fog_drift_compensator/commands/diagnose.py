@@ -9,6 +9,10 @@ from fog_drift_compensator.fileio import write_json
 from fog_drift_compensator.frames import AXES
 
 HELP = 'compare a real recording with its simulation and name the missing physics'
+#: Heavy modules ``run`` imports (``cli`` imports them first with the collector paused).
+STARTUP_IMPORTS = ('fog_drift_compensator.diagnose.engine',
+                   'fog_drift_compensator.diagnose.bags')
+
 DESCRIPTION = (
     'Compare a real recording with a simulation of the same scenario: deterministic residual, '
     'Allan deviation with confidence intervals, PSD lines, changepoints and the channel the '

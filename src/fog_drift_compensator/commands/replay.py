@@ -9,6 +9,9 @@ from __future__ import annotations
 import argparse
 import sys
 
+#: Heavy modules ``run`` imports (``cli`` imports them first with the collector paused).
+STARTUP_IMPORTS = ('fog_drift_compensator.replay',)
+
 DESCRIPTION = """\
 Replay the Imu messages of a bag (bare .mcap, rosbag2 directory with MCAP or sqlite3
 storage, ROS 1 .bag) through the same Compensator the ROS node runs, with the node's
