@@ -10,7 +10,7 @@ directory. Then, each the best of ``--repeat`` runs:
 - ``replay_bag(BAG, OUT)`` in this process (read, compensate, write the outputs; imports and
   the compiled kernels already loaded: the in-process figure, target >= 10^6 msgs/s), with
   its CPU time (all threads), and again with ``copy_inputs=False`` (the corrected Imu and
-  the drift only);
+  the drift only) and with no output file (read and compensate: what the writing costs);
 - rosbags ``Reader.messages()`` iterating the raw records of the same bag (no decoding), the
   issue's yardstick (target: replay <= 2x this time);
 - the stages in this process: streaming read + stamp re-sort only, ``Compensator.process``
@@ -169,6 +169,7 @@ def main(argv: list[str] | None = None) -> int:
         # the outputs alone (corrected Imu + drift), as before the inputs were copied
         out_nc = Path(tmp) / 'out_no_copy.mcap'
         t_nocopy, _ = best_of(args.repeat, lambda: replay_bag(bag, out_nc, copy_inputs=False))
+        t_noout, _ = best_of(args.repeat, lambda: replay_bag(bag, None))
 
         def read_only():
             return list(stamp_ordered(iter_imu_chunks(bag, '/imu/data_raw', CHUNK), 4096,
@@ -230,6 +231,8 @@ def main(argv: list[str] | None = None) -> int:
         'replay_in_process_cpu_s': round(cpu_inproc, 3),  # all threads of this process
         'replay_in_process_no_copy_inputs_s': round(t_nocopy, 3),
         'replay_in_process_no_copy_inputs_msgs_per_s': round(n / t_nocopy),
+        'replay_in_process_no_output_s': round(t_noout, 3),  # read + compensate, no writing
+        'replay_in_process_no_output_msgs_per_s': round(n / t_noout),
         'output_compression': OUTPUT_COMPRESSION,
         'stage_read_and_sort_s': round(t_read, 3),
         'stage_compensator_s': round(t_comp, 3),
