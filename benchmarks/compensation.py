@@ -97,6 +97,8 @@ ABLATION = {
     'bias_state_residual': {'bias_state': 'residual'},
     'bias_state_tau_100s': {'bias_state_tau_s': 100.0},
     'no_rate_state': {'bias_state_rate_tau_s': 0.0},
+    'no_rate_selection': {'bias_state_rate_select_s': 0.0},
+    'no_anchor': {'bias_state_anchor': False},
     'shared_step': {'drls_shared_step': True},
     'no_evidence_shrink': {'evidence_shrink': False},
     'extrapolate': {'input_support': 'extrapolate'},
@@ -460,7 +462,16 @@ def markdown(out: dict, cmd: str) -> str:
              '0.96-1.06 %, 300 s and more 2.2-2.3 %), all of them passing the ramp test. '
              'Its runs over this benchmark (three variants, also the demo scenarios and the '
              'held-out trials, whose medians did not differ to three digits) were read '
-             'before the choice; the choice was made on the unit tests. The rest '
+             'before the choice; the choice was made on the unit tests. The model selection '
+             'of the bias state (`bias_state_rate_select_s` = 10 s, prior odds 1 nat for the '
+             'random walk) and the anchoring of its level at rest (`bias_state_anchor`) were '
+             'designed on the six seeds 21-26 of the static, thermal-ramp and vehicle demo '
+             'scenarios (`benchmarks/heading_budget.py`, docs/heading_budget.md; not the '
+             'seeds 11-13 reported here) and the ramp unit tests: 1 nat and 10 s among 1, 2 '
+             'and 5 nats and 10 and 30 s, the only pairing that keeps '
+             '`test_rate_state_follows_a_ramp_without_lag`; one run of this benchmark with '
+             'that prototype (the same parameters; BROAD held-out median 3.32 deg against '
+             '3.30) was read before they were fixed. The rest '
              'detector\'s constants (chi-square quantile, grade '
              'presets) were set from data sheets. Reported here: the demo scenarios (seeds '
              '11-13, never used to choose; they were seen once with an intermediate design, '
@@ -609,7 +620,10 @@ def markdown(out: dict, cmd: str) -> str:
               'state on the network\'s residual instead of carrying the level; '
               '`bias_state_tau_100s`: its averaging time 100 s instead of 30 s; '
               '`no_rate_state`: the bias a random walk alone, without the bias-rate state '
-              '(`bias_state_rate_tau_s: 0`); '
+              '(`bias_state_rate_tau_s: 0`); `no_rate_selection`: the bias-rate model '
+              'alone, without the random walk beside it and the selection between them '
+              '(`bias_state_rate_select_s: 0`); `no_anchor`: the bias state following the '
+              'source minus the network output at rest (`bias_state_anchor: false`); '
               '`shared_step`: the DRLS '
               'step also divided by sqrt of the number of weights sharing the error (off by '
               'default); '

@@ -14,12 +14,15 @@ does not decide), for the default compensator, variants that switch one mechanis
 the Kalman baseline; and its mean per time bin (deg/h), which shows *when* the estimate is
 biased (start-up, the end of the warm-up, later).
 
-Variants: ``defaults``; ``no_evidence_shrink`` (the output not shrunk toward 0 by its own
-variance); ``no_rate_state`` (the bias a random walk alone); ``neither`` (both);
-``network_frozen`` (DRLS gain 1e-12: the network output stays 0, the bias state alone
-carries the drift); ``random_walk_only`` (the network frozen, no shrink, no rate state: the
-bias state as a plain random-walk Kalman filter at rest); ``kalman_random_walk`` (the
-baseline). Seeds 21-26 by default, not the
+Variants: ``defaults``; ``before_selection_and_anchor`` (the bias-rate model alone and
+the bias state following the source minus the network output: the defaults before
+``bias_state_rate_select_s`` and ``bias_state_anchor``); ``no_selection``
+(``bias_state_rate_select_s: 0``); ``no_anchor`` (``bias_state_anchor: false``);
+``no_evidence_shrink`` (the output not shrunk toward 0 by its own variance);
+``no_rate_state`` (the bias a random walk alone); ``network_frozen`` (DRLS gain 1e-12: the
+network output stays 0, the bias state alone carries the drift); ``random_walk_only`` (the
+network frozen, no shrink, no rate state: the bias state as a plain random-walk Kalman
+filter at rest); ``kalman_random_walk`` (the baseline). Seeds 21-26 by default, not the
 seeds 11-13 of docs/compensation.md.
 
 Usage::
@@ -48,9 +51,12 @@ from fog_drift_compensator.frames import DPH_PER_RADPS  # noqa: E402
 
 VARIANTS = {
     'defaults': {},
+    'before_selection_and_anchor': {'bias_state_rate_select_s': 0.0,
+                                    'bias_state_anchor': False},
+    'no_selection': {'bias_state_rate_select_s': 0.0},
+    'no_anchor': {'bias_state_anchor': False},
     'no_evidence_shrink': {'evidence_shrink': False},
     'no_rate_state': {'bias_state_rate_tau_s': 0.0},
-    'neither': {'evidence_shrink': False, 'bias_state_rate_tau_s': 0.0},
     'network_frozen': {'initial_gain': 1e-12, 'gain_limit': 1e-12},
     'random_walk_only': {'initial_gain': 1e-12, 'gain_limit': 1e-12, 'evidence_shrink': False,
                          'bias_state_rate_tau_s': 0.0},

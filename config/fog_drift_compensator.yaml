@@ -80,6 +80,22 @@ fog_drift_compensator:
     # without the lag (rate x bias_state_tau_s) of a random walk; nothing is extrapolated while
     # the training gate is closed. [double, runtime]
     bias_state_rate_tau_s: 50.0
+    # Model selection of the bias state, s (0 = none: the bias-rate model alone): a random walk
+    # alone runs beside the bias-rate model on the same innovations and the output mixes the two
+    # by the rate model's posterior probability, from their predictive log-likelihood ratio
+    # forgotten over this time and prior odds of 1 nat for the walk: the rate model follows a
+    # warm-up ramp, the walk holds a level (whose slow curvature the rate model over- and
+    # undershoots). Simulated FOG, six seeds (docs/heading_budget.md): drift RMS error 0.591 ->
+    # 0.566 deg/h and the estimate's heading contribution +0.021 -> +0.006 deg over 30 min on the
+    # static record, with bias_state_anchor. Needs bias_state_rate_tau_s > 0. [double, runtime]
+    bias_state_rate_select_s: 10.0
+    # With bias_state level, at rest the output is the bias state's own filter of the training
+    # source: the change of the network output since the previous sample is taken out of the bias
+    # state before each update, so the network's variation with its inputs does not pass through
+    # the bias state's lag; while the training gate is closed the output is the last rest's level
+    # plus the network's change since (the network bridges motion). Off: the bias state follows
+    # the source minus the network output. [bool, runtime]
+    bias_state_anchor: true
     # Accelerometer-aided bias observation in motion (fog_drift_compensator.aiding): a gravity-
     # direction tracker on the compensated rate whose tilt innovation (low-passed level-frame
     # specific force, gated on |a| near g) corrects the drift's components perpendicular to

@@ -484,3 +484,100 @@ def test_single_axis_mems_gyro_is_not_taken_for_a_fog():
     assert abs(res.drift_radps[-1, 2] - bias) < 0.05 * bias
     assert np.all(res.drift_radps[:, :2] == 0.0)
     assert not any('FOG-grade' in w for w in comp.warnings())
+
+
+def test_anchored_level_at_rest_does_not_depend_on_the_network(rng):
+    """bias_state_anchor: at continuous rest the output is the bias state's own filter of
+    the training source, whatever the network does with its inputs (here time and a
+    temperature ramp, trained fast): the output with the network trained equals the one
+    with the network frozen (gain 1e-12) to rounding. Without the anchoring the bias state
+    follows the source minus the network output, and the network's variation passes
+    through its lag (the two differ by far more than rounding)."""
+    n = 30_000
+    t = np.arange(n) / FS
+    temp = 20.0 + 10.0 * t / t[-1]
+    gyro, _ = fog(rng, n, 4.0 + 0.2 * (temp - 20.0) + 2.0 * np.exp(-t / 60.0), arw=0.01)
+    out = {}
+    for anchor in (True, False):
+        for gain in (1.0, 1e-12):
+            cfg = CompensatorConfig(training_mode='always', bias_state_anchor=anchor,
+                                    initial_gain=gain, gain_limit=max(gain, 1e-12) * 10.0)
+            out[anchor, gain] = Compensator(cfg).process(
+                t, gyro, temperature_degC=temp).drift_radps
+    scale = np.abs(out[True, 1e-12]).max()
+    assert_allclose(out[True, 1.0], out[True, 1e-12], rtol=0, atol=1e-9 * scale)
+    assert np.abs(out[False, 1.0] - out[False, 1e-12]).max() > 1e-4 * scale
+
+
+def _rate_weight(comp):
+    return 1.0 / (1.0 + np.exp(1.0 - comp._bias_kf[:, 9]))
+
+
+def test_model_selection_takes_the_walk_on_a_level_and_the_rate_model_on_a_ramp(rng):
+    """bias_state_rate_select_s: on a constant drift the random walk alone carries the
+    output (the rate model's posterior weight below 1/2 on every axis at the end) and the
+    output is closer to the walk alone (bias_state_rate_tau_s 0) than to the rate model
+    alone (selection off); on a steep ramp (the MEMS-like warm-up of the ramp test) the
+    rate model takes it (weight above 1/2 on every axis, above 0.95 on the two steepest,
+    0.5 and 0.67 deg/h per s)."""
+    n = 60_000
+    t = np.arange(n) / FS
+    gyro, truth = fog(rng, n, np.full(n, 5.0), arw=0.01)
+    res = {}
+    comps = {}
+    for name, kw in (('select', {}), ('walk', {'bias_state_rate_tau_s': 0.0}),
+                     ('rate', {'bias_state_rate_select_s': 0.0})):
+        comps[name] = Compensator(CompensatorConfig(training_mode='always', **kw))
+        res[name] = comps[name].process(t, gyro).drift_radps
+    assert np.all(_rate_weight(comps['select']) < 0.5), _rate_weight(comps['select'])
+    late = slice(n // 2, None)
+    d_walk = np.sqrt(np.mean((res['select'][late] - res['walk'][late]) ** 2))
+    d_rate = np.sqrt(np.mean((res['select'][late] - res['rate'][late]) ** 2))
+    assert d_walk < d_rate, (d_walk, d_rate)
+    fs = 400.0
+    m = int(16.0 * fs)
+    t2 = np.arange(m) / fs
+    ramp = (np.array([60.0, -45.0, 90.0]) + np.outer(t2, [0.5, -0.33, 0.67])) * DPH
+    g2 = ramp + 30.0 * DPH * rng.standard_normal((m, 3))
+    comp = Compensator(CompensatorConfig(training_mode='always'))
+    comp.process(t2, g2)
+    p = _rate_weight(comp)
+    assert np.all(p > 0.5) and np.all(p[[0, 2]] > 0.95), p  # soft: the slowest ramp less
+
+
+def test_state_file_with_the_bias_state_before_the_selection_loads(rng, tmp_path):
+    """A state file whose bias state has the six columns of the bias-rate model alone
+    loads: the walk alone starts where the rate model is, with even odds and no previous
+    network output; the full state round-trips bit for bit."""
+    n = 6000
+    t = np.arange(n) / FS
+    gyro, _ = fog(rng, n, np.full(n, 5.0), arw=0.01)
+    cfg = CompensatorConfig(training_mode='always')
+    a = Compensator(cfg)
+    a.process(t, gyro)
+    path = tmp_path / 'state.npz'
+    a.save_state(path)
+    b = Compensator(cfg)
+    b.load_state(path)
+    assert_array_equal(b._bias_kf, a._bias_kf)
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    assert arrays['bias_state'].shape == (3, 10)
+    arrays['bias_state'] = arrays['bias_state'][:, :6]
+    old = tmp_path / 'six_columns.npz'
+    np.savez(old, **arrays)
+    c = Compensator(cfg)
+    c.load_state(old)
+    kf = c._bias_kf
+    assert kf.shape == (3, 10)
+    assert_array_equal(kf[:, :6], a._bias_kf[:, :6])
+    assert np.all(np.isnan(kf[:, 6]))
+    assert_array_equal(kf[:, 7], kf[:, 0]) and assert_array_equal(kf[:, 8], kf[:, 1])
+    assert np.all(kf[:, 9] == 0.0)
+    more = c.process(t[-1] + (1 + np.arange(200)) / FS, gyro[:200]).drift_radps
+    assert np.all(np.isfinite(more))
+    arrays['bias_state'] = np.column_stack([a._bias_kf[:, :8], -np.ones(3), np.zeros(3)])
+    bad = tmp_path / 'bad.npz'
+    np.savez(bad, **arrays)
+    with pytest.raises(StateFileError, match='invalid bias state'):
+        Compensator(cfg).load_state(bad)

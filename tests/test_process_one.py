@@ -192,18 +192,26 @@ def test_compiled_window_denoiser_equals_pywavelets(rng, wavelet, level, W, H, D
     assert d._kernel_ok
 
 
-def test_drift_std_includes_the_bias_state_variance(rng):
-    """The published 1-sigma holds the bias state's own variance P00 beside the training
-    residual: large (drift_max_radps) before any training, shrinking as rests accumulate;
-    unchanged (the residual RMS alone) with bias_state off."""
+@pytest.mark.parametrize('select_s', [0.0, CompensatorConfig().bias_state_rate_select_s])
+def test_drift_std_includes_the_bias_state_variance(rng, select_s):
+    """The published 1-sigma holds the variance of the bias state's output beside the
+    training residual: large (drift_max_radps) before any training, shrinking as rests
+    accumulate; unchanged (the residual RMS alone) with bias_state off. The output variance
+    is the bias-rate model's P00, or with the model selection that of the two models'
+    mixture, p P00 + (1 - p) P_w + p (1 - p) (b - b_w)^2 with p = 1 / (1 + e^(1 - llr))."""
     t, gyro, accel, temp = _record(rng, 6000)
-    cfg = CompensatorConfig()
+    cfg = CompensatorConfig(bias_state_rate_select_s=select_s)
     comp = Compensator(cfg)
     first = comp.process(t[:1], gyro[:1], accel_mps2=accel[:1], temperature_degC=temp[:1])
     assert np.all(first.drift_std_radps >= cfg.drift_max_radps)
     res = comp.process(t[1:], gyro[1:], accel_mps2=accel[1:], temperature_degC=temp[1:])
     resid = comp.training_residual_radps
-    P = comp._bias_kf[:, 1]
+    kf = comp._bias_kf
+    P = kf[:, 1]
+    if select_s > 0.0:
+        p = 1.0 / (1.0 + np.exp(1.0 - kf[:, 9]))
+        assert np.all((p > 0.0) & (p < 1.0)) and np.all(kf[:, 8] > 0.0)
+        P = p * kf[:, 1] + (1.0 - p) * kf[:, 8] + p * (1.0 - p) * (kf[:, 0] - kf[:, 7]) ** 2
     assert np.all(np.isfinite(resid)) and np.all(P > 0.0)
     assert_allclose(res.drift_std_radps, np.sqrt(resid ** 2 + P), rtol=1e-12)
     assert np.all(res.drift_std_radps > resid)

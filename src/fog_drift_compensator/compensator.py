@@ -486,10 +486,42 @@ def _support_kernel(X, gate, lo, hi, clamp, Xc, changed):
     return True
 
 
+#: Prior log-odds, nats, of the random walk alone against the bias-rate model in the
+#: model selection of :func:`_bias_state_kernel` (``bias_state_rate_select_s``): the rate
+#: model carries the output where its forgotten evidence exceeds the walk's by more than
+#: this. 1 nat among 1, 2 and 5 (with 10 s and 30 s of forgetting): the only pairing of
+#: these that keeps the ramp unit tests of tests/test_compensator.py
+#: (test_rate_state_follows_a_ramp_without_lag).
+RATE_PRIOR_NATS = 1.0
+#: Columns of the bias state per axis (``Compensator._bias_kf``): b, P00, t_last, r, P01,
+#: P11 (the bias-rate model), acc_prev (the network output at the previous sample), b_w,
+#: P_w (the random walk alone), llr (the rate model's forgotten log-likelihood ratio).
+BIAS_KF_COLUMNS = 10
+
+
+@njit(cache=True, inline='always')
+def _rate_weight(llr):
+    """Weight of the bias-rate model in the output: its posterior probability against the
+    random walk alone, from their log-likelihood ratio ``llr`` and the prior odds
+    ``RATE_PRIOR_NATS``."""
+    return 1.0 / (1.0 + np.exp(RATE_PRIOR_NATS - llr))
+
+
+@njit(cache=True)
+def _bias_output_var(kf, select):
+    """Variance of the bias state's output (one axis' ``kf`` row): P00, or with the model
+    selection the mixture's, p P00 + (1 - p) P_w + p (1 - p) (b - b_w)^2."""
+    if not select:
+        return kf[1]
+    p = _rate_weight(kf[9])
+    d = kf[0] - kf[7]
+    return p * kf[1] + (1.0 - p) * kf[8] + p * (1.0 - p) * d * d
+
+
 @njit(cache=True, nogil=True)
 def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise, lam,
                        gain_limit, step_mode, sse, n_errors, shrink, n_cap, kappa, level, tau,
-                       tau_r, plaus, kf, y, e):
+                       tau_r, plaus, kf, y, e, anchor, tau_sel):
     """Network (eq. 15) and random-walk bias state b of one axis over the n samples of a
     chunk. For every sample i: first the network updates due (targets u with at[u] <= i, in
     order, as :meth:`DRLS.update_predict`; those with at[u] >= n after the last sample)
@@ -515,6 +547,26 @@ def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise
     Between gated samples nothing is propagated: the output holds b (no extrapolation with
     r while the gate is closed; the trend only enters through the next update).
 
+    With ``anchor`` (and ``level``), at a gated sample the change of the network output
+    since the previous sample is taken out of b first, b -= w . h(i) - acc_prev (acc_prev
+    moved with the network updates as b is): at rest the output is the bias state's own
+    filter of s(i), not disturbed by the network's variation with its inputs (which the
+    bias state would otherwise follow with its lag); while the gate is closed the output is
+    the last rest's level plus the network's change since (the network bridges motion).
+
+    With ``tau_sel`` > 0 (and ``tau_r`` > 0) a random walk alone, [b_w, P_w], runs beside
+    the bias-rate model on the same innovations, and the output mixes the two by the rate
+    model's posterior weight p = 1 / (1 + exp(RATE_PRIOR_NATS - llr)), llr their
+    predictive log-likelihood ratio forgotten over tau_sel,
+
+        llr = llr exp(-D / tau_sel) + log N(s - w.h - b; P + sigma^2)
+                                    - log N(s - w.h - b_w; P_w + sigma^2),
+        z = w . h(i) + p b + (1 - p) b_w,  P_out = p P + (1 - p) P_w + p (1 - p) (b - b_w)^2
+
+    (a two-model selection without state mixing): the rate model where the drift has a
+    trend the walk lags (a warm-up ramp), the walk where it has none (a level, whose slow
+    curvature the rate model over- and undershoots: docs/heading_budget.md).
+
     (skipped where |s(i)| >= plaus + 5 sigma: beyond the plausibility bound), and the output
     y[i] = z z^2 / (z^2 + V), z = w . h(i) + b (with ``shrink``, else z): shrunk toward 0 by
     its own variance V, the bias state's P plus, without ``level``, the network's s_b^2 of
@@ -523,8 +575,9 @@ def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise
     bias state alone); without, b is the running residual of the network (its lag and
     estimation noise pass into the output). sigma^2 is the quietest axis' white-noise
     variance (an axis that moves in every window, e.g. one trained against a reference,
-    would count its motion as noise). kf = [b, P00, t_last, r, P01, P11] in place; e (M,)
-    the network's a-priori errors. Returns the new (sse, n_errors)."""
+    would count its motion as noise). kf = [b, P00, t_last, r, P01, P11, acc_prev, b_w, P_w,
+    llr] in place (``BIAS_KF_COLUMNS``); e (M,) the network's a-priori errors. Returns the
+    new (sse, n_errors)."""
     m = at.shape[0]
     n = H_pred.shape[0]
     L = w.shape[0]
@@ -534,6 +587,14 @@ def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise
     rb = kf[3]
     P01 = kf[4]
     P11 = kf[5]
+    acc_prev = kf[6]
+    bw = kf[7]
+    Pw = kf[8]
+    llr = kf[9]
+    anchored = anchor and level
+    select = tau_sel > 0.0 and tau_r > 0.0
+    D_last = -1.0
+    fade = 1.0
     u = 0
     for i in range(n + 1):
         while u < m and (i == n or at[u] <= i):
@@ -555,6 +616,8 @@ def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise
                     for a in range(L):
                         yn += w[a] * H_src[r, a]
                     b -= yn - yu
+                    bw -= yn - yu
+                    acc_prev += yn - yu  # NaN stays NaN (no sample yet)
             u += 1
         if i == n:
             break
@@ -566,18 +629,36 @@ def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise
         si = src[i]
         if (gate[i] and np.isfinite(si) and np.isfinite(var) and var > 0.0
                 and np.isfinite(dt) and dt > 0.0 and abs(si) < plaus + 5.0 * np.sqrt(var)):
+            if anchored and np.isfinite(acc_prev):
+                b -= acc - acc_prev
+                bw -= acc - acc_prev
             if np.isfinite(t_last) and t[i] > t_last:
                 D = t[i] - t_last
-                P += var * dt / (tau * tau) * D
+                q = var * dt / (tau * tau) * D
+                P += q
+                Pw += q
                 if tau_r > 0.0:
                     S = var * dt / (tau_r * tau_r * tau_r * tau_r)
                     b += rb * D
                     P += D * (2.0 * P01 + D * P11) + S * D * D * D / 3.0
                     P01 += D * P11 + 0.5 * S * D * D
                     P11 += S * D
+                if select:
+                    if D != D_last:  # uniform sampling: one exp per chunk
+                        fade = np.exp(-D / tau_sel)
+                        D_last = D
+                    llr *= fade
             t_last = t[i]
             K = P / (P + var)
             inn = si - acc - b
+            if select:
+                S1 = P + var
+                S0 = Pw + var
+                inw = si - acc - bw
+                llr -= 0.5 * (inn * inn / S1 - inw * inw / S0 + np.log(S1 / S0))
+                Kw = Pw / S0
+                bw += Kw * inw
+                Pw = (1.0 - Kw) * Pw
             b += K * inn
             if tau_r > 0.0:
                 K1 = P01 / (P + var)
@@ -585,9 +666,19 @@ def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise
                 P11 -= K1 * P01
                 P01 = (1.0 - K) * P01
             P = (1.0 - K) * P
-        tot = acc + b
-        if shrink:  # Wiener gain by the output's own variance
+            if not select:  # the walk alone follows the output (ready if selection starts)
+                bw = b
+                Pw = P
+                llr = 0.0
+        acc_prev = acc
+        if select:
+            p = _rate_weight(llr)
+            tot = acc + p * b + (1.0 - p) * bw
+            v = p * P + (1.0 - p) * Pw + p * (1.0 - p) * (b - bw) * (b - bw)
+        else:
+            tot = acc + b
             v = P
+        if shrink:  # Wiener gain by the output's own variance
             if not level and n_errors > 0.0:
                 v += kappa * (sse / max(n_errors, 1.0)) / max(min(n_errors, n_cap), 1.0)
             t2 = tot * tot
@@ -600,6 +691,10 @@ def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise
     kf[3] = rb
     kf[4] = P01
     kf[5] = P11
+    kf[6] = acc_prev
+    kf[7] = bw
+    kf[8] = Pw
+    kf[9] = llr
     return sse, n_errors
 
 
@@ -697,11 +792,11 @@ _NI = _I_HB_LEN + 1
 # configuration, float64 ``cf`` and int64 ``ci``
 (_C_MAX_RATE, _C_MAX_ACCEL, _C_STD_G, _C_MAX_G, _C_STD_A, _C_CHI2, _C_FLOOR_RISE,
  _C_TEMP_TAU, _C_T_MID, _C_DRIFT_MAX, _C_LAM, _C_GAIN_LIMIT, _C_N_CAP, _C_KAPPA, _C_TAU_B,
- _C_INIT_GAIN, _C_TAU_R) = range(17)
-_NC = _C_TAU_R + 1
+ _C_INIT_GAIN, _C_TAU_R, _C_TAU_SEL) = range(18)
+_NC = _C_TAU_SEL + 1
 (_K_FROZEN_LIM, _K_FIXED_GRADE, _K_MODE, _K_STEP_MODE, _K_SHRINK, _K_LEVEL, _K_CLAMP, _K_W,
- _K_H, _K_D, _K_E, _K_MEXICAN, _K_BIAS_UNIT, _K_TEMP) = range(14)
-_NK = _K_TEMP + 1
+ _K_H, _K_D, _K_E, _K_MEXICAN, _K_BIAS_UNIT, _K_TEMP, _K_ANCHOR) = range(15)
+_NK = _K_ANCHOR + 1
 #: training_mode codes of the one-sample kernels
 _MODE_CODE = {'auto': 0, 'stationary': 1, 'always': 2, 'never': 3, 'reference': 4}
 #: reasons of a rejected sample, by the (negative) status of :func:`_one_front`
@@ -953,7 +1048,7 @@ def _one_back(has_targets, vals, g, drift, corrected, valid, training, std, fs, 
             hb_gate[r:r + 1], hb_t[r:r + 1], hb_noise[r:r + 1], cf[_C_LAM], cf[_C_GAIN_LIMIT],
             ci[_K_STEP_MODE], sse[ax], n_err[ax], ci[_K_SHRINK] != 0, cf[_C_N_CAP],
             cf[_C_KAPPA], ci[_K_LEVEL] != 0, cf[_C_TAU_B], cf[_C_TAU_R], dmax, bias_kf[ax],
-            sc2[Hh + 1:Hh + 2], e_buf[:mu])
+            sc2[Hh + 1:Hh + 2], e_buf[:mu], ci[_K_ANCHOR] != 0, cf[_C_TAU_SEL])
         pred = sc2[Hh + 1]
         trained = int(n_err[ax] - before)
         ok = np.isfinite(pred)
@@ -972,6 +1067,10 @@ def _one_back(has_targets, vals, g, drift, corrected, valid, training, std, fs, 
             bias_kf[ax, 3] = 0.0
             bias_kf[ax, 4] = 0.0
             bias_kf[ax, 5] = (dmax / tau_r) ** 2 if tau_r > 0.0 else 0.0  # _bias_kf0
+            bias_kf[ax, 6] = np.nan
+            bias_kf[ax, 7] = 0.0
+            bias_kf[ax, 8] = dmax ** 2
+            bias_kf[ax, 9] = 0.0
             pred = 0.0
         drift[0, ax] = pred
         if first:
@@ -982,12 +1081,14 @@ def _one_back(has_targets, vals, g, drift, corrected, valid, training, std, fs, 
     iv[_I_SEEN] += 1
     valid[0] = True
     training[0] = hb_gate[r]
+    sel = cf[_C_TAU_SEL] > 0.0 and cf[_C_TAU_R] > 0.0
     for j in range(3):
         fs[_F_DRIFT_LAST + j] = drift[0, j]
         c = g[0, j] - drift[0, j]
         corrected[0, j] = c if np.isfinite(c) else 0.0
         # Compensator.drift_std_radps with a bias state (this path always has one)
-        std[j] = np.sqrt((sse[j] / n_err[j] if n_err[j] > 0 else 1.0e-6) + bias_kf[j, 1])
+        std[j] = np.sqrt((sse[j] / n_err[j] if n_err[j] > 0 else 1.0e-6)
+                         + _bias_output_var(bias_kf[j], sel))
 
 
 @njit(cache=True)
@@ -1433,6 +1534,7 @@ class Compensator:
         cf[_C_KAPPA] = float(2 ** (c.decomposition_level + 1) * self.net.n_units)
         cf[_C_TAU_B] = c.bias_state_tau_s
         cf[_C_TAU_R] = c.bias_state_rate_tau_s
+        cf[_C_TAU_SEL] = c.bias_state_rate_select_s
         cf[_C_INIT_GAIN] = self.drls.initial_gain
         ci[_K_FROZEN_LIM] = c.frozen_samples
         ci[_K_FIXED_GRADE] = -1 if c.sensor_grade == 'auto' else _GRADES.index(c.sensor_grade)
@@ -1440,6 +1542,7 @@ class Compensator:
         ci[_K_STEP_MODE] = self.drls.step_mode
         ci[_K_SHRINK] = bool(c.evidence_shrink)
         ci[_K_LEVEL] = c.bias_state == 'level'
+        ci[_K_ANCHOR] = bool(c.bias_state_anchor)
         ci[_K_CLAMP] = c.input_support == 'clamp'
         ci[_K_W], ci[_K_H], ci[_K_D], ci[_K_E] = W, H, c.window_lag, self.erosion
         ci[_K_MEXICAN] = self.net.activation == 'mexican_hat'
@@ -1959,12 +2062,14 @@ class Compensator:
         return out
 
     def _bias_kf0(self) -> np.ndarray:
-        """Initial bias state of one axis: b = r = 0 with the variance of the plausibility
-        bound drift_max_radps on b and of that bound over bias_state_rate_tau_s on r."""
+        """Initial bias state of one axis (``BIAS_KF_COLUMNS``): b = r = b_w = 0 with the
+        variance of the plausibility bound drift_max_radps on b and b_w and of that bound
+        over bias_state_rate_tau_s on r; no previous network output; even odds."""
         c = self.config
         p11 = (c.drift_max_radps / c.bias_state_rate_tau_s) ** 2 if (
             c.bias_state_rate_tau_s > 0.0) else 0.0
-        return np.array([0.0, c.drift_max_radps ** 2, math.nan, 0.0, 0.0, p11])
+        p0 = c.drift_max_radps ** 2
+        return np.array([0.0, p0, math.nan, 0.0, 0.0, p11, math.nan, 0.0, p0, 0.0])
 
     def _bias_state(self, H_src: np.ndarray, rows: np.ndarray, d_upd: np.ndarray,
                     at: np.ndarray, H_pred: np.ndarray, ax: int, src: np.ndarray,
@@ -1988,7 +2093,7 @@ class Compensator:
             d.step_mode, float(d.sse[ax]), float(d.n_errors[ax]), bool(c.evidence_shrink),
             n_cap, kappa, c.bias_state == 'level', c.bias_state_tau_s,
             c.bias_state_rate_tau_s, c.drift_max_radps,
-            self._bias_kf[ax], y, e)
+            self._bias_kf[ax], y, e, bool(c.bias_state_anchor), c.bias_state_rate_select_s)
         return y
 
     def _shrink(self, pred: np.ndarray, e: np.ndarray, at: np.ndarray, sse0: float,
@@ -2049,16 +2154,19 @@ class Compensator:
     @property
     def drift_std_radps(self) -> np.ndarray:
         """1-sigma uncertainty of the drift estimate per axis, rad/s: the training residual
-        RMS (1e-3 rad/s before any training) and, with a bias state, its own variance P00
-        added, sqrt(sse / n + P00) (P00 starts at drift_max_radps^2: before any training
-        the drift is only known to be plausible)."""
+        RMS (1e-3 rad/s before any training) and, with a bias state, the variance of its
+        output added, sqrt(sse / n + P) (P00, or the mixture's with the model selection,
+        :func:`_bias_output_var`; it starts at drift_max_radps^2: before any training the
+        drift is only known to be plausible)."""
         sse, n = self.drls.sse, self.drls.n_errors
         if self.config.bias_state == 'off':
             return np.array([math.sqrt(sse[i] / n[i]) if n[i] > 0 else 1.0e-3
                              for i in range(3)])
         kf = self._bias_kf
-        return np.array([math.sqrt((sse[i] / n[i] if n[i] > 0 else 1.0e-6) + kf[i, 1])
-                         for i in range(3)])
+        c = self.config
+        sel = c.bias_state_rate_select_s > 0.0 and c.bias_state_rate_tau_s > 0.0
+        return np.array([math.sqrt((sse[i] / n[i] if n[i] > 0 else 1.0e-6)
+                                   + _bias_output_var(kf[i], sel)) for i in range(3)])
 
     @property
     def state(self) -> str:
@@ -2225,9 +2333,14 @@ class Compensator:
         kf = opt.get('bias_state')
         if kf is not None and kf.ndim == 2 and kf.shape == (3, 3):  # before the rate state
             kf = np.column_stack([kf, np.zeros((3, 3))])
-        if kf is not None and not (kf.shape == (3, 6) and np.all(np.isfinite(kf[:, :2]))
-                                   and np.all(np.isfinite(kf[:, 3:]))
-                                   and np.all(kf[:, 1] > 0.0) and np.all(kf[:, 5] >= 0.0)):
+        if kf is not None and kf.ndim == 2 and kf.shape == (3, 6):  # before the selection:
+            # no previous network output, the walk alone where the rate model was, even odds
+            kf = np.column_stack([kf, np.full(3, np.nan), kf[:, 0], kf[:, 1], np.zeros(3)])
+        if kf is not None and not (
+                kf.shape == (3, BIAS_KF_COLUMNS)
+                and np.all(np.isfinite(kf[:, [0, 1, 3, 4, 5, 7, 8, 9]]))
+                and np.all(kf[:, 1] > 0.0) and np.all(kf[:, 5] >= 0.0)
+                and np.all(kf[:, 8] > 0.0)):
             raise StateFileError(f'state file {path} holds an invalid bias state')
         try:
             self.drls.set_state(w, U, sse=resid[:, 0], n_errors=resid[:, 1])
