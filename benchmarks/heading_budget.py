@@ -2,8 +2,10 @@
 """Where the compensator's heading error on the simulated FOG comes from.
 
 On the static and thermal-ramp FOG recordings of ``benchmarks/compensation.py`` the
-compensator's end heading error is several times the random-walk Kalman baseline's
-(docs/compensation.md), with about the same drift RMS error. The heading error is
+compensator's end heading error was several times the random-walk Kalman baseline's, with
+about the same drift RMS error, before the bias state's model selection and anchoring
+(``bias_state_rate_select_s``, ``bias_state_anchor``; found with this benchmark). The
+heading error is
 
     psi(T) = integral of (omega_z - b_z - true rate_z) dt
            = integral of the white noise dt  -  integral of (b_z - true drift_z) dt,
@@ -28,9 +30,13 @@ seeds 11-13 of docs/compensation.md.
 Usage::
 
     .venv/bin/python benchmarks/heading_budget.py [--seeds 21 22 ...] [--duration 1800]
-        [--scenarios static thermal_ramp] [--markdown FILE]
+        [--scenarios static thermal_ramp vehicle foreign_trapezoid foreign_sinusoid]
+        [--markdown FILE]
 
-Prints JSON. Deterministic (seeded); about 10 s per variant and scenario.
+Scenarios: the demo scenarios of the project simulator (``commands.demo``) and
+``foreign_*``, static FOG records of the independent generator
+``benchmarks/foreign_generator.py`` (``FOREIGN_AXES``: a data set the compensator's own
+simulator did not make). Prints JSON. Deterministic (seeded); about 8 s per scenario.
 """
 
 from __future__ import annotations
@@ -45,6 +51,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import compensation as cb  # noqa: E402
+import foreign_generator as fg  # noqa: E402
 from fog_drift_compensator.commands.demo import simulate_recording  # noqa: E402
 from fog_drift_compensator.compensator import CompensatorConfig  # noqa: E402
 from fog_drift_compensator.frames import DPH_PER_RADPS  # noqa: E402
@@ -62,6 +69,36 @@ VARIANTS = {
                          'bias_state_rate_tau_s': 0.0},
 }
 BINS_S = (0, 20, 60, 300, 450, 900, 1800)
+#: Records of the second, independent generator (``benchmarks/foreign_generator.py``: numpy
+#: only, written from PHYSICS.md, no code shared with ``physics/``): a static FOG, 100 Hz,
+#: ARW 0.02 deg/sqrt(h), bias 4 deg/h, warm-up 6 deg/h over 300 s, temperature coefficient
+#: 0.05 deg/h/degC, Gauss-Markov 0.1 deg/h over 300 s, rate random walk 0.01 (deg/h)/sqrt(h),
+#: no Earth rate; the temperature a trapezoid of +-0.5 degC/min ramps or a 6 degC sinusoid.
+FOREIGN_AXES = {'bias_dph': 4.0, 'arw_deg_rt_h': 0.02, 'warmup_amplitude_dph': 6.0,
+                'warmup_tau_s': 300.0, 'temp_coef_dph_per_degC': 0.05, 'gm_sigma_dph': 0.1,
+                'gm_tau_s': 300.0, 'rrw_dph_rt_h': 0.01}
+FOREIGN_TEMPERATURE = {
+    'foreign_trapezoid': {'type': 'trapezoid', 'start_degC': 20.0, 'hold_s': 300.0,
+                          'ramp_s': 900.0, 'rate_degC_per_min': 0.5},
+    'foreign_sinusoid': {'type': 'sinusoid', 'mean_degC': 25.0, 'amplitude_degC': 6.0,
+                         'period_s': 1500.0},
+}
+
+
+def foreign_recording(scenario: str, duration_s: float, seed: int) -> dict:
+    """A record of the foreign generator with its true drift: the same spec and seed with
+    the white noise scaled to 0 (its draws still taken, so every other random stream is the
+    same) gives the rate without white noise; minus the true rate, the drift."""
+    spec = {'rate_hz': 100.0, 'duration_s': duration_s, 'motion': {'type': 'static'},
+            'temperature': FOREIGN_TEMPERATURE[scenario], 'earth_rate': False,
+            'axes': {'all': dict(FOREIGN_AXES)}}
+    rec = fg.generate(spec, seed)
+    quiet = {**spec, 'axes': {'all': {**FOREIGN_AXES, 'arw_deg_rt_h': 0.0}}}
+    drift = fg.generate(quiet, seed)['rate_dph'] - rec['truth_dph']
+    return {'t_s': rec['t_s'], 'gyro_radps': rec['rate_dph'] / DPH_PER_RADPS,
+            'truth_rate_radps': rec['truth_dph'] / DPH_PER_RADPS,
+            'truth_drift_radps': drift / DPH_PER_RADPS, 'accel_mps2': rec['accel_mps2'],
+            'temperature_degC': rec['temperature_degC'], 'rate_hz': 100.0}
 
 
 def budget(scenario: str, seeds, duration_s: float) -> dict:
@@ -72,7 +109,8 @@ def budget(scenario: str, seeds, duration_s: float) -> dict:
     acc: dict[str, dict[str, list]] = {n: {'head': [], 'rms': [], 'bins': []} for n in names}
     kalman = cb.methods('simulated')['kalman_random_walk']
     for seed in seeds:
-        rec = simulate_recording(scenario, duration_s, 100.0, seed)
+        rec = (foreign_recording(scenario, duration_s, seed) if scenario in FOREIGN_TEMPERATURE
+               else simulate_recording(scenario, duration_s, 100.0, seed))
         t, dt = rec['t_s'], 1.0 / rec['rate_hz']
         truth = rec['truth_drift_radps'][:, 2]
         idx = np.searchsorted(t, edges)
@@ -136,7 +174,9 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     p.add_argument('--seeds', type=int, nargs='+', default=[21, 22, 23, 24, 25, 26])
     p.add_argument('--duration', type=float, default=1800.0, help='s (default 1800)')
-    p.add_argument('--scenarios', nargs='+', default=['static', 'thermal_ramp'])
+    p.add_argument('--scenarios', nargs='+', default=['static', 'thermal_ramp', 'vehicle'],
+                   help='demo scenarios of the project simulator and/or '
+                        + ', '.join(FOREIGN_TEMPERATURE) + ' (the foreign generator)')
     p.add_argument('--markdown', help='also write the tables to this file')
     args = p.parse_args(argv)
     res = {'seeds': args.seeds, 'duration_s': args.duration, 'scenarios': {}}

@@ -85,9 +85,11 @@ fog_drift_compensator:
     # by the rate model's posterior probability, from their predictive log-likelihood ratio
     # forgotten over this time and prior odds of 1 nat for the walk: the rate model follows a
     # warm-up ramp, the walk holds a level (whose slow curvature the rate model over- and
-    # undershoots). Simulated FOG, six seeds (docs/heading_budget.md): drift RMS error 0.591 ->
-    # 0.566 deg/h and the estimate's heading contribution +0.021 -> +0.006 deg over 30 min on the
-    # static record, with bias_state_anchor. Needs bias_state_rate_tau_s > 0. [double, runtime]
+    # undershoots). With bias_state_anchor, static FOG records of two generators, six seeds each
+    # (docs/heading_budget.md): drift RMS error 3-5 % lower; the heading contribution of the
+    # estimate 0.022 -> 0.006 deg over 30 min on the project simulator's, unchanged in size
+    # (0.021 -> -0.021 deg) on the larger warm-up of the independent generator. Needs
+    # bias_state_rate_tau_s > 0. [double, runtime]
     bias_state_rate_select_s: 10.0
     # With bias_state level, at rest the output is the bias state's own filter of the training
     # source: the change of the network output since the previous sample is taken out of the bias
