@@ -72,6 +72,7 @@ __all__ = [
 _AXIS_INDEX = {'x': 0, 'y': 1, 'z': 2}
 _F64 = np.dtype(np.float64)
 _BOOL = np.dtype(np.bool_)
+_NO_ACCEL = np.empty((0, 3))  # the accelerations of :func:`_validate_kernel` when absent
 STATE_VERSION = 1
 
 #: Growth of the rest detector's noise floor per completed window (it doubles in ~350
@@ -720,6 +721,67 @@ def _frozen_kernel(g, ok, last, run, have_last, lim, out):
             have_last = True
         out[k] = run >= lim
     return run, have_last
+
+
+@njit(cache=True, nogil=True)
+def _validate_kernel(t, g, a, has_a, max_rate, max_accel, t_last, frz_last, frz_run,
+                     frz_have, lim, valid, frozen, counts):
+    """Stage 1 over a chunk (:meth:`Compensator._validate`) in one compiled pass: finite
+    (stamp, gyro and, with ``has_a``, accelerations), in range (|gyro| < max_rate, |accel| <
+    max_accel; a non-finite sample counts as non-finite only), not frozen
+    (:func:`_frozen_kernel` on the finite in-range samples, from the lim-th repetition; none
+    if lim is 0), and stamped after every earlier valid sample (the running maximum from
+    t_last, NaN propagating as in ``np.maximum``). valid, frozen (n,) and counts (4,) =
+    rejections per reason of ``_REJECT`` written; returns the new (frz_run, frz_have)."""
+    n = t.shape[0]
+    ok = np.empty(n, dtype=np.bool_)
+    n_fin = 0
+    n_rng = 0
+    for k in range(n):
+        fin = np.isfinite(t[k])
+        inr = True
+        for j in range(3):
+            v = g[k, j]
+            if not np.isfinite(v):
+                fin = False
+            if not abs(v) < max_rate:
+                inr = False
+        if has_a:
+            for j in range(3):
+                v = a[k, j]
+                if not np.isfinite(v):
+                    fin = False
+                if not abs(v) < max_accel:
+                    inr = False
+        if not fin:
+            n_fin += 1
+        elif not inr:
+            n_rng += 1
+        ok[k] = fin and inr
+        frozen[k] = False
+    if lim > 0 and n > 0:
+        frz_run, frz_have = _frozen_kernel(g, ok, frz_last, frz_run, frz_have, lim, frozen)
+    n_frz = 0
+    n_ord = 0
+    m = t_last
+    for k in range(n):
+        v0 = ok[k] and not frozen[k]
+        tv = t[k] if v0 else -np.inf
+        inc = tv > m
+        if np.isnan(m) or np.isnan(tv):
+            m = np.nan
+        elif tv > m:
+            m = tv
+        if frozen[k]:
+            n_frz += 1
+        if v0 and not inc:
+            n_ord += 1
+        valid[k] = v0 and inc
+    counts[0] = n_fin
+    counts[1] = n_rng
+    counts[2] = n_frz
+    counts[3] = n_ord
+    return frz_run, frz_have
 
 
 @njit(cache=True, inline='always')
@@ -1667,41 +1729,27 @@ class Compensator:
                        rows(stationary, (n,), bool))
 
     def _validate(self, x: _Inputs) -> np.ndarray:
-        """Valid samples: finite, in range, not frozen, strictly increasing stamps; the
-        others are counted in :attr:`rejected` (once, under the first reason that applies)."""
+        """Valid samples: finite, in range, not frozen (the ``frozen_samples``-th bit-identical
+        repetition of the gyro triad on, a stuck sensor or a stale driver buffer), strictly
+        increasing stamps; the others are counted in :attr:`rejected` (once, under the first
+        reason that applies). One compiled pass, :func:`_validate_kernel`."""
         c = self.config
-        finite = np.isfinite(x.t) & np.all(np.isfinite(x.gyro), axis=1)
-        if x.accel is not None:
-            finite &= np.all(np.isfinite(x.accel), axis=1)
-        # NaN compares False (counted as non-finite below, not as out of range)
-        in_range = np.all(np.abs(x.gyro) < c.max_rate_radps, axis=1)  # saturation too
-        if x.accel is not None:
-            in_range &= np.all(np.abs(x.accel) < c.max_accel_mps2, axis=1)
-        in_range |= ~finite  # counted once, as non-finite
-        frozen = self._frozen(x.gyro, finite & in_range)
-        valid = finite & in_range & ~frozen
-        tv = np.where(valid, x.t, -np.inf)
-        run_max = np.maximum.accumulate(np.concatenate([[self._stream.t_last_s], tv]))[:-1]
-        increasing = tv > run_max
-        order_bad = valid & ~increasing
-        valid &= increasing
-        for reason, mask in (('non_finite', ~finite), ('out_of_range', ~in_range),
-                             ('frozen', frozen), ('non_increasing_stamp', order_bad)):
-            cnt = int(np.count_nonzero(mask))
+        n = x.t.shape[0]
+        valid = np.empty(n, dtype=np.bool_)
+        frozen = np.empty(n, dtype=np.bool_)
+        counts = np.zeros(len(_REJECT), dtype=np.int64)
+        s = self._frozen_state
+        has_a = x.accel is not None
+        a = np.ascontiguousarray(x.accel, dtype=np.float64) if has_a else _NO_ACCEL
+        s.run, s.have_last = _validate_kernel(
+            np.ascontiguousarray(x.t, dtype=np.float64),
+            np.ascontiguousarray(x.gyro, dtype=np.float64), a, has_a, c.max_rate_radps,
+            c.max_accel_mps2, float(self._stream.t_last_s), s.last, s.run, s.have_last,
+            c.frozen_samples, valid, frozen, counts)
+        for reason, cnt in zip(_REJECT, counts, strict=True):
             if cnt:
-                self.rejected[reason] = self.rejected.get(reason, 0) + cnt
+                self.rejected[reason] = self.rejected.get(reason, 0) + int(cnt)
         return valid
-
-    def _frozen(self, gyro: np.ndarray, ok: np.ndarray) -> np.ndarray:
-        """Samples that repeat the previous gyro triad bit for bit, from the
-        ``frozen_samples``-th repetition on (a stuck sensor or a stale driver buffer)."""
-        lim = self.config.frozen_samples
-        out = np.zeros(gyro.shape[0], dtype=np.bool_)
-        if lim > 0 and gyro.shape[0]:
-            s = self._frozen_state
-            s.run, s.have_last = _frozen_kernel(np.ascontiguousarray(gyro), ok, s.last,
-                                                s.run, s.have_last, lim, out)
-        return out
 
     def _track_time(self, t: np.ndarray) -> None:
         """Origin of the time input, input rate (smoothed interval) and gaps (> 5 intervals)
