@@ -82,14 +82,25 @@ FOREIGN_TEMPERATURE = {
                           'ramp_s': 900.0, 'rate_degC_per_min': 0.5},
     'foreign_sinusoid': {'type': 'sinusoid', 'mean_degC': 25.0, 'amplitude_degC': 6.0,
                          'period_s': 1500.0},
+    'foreign_table': {'type': 'trapezoid', 'start_degC': 20.0, 'hold_s': 300.0,
+                      'ramp_s': 900.0, 'rate_degC_per_min': 0.5},
 }
+#: ``foreign_table``: the same FOG on a rate table about z, rests of 60 s between rate
+#: steps of +-30 and +-90 deg/s (the diagnosis suite's table), so that the training gate
+#: closes for 20-30 s at a time while the warm-up and the temperature move the drift.
+FOREIGN_MOTION = {'foreign_table': {'type': 'table',
+                                    'steps_dps': [0.0, 30.0, 0.0, -30.0, 0.0, 90.0, 0.0,
+                                                  -90.0],
+                                    'step_s': [60.0, 30.0, 60.0, 30.0, 60.0, 20.0, 60.0,
+                                               20.0]}}
 
 
 def foreign_recording(scenario: str, duration_s: float, seed: int) -> dict:
     """A record of the foreign generator with its true drift: the same spec and seed with
     the white noise scaled to 0 (its draws still taken, so every other random stream is the
     same) gives the rate without white noise; minus the true rate, the drift."""
-    spec = {'rate_hz': 100.0, 'duration_s': duration_s, 'motion': {'type': 'static'},
+    spec = {'rate_hz': 100.0, 'duration_s': duration_s,
+            'motion': FOREIGN_MOTION.get(scenario, {'type': 'static'}),
             'temperature': FOREIGN_TEMPERATURE[scenario], 'earth_rate': False,
             'axes': {'all': dict(FOREIGN_AXES)}}
     rec = fg.generate(spec, seed)

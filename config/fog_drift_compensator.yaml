@@ -83,13 +83,12 @@ fog_drift_compensator:
     # Model selection of the bias state, s (0 = none: the bias-rate model alone): a random walk
     # alone runs beside the bias-rate model on the same innovations and the output mixes the two
     # by the rate model's posterior probability, from their predictive log-likelihood ratio
-    # forgotten over this time and prior odds of 1 nat for the walk: the rate model follows a
-    # warm-up ramp, the walk holds a level (whose slow curvature the rate model over- and
-    # undershoots). With bias_state_anchor, static FOG records of two generators, six seeds each
-    # (docs/heading_budget.md): drift RMS error 3-5 % lower; the heading contribution of the
-    # estimate 0.022 -> 0.006 deg over 30 min on the project simulator's, unchanged in size
-    # (0.021 -> -0.021 deg) on the larger warm-up of the independent generator. Needs
-    # bias_state_rate_tau_s > 0. [double, runtime]
+    # forgotten over this time (even prior odds): the rate model follows a warm-up ramp, the walk
+    # holds a level (whose slow curvature the rate model over- and undershoots). With
+    # bias_state_anchor, on FOG records of two generators, six seeds each
+    # (docs/heading_budget.md): drift RMS error 1-6 % lower and the mean absolute heading
+    # contribution of the estimate over 30 min 0.019-0.036 -> 0.016-0.031 deg on five of six
+    # scenarios (the sixth unchanged). Needs bias_state_rate_tau_s > 0. [double, runtime]
     bias_state_rate_select_s: 10.0
     # With bias_state level, at rest the output is the bias state's own filter of the training
     # source: the change of the network output since the previous sample is taken out of the bias

@@ -510,16 +510,17 @@ def test_anchored_level_at_rest_does_not_depend_on_the_network(rng):
 
 
 def _rate_weight(comp):
-    return 1.0 / (1.0 + np.exp(1.0 - comp._bias_kf[:, 9]))
+    from fog_drift_compensator.compensator import RATE_PRIOR_NATS
+
+    return 1.0 / (1.0 + np.exp(RATE_PRIOR_NATS - comp._bias_kf[:, 9]))
 
 
 def test_model_selection_takes_the_walk_on_a_level_and_the_rate_model_on_a_ramp(rng):
-    """bias_state_rate_select_s: on a constant drift the random walk alone carries the
-    output (the rate model's posterior weight below 1/2 on every axis at the end) and the
-    output is closer to the walk alone (bias_state_rate_tau_s 0) than to the rate model
-    alone (selection off); on a steep ramp (the MEMS-like warm-up of the ramp test) the
-    rate model takes it (weight above 1/2 on every axis, above 0.95 on the two steepest,
-    0.5 and 0.67 deg/h per s)."""
+    """bias_state_rate_select_s: on a constant drift the random walk alone has the better
+    evidence (the rate model's posterior weight below 1/2 on every axis at the end) and the
+    mixture's error is below the rate model's alone (selection off); on a steep ramp (the
+    MEMS-like warm-up of the ramp test) the rate model takes it (weight above 1/2 on every
+    axis, above 0.95 on the two steepest, 0.5 and 0.67 deg/h per s)."""
     n = 60_000
     t = np.arange(n) / FS
     gyro, truth = fog(rng, n, np.full(n, 5.0), arw=0.01)
@@ -531,9 +532,8 @@ def test_model_selection_takes_the_walk_on_a_level_and_the_rate_model_on_a_ramp(
         res[name] = comps[name].process(t, gyro).drift_radps
     assert np.all(_rate_weight(comps['select']) < 0.5), _rate_weight(comps['select'])
     late = slice(n // 2, None)
-    d_walk = np.sqrt(np.mean((res['select'][late] - res['walk'][late]) ** 2))
-    d_rate = np.sqrt(np.mean((res['select'][late] - res['rate'][late]) ** 2))
-    assert d_walk < d_rate, (d_walk, d_rate)
+    err = {k: np.sqrt(np.mean((y[late] - truth[late]) ** 2)) for k, y in res.items()}
+    assert err['walk'] < err['select'] < err['rate'], err
     fs = 400.0
     m = int(16.0 * fs)
     t2 = np.arange(m) / fs

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from fog_drift_compensator.compensator import Compensator, CompensatorConfig
+from fog_drift_compensator.compensator import RATE_PRIOR_NATS, Compensator, CompensatorConfig
 from fog_drift_compensator.denoise.streaming import StreamingDenoiser
 from fog_drift_compensator.denoise.wavelet import denoise
 from fog_drift_compensator.frames import DPH_PER_RADPS
@@ -198,7 +198,8 @@ def test_drift_std_includes_the_bias_state_variance(rng, select_s):
     training residual: large (drift_max_radps) before any training, shrinking as rests
     accumulate; unchanged (the residual RMS alone) with bias_state off. The output variance
     is the bias-rate model's P00, or with the model selection that of the two models'
-    mixture, p P00 + (1 - p) P_w + p (1 - p) (b - b_w)^2 with p = 1 / (1 + e^(1 - llr))."""
+    mixture, p P00 + (1 - p) P_w + p (1 - p) (b - b_w)^2 with p = 1 / (1 + e^(prior - llr))
+    (prior: RATE_PRIOR_NATS)."""
     t, gyro, accel, temp = _record(rng, 6000)
     cfg = CompensatorConfig(bias_state_rate_select_s=select_s)
     comp = Compensator(cfg)
@@ -209,7 +210,7 @@ def test_drift_std_includes_the_bias_state_variance(rng, select_s):
     kf = comp._bias_kf
     P = kf[:, 1]
     if select_s > 0.0:
-        p = 1.0 / (1.0 + np.exp(1.0 - kf[:, 9]))
+        p = 1.0 / (1.0 + np.exp(RATE_PRIOR_NATS - kf[:, 9]))
         assert np.all((p > 0.0) & (p < 1.0)) and np.all(kf[:, 8] > 0.0)
         P = p * kf[:, 1] + (1.0 - p) * kf[:, 8] + p * (1.0 - p) * (kf[:, 0] - kf[:, 7]) ** 2
     assert np.all(np.isfinite(resid)) and np.all(P > 0.0)

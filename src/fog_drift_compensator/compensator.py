@@ -490,10 +490,13 @@ def _support_kernel(X, gate, lo, hi, clamp, Xc, changed):
 #: Prior log-odds, nats, of the random walk alone against the bias-rate model in the
 #: model selection of :func:`_bias_state_kernel` (``bias_state_rate_select_s``): the rate
 #: model carries the output where its forgotten evidence exceeds the walk's by more than
-#: this. 1 nat among 1, 2 and 5 (with 10 s and 30 s of forgetting): the only pairing of
-#: these that keeps the ramp unit tests of tests/test_compensator.py
-#: (test_rate_state_follows_a_ramp_without_lag).
-RATE_PRIOR_NATS = 1.0
+#: this. 0 (even odds: the evidence alone decides) among 0, 0.5, 1, 2 and 5, with 10 s of
+#: forgetting (30 s lost the ramp unit test, test_rate_state_follows_a_ramp_without_lag, as
+#: did 2 and 5 nats): the lowest mean absolute heading contribution over the six scenarios
+#: of benchmarks/heading_budget.py (two generators, seeds 21-26); 1 nat, the first choice
+#: made on the project simulator's records alone, leaned toward the walk on the larger
+#: warm-up of the independent generator (docs/heading_budget.md).
+RATE_PRIOR_NATS = 0.0
 #: Columns of the bias state per axis (``Compensator._bias_kf``): b, P00, t_last, r, P01,
 #: P11 (the bias-rate model), acc_prev (the network output at the previous sample), b_w,
 #: P_w (the random walk alone), llr (the rate model's forgotten log-likelihood ratio).
