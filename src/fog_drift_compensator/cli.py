@@ -74,9 +74,11 @@ def _startup_imports(func) -> None:
     numpy, numba and the package allocate a few million objects on import; the collector
     traversed the growing heap again and again meanwhile: 0.04-0.06 s of the 0.4-0.45 s
     import of ``fog_drift_compensator.replay`` on the development machine (2026-12-20, five
-    runs each). Module objects live until exit, so nothing the pause leaves uncollected is
-    garbage. Import errors are raised by the command's own import as before (here only
-    ``ImportError`` is swallowed, so that the command reports it in its own words).
+    runs each). What the imports leave as cyclic garbage is frozen with the rest and stays
+    until exit: 101 objects for ``fog_drift_compensator.replay`` (``gc.collect()`` after
+    the import with the collector off). Import errors are raised by the command's own
+    import as before (here only ``ImportError`` is swallowed, so that the command reports
+    it in its own words).
     """
     module = sys.modules.get(getattr(func, '__module__', ''))
     names = [n for n in getattr(module, 'STARTUP_IMPORTS', ()) if n not in sys.modules]
