@@ -726,6 +726,20 @@ def _frozen_kernel(g, ok, last, run, have_last, lim, out):
     return run, have_last
 
 
+@njit(cache=True, inline='always')
+def _row_check(x, k, bound):
+    """(every element finite, every |element| < bound) of the three columns of row k."""
+    fin = True
+    inr = True
+    for j in range(3):
+        v = x[k, j]
+        if not np.isfinite(v):
+            fin = False
+        if not abs(v) < bound:
+            inr = False
+    return fin, inr
+
+
 @njit(cache=True, nogil=True)
 def _validate_kernel(t, g, a, has_a, max_rate, max_accel, t_last, frz_last, frz_run,
                      frz_have, lim, valid, frozen, counts):
@@ -741,21 +755,12 @@ def _validate_kernel(t, g, a, has_a, max_rate, max_accel, t_last, frz_last, frz_
     n_fin = 0
     n_rng = 0
     for k in range(n):
-        fin = np.isfinite(t[k])
-        inr = True
-        for j in range(3):
-            v = g[k, j]
-            if not np.isfinite(v):
-                fin = False
-            if not abs(v) < max_rate:
-                inr = False
+        fin, inr = _row_check(g, k, max_rate)
+        fin = fin and np.isfinite(t[k])
         if has_a:
-            for j in range(3):
-                v = a[k, j]
-                if not np.isfinite(v):
-                    fin = False
-                if not abs(v) < max_accel:
-                    inr = False
+            fin_a, inr_a = _row_check(a, k, max_accel)
+            fin = fin and fin_a
+            inr = inr and inr_a
         if not fin:
             n_fin += 1
         elif not inr:
