@@ -27,9 +27,26 @@ def rng():
     return np.random.default_rng(20261213)
 
 
+@pytest.fixture(scope='session')
+def node_kernels_cached():
+    """The compiled kernels a node's warm-up needs, built once in this process before the
+    first node starts (``ros.node.warm_up_stream`` with and without a temperature topic):
+    node processes then load them from numba's cache in about a second instead of
+    compiling them inside their start-up. From an empty cache (a fresh clone) that compile
+    takes 35 s on the development machine, more when it is loaded, and it fell inside the
+    first node tests' service and stream timeouts."""
+    from fog_drift_compensator.compensator import CompensatorConfig
+    from fog_drift_compensator.ros.node import warm_up_stream
+
+    for temperature in (True, False):
+        warm_up_stream(CompensatorConfig(), temperature=temperature, reference=False,
+                       stationary=False, max_batch=64)
+
+
 @pytest.fixture
-def ros_env(monkeypatch):
-    """Environment for a test that starts ROS processes: loopback-only and its own domain.
+def ros_env(monkeypatch, node_kernels_cached):
+    """Environment for a test that starts ROS processes: loopback-only and its own domain
+    (and the node's kernels in numba's cache, :func:`node_kernels_cached`).
 
     Domain ids are spread by pid so that parallel pytest sessions never share a domain.
     """

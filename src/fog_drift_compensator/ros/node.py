@@ -78,6 +78,20 @@ def _plain(value):
     return value
 
 
+def warm_up_stream(cfg: CompensatorConfig, *, temperature: bool, reference: bool,
+                   stationary: bool, max_batch: int) -> None:
+    """Every compiled kernel a node's live stream uses, built or loaded from numba's cache:
+    :meth:`Compensator.warm_up` with the given side inputs, and the time-base and gyro-axes
+    kernels. The node calls it before it subscribes; the test suite calls it once before
+    the first node starts, so that node processes load the kernels instead of compiling them
+    inside their start-up (``tests/conftest.py``)."""
+    Compensator.warm_up(cfg, temperature=temperature, reference=reference,
+                        stationary=stationary, max_batch=max_batch)
+    t = np.arange(4) * 1e-3
+    TimeBase().map(t)  # the compiled time-base kernel too
+    AxisGate('auto').step(t, np.zeros((4, 3)))  # and the gyro-axes kernel
+
+
 class FogDriftCompensatorNode(Node):
     """The ROS layer around one :class:`Compensator`.
 
@@ -169,17 +183,13 @@ class FogDriftCompensatorNode(Node):
 
     def _warm_up(self) -> None:
         """Load every compiled kernel the live stream uses before subscribing
-        (:meth:`Compensator.warm_up` with the side inputs the configured topics give, and
-        the time-base and gyro-axes kernels): no kernel is built or loaded from numba's
-        cache inside the stream (``tests/test_node_warnings.py``)."""
+        (:func:`warm_up_stream` with the side inputs the configured topics give): no kernel
+        is built or loaded from numba's cache inside the stream
+        (``tests/test_node_warnings.py``)."""
         t_start = time.monotonic()
-        Compensator.warm_up(self._cfg, temperature=bool(self._temperature_topic),
-                            reference=bool(self._reference_topic),
-                            stationary=bool(self._stationary_topic),
-                            max_batch=self._max_batch)
-        t = np.arange(4) * 1e-3
-        TimeBase().map(t)  # the compiled time-base kernel too
-        AxisGate('auto').step(t, np.zeros((4, 3)))  # and the gyro-axes kernel
+        warm_up_stream(self._cfg, temperature=bool(self._temperature_topic),
+                       reference=bool(self._reference_topic),
+                       stationary=bool(self._stationary_topic), max_batch=self._max_batch)
         self.get_logger().debug(f'core warmed up in {time.monotonic() - t_start:.2f} s')
 
     # ------------------------------------------------------------------ parameters
