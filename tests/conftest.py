@@ -33,8 +33,9 @@ def node_kernels_cached():
     first node starts (``ros.node.warm_up_stream`` with and without a temperature topic):
     node processes then load them from numba's cache in about a second instead of
     compiling them inside their start-up. From an empty cache (a fresh clone) that compile
-    takes 35 s on the development machine, more when it is loaded, and it fell inside the
-    first node tests' service and stream timeouts."""
+    takes 35 s on the development machine, more when it is loaded: time a node test's
+    service and stream timeouts would otherwise have to absorb (two node tests of a fresh
+    clone once timed out; that this was the cause is likely, not shown)."""
     from fog_drift_compensator.compensator import CompensatorConfig
     from fog_drift_compensator.ros.node import warm_up_stream
 
