@@ -7,6 +7,7 @@ from numpy.testing import assert_allclose
 from fog_drift_compensator.errors import ConfigError
 from fog_drift_compensator.wnn.drls import (
     DRLS,
+    _drls_gain_step,
     drls_run,
     drls_run_reference,
     drls_update_reference,
@@ -50,6 +51,28 @@ def test_compiled_kernel_agrees_with_numpy_reference_over_1e5_samples(rng, norma
     assert_allclose(ef, er, rtol=0, atol=1e-12)
     assert_allclose(wf, wr, rtol=0, atol=1e-12)
     assert_allclose(Uf, Ur, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize('normalised', [0, 1, 2])
+def test_gain_step_returns_the_output_change_at_the_trained_inputs(rng, normalised):
+    """_drls_gain_step returns w_new . h - w . h (the bias state takes it out of its level):
+    for the normalised step exactly the applied error times sum U h^2; with a step limited
+    by the normalisation, the whole a-priori error (the output lands on the target)."""
+    for _ in range(50):
+        h = rng.standard_normal(31)
+        w = rng.standard_normal(31) * 1e-3
+        U = rng.uniform(0.01, 3.0, 31)
+        e = float(rng.standard_normal() * 1e-4)
+        w0, U0 = w.copy(), U.copy()
+        moved = _drls_gain_step(w, U, h, e, 0.999, 10.0, normalised)
+        direct = float(np.dot(w, h) - np.dot(w0, h))
+        assert_allclose(moved, direct, rtol=1e-9, atol=1e-18)
+        ref_w, ref_U = w0.copy(), U0.copy()
+        drls_update_reference(ref_w, ref_U, h, float(np.dot(w0, h)) + e, 0.999, 10.0,
+                              normalised)
+        assert_allclose(w, ref_w, rtol=0, atol=1e-15)
+        if normalised == 1 and np.sum(U * h * h) > 1.0:
+            assert_allclose(moved, e, rtol=1e-12)
 
 
 def test_recovers_known_weights_of_a_wnn_generated_signal(rng):

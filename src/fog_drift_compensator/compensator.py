@@ -522,7 +522,9 @@ def _bias_output_var(kf, select):
     return p * kf[1] + (1.0 - p) * kf[8] + p * (1.0 - p) * d * d
 
 
-@njit(cache=True, nogil=True)
+# error_model='numpy' as for the DRLS step it inlines (its division loop then vectorises);
+# no denominator here can be 0 (P + sigma^2 > 0, tau > 0 by the configuration's range).
+@njit(cache=True, nogil=True, error_model='numpy')
 def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise, lam,
                        gain_limit, step_mode, sse, n_errors, shrink, n_cap, kappa, level, tau,
                        tau_r, plaus, kf, y, e, anchor, tau_sel):
@@ -532,7 +534,8 @@ def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise
 
         y_u = w . h(j_u);  eq. (15) on (h(j_u), d_u)
         level only: b -= w' . h(j_u) - y_u   (w' after the step: the output at the trained
-                                              inputs does not move)
+                                              inputs does not move; the difference as the
+                                              step's own sum, :func:`_drls_gain_step`)
 
     then, with the training gate open at i, a Kalman update of b on the training source
     s(i) itself (no denoiser lag; its white noise is what the rest detector measured):
@@ -607,8 +610,10 @@ def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise
             for a in range(L):
                 yu += w[a] * H_src[r, a]
             eu = d_upd[u] - yu  # (15c), the sum of _drls_step (computed once)
+            moved = 0.0
             if np.isfinite(eu):
-                _drls_gain_step(w, U, H_src[r], eu, lam, gain_limit, step_mode)  # (15b, a)
+                # (15b, a); moved = w_new . h - w . h, the output's change at the trained inputs
+                moved = _drls_gain_step(w, U, H_src[r], eu, lam, gain_limit, step_mode)
             else:
                 eu = np.nan  # state untouched
             e[u] = eu
@@ -616,12 +621,9 @@ def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise
                 sse += eu * eu
                 n_errors += 1.0
                 if level:
-                    yn = 0.0
-                    for a in range(L):
-                        yn += w[a] * H_src[r, a]
-                    b -= yn - yu
-                    bw -= yn - yu
-                    acc_prev += yn - yu  # NaN stays NaN (no sample yet)
+                    b -= moved
+                    bw -= moved
+                    acc_prev += moved  # NaN stays NaN (no sample yet)
             u += 1
         if i == n:
             break

@@ -142,7 +142,10 @@ def _drls_step(w, U, h, d, lam, gain_limit, normalised):
 @njit(cache=True, fastmath=False, error_model='numpy', inline='always')
 def _drls_gain_step(w, U, h, e, lam, gain_limit, normalised):
     """Eqs. (15b) and (15a) of :func:`_drls_step` for a given finite a-priori error e (for
-    a caller that has the prediction w . h already)."""
+    a caller that has the prediction w . h already). Returns how far the step moved the
+    output at h, sum_i (w_new[i] - w[i]) h[i] = g sum_i U[i] h[i]^2 (g the applied error:
+    e, or e / den with the normalised step), computed from that sum, not as the difference
+    of two dot products (which would cancel)."""
     L = w.shape[0]
     inv_lam = 1.0 / lam
     for i in range(L):
@@ -169,9 +172,13 @@ def _drls_gain_step(w, U, h, e, lam, gain_limit, normalised):
         g = e / den if den > 1.0 else e
         for i in range(L):
             w[i] += U[i] * h[i] * g  # (15a), step divided by max(1, s) (or max(1, s, sqrt P))
-    else:
-        for i in range(L):
-            w[i] += U[i] * h[i] * e  # (15a)
+        return g * s
+    for i in range(L):
+        w[i] += U[i] * h[i] * e  # (15a)
+    s = 0.0
+    for i in range(L):
+        s += U[i] * h[i] * h[i]
+    return e * s
 
 
 @njit(cache=True, error_model='numpy')
