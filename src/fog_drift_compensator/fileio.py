@@ -27,6 +27,7 @@ __all__ = [
     'atomic_path',
     'atomic_write_bytes',
     'atomic_write_text',
+    'refuse_overwriting_inputs',
     'to_json_safe',
     'to_plain',
     'umask_mode',
@@ -72,6 +73,30 @@ def atomic_path(path: str | os.PathLike[str], what: str = 'output',
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def refuse_overwriting_inputs(outputs: dict[str, str | os.PathLike[str] | None],
+                              inputs: list[str | os.PathLike[str] | None]) -> None:
+    """Raise ConfigError when an output would replace one of the command's inputs.
+
+    ``outputs`` maps an option name (for the message) to its path (None: not given);
+    ``inputs`` are the files and directories (a rosbag2 directory) the command reads. An
+    output that is an input file (the same file by any name: a relative path, a symlink, a
+    hard link) or an existing file inside an input directory is refused before anything
+    is read: the atomic rename at the end would otherwise put the result in place of the
+    recording.
+    """
+    ins = [Path(p) for p in inputs if p is not None and os.path.exists(p)]
+    for option, out in outputs.items():
+        if out is None or not os.path.exists(out):
+            continue
+        o = Path(out)
+        for src in ins:
+            inside = src.is_dir() and o.resolve().is_relative_to(src.resolve())
+            if inside or os.path.samefile(o, src):
+                what = f'a file of the input {src}' if inside else f'the input {src}'
+                raise ConfigError(f'{option} {str(o)!r} is {what}; writing it would '
+                                  'replace that input: choose another output path')
 
 
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes, what: str = 'output') -> Path:

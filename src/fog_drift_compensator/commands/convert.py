@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.fileio import refuse_overwriting_inputs
 from fog_drift_compensator.io.convert import (
     ACCEL_UNITS,
     ANGLE_UNITS,
@@ -130,8 +131,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f'{out}: the output must end in .mcap')
     if out.exists() and not args.overwrite:
         raise ConfigError(f'{out} exists; pass --overwrite to replace it')
-    if src.resolve() == out.resolve():
-        raise ConfigError('input and output are the same file')
+    refuse_overwriting_inputs({'-o/--output': out}, [src])
     fmt = args.format
     if fmt == 'auto':
         suffix = src.suffix.lower()

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.fileio import refuse_overwriting_inputs
 from fog_drift_compensator.frames import DPH_PER_RADPS, G0
 from fog_drift_compensator.io.types import ImuArrays, ScalarArrays, Vector3Arrays
 from fog_drift_compensator.io.writer import McapWriter
@@ -95,6 +96,7 @@ def write_simulation(path: str | Path, config: dict, seed: int | None = None,
 def run(args: argparse.Namespace) -> int:
     if args.seed is not None and args.seed < 0:
         raise ConfigError(f'--seed must be >= 0, got {args.seed}')
+    refuse_overwriting_inputs({'-o/--output': args.output}, [args.config])
     config = load_config(args.config)
     summary = write_simulation(args.output, config, args.seed, args.compression)
     if not args.quiet:

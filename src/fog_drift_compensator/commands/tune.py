@@ -58,8 +58,11 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def run(args: argparse.Namespace) -> int:
+    from fog_drift_compensator.fileio import refuse_overwriting_inputs
     from fog_drift_compensator.tune.study import TuneOptions, run_tune
 
+    refuse_overwriting_inputs({'--out': args.out},
+                              [*args.bags, *args.holdout, args.space, args.params])
     return run_tune(TuneOptions(
         bags=args.bags, space=args.space, out=args.out, holdout=args.holdout,
         trials=args.trials, metrics=args.metrics or ['drift_rms'], storage=args.storage,
