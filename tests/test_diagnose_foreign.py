@@ -13,8 +13,10 @@ from pathlib import Path
 
 import pytest
 
+from fog_drift_compensator import cli
 from fog_drift_compensator.diagnose.bags import motion_estimate, pair_from_bags, truth_topic
 from fog_drift_compensator.diagnose.engine import diagnose
+from fog_drift_compensator.errors import ConfigError
 
 _GEN = Path(__file__).resolve().parents[1] / 'benchmarks' / 'foreign_generator.py'
 _spec = importlib.util.spec_from_file_location('foreign_generator', _GEN)
@@ -193,3 +195,32 @@ def test_warmup_under_flicker_and_random_walk_is_found(tmp_path):
     null, _ = diagnose(_bags(tmp_path, spec(), spec(), '/reference/angular_rate'),
                        axes=('z',))
     assert null['verdict'] == 'consistent', (null['findings'], null['not_identifiable'])
+
+
+@pytest.mark.parametrize('real_motion,sim_motion', [
+    ({'type': 'static', 'yaw_deg': 30.0}, TABLE),
+    (TABLE, {'type': 'static', 'yaw_deg': 30.0}),
+])
+def test_pair_of_different_motions_is_refused_without_truth(tmp_path, real_motion,
+                                                            sim_motion):
+    """A sim of another scenario (a rate table against a static bench, either way round) is
+    no diagnosis: no gyro error makes the two rates differ by the whole motion, so it is
+    refused, not fitted."""
+    pair = _bags(tmp_path, _spec_of(real_motion, duration_s=300.0),
+                 _spec_of(sim_motion, duration_s=300.0))
+    with pytest.raises(ConfigError, match='do not share their motion on z'):
+        diagnose(pair)
+
+
+def test_bags_of_different_scenarios_are_refused_by_the_cli(tmp_path, capsys):
+    """The same with true-rate topics in both bags (the project's sample bags, a static
+    bench against a rate table): one error line, exit 1, no JSON."""
+    bags = Path(__file__).resolve().parents[1] / 'bags'
+    with pytest.raises(ConfigError, match='do not share their motion on z'):
+        diagnose(pair_from_bags(bags / 'sim_static.mcap', bags / 'sim_rate_table.mcap'))
+    out = tmp_path / 'd.json'
+    rc = cli.main(['diagnose', '--real', str(bags / 'sim_rate_table.mcap'), '--sim',
+                   str(bags / 'sim_static.mcap'), '--json', str(out)])
+    err = capsys.readouterr().err
+    assert rc == 1 and err.startswith('error: ') and 'do not share their motion' in err
+    assert not out.exists()

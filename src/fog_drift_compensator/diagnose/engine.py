@@ -1259,6 +1259,41 @@ def diagnose(pair: DiagnosisPair, axes='auto',
         return _diagnose(pair, axes, opts)
 
 
+#: Motion (RMS of the 1 s means of a rate about their mean, deg/h) above which the two sides
+#: of a pair are compared for the same motion: 1 deg/s, beyond any gyro error's variation.
+SAME_MOTION_MIN_DPH = 3600.0
+#: Largest RMS difference of the two sides' 1 s means (about their mean difference) as a
+#: fraction of the larger motion: a scale factor (<= 1e4 ppm), a misalignment (<= 50 mrad)
+#: or a time offset of 1 s on 20 s rate-table steps stays below it; two different scenarios
+#: (a rate table against a static bench: 1) do not.
+SAME_MOTION_MAX_DIFF = 0.5
+
+
+def _check_shared_motion(pair: DiagnosisPair, axes) -> None:
+    """Refuse a pair whose two sides do not record the same motion (the sim simulates
+    another scenario), which no catalog effect describes: per axis where either side's
+    1 s means move by more than :data:`SAME_MOTION_MIN_DPH`, their difference must stay
+    below :data:`SAME_MOTION_MAX_DIFF` of the larger motion; else ConfigError."""
+    t = pair.t_s
+    m = max(1, int(round(1.0 / float(np.median(np.diff(t))))))
+    k = (t.shape[0] // m) * m
+    if k < 2 * m:
+        return
+    a = pair.real_dph[:k].reshape(-1, m, 3).mean(axis=1)
+    b = pair.ref_dph[:k].reshape(-1, m, 3).mean(axis=1)
+    for axis in axes:
+        i = AXES.index(axis)
+        ra = float(np.std(a[:, i]))
+        rb = float(np.std(b[:, i]))
+        rd = float(np.std(a[:, i] - b[:, i]))
+        if max(ra, rb) >= SAME_MOTION_MIN_DPH and rd > SAME_MOTION_MAX_DIFF * max(ra, rb):
+            raise ConfigError(
+                f'the real and sim recordings do not share their motion on {axis} (1 s '
+                f'means: motion RMS {ra:.4g} and {rb:.4g} deg/h, their difference {rd:.4g} '
+                "deg/h RMS): the sim must simulate this recording's scenario (the same "
+                'motion on the same time base)')
+
+
 def _diagnose(pair, axes, opts):
     opts = opts or DiagnoseOptions()
     t0 = time.perf_counter()
@@ -1266,6 +1301,7 @@ def _diagnose(pair, axes, opts):
     if not axes:
         raise ConfigError('no axis of the real recording carries a gyro signal: '
                           + '; '.join(axis_notes or ['none requested']))
+    _check_shared_motion(pair, axes)
     per_axis = {}
     for axis in axes:
         per_axis[axis] = diagnose_axis(pair, axis, opts)
