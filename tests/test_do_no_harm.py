@@ -191,6 +191,28 @@ def test_replay_prints_one_warning_line_with_the_reason(rng, tmp_path, capsys):
 
 
 
+def test_replay_of_zero_header_stamps_warns_with_the_share(rng, tmp_path, capsys):
+    """A driver that never sets header.stamp: every sample after the first is refused as
+    non-increasing. Replay says so (one line, the count and the reason) instead of a bare
+    "1 of 3000 messages written"."""
+    from fog_drift_compensator.io.types import ImuArrays
+    from fog_drift_compensator.io.writer import McapWriter
+
+    n = 3000
+    gyro = 1e-4 * rng.standard_normal((n, 3))
+    imu = ImuArrays(np.zeros(n, dtype=np.int64), np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)), gyro,
+                    np.tile([0.0, 0.0, 9.81], (n, 1)), frame_id='imu')
+    bag = tmp_path / 'zero_stamps.mcap'
+    with McapWriter(bag) as w:
+        w.write_imu('/imu/data_raw', imu)
+    assert main(['replay', str(bag), '-o', str(tmp_path / 'out.mcap')]) == 0
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.startswith('warning: input rejected')]
+    assert lines == ['warning: input rejected: 2999 of 3000 samples (100 %), stamp not after '
+                     "the previous sample's (header stamps zero or repeated, or out of "
+                     'order)'], err
+
+
 # ---------------------------------------------------------------- fall back, do not extrapolate
 
 def _rest_then_motion(rng, rest_s=60.0, total_s=400.0, fs=100.0):

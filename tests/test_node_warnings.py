@@ -69,6 +69,25 @@ def test_never_stationary_is_warn_with_the_replay_reason(ros_env):
     assert warnings[0] in values['warnings']
 
 
+def _zero_stamps(comp, n=3000):
+    rng = np.random.default_rng(7)
+    comp.process(np.zeros(n), 1e-4 * rng.standard_normal((n, 3)),
+                 accel_mps2=np.tile([0.0, 0.0, 9.81], (n, 1)))
+
+
+def test_most_input_rejected_is_warn_with_the_reason(ros_env):
+    """Header stamps all zero (a driver that never sets them): every sample after the first
+    is refused as non-increasing; the status says so with the share and the reason (before
+    any training warning, which a stream of refused samples never reaches)."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    status, warnings = _diagnostics(ros_env, ['-p', 'latitude_deg:=45.0'], _zero_stamps)
+    assert status.level == DiagnosticStatus.WARN
+    assert status.message.startswith('input rejected: 2999 of 3000 samples in the last ')
+    assert 'header stamps zero or repeated' in status.message
+    assert any(w.startswith('input rejected: 2999 of 3000 samples (') for w in warnings)
+
+
 def test_trained_with_latitude_is_ok(ros_env):
     from diagnostic_msgs.msg import DiagnosticStatus
 

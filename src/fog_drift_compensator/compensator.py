@@ -873,6 +873,32 @@ _NK = _K_ANCHOR + 1
 _MODE_CODE = {'auto': 0, 'stationary': 1, 'always': 2, 'never': 3, 'reference': 4}
 #: reasons of a rejected sample, by the (negative) status of :func:`_one_front`
 _REJECT = ('non_finite', 'out_of_range', 'frozen', 'non_increasing_stamp')
+#: What each rejection reason means, for :meth:`Compensator.warnings`.
+_REJECT_WHY = {
+    'non_finite': 'NaN or inf in the stamp, the rate or the acceleration',
+    'out_of_range': ('|rate| >= max_rate_radps ({c.max_rate_radps:g} rad/s) or |acceleration| '
+                     '>= max_accel_mps2 ({c.max_accel_mps2:g} m/s^2): saturated or wrong units'),
+    'frozen': 'the same rate triad repeated bit for bit (a stuck sensor)',
+    'non_increasing_stamp': ('stamp not after the previous sample\'s (header stamps zero or '
+                             'repeated, or out of order)'),
+}
+#: Share of the samples given to the compensator that one rejection reason must reach to be
+#: warned about (``Compensator.warnings``; each rejection is also counted in ``stats``).
+REJECTED_WARN_FRACTION = 0.01
+
+
+def rejection_warnings(rejected: dict, given: int, config: CompensatorConfig,
+                       where: str = '') -> list[str]:
+    """One ``input rejected: ...`` line per rejection reason of ``_REJECT`` with at least 10
+    and at least ``REJECTED_WARN_FRACTION`` of the ``given`` samples (``where`` says over
+    what, e.g. ' in the last 1.0 s'); the counts are also in ``Compensator.stats``."""
+    out = []
+    for reason in _REJECT:
+        k = int(rejected.get(reason, 0))
+        if k >= 10 and k >= REJECTED_WARN_FRACTION * given:
+            out.append(f'input rejected: {k} of {given} samples{where} '
+                       f'({100.0 * k / given:.3g} %), {_REJECT_WHY[reason].format(c=config)}')
+    return out
 
 
 @njit(cache=True)
@@ -2264,12 +2290,17 @@ class Compensator:
           never stationary (the rest test's closest approach), reference stale, rests
           shorter than the denoiser support, or the plausibility bound ``drift_max_radps``;
         - training stopped: nothing trained in the last half of the stream (and >= 300 s);
-        - a FOG-grade sensor without ``latitude_deg``: Earth rate is learned as drift.
+        - a FOG-grade sensor without ``latitude_deg``: Earth rate is learned as drift;
+        - input rejected: a rejection reason (``_REJECT``) for at least
+          ``REJECTED_WARN_FRACTION`` of the samples given (at least 10), with its count.
         """
         self._one_sync()
         c = self.config
         ev = self._evidence
         out: list[str] = []
+        rejected = dict(self.rejected)
+        out.extend(rejection_warnings(rejected, self._samples_seen + sum(rejected.values()),
+                                      c))
         th = self.rest_thresholds()
         mode = c.training_mode
         enough = (self.samples_seen >= max(10 * c.stationary_window, 2 * c.window_size))

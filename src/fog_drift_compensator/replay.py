@@ -295,7 +295,8 @@ def _diagnostics_cdr(stamp_ns: int, comp: Compensator, gate: AxisGate, hardware_
     st = comp.stats
     state = str(st.get('state', 'unknown'))
     warns = comp.warnings()
-    training = [w for w in warns if w.startswith(('no training', 'training stopped'))]
+    training = [w for w in warns
+                if w.startswith(('input rejected', 'no training', 'training stopped'))]
     level, message = 0, state.replace('_', ' ')
     if state == 'degraded':
         level, message = 1, state

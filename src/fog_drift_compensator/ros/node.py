@@ -57,6 +57,7 @@ from fog_drift_compensator.compensator import (
     RUNTIME_PARAMETERS,
     Compensator,
     CompensatorConfig,
+    rejection_warnings,
 )
 from fog_drift_compensator.errors import ConfigError, FogDriftError, StateFileError
 from fog_drift_compensator.frames import AXES
@@ -127,6 +128,7 @@ class FogDriftCompensatorNode(Node):
         self._events = dict.fromkeys(EVENTS, 0)
         self._events.update(non_finite_output=0, state_file_errors=0, core_errors=0)
         self._core_errors_at_last_diag = 0
+        self._given_at_last_diag = (0, {})  # (samples seen, rejected per reason) then
         self._published = 0
         self._received = 0
         self._received_at_last_diag = 0
@@ -702,6 +704,15 @@ class FogDriftCompensatorNode(Node):
         core_warnings = self._comp.warnings()  # the lines fogdc replay prints
         training_warnings = [w for w in core_warnings
                              if w.startswith(('no training', 'training stopped'))]
+        # rejections over this diagnostics period (the core's lines count since the start)
+        rejected = {k: int(v) for k, v in dict(st.get('rejected', {})).items()}
+        seen0, rejected0 = self._given_at_last_diag
+        seen = int(st.get('samples_seen', 0))
+        recent = {k: v - rejected0.get(k, 0) for k, v in rejected.items()}
+        rejection_warns = rejection_warnings(
+            recent, seen - seen0 + sum(recent.values()), self._comp.config,
+            f' in the last {period:.1f} s')
+        self._given_at_last_diag = (seen, rejected)
         for w in core_warnings:
             if w.startswith('FOG-grade') and not getattr(self, '_fog_latitude_warned', False):
                 self._fog_latitude_warned = True
@@ -724,6 +735,9 @@ class FogDriftCompensatorNode(Node):
             status.level = DiagnosticStatus.WARN
             status.message = (f'gyro axis {", ".join(self._gate.dead)} dead (stuck or NaN): '
                               'passed through uncorrected')
+        elif rejection_warns:  # most of the input refused: the reason and its share
+            status.level = DiagnosticStatus.WARN
+            status.message = rejection_warns[0]
         elif training_warnings:  # no training, or it stopped: the reason and its figure
             status.level = DiagnosticStatus.WARN
             status.message = training_warnings[0]
@@ -768,7 +782,7 @@ class FogDriftCompensatorNode(Node):
         for a, count in zip(AXES, gate.passed_samples.tolist(), strict=True):
             values.append((f'samples_passed_through_{a}', count))
         values.append(('gyro_axes_notes', ' | '.join(gate.notes[-6:]) or 'none'))
-        values.append(('warnings', ' | '.join(core_warnings) or 'none'))
+        values.append(('warnings', ' | '.join(rejection_warns + core_warnings) or 'none'))
         values.append(('state_file', self._state_file or 'none'))
         values.append(('state_file_load', self._load_status))
         values.append(('state_file_save', self._save_status))
