@@ -139,7 +139,10 @@ def test_csv_semicolon_and_comments(tmp_path):
 @pytest.mark.parametrize(
     ('content', 'mapping', 'match'),
     [
-        ('t,gx,gy\n0,1,2\n', {}, "gyro column 'gz' not found; columns: t, gx, gy"),
+        ('t,gx,gy\n0,1,2\n', {}, "gyro column 'gz' not found; columns: t, gx, gy "
+                                 r"\(name it with --gyro-cols\)"),
+        ('time,gz\n0,1\n', {'gyro_cols': ('_', '_', 'gz')},
+         r"time column 't' not found; columns: time, gz \(name it with --time-col\)"),
         ('t,gx,gy,gz\n0,1,2,x\n', {}, r"non-numeric value 'x' in gyro column 'gz' at line 2"),
         (
             't,gx,gy,gz\n0,1,2,3\n1,1,2,\n',
@@ -227,6 +230,7 @@ def test_cli_csv_ok(tmp_path, capsys):
         ('t,gx,gy,gz\n0,1,2,oops\n', [], 'non-numeric'),
         ('t,gx,gy\n0,1,2\n', [], "column 'gz' not found"),
         ('t,gx,gy,gz\n0,1,2,3\n', ['--gyro-cols', 'gx,gy'], 'needs 3'),
+        ('t,gz\n0,3\n', ['--gyro-cols', 'gz'], "e.g. --gyro-cols _,_,gz"),
         ('t,gx,gy,gz\n0,1,2,3\n', ['--quat-cols', 'a,b,c,d'], "column 'a' not found"),
     ],
 )

@@ -56,7 +56,12 @@ The output is written to a temporary name and moved into place only on success.
 def _cols(text: str, n: int, what: str) -> tuple[str, ...]:
     cols = tuple(c.strip() for c in text.split(','))
     if len(cols) != n or not all(cols):
-        raise ConfigError(f'--{what}-cols needs {n} comma-separated column names, got {text!r}')
+        hint = ''
+        if what == 'gyro' and len(cols) < n and all(cols):  # a one- or two-axis gyro
+            pad = ['_'] * (n - len(cols)) + list(cols)
+            hint = f" ('_' for an axis without a gyro, e.g. --gyro-cols {','.join(pad)})"
+        raise ConfigError(f'--{what}-cols needs {n} comma-separated column names, got '
+                          f'{text!r}{hint}')
     return cols
 
 

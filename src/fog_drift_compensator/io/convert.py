@@ -282,7 +282,10 @@ def read_csv(
         if not has_header and name.isdigit() and int(name) < width:
             return int(name)
         shown = ', '.join(header) if has_header else f'0..{width - 1} (no header row)'
-        raise ConfigError(f'{path}: {what} column {name!r} not found; columns: {shown}')
+        option = {'time': '--time-col', 'gyro': '--gyro-cols', 'accel': '--accel-cols',
+                  'temperature': '--temp-col', 'quaternion': '--quat-cols'}.get(what)
+        hint = f' (name it with {option})' if option and has_header else ''
+        raise ConfigError(f'{path}: {what} column {name!r} not found; columns: {shown}{hint}')
 
     def column(name: str, what: str) -> np.ndarray:
         j = col_index(name, what)
