@@ -192,7 +192,8 @@ def test_replay_prints_one_warning_line_with_the_reason(rng, tmp_path, capsys):
 
 
 def test_replay_of_zero_header_stamps_warns_with_the_share(rng, tmp_path, capsys):
-    """A driver that never sets header.stamp: every sample after the first is refused as
+    """A driver that never sets header.stamp (the bag's log times are all zero too here, so
+    --stamps auto has nothing better): every sample after the first is refused as
     non-increasing. Replay says so (one line, the count and the reason) instead of a bare
     "1 of 3000 messages written"."""
     from fog_drift_compensator.io.types import ImuArrays

@@ -10,6 +10,7 @@ from numpy.testing import assert_array_equal
 from fog_drift_compensator.cli import main
 from fog_drift_compensator.commands.demo import simulate_recording, write_fog_bag
 from fog_drift_compensator.compensator import Compensator, CompensatorConfig
+from fog_drift_compensator.errors import ConfigError
 from fog_drift_compensator.inputs import stamps_s
 from fog_drift_compensator.io.reader import read_bag
 from fog_drift_compensator.io.types import ImuArrays
@@ -464,3 +465,69 @@ def test_stationary_flag_held_as_the_node_holds_it(small_bag, tmp_path):
     assert_array_equal(res.series['training'], training)
     assert 0 < training.mean() < 1
     assert_array_equal(res.series['drift_radps'], drift)
+
+
+def _zero_stamped_bag(path, rng, n=3000, fs=50.0):
+    """A driver that leaves header.stamp at 0 on the Imu and the temperature topic; the
+    recorder's log times are right (1.7e9 s + k / fs; temperature at 1 Hz, 20 -> 30 degC)."""
+    from fog_drift_compensator.io.types import ScalarArrays
+
+    log = (1_700_000_000 * 10**9 + np.arange(n) * int(1e9 / fs)).astype(np.int64)
+    imu = ImuArrays(np.zeros(n, dtype=np.int64), np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
+                    1e-5 + 1e-4 * rng.standard_normal((n, 3)), np.tile([0.0, 0.0, 9.81], (n, 1)),
+                    frame_id='imu')
+    k = np.arange(0, n, int(fs))
+    temp = ScalarArrays(np.zeros(k.size, dtype=np.int64), np.linspace(20.0, 30.0, k.size),
+                        None, 'imu')
+    with McapWriter(path) as w:
+        w.write_imu('/imu/data_raw', imu, log_time_ns=log)
+        w.write_temperature('/imu/temperature', temp, log_time_ns=log[k])
+    return log
+
+
+def test_zero_header_stamps_replayed_on_the_log_times(tmp_path, rng):
+    """--stamps auto (default): header stamps that do not increase are replaced by the bag's
+    log times for every topic (the temperature held by its log time too), with a note; the
+    header stamps as they are lose all but the first sample, as before."""
+    bag = tmp_path / 'zero.mcap'
+    log = _zero_stamped_bag(bag, rng)
+    n = log.size
+    pf = load_params(_params_file(tmp_path))
+    res = replay_bag(bag, tmp_path / 'o.mcap', params=pf, collect=True)
+    assert res.stamp_source == 'log' and (res.n_input, res.n_valid) == (n, n)
+    (note,) = [w for w in res.warnings if w.startswith('header stamps of /imu/data_raw')]
+    assert f'on {n - 1} of the first {n} messages (all zero)' in note
+    assert_array_equal(res.series['stamp_ns'], log)
+    temp = res.series['temperature_degC']
+    assert np.all(np.isfinite(temp)) and 20.0 <= temp.min() < temp.max() <= 30.0
+    out = read_bag(tmp_path / 'o.mcap').imu['/imu/data_corrected']
+    assert_array_equal(out.stamp_ns, log)  # the outputs carry the stamps used
+    kept = replay_bag(bag, None, params=pf, stamps='header')
+    assert kept.stamp_source == 'header' and kept.n_valid == 1
+    assert any(w.startswith('input rejected: 2999 of 3000') for w in kept.warnings)
+
+
+def test_log_stamps_equal_header_stamps_where_they_agree(small_bag, tmp_path):
+    """A bag whose header stamps are its log times: auto keeps the header stamps (no note),
+    and --stamps log gives the same drift bit for bit."""
+    path, _ = small_bag
+    pf = load_params(_params_file(tmp_path))
+    a = replay_bag(path, None, params=pf, collect=True)
+    b = replay_bag(path, None, params=pf, collect=True, stamps='log')
+    assert (a.stamp_source, b.stamp_source) == ('header', 'log')
+    assert not any(w.startswith('header stamps') for w in a.warnings)
+    assert_array_equal(a.series['drift_radps'], b.series['drift_radps'])
+    with pytest.raises(ConfigError, match='stamps must be one of'):
+        replay_bag(path, None, params=pf, stamps='receive')
+
+
+def test_cli_stamps_option(tmp_path, rng, capsys):
+    bag = tmp_path / 'zero.mcap'
+    _zero_stamped_bag(bag, rng, n=1500)
+    assert main(['replay', str(bag), '-o', str(tmp_path / 'a.mcap')]) == 0
+    err = capsys.readouterr().err
+    assert 'warning: header stamps of /imu/data_raw do not increase' in err
+    assert main(['replay', str(bag), '-o', str(tmp_path / 'b.mcap'), '--stamps', 'header']) == 0
+    err = capsys.readouterr().err
+    assert 'warning: input rejected: 1499 of 1500 samples' in err
+    assert 'header stamps of' not in err.replace('(header stamps zero', '')

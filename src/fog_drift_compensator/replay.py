@@ -52,7 +52,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -238,7 +238,7 @@ def _epoch_ordered(chunks, jump_threshold_s: float, reorder_window: int, batch: 
 
 
 def _stationary_flags(held: HeldInput, in_path, topic: str, msgtype: str, imu_topic: str,
-                      chunk_size: int, jump_s: float) -> None:
+                      chunk_size: int, jump_s: float, use_log: bool = False) -> None:
     """Fill ``held`` with the std_msgs/Bool flags of ``topic``, stamped the node's way: with
     the stamp and clock epoch of the last Imu message logged at or before each flag
     (:class:`~fog_drift_compensator.inputs.ImuClock`); flags before the first Imu dropped."""
@@ -267,6 +267,7 @@ def _stationary_flags(held: HeldInput, in_path, topic: str, msgtype: str, imu_to
     for ch in iter_imu_chunks(in_path, imu_topic, chunk_size):
         if len(ch) == 0 or ch.log_time_ns is None:
             continue
+        ch = _restamped(ch, use_log)
         b = int(np.searchsorted(log, ch.log_time_ns[0], side='left'))
         if b > j:  # logged before this piece: after the Imu messages fed so far
             stamp(j, b)
@@ -337,6 +338,8 @@ class ReplayResult:
         ``drift_radps``, ``corrected_radps`` (N, 3), ``temperature_degC`` (N,),
         ``training`` (N,) bool — valid samples only.
     topics : topic -> type of the input bag.
+    stamp_source : ``'header'`` or ``'log'``: the stamps every topic was read with
+        (:data:`STAMP_SOURCES`).
     """
 
     n_input: int
@@ -354,6 +357,55 @@ class ReplayResult:
     gyro_axes: str = 'auto'
     axis_status: dict = field(default_factory=dict)
     report_axes: tuple = ('x', 'y', 'z')
+    stamp_source: str = 'header'
+
+
+#: ``stamps`` of :func:`replay_bag`: the header stamps, the bag's log times (the recorder's
+#: receive times), or auto: the header stamps unless they do not increase (see
+#: :func:`stamp_source`).
+STAMP_SOURCES = ('auto', 'header', 'log')
+#: auto takes the log times when at least this share of the first Imu messages' header
+#: stamps does not increase on the previous one while the log times do.
+STAMPS_BAD_FRACTION = 0.5
+#: Imu messages the auto rule of :func:`stamp_source` looks at.
+STAMPS_PEEK = 20000
+
+
+def stamp_source(in_path, imu_topic: str, stamps: str = 'auto') -> tuple[str, str | None]:
+    """``('header' | 'log', note)``: the stamps replay reads every topic with.
+
+    ``'auto'``: the header stamps, unless at least :data:`STAMPS_BAD_FRACTION` of the first
+    :data:`STAMPS_PEEK` Imu messages' header stamps do not increase on the previous one while
+    at least 99 % of their log times do (a driver that leaves ``header.stamp`` at zero or
+    stamps with a coarse clock: the compensator would refuse nearly every sample); the
+    note then says so with the figures.
+    """
+    from fog_drift_compensator.io.reader import iter_imu_chunks
+
+    if stamps not in STAMP_SOURCES:
+        raise ConfigError(f'stamps must be one of {", ".join(STAMP_SOURCES)}, got {stamps!r}')
+    if stamps != 'auto':
+        return stamps, None
+    first = next(iter(iter_imu_chunks(in_path, imu_topic, STAMPS_PEEK)), None)
+    if first is None or len(first) < 3 or first.log_time_ns is None:
+        return 'header', None
+    dh = np.diff(first.stamp_ns)
+    dl = np.diff(first.log_time_ns)
+    bad = int(np.count_nonzero(dh <= 0))
+    if bad < STAMPS_BAD_FRACTION * dh.size or np.count_nonzero(dl > 0) < 0.99 * dl.size:
+        return 'header', None
+    zero = ' (all zero)' if not np.any(first.stamp_ns) else ''
+    return 'log', (f'header stamps of {imu_topic} do not increase on {bad} of the first '
+                   f'{dh.size + 1} messages{zero}: every topic is read with the bag\'s log times '
+                   '(the recorder\'s receive times) instead, and the outputs carry them in '
+                   'their headers (--stamps header keeps the header stamps)')
+
+
+def _restamped(arrays, log: bool):
+    """``arrays`` with ``stamp_ns`` = its log times when ``log`` (else as it is)."""
+    if not log or arrays is None or arrays.log_time_ns is None:
+        return arrays
+    return replace(arrays, stamp_ns=arrays.log_time_ns)
 
 
 def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
@@ -361,8 +413,8 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                collect: bool = False, chunk_size: int = 1 << 16, reorder_window: int = 4096,
                progress: Progress | None = None,
                compensator: Compensator | None = None, gyro_axes: str | None = None,
-               copy_inputs: bool = True, compression: str = OUTPUT_COMPRESSION
-               ) -> ReplayResult:
+               copy_inputs: bool = True, compression: str = OUTPUT_COMPRESSION,
+               stamps: str = 'auto') -> ReplayResult:
     """Run every Imu message of a bag through the Compensator; optionally write the outputs.
 
     Parameters
@@ -380,6 +432,8 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
     gyro_axes : override the file's ``gyro_axes`` (``'auto'``, ``'z'``, ``'[x, y]'``...).
     copy_inputs : also write the input Imu and temperature topics and a ``/diagnostics``
         status per chunk into ``out_path``.
+    stamps : ``'auto'`` (default), ``'header'`` or ``'log'``: the stamps every topic is read
+        with (:func:`stamp_source`).
     compression : MCAP chunk compression of ``out_path``: ``'lz4'`` (default), ``'zstd'``
         or ``'none'`` (``benchmarks/write_compression.py``: lz4 writes 3x faster than zstd
         for 1.2x the size; rosbags, the mcap package and Foxglove read all three).
@@ -406,6 +460,10 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
         raise BagReadError(f'{in_path}: no topic {imu_topic!r}; topics: '
                            + ', '.join(f'{t} ({m})' for t, m in sorted(topics.items())))
     notes: list[str] = []
+    source, note = stamp_source(in_path, imu_topic, stamps)
+    use_log = source == 'log'
+    if note:
+        notes.append(note)
     uses_temp = any(i in cfg.inputs for i in ('temperature', 'temperature_rate'))
     jump_s = float(pf.node_value('time_jump_threshold_s'))
     # side inputs held as the node holds them (read whole, in log-time = arrival order)
@@ -413,7 +471,8 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
     temp_msgs = None
     if temperature_topic:
         if temperature_topic in topics:
-            tb = read_bag(in_path, [temperature_topic]).temperature.get(temperature_topic)
+            tb = _restamped(read_bag(in_path, [temperature_topic]).temperature.get(
+                temperature_topic), use_log)
             if tb is None:
                 raise BagReadError(f'{in_path}: topic {temperature_topic!r} is '
                                    f'{topics[temperature_topic]}, not sensor_msgs/Temperature')
@@ -427,7 +486,7 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
     if ref_topic:
         if ref_topic not in topics:
             raise BagReadError(f'{in_path}: reference_topic {ref_topic!r} not in the bag')
-        rv = read_bag(in_path, [ref_topic]).vector3.get(ref_topic)
+        rv = _restamped(read_bag(in_path, [ref_topic]).vector3.get(ref_topic), use_log)
         if rv is None:
             raise BagReadError(f'{in_path}: reference_topic {ref_topic!r} is '
                                f'{topics[ref_topic]}, not a rate type')
@@ -440,7 +499,7 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                               own_clock=False)
         if stat_topic in topics:
             _stationary_flags(held_stat, in_path, stat_topic, topics[stat_topic], imu_topic,
-                              chunk_size, jump_s)
+                              chunk_size, jump_s, use_log)
         else:
             notes.append(f'no stationary topic {stat_topic!r} in the bag: the external '
                          'stationary flag is False throughout, as live without messages')
@@ -478,8 +537,10 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
     q_first = None
     t0 = time.perf_counter()
     try:
-        for ch in prefetch(_epoch_ordered(iter_imu_chunks(in_path, imu_topic, chunk_size),
-                                          jump_s, reorder_window, chunk_size)):
+        chunks = iter_imu_chunks(in_path, imu_topic, chunk_size)
+        if use_log:
+            chunks = (_restamped(c, True) for c in chunks)
+        for ch in prefetch(_epoch_ordered(chunks, jump_s, reorder_window, chunk_size)):
             n = len(ch)
             quat = _orientation_of(ch, mounting)
             if n_in == 0 and quat is not None:
@@ -572,4 +633,4 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
     return ReplayResult(n_in, n_valid, comp.stats, cfg, elapsed,
                         comp.training_residual_radps.copy(), series, dict(topics), imu_topic,
                         temperature_topic or '', notes, q_first, str(axes_setting),
-                        gate.status(), gate.report_axes())
+                        gate.status(), gate.report_axes(), source)

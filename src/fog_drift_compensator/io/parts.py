@@ -175,21 +175,24 @@ def _assemble(key: str, part: _Part) -> ImuArrays | ScalarArrays | Vector3Arrays
             frame_id=part.frame_id,
             log_time_ns=part.log_time_ns,
         )
+    log = part.log_time_ns
     if key == 'temperature':
         return ScalarArrays(
-            part.stamp_ns, v['temperature'][:, 0], v['variance'][:, 0], part.frame_id
+            part.stamp_ns, v['temperature'][:, 0], v['variance'][:, 0], part.frame_id, log
         )
     if key == 'magnetic_field':
         return Vector3Arrays(
-            part.stamp_ns, v['magnetic_field'], v['magnetic_field_covariance'], part.frame_id
+            part.stamp_ns, v['magnetic_field'], v['magnetic_field_covariance'], part.frame_id,
+            log
         )
     if key == 'vector3':
-        return Vector3Arrays(part.stamp_ns, v['vector'], None, part.frame_id)
+        return Vector3Arrays(part.stamp_ns, v['vector'], None, part.frame_id, log)
     if key == 'twist':
-        return Vector3Arrays(part.stamp_ns, v['angular'], None, part.frame_id)
+        return Vector3Arrays(part.stamp_ns, v['angular'], None, part.frame_id, log)
     # odometry: angular rate and the angular block of the 6x6 twist covariance
     cov = v['twist_covariance'].reshape(-1, 6, 6)[:, 3:, 3:].reshape(-1, 9)
-    return Vector3Arrays(part.stamp_ns, v['angular'], np.ascontiguousarray(cov), part.frame_id)
+    return Vector3Arrays(part.stamp_ns, v['angular'], np.ascontiguousarray(cov), part.frame_id,
+                         log)
 
 
 _FIELD = {

@@ -55,6 +55,7 @@ class ScalarArrays:
     value: np.ndarray
     variance: np.ndarray | None = None
     frame_id: str = ''
+    log_time_ns: np.ndarray | None = None  # bag record time, when read from a bag
 
     def __len__(self) -> int:
         return int(self.stamp_ns.shape[0])
@@ -72,6 +73,7 @@ class Vector3Arrays:
     xyz: np.ndarray
     covariance: np.ndarray | None = None
     frame_id: str = ''
+    log_time_ns: np.ndarray | None = None  # bag record time, when read from a bag
 
     def __len__(self) -> int:
         return int(self.stamp_ns.shape[0])

@@ -419,12 +419,18 @@ class McapWriter:
             room = per_chunk
 
     def _write_fixed(self, topic: str, msgtype: str, stamp_ns: np.ndarray, frame_id: str,
-                     columns: list) -> None:
+                     columns: list, log_time_ns: np.ndarray | None = None) -> None:
         """``columns``: float64 field blocks in message order; an int k is k zero fields
-        (left to the zero template, no copy)."""
+        (left to the zero template, no copy). The records' log and publish times are
+        ``log_time_ns`` when given, else the header stamps."""
         self._check_open()
         stamp_ns = np.asarray(stamp_ns, dtype=np.int64).reshape(-1)
         n = stamp_ns.shape[0]
+        log_ns = stamp_ns
+        if log_time_ns is not None:
+            log_ns = np.asarray(log_time_ns, dtype=np.int64).reshape(-1)
+            if log_ns.shape != stamp_ns.shape or np.any(log_ns < 0):
+                raise BagWriteError(f'{topic}: log_time_ns must be {n} stamps >= 0')
         blocks: list[int | np.ndarray] = []
         for col in columns:
             if isinstance(col, int):
@@ -459,8 +465,8 @@ class McapWriter:
         rec[...] = template[0]
         seq0 = self._seq[cid]
         rec['sequence'] = (seq0 + np.arange(n, dtype=np.uint64)) & 0xFFFFFFFF
-        rec['log_time'] = stamp_ns
-        rec['publish_time'] = stamp_ns
+        rec['log_time'] = log_ns
+        rec['publish_time'] = log_ns
         rec['sec'] = stamp_ns // 1_000_000_000
         rec['nanosec'] = stamp_ns % 1_000_000_000
         vals = rec['values']
@@ -473,11 +479,13 @@ class McapWriter:
             col0 += b.shape[1]
         self._seq[cid] = seq0 + n
         self._counts[cid] += n
-        self._add_records(cid, rec.view(np.uint8).reshape(n, dtype.itemsize), stamp_ns)
+        self._add_records(cid, rec.view(np.uint8).reshape(n, dtype.itemsize), log_ns)
 
     # -- public API ---------------------------------------------------------------------
-    def write_imu(self, topic: str, arrays: ImuArrays) -> None:
-        """Append ``sensor_msgs/msg/Imu`` messages (orientation, rad/s, m/s^2)."""
+    def write_imu(self, topic: str, arrays: ImuArrays,
+                  log_time_ns: np.ndarray | None = None) -> None:
+        """Append ``sensor_msgs/msg/Imu`` messages (orientation, rad/s, m/s^2); record
+        times ``log_time_ns`` when given (a recorder's receive times), else the stamps."""
         z9 = 9  # zero covariance: from the record template
         self._write_fixed(topic, IMU, arrays.stamp_ns, arrays.frame_id, [
             arrays.orientation,
@@ -488,13 +496,15 @@ class McapWriter:
             arrays.linear_acceleration,
             z9 if arrays.linear_acceleration_covariance is None
             else arrays.linear_acceleration_covariance,
-        ])
+        ], log_time_ns)
 
-    def write_temperature(self, topic: str, arrays: ScalarArrays) -> None:
-        """Append ``sensor_msgs/msg/Temperature`` messages (``value`` in degC)."""
+    def write_temperature(self, topic: str, arrays: ScalarArrays,
+                          log_time_ns: np.ndarray | None = None) -> None:
+        """Append ``sensor_msgs/msg/Temperature`` messages (``value`` in degC); record
+        times as :meth:`write_imu`."""
         var = 1 if arrays.variance is None else arrays.variance
         self._write_fixed(topic, TEMPERATURE, arrays.stamp_ns, arrays.frame_id,
-                          [arrays.value, var])
+                          [arrays.value, var], log_time_ns)
 
     def write_vector3(self, topic: str, arrays: Vector3Arrays) -> None:
         """Append ``geometry_msgs/msg/Vector3Stamped`` messages."""

@@ -212,8 +212,10 @@ def _colmin(a: np.ndarray) -> np.ndarray:
     return out
 
 
-def read_truth(in_path: str | os.PathLike[str], stamp_ns: np.ndarray, topics: dict) -> dict:
-    """Truth rate / drift topics interpolated onto the Imu stamps (linear), when present."""
+def read_truth(in_path: str | os.PathLike[str], stamp_ns: np.ndarray, topics: dict,
+               log: bool = False) -> dict:
+    """Truth rate / drift topics interpolated onto the Imu stamps (linear), when present;
+    with ``log`` by their log times (the stamps replay used, ``--stamps``)."""
     from fog_drift_compensator.io.reader import read_bag
 
     want = [t for t in (TRUTH_RATE_TOPIC, TRUTH_DRIFT_TOPIC) if t in topics]
@@ -225,8 +227,9 @@ def read_truth(in_path: str | os.PathLike[str], stamp_ns: np.ndarray, topics: di
         v = b.vector3.get(topic)
         if v is None or len(v) == 0:
             continue
-        o = np.argsort(v.stamp_ns, kind='stable')
-        ts = v.stamp_ns[o].astype(np.float64)
+        st = v.log_time_ns if log and v.log_time_ns is not None else v.stamp_ns
+        o = np.argsort(st, kind='stable')
+        ts = st[o].astype(np.float64)
         q = np.asarray(stamp_ns, dtype=np.float64)
         out[key] = np.column_stack([np.interp(q, ts, v.xyz[o, i]) for i in range(3)])
     return out
