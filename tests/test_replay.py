@@ -17,6 +17,7 @@ from fog_drift_compensator.io.types import ImuArrays
 from fog_drift_compensator.io.writer import McapWriter
 from fog_drift_compensator.replay import (
     NODE_PARAMETERS,
+    STAMPS_PEEK,
     hold_last,
     load_params,
     replay_bag,
@@ -496,7 +497,8 @@ def test_zero_header_stamps_replayed_on_the_log_times(tmp_path, rng):
     res = replay_bag(bag, tmp_path / 'o.mcap', params=pf, collect=True)
     assert res.stamp_source == 'log' and (res.n_input, res.n_valid) == (n, n)
     (note,) = [w for w in res.warnings if w.startswith('header stamps of /imu/data_raw')]
-    assert f'on {n - 1} of the first {n} messages (all zero)' in note
+    peek = min(n, STAMPS_PEEK)
+    assert f'on {peek - 1} of the first {peek} messages (all zero)' in note
     assert_array_equal(res.series['stamp_ns'], log)
     temp = res.series['temperature_degC']
     assert np.all(np.isfinite(temp)) and 20.0 <= temp.min() < temp.max() <= 30.0

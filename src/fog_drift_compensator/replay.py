@@ -368,7 +368,7 @@ STAMP_SOURCES = ('auto', 'header', 'log')
 #: stamps does not increase on the previous one while the log times do.
 STAMPS_BAD_FRACTION = 0.5
 #: Imu messages the auto rule of :func:`stamp_source` looks at.
-STAMPS_PEEK = 20000
+STAMPS_PEEK = 2000
 
 
 def stamp_source(in_path, imu_topic: str, stamps: str = 'auto') -> tuple[str, str | None]:
