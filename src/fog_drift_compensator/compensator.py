@@ -878,7 +878,9 @@ _REJECT_WHY = {
     'non_finite': 'NaN or inf in the stamp, the rate or the acceleration',
     'out_of_range': ('|rate| >= max_rate_radps ({c.max_rate_radps:g} rad/s) or |acceleration| '
                      '>= max_accel_mps2 ({c.max_accel_mps2:g} m/s^2): saturated or wrong units'),
-    'frozen': 'the same rate triad repeated bit for bit (a stuck sensor)',
+    'frozen': ('the same rate triad repeated {c.frozen_samples} times or more bit for bit (a '
+               'stuck sensor; a gyro quantized coarser than its noise repeats too: then '
+               'raise frozen_samples)'),
     'non_increasing_stamp': ('stamp not after the previous sample\'s (header stamps zero or '
                              'repeated, or out of order)'),
 }
