@@ -120,7 +120,9 @@ def test_tiny_study_end_to_end(tmp_path, bags, capsys):
                '--trials', '4', '--metric', 'drift_rms', '--metric', 'heading_end',
                '--params', str(base)])
     assert rc == 0
-    assert '4 trial(s) already done' in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert '4 trial(s) already done' in err
+    assert 'best: trial ' in err and '(drift_rms ' in err  # the values, also when resumed
     # another metric on the same study is refused
     rc = main(['tune', bags[0], '--space', _space(tmp_path), '--out', str(out),
                '--trials', '5'])
@@ -355,3 +357,17 @@ def test_scores_leave_out_axes_without_a_gyro():
     assert out['drift_rms'] == pytest.approx(2.0)
     assert out['allan_100s'] == pytest.approx(3.0)
     assert np.isfinite(out['rest_rate']) and out['rest_rate'] < 1.0
+
+
+def test_replay_warnings_of_each_bag_printed_once(tmp_path, bags, capsys):
+    """What fogdc replay would warn about a tuning bag (here a FOG without latitude_deg,
+    whose Earth rate every trial learns as drift) is printed once per bag, not hidden and
+    not repeated per trial."""
+    rc = main(['tune', bags[0], bags[1], '--space', _space(tmp_path), '--out',
+               str(tmp_path / 'best.yaml'), '--trials', '3', '--seed', '1'])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    for bag in bags[:2]:
+        lines = [ln for ln in err.splitlines()
+                 if ln.startswith(f'warning: {Path(bag).name}: FOG-grade sensor')]
+        assert len(lines) == 1, err

@@ -161,6 +161,13 @@ def score(rep: dict, series: dict, cfg, metrics: list[str],
 
 def evaluate_bag(bag: str, values: dict, metrics: list[str]) -> dict[str, float]:
     """Replay ``bag`` with the node parameters ``values`` and score it (runs in a worker)."""
+    return evaluate_bag_with_warnings(bag, values, metrics)[0]
+
+
+def evaluate_bag_with_warnings(bag: str, values: dict, metrics: list[str]
+                               ) -> tuple[dict[str, float], list[str]]:
+    """:func:`evaluate_bag` and the replay's warning lines (what ``fogdc replay`` prints:
+    no training, input rejected, a FOG without ``latitude_deg``, the stamps used...)."""
     from fog_drift_compensator.config import CompensatorConfig
     from fog_drift_compensator.node_params import split
     from fog_drift_compensator.replay import ParamFile, build_report, read_truth, replay_bag
@@ -171,6 +178,8 @@ def evaluate_bag(bag: str, values: dict, metrics: list[str]) -> dict[str, float]
     need_rep = any(m != 'rest_rate' for m in metrics)
     rep: dict = {}
     if need_rep:
-        truth = read_truth(bag, res.series['stamp_ns'], res.topics)
+        truth = read_truth(bag, res.series['stamp_ns'], res.topics,
+                           log=res.stamp_source == 'log')
         rep = build_report(res, bag, truth)
-    return score(rep, res.series, res.config, metrics, res.first_orientation_xyzw)
+    return (score(rep, res.series, res.config, metrics, res.first_orientation_xyzw),
+            list(res.warnings))

@@ -172,7 +172,7 @@ def run_tune(opts: TuneOptions) -> int:
 
     from fog_drift_compensator import fleet
     from fog_drift_compensator.fileio import atomic_write_text
-    from fog_drift_compensator.tune.metrics import check_metrics, evaluate_bag
+    from fog_drift_compensator.tune.metrics import check_metrics, evaluate_bag_with_warnings
     from fog_drift_compensator.tune.space import check_values, load_space, suggest
 
     metrics = check_metrics(opts.metrics)
@@ -268,8 +268,10 @@ def run_tune(opts: TuneOptions) -> int:
         rec = {'trial': trial, 'per_bag': [], 'futures': {}}
         running[trial.number] = rec
         for bag in bags:
-            rec['futures'][ex.submit(evaluate_bag, bag, values, metrics)] = bag
+            rec['futures'][ex.submit(evaluate_bag_with_warnings, bag, values, metrics)] = bag
         rec['submitted'] = True
+
+    warned: set[str] = set()
 
     def collect(block: bool) -> None:
         futs = {f: n for n, r in running.items() for f in r['futures']}
@@ -280,7 +282,12 @@ def run_tune(opts: TuneOptions) -> int:
             rec = running[futs[f]]
             bag = rec['futures'].pop(f)
             try:
-                rec['per_bag'].append({'bag': bag, **f.result()})
+                scores, warns = f.result()
+                rec['per_bag'].append({'bag': bag, **scores})
+                if bag not in warned:  # the first trial's replay warnings, once per bag
+                    warned.add(bag)
+                    for w in warns:
+                        _log(f'warning: {Path(bag).name}: {w}')
             except ConfigError as err:
                 # the same for every trial (a truth metric on a bag without truth, a bad
                 # topic...): stop now rather than fail every trial
@@ -335,6 +342,7 @@ def run_tune(opts: TuneOptions) -> int:
               + ', '.join(f'{m} {v:.6g}' for m, v in zip(metrics, best.values, strict=True))
               + f'\nTuned: {", ".join(tuned)}; base: {opts.params or "defaults"}')
     atomic_write_text(opts.out, node_yaml({**base, **tuned}, header), 'parameter file')
+    best_txt = ', '.join(f'{m} {v:.4g}' for m, v in zip(metrics, best.values, strict=True))
     _log(f'best: trial {best.number} ({best_txt}) -> {opts.out}')
     if opts.report or holdout:
         from fog_drift_compensator.tune.report import compare, write_report
