@@ -165,7 +165,9 @@ fog_drift_compensator:
     # only]
     max_accel_mps2: 2000.0
     # Bit-identical consecutive gyro triads before the sensor is declared frozen and its samples
-    # are rejected (0 disables). [integer, read-only]
+    # are rejected (0 disables); longer where the live output repeats (a gyro quantized coarser
+    # than its noise): the limit at which a live run has a 1e-6 chance, from the repeat
+    # statistics of the runs before. [integer, read-only]
     frozen_samples: 50
     # Largest plausible drift, rad/s: a denoised training target (gyro - known rate) beyond it is
     # never trained on, in every training mode. [double, runtime]

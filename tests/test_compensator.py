@@ -340,6 +340,34 @@ def test_out_of_range_and_frozen_samples_rejected_and_counted(rng):
     assert np.all(np.isfinite(drift)) and np.abs(drift).max() < 1e-3
 
 
+def test_quantized_gyro_is_not_taken_for_a_stuck_one(rng):
+    """A z-only gyro quantized at 0.01 deg/s (36 deg/h) with 5 deg/h of noise per sample
+    repeats its triad for tens of samples as it lives: the frozen limit grows with the
+    sensor's own repeat statistics (1e-6 false alarms per run) instead of refusing 5.6 % of
+    the samples at 50 repeats; a stuck stretch after it is still refused, from that limit
+    on."""
+    n, stuck = 120_000, 3000
+    t = np.arange(n + stuck) / 100.0
+    z = np.round((10.0 + 5.0 * rng.standard_normal(n + stuck)) / 36.0) * 36.0
+    z[n:] = z[n - 1]  # stuck for 30 s
+    gyro = np.zeros((n + stuck, 3))
+    gyro[:, 2] = z / DPH_PER_RADPS
+    comp = Compensator(CompensatorConfig(training_mode='always'))
+    for i in range(0, n, 7000):
+        comp.process(t[i:min(i + 7000, n)], gyro[i:min(i + 7000, n)])
+    live = comp.rejected.get('frozen', 0)
+    assert live < 0.002 * n  # the first runs, before the repeat statistics
+    limit = comp._frozen_state.last[5]
+    assert 200 < limit < 300  # 1 + ln(1e-6) / ln(0.945): the zero quantum stays 94.5 %
+    trailing = n - 1 - int(np.flatnonzero(z[:n] != z[n - 1])[-1])  # the run goes on
+    comp.process(t[n:], gyro[n:])
+    refused = comp.rejected['frozen'] - live
+    assert refused == stuck - (limit - trailing)
+    runs = np.flatnonzero(np.diff(z[:n]) != 0)
+    lengths = np.diff(np.concatenate([[-1], runs, [n - 1]]))
+    assert np.sum(np.clip(lengths - 50, 0, None)) > 0.04 * n  # what 50 alone refused
+
+
 def test_uncompensated_axes_pass_through(rng):
     t, gyro, _ = _signal(rng, 3000)
     res = Compensator(CompensatorConfig(training_mode='always', axes=('z',))).process(t, gyro)

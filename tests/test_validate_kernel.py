@@ -11,7 +11,12 @@ import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
 
-from fog_drift_compensator.compensator import Compensator, CompensatorConfig, _frozen_kernel
+from fog_drift_compensator.compensator import (
+    FROZEN_STATE_SIZE,
+    Compensator,
+    CompensatorConfig,
+    _frozen_kernel,
+)
 
 
 def reference(t, gyro, accel, cfg, t_last, frz):
@@ -63,7 +68,7 @@ def test_compiled_validation_equals_its_numpy_statement(rng, with_accel, frozen_
     cfg = CompensatorConfig(frozen_samples=frozen_samples)
     t, gyro, accel = adversarial(rng, 5000)
     comp = Compensator(cfg)
-    frz = {'last': np.zeros(3), 'run': 0, 'have': False}
+    frz = {'last': np.zeros(FROZEN_STATE_SIZE), 'run': 0, 'have': False}
     t_last = -np.inf
     expected_counts: dict[str, int] = {}
     seen = 0

@@ -178,7 +178,8 @@ class StationaryDetectorState:
 class FrozenDetectorState:
     """Run of bit-identical gyro triads (:func:`_frozen_kernel`)."""
 
-    last: np.ndarray = field(default_factory=lambda: np.zeros(3))  # previous accepted triad
+    # previous accepted triad, then the repeat statistics and the limit in force
+    last: np.ndarray = field(default_factory=lambda: np.zeros(FROZEN_STATE_SIZE))
     run: int = 0  # repetitions of ``last`` so far
     have_last: bool = False
 
@@ -704,10 +705,32 @@ def _bias_state_kernel(w, U, H_src, rows, d_upd, at, H_pred, src, gate, t, noise
     return sse, n_errors
 
 
+#: Per-sample forgetting of the repeat statistics of :func:`_frozen_kernel` (a memory of
+#: 20 000 samples: 200 s at 100 Hz).
+FROZEN_FORGET = 1.0 - 1.0 / 20000.0
+#: Probability, under the sensor's own repeat rate, that a live run of identical triads
+#: reaches the frozen limit (:func:`_frozen_kernel`).
+FROZEN_FALSE_ALARM = 1e-6
+#: Size of ``FrozenDetectorState.last``: the previous triad, then R, N and the limit in force.
+FROZEN_STATE_SIZE = 6
+
+
 @njit(cache=True, nogil=True)
 def _frozen_kernel(g, ok, last, run, have_last, lim, out):
     """out[k] = sample k repeats the previous accepted gyro triad bit for bit, from the
-    lim-th repetition on. last (3,) previous triad (in place); returns (run, have_last)."""
+    L-th repetition on, L the limit in force: ``lim`` (``frozen_samples``) for a sensor whose
+    triads change from sample to sample, and longer for one whose output repeats as it lives
+    (a gyro quantized coarser than its noise):
+
+        L = max(lim, 1 + ceil(ln(FROZEN_FALSE_ALARM) / ln p)),   p = R / N,
+
+    p the probability that a repeat is followed by another, from the runs that ended before
+    (a run of r >= 1 repeats adds r - 1 to R and r to N; both forgotten by FROZEN_FORGET per
+    sample; a run that reached the limit was judged frozen and adds nothing), so that a live
+    run that has started reaches L with probability FROZEN_FALSE_ALARM. last
+    (FROZEN_STATE_SIZE,) = [previous triad, R, N, L] in place (L = 0 before the first run
+    ends: lim); returns (run, have_last)."""
+    lim_cur = last[5] if last[5] > 0.0 else float(lim)
     for k in range(g.shape[0]):
         if not ok[k]:
             continue
@@ -720,11 +743,25 @@ def _frozen_kernel(g, ok, last, run, have_last, lim, out):
         if same:
             run += 1
         else:
+            if have_last:  # a run of run + 1 samples ended: into the repeat statistics
+                f = FROZEN_FORGET ** (run + 1)
+                last[3] *= f
+                last[4] *= f
+                if 1 <= run < lim_cur:
+                    last[3] += run - 1
+                    last[4] += run
+                lim_cur = float(lim)
+                if last[4] > 0.0 and last[3] > 0.0:
+                    need = 1.0 + np.ceil(np.log(FROZEN_FALSE_ALARM)
+                                         / np.log(last[3] / last[4]))
+                    if need > lim_cur:
+                        lim_cur = min(need, 1e15)
+                last[5] = lim_cur
             run = 0
             for j in range(3):
                 last[j] = g[k, j]
             have_last = True
-        out[k] = run >= lim
+        out[k] = run >= lim_cur
     return run, have_last
 
 
@@ -878,9 +915,10 @@ _REJECT_WHY = {
     'non_finite': 'NaN or inf in the stamp, the rate or the acceleration',
     'out_of_range': ('|rate| >= max_rate_radps ({c.max_rate_radps:g} rad/s) or |acceleration| '
                      '>= max_accel_mps2 ({c.max_accel_mps2:g} m/s^2): saturated or wrong units'),
-    'frozen': ('the same rate triad repeated {c.frozen_samples} times or more bit for bit (a '
-               'stuck sensor; a gyro quantized coarser than its noise repeats too: then '
-               'raise frozen_samples)'),
+    'frozen': ('the same rate triad repeated bit for bit beyond the frozen limit '
+               '(frozen_samples = {c.frozen_samples}, longer where the sensor\'s live output '
+               'repeats: a stuck sensor; a gyro quantized far coarser than its noise can '
+               'repeat longer still: then raise frozen_samples)'),
     'non_increasing_stamp': ('stamp not after the previous sample\'s (header stamps zero or '
                              'repeated, or out of order)'),
 }

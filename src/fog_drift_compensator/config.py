@@ -222,7 +222,9 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
        'Samples with |accel| at or above this (m/s^2) are rejected as out of range.', 1e-6, 1e9),
     _S('frozen_samples', 50, 'integer',
        'Bit-identical consecutive gyro triads before the sensor is declared frozen and its '
-       'samples are rejected (0 disables).', 0, 1 << 30),
+       'samples are rejected (0 disables); longer where the live output repeats (a gyro '
+       'quantized coarser than its noise): the limit at which a live run has a 1e-6 chance, '
+       'from the repeat statistics of the runs before.', 0, 1 << 30),
     _S('drift_max_radps', 0.01, 'double',
        'Largest plausible drift, rad/s: a denoised training target (gyro - known rate) '
        'beyond it is never trained on, in every training mode.', 1e-9, 10.0, runtime=True),
