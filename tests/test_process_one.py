@@ -84,7 +84,10 @@ def _assert_same(comp, whole, ref, res):
     assert_array_equal(res['std'][-1], whole.drift_std_radps)
     assert comp.stats == ref.stats
     assert comp.warnings() == ref.warnings()
-    assert comp.rest_thresholds() == ref.rest_thresholds()
+    a, b = comp.rest_thresholds(), ref.rest_thresholds()
+    assert a.keys() == b.keys()
+    for k in a:  # NaN (no noise measured yet) equals NaN here
+        assert a[k] == b[k] or (a[k] != a[k] and b[k] != b[k]), k
     assert comp.state == ref.state
     assert_array_equal(comp.w, ref.w)
     assert_array_equal(comp.U, ref.U)
@@ -302,3 +305,22 @@ def test_warm_up_leaves_no_kernel_to_the_stream(temperature):
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert json.loads(out.stdout.strip().splitlines()[-1]) == {}
+
+
+def test_one_sample_path_on_a_quantized_gyro_with_a_stuck_stretch(rng):
+    """A gyro quantized at 36 deg/h (the frozen limit grows with its repeat statistics), then
+    stuck: the one-sample path refuses exactly the samples the array path refuses."""
+    n = 9000
+    t, gyro, accel, temp = _record(rng, n)
+    q = 36.0 / DPH_PER_RADPS
+    gyro = np.round(gyro / q) * q
+    gyro[7000:8500] = gyro[7000]
+    cfg = CompensatorConfig()
+    whole = Compensator(cfg).process(t, gyro, accel_mps2=accel, temperature_degC=temp)
+    ref = Compensator(cfg)
+    _one_by_one(ref, t, gyro, accel, temp, array_path=True)
+    comp = Compensator(cfg)
+    res = _one_by_one(comp, t, gyro, accel, temp)
+    assert ref.rejected.get('frozen', 0) > 0
+    assert_array_equal(comp._frozen_state.last, ref._frozen_state.last)
+    _assert_same(comp, whole, ref, res)
