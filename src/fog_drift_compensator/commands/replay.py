@@ -137,7 +137,7 @@ def _run_one(args: argparse.Namespace) -> int:
         raise ConfigError(f'--chunk-size must be >= 1, got {args.chunk_size}')
     if args.output is not None and not args.output.endswith('.mcap'):
         raise ConfigError(f'output must be a .mcap file, got {args.output!r}')
-    refuse_overwriting_inputs({'-o/--output': args.output}, [args.bag, args.params])
+    refuse_overwriting_inputs({'output': args.output}, [args.bag, args.params])
     if args.gyro_axes is not None:
         from fog_drift_compensator.gyro_axes import parse_gyro_axes
 
