@@ -357,6 +357,9 @@ def test_quantized_gyro_is_not_taken_for_a_stuck_one(rng):
         comp.process(t[i:min(i + 7000, n)], gyro[i:min(i + 7000, n)])
     live = comp.rejected.get('frozen', 0)
     assert live < 0.002 * n  # the first runs, before the repeat statistics
+    # the noise floor comes from the windows that vary, not from those between two changes
+    # of the output (a floor of 0 would make the axis look dead and every window not at rest)
+    assert 0.004 < comp.rest_thresholds()['arw_deg_rt_h'] < 0.02
     limit = comp._frozen_state.last[5]
     assert 200 < limit < 300  # 1 + ln(1e-6) / ln(0.945): the zero quantum stays 94.5 %
     trailing = n - 1 - int(np.flatnonzero(z[:n] != z[n - 1])[-1])  # the run goes on

@@ -285,6 +285,24 @@ def _quietest(v0, v1, v2):
     return q if np.isfinite(q) else np.nan
 
 
+@njit(cache=True, inline='always')
+def _floor_update(floor, var, mean, have, rise):
+    """The noise floor after a completed window of variance ``var`` and mean ``mean``: the
+    smallest window variance, rising by ``rise`` per window. A window that does not vary
+    (every value the same, to rounding: a dead axis, or a live one quantized coarser than
+    its noise between two changes of its output) says nothing of the noise: it sets the
+    floor only when there is none yet (1e-30, an axis that is constant so far) and leaves it
+    as it is otherwise; a varying window replaces such a constant floor."""
+    varies = var > CONSTANT_AXIS_VAR + 1e-12 * mean * mean
+    if not have:
+        return var if varies else 1e-30
+    if not varies:
+        return floor
+    if floor <= CONSTANT_AXIS_VAR:
+        return var
+    return min(floor * rise, var)
+
+
 @njit(cache=True, nogil=True)
 def _stationary_kernel(t, g, an, ring_g, ring_a, sum_g, sum_gg, floor_g, best, sum_a, sum_aa,
                        pos, count, pushes, accel_seen, floor_a, have_floor, t_mark, dt_w,
@@ -359,7 +377,7 @@ def _stationary_kernel(t, g, an, ring_g, ring_a, sum_g, sum_gg, floor_g, best, s
                 for j in range(3):
                     mean = sum_g[j] / m
                     var = max(sum_gg[j] / m - mean * mean, 1e-30)
-                    floor_g[j] = min(floor_g[j] * floor_rise, var) if have_floor else var
+                    floor_g[j] = _floor_update(floor_g[j], var, mean, have_floor, floor_rise)
                 ma = sum_a / m
                 va = max(sum_aa / m - ma * ma, 1e-30)
                 if accel_seen:
