@@ -934,9 +934,9 @@ _REJECT_WHY = {
     'out_of_range': ('|rate| >= max_rate_radps ({c.max_rate_radps:g} rad/s) or |acceleration| '
                      '>= max_accel_mps2 ({c.max_accel_mps2:g} m/s^2): saturated or wrong units'),
     'frozen': ('the same rate triad repeated bit for bit beyond the frozen limit '
-               '(frozen_samples = {c.frozen_samples}, longer where the sensor\'s live output '
-               'repeats: a stuck sensor; a gyro quantized far coarser than its noise can '
-               'repeat longer still: then raise frozen_samples)'),
+               '(frozen_samples = {c.frozen_samples}, raised by itself where the live output '
+               'repeats): a stuck sensor, or a gyro quantized far coarser than its noise '
+               '(then raise frozen_samples)'),
     'non_increasing_stamp': ('stamp not after the previous sample\'s (header stamps zero or '
                              'repeated, or out of order)'),
 }
