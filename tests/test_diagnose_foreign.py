@@ -224,3 +224,27 @@ def test_bags_of_different_scenarios_are_refused_by_the_cli(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 1 and err.startswith('error: ') and 'do not share their motion' in err
     assert not out.exists()
+
+
+def test_bag_without_header_stamps_is_refused_with_the_reason(tmp_path, capsys):
+    """A recording whose driver leaves header.stamp at zero: diagnose and allan say so (the
+    count), instead of "the recordings do not overlap in time"."""
+    import numpy as np
+
+    from fog_drift_compensator.io.types import ImuArrays
+    from fog_drift_compensator.io.writer import McapWriter
+
+    n = 3000
+    rng = np.random.default_rng(3)
+    imu = ImuArrays(np.zeros(n, dtype=np.int64), np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
+                    1e-5 * rng.standard_normal((n, 3)), np.tile([0.0, 0.0, 9.81], (n, 1)))
+    real = tmp_path / 'real.mcap'
+    with McapWriter(real) as w:
+        w.write_imu('/imu/data_raw', imu,
+                    log_time_ns=(10**18 + np.arange(n) * 10_000_000).astype(np.int64))
+    sim = Path(__file__).resolve().parents[1] / 'bags' / 'sim_static.mcap'
+    with pytest.raises(ConfigError, match='2999 of 3000 Imu messages repeat an earlier header'):
+        pair_from_bags(real, sim)
+    assert cli.main(['allan', str(real), '--json', str(tmp_path / 'a.json')]) == 1
+    err = capsys.readouterr().err
+    assert 'header stamps are not strictly increasing (2999 of 3000 messages; all zero' in err

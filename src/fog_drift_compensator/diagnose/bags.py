@@ -73,6 +73,12 @@ class _Channels:
         self.t = self.t[order]
         keep = np.concatenate(([True], np.diff(self.t) > 0))
         n_dup = int(np.count_nonzero(~keep))
+        if n_dup >= 0.5 * keep.size:
+            raise ConfigError(
+                f'{imu_topic}: {n_dup} of {keep.size} Imu messages repeat an earlier header '
+                'stamp (a driver that leaves header.stamp at zero?): the diagnosis needs '
+                'the measurement times; fogdc replay --stamps log reads such a bag on its log '
+                'times')
         if n_dup:
             warnings.warn(f'{imu_topic}: {n_dup} Imu messages with a duplicate header stamp '
                           'dropped (the first of each stamp is kept)', stacklevel=2)

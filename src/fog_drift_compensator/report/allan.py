@@ -65,7 +65,10 @@ def _sampling(stamp_ns: np.ndarray, path: str) -> float:
     st = st.astype(np.int64, copy=False)
     dt = np.diff(st)
     if np.any(dt <= 0):
-        raise BagReadError(f'{path}: header stamps are not strictly increasing')
+        bad = int(np.count_nonzero(dt <= 0))
+        raise BagReadError(f'{path}: header stamps are not strictly increasing ({bad} of '
+                           f'{dt.shape[0] + 1} messages{"; all zero" if not st.any() else ""}: '
+                           'an Allan deviation needs the measurement times)')
     rate = (st.shape[0] - 1) / ((st[-1] - st[0]) * 1e-9)
     k = dt.shape[0]
     mid = k // 2
