@@ -137,6 +137,29 @@ def test_never_stationary_warns_with_the_figure(rng):
     assert f'{th["closest_std_ratio"]:.3g} x threshold' in w
 
 
+def test_large_bias_at_rest_gets_the_bound_hint(rng):
+    """A consumer MEMS gyro at rest with a 2-3 deg/s bias: its noise passes the rest test but
+    its |mean| does not, and the warning says which two parameters to raise (with the bias
+    it measured); set above it, the compensator trains and says nothing."""
+    n, fs = 30_000, 200.0
+    t = np.arange(n) / fs
+    gyro = np.deg2rad([2.5, -1.8, 3.2]) + np.deg2rad(0.05) * rng.standard_normal((n, 3))
+    accel = np.array([0.0, 0.0, 9.81]) + 0.02 * rng.standard_normal((n, 3))
+    comp = Compensator(CompensatorConfig())
+    comp.process(t, gyro, accel_mps2=accel)
+    (w,) = comp.warnings()
+    assert w.startswith('no training: never stationary')
+    assert 'only the |mean| bound failed there' in w
+    bias = float(w.split('its bias (about ')[1].split(' rad/s')[0])
+    assert np.deg2rad(3.0) < bias < np.deg2rad(3.5)  # the largest axis, 3.2 deg/s
+    ok = Compensator(CompensatorConfig(stationary_gyro_max_radps=0.1, drift_max_radps=0.1))
+    ok.process(t, gyro, accel_mps2=accel)
+    assert ok.warnings() == [] and ok.samples_trained > 0
+    turning = Compensator(CompensatorConfig(sensor_grade='fog', latitude_deg=45.0))
+    turning.process(*_never_stationary(rng)[:2], accel_mps2=_never_stationary(rng)[2])
+    assert 'only the |mean| bound' not in turning.warnings()[0]  # the noise failed there
+
+
 def test_plausibility_bound_and_reference_stale_warn(rng):
     n = 6000
     t = np.arange(n) / 100.0

@@ -945,6 +945,20 @@ _REJECT_WHY = {
 REJECTED_WARN_FRACTION = 0.01
 
 
+def _bias_bound_hint(th: dict, c: CompensatorConfig) -> str:
+    """The "never stationary" warning's hint when only the |mean| bound failed at the
+    window closest to rest (its noise and the accelerometer passed): a sensor at rest whose
+    bias exceeds the bound (a consumer MEMS gyro's 1-5 deg/s)."""
+    std, mean, acc = (float(th[k]) for k in ('closest_std_ratio', 'closest_mean_ratio',
+                                             'closest_accel_ratio'))
+    if not (std < 1.0 and acc < 1.0 and mean >= 1.0 and np.isfinite(mean)):
+        return ''
+    bias = mean * float(th['gyro_max_threshold_radps'])
+    return (f'; only the |mean| bound failed there: if the sensor was at rest, its bias '
+            f'(about {bias:.3g} rad/s) exceeds it, and stationary_gyro_max_radps and '
+            f'drift_max_radps ({c.drift_max_radps:.3g}) must be set above it')
+
+
 def rejection_warnings(rejected: dict, given: int, config: CompensatorConfig,
                        where: str = '') -> list[str]:
     """One ``input rejected: ...`` line per rejection reason of ``_REJECT`` with at least 10
@@ -2382,7 +2396,8 @@ class Compensator:
                     f'{th["gyro_std_threshold_radps"]:.3g} rad/s, |mean| '
                     f'{th["closest_mean_ratio"]:.3g} x {th["gyro_max_threshold_radps"]:.3g} '
                     f'rad/s, accel std {th["closest_accel_ratio"]:.3g} x '
-                    f'{th["accel_std_threshold_mps2"]:.3g} m/s^2' + ref_note)
+                    f'{th["accel_std_threshold_mps2"]:.3g} m/s^2' + ref_note
+                    + _bias_bound_hint(th, c))
             elif ev.targets_gated == 0:
                 need = 2 * self.erosion + 1
                 out.append(f'no training: rests too short, longest {ev.gate_run_max} samples '
