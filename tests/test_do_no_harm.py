@@ -160,6 +160,43 @@ def test_large_bias_at_rest_gets_the_bound_hint(rng):
     assert 'only the |mean| bound' not in turning.warnings()[0]  # the noise failed there
 
 
+def test_stale_temperature_is_said(rng, tmp_path, capsys):
+    """A temperature topic stamped on another clock (an hour after the Imu): every sample
+    sees it stale, and the temperature inputs are fed nothing; replay says so (a bag with
+    no temperature topic at all gets its one note instead)."""
+    from fog_drift_compensator.io.types import ImuArrays, ScalarArrays
+    from fog_drift_compensator.io.writer import McapWriter
+
+    n = 6000
+    st = (10**18 + np.arange(n) * 10_000_000).astype(np.int64)
+    imu = ImuArrays(st, np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
+                    1e-6 + 1e-6 * rng.standard_normal((n, 3)),
+                    np.tile([0.0, 0.0, 9.81], (n, 1)) + 1e-3 * rng.standard_normal((n, 3)))
+    k = np.arange(0, n, 100)
+    temp = ScalarArrays(st[k] + 3600 * 10**9, np.linspace(20.0, 30.0, k.size))
+    bag = tmp_path / 'stale_temp.mcap'
+    with McapWriter(bag) as w:
+        w.write_imu('/imu/data_raw', imu)
+        w.write_temperature('/imu/temperature', temp)
+    assert main(['replay', str(bag), '-o', str(tmp_path / 'o.mcap')]) == 0
+    err = capsys.readouterr().err
+    assert ('warning: temperature input: NaN (missing or stale) on 6000 of 6000 samples'
+            in err), err
+    fresh = ScalarArrays(st[k], np.linspace(20.0, 30.0, k.size))
+    with McapWriter(bag) as w:
+        w.write_imu('/imu/data_raw', imu)
+        w.write_temperature('/imu/temperature', fresh)
+    assert main(['replay', str(bag), '-o', str(tmp_path / 'o.mcap')]) == 0
+    assert 'temperature input: NaN' not in capsys.readouterr().err
+    bare = tmp_path / 'no_temp.mcap'
+    with McapWriter(bare) as w:
+        w.write_imu('/imu/data_raw', imu)
+    assert main(['replay', str(bare), '-o', str(tmp_path / 'o2.mcap')]) == 0
+    err = capsys.readouterr().err
+    assert "no temperature topic '/imu/temperature'" in err
+    assert 'temperature input: NaN' not in err
+
+
 def test_plausibility_bound_and_reference_stale_warn(rng):
     n = 6000
     t = np.arange(n) / 100.0

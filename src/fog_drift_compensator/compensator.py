@@ -940,6 +940,9 @@ _REJECT_WHY = {
     'non_increasing_stamp': ('stamp not after the previous sample\'s (header stamps zero or '
                              'repeated, or out of order)'),
 }
+#: Share of the temperature samples given to :meth:`Compensator.process` (the model using
+#: temperature) that must be NaN, missing or stale, for :meth:`Compensator.warnings` to say so.
+TEMPERATURE_MISSING_WARN_FRACTION = 0.5
 #: Share of the samples given to the compensator that one rejection reason must reach to be
 #: warned about (``Compensator.warnings``; each rejection is also counted in ``stats``).
 REJECTED_WARN_FRACTION = 0.01
@@ -1457,6 +1460,9 @@ class Compensator:
         self._bias_kf = np.tile(self._bias_kf0(), (3, 1))
         self._aiding = AidingState()
         self._samples_seen = 0
+        # temperature given to process() while the model uses it, and how much was NaN
+        self._temp_given = 0
+        self._temp_missing = 0
         self._samples_trained = 0
         self.rejected: dict[str, int] = {}
         self._gaps = 0
@@ -1538,6 +1544,8 @@ class Compensator:
         the node passes it, takes the one-sample path (:meth:`_process_one`): the same
         arithmetic in two compiled kernels, bit-identical to the array path.
         """
+        if temperature_degC is not None and self._uses_temperature:
+            self._count_temperature(temperature_degC)
         if (reference_radps is None and type(t_s) is np.ndarray and t_s.shape == (1,)
                 and self._one_ok):
             res = self._process_one(t_s, gyro_radps, accel_mps2, temperature_degC,
@@ -1585,6 +1593,23 @@ class Compensator:
         c = self.config
         return (not self._per_axis_features and self.net._owner is not None
                 and c.bias_state != 'off')
+
+    @property
+    def _uses_temperature(self) -> bool:
+        inputs = self.config.inputs
+        return 'temperature' in inputs or 'temperature_rate' in inputs
+
+    def _count_temperature(self, temp: Any) -> None:
+        """Count the temperature samples given and those NaN (missing or stale), for the
+        warning of :meth:`warnings`."""
+        if type(temp) is np.ndarray and temp.shape == (1,):
+            self._temp_given += 1
+            if not math.isfinite(temp[0]):
+                self._temp_missing += 1
+            return
+        T = np.asarray(temp, dtype=np.float64).reshape(-1)
+        self._temp_given += T.size
+        self._temp_missing += int(T.size - np.count_nonzero(np.isfinite(T)))
 
     def _process_one(self, t_s: np.ndarray, gyro: Any, accel: Any, temp: Any,
                      orientation: Any, stationary: Any) -> CompensationResult | None:
@@ -2364,7 +2389,9 @@ class Compensator:
         - training stopped: nothing trained in the last half of the stream (and >= 300 s);
         - a FOG-grade sensor without ``latitude_deg``: Earth rate is learned as drift;
         - input rejected: a rejection reason (``_REJECT``) for at least
-          ``REJECTED_WARN_FRACTION`` of the samples given (at least 10), with its count.
+          ``REJECTED_WARN_FRACTION`` of the samples given (at least 10), with its count;
+        - temperature input NaN (missing or stale) on at least
+          ``TEMPERATURE_MISSING_WARN_FRACTION`` of the temperature samples given.
         """
         self._one_sync()
         c = self.config
@@ -2373,6 +2400,13 @@ class Compensator:
         rejected = dict(self.rejected)
         out.extend(rejection_warnings(rejected, self._samples_seen + sum(rejected.values()),
                                       c))
+        given, missing = self._temp_given, self._temp_missing
+        if given >= 10 and missing >= TEMPERATURE_MISSING_WARN_FRACTION * given:
+            out.append(f'temperature input: NaN (missing or stale) on {missing} of {given} '
+                       f'samples ({100.0 * missing / given:.3g} %): the temperature inputs '
+                       'hold the last value (mid-range before the first); check the '
+                       'temperature topic, its stamps against the Imu\'s and '
+                       'temperature_timeout_s')
         th = self.rest_thresholds()
         mode = c.training_mode
         enough = (self.samples_seen >= max(10 * c.stationary_window, 2 * c.window_size))

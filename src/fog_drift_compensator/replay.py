@@ -296,8 +296,8 @@ def _diagnostics_cdr(stamp_ns: int, comp: Compensator, gate: AxisGate, hardware_
     st = comp.stats
     state = str(st.get('state', 'unknown'))
     warns = comp.warnings()
-    training = [w for w in warns
-                if w.startswith(('input rejected', 'no training', 'training stopped'))]
+    training = [w for w in warns if w.startswith(('input rejected', 'no training',
+                                                  'training stopped', 'temperature input'))]
     level, message = 0, state.replace('_', ' ')
     if state == 'degraded':
         level, message = 1, state
@@ -551,6 +551,8 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
             for c, k in zip(*np.unique(codes[codes > 0], return_counts=True), strict=True):
                 events[EVENTS[int(c) - 1]] += int(k)
             temp = held_temp.lookup(st, epochs)[:, 0] if temperature_topic else None
+            if temp is not None and temperature_topic not in topics:
+                temp = None  # said once above (no temperature topic), as the core's absence
             ref = None if held_ref is None else held_ref.lookup(st, epochs)
             stat = None if held_stat is None else held_stat.lookup(st, epochs)[:, 0] == 1.0
             step = gate.step(t_s, ch.angular_velocity)  # gyro_axes: the node's rule

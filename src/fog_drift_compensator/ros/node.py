@@ -704,6 +704,7 @@ class FogDriftCompensatorNode(Node):
         core_warnings = self._comp.warnings()  # the lines fogdc replay prints
         training_warnings = [w for w in core_warnings
                              if w.startswith(('no training', 'training stopped'))]
+        temperature_warnings = [w for w in core_warnings if w.startswith('temperature input')]
         # rejections over this diagnostics period (the core's lines count since the start)
         rejected = {k: int(v) for k, v in dict(st.get('rejected', {})).items()}
         seen0, rejected0 = self._given_at_last_diag
@@ -741,6 +742,9 @@ class FogDriftCompensatorNode(Node):
         elif training_warnings:  # no training, or it stopped: the reason and its figure
             status.level = DiagnosticStatus.WARN
             status.message = training_warnings[0]
+        elif temperature_warnings:  # the model's temperature inputs are not fed
+            status.level = DiagnosticStatus.WARN
+            status.message = temperature_warnings[0]
         else:
             status.level = DiagnosticStatus.OK
             status.message = state.replace('_', ' ')
