@@ -88,6 +88,47 @@ def test_most_input_rejected_is_warn_with_the_reason(ros_env):
     assert any(w.startswith('input rejected: 2999 of 3000 samples (') for w in warnings)
 
 
+def _stale_temperature(comp, n=6000):
+    rng = np.random.default_rng(8)
+    t = np.arange(n) / 100.0
+    comp.process(t, 1e-5 + 1e-4 * rng.standard_normal((n, 3)),
+                 accel_mps2=np.tile([0.0, 0.0, 9.81], (n, 1)),
+                 temperature_degC=np.full(n, np.nan))
+
+
+@pytest.mark.parametrize('received', [0, 12])
+def test_stale_temperature_is_warn_only_when_temperature_arrives(ros_env, received):
+    """Temperature messages that never fit the Imu stamps (another clock) make the status
+    WARN with the core's line; with no temperature message at all (a sensor without one)
+    the line is only listed, the status stays OK."""
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    ctx = Context()
+    rclpy.init(args=['test', '--ros-args', '--params-file', str(YAML), '-p',
+                     'latitude_deg:=45.0'], context=ctx)
+    try:
+        node = FogDriftCompensatorNode(context=ctx)
+        try:
+            _stale_temperature(node._comp)
+            node._temp_received = received
+            node._last_input_wall = time.monotonic()
+            sent = []
+            node._diag_pub.publish = sent.append
+            node._publish_diagnostics()
+            (status,) = sent[0].status
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    values = {kv.key: kv.value for kv in status.values}
+    assert 'temperature input: NaN (missing or stale) on 6000 of 6000' in values['warnings']
+    if received:
+        assert status.level == DiagnosticStatus.WARN
+        assert status.message.startswith('temperature input: NaN')
+    else:
+        assert status.level == DiagnosticStatus.OK
+
+
 def test_trained_with_latitude_is_ok(ros_env):
     from diagnostic_msgs.msg import DiagnosticStatus
 

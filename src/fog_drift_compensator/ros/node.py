@@ -153,6 +153,7 @@ class FogDriftCompensatorNode(Node):
         self._stat_f = np.zeros((m, 1))
         # Side inputs, held per Imu sample by stamp (the core's rule, shared with replay).
         self._held_temp = HeldInput(1, self._temperature_timeout_s, self._jump_threshold_s)
+        self._temp_received = 0  # Temperature messages received
         self._held_ref = HeldInput(3, self._reference_timeout_s, self._jump_threshold_s)
         # std_msgs/Bool has no stamp: a flag is stamped with the last Imu stamp at arrival
         self._held_stat = HeldInput(
@@ -370,6 +371,7 @@ class FogDriftCompensatorNode(Node):
     # Side inputs are held by header stamp (``inputs.HeldInput``): each Imu sample gets the
     # last value stamped at or before it, within the timeout, from the same clock epoch.
     def _on_temperature(self, msg: Temperature) -> None:
+        self._temp_received += 1
         self._held_temp.add(
             conv.stamp_to_ns(msg.header.stamp), msg.temperature, self._last_imu_epoch
         )
@@ -704,7 +706,10 @@ class FogDriftCompensatorNode(Node):
         core_warnings = self._comp.warnings()  # the lines fogdc replay prints
         training_warnings = [w for w in core_warnings
                              if w.startswith(('no training', 'training stopped'))]
-        temperature_warnings = [w for w in core_warnings if w.startswith('temperature input')]
+        # WARN when temperature arrives but never fits the Imu stamps (another clock); a
+        # sensor without a temperature topic is not a fault (the inputs hold mid-range)
+        temperature_warnings = [w for w in core_warnings if self._temp_received
+                                and w.startswith('temperature input')]
         # rejections over this diagnostics period (the core's lines count since the start)
         rejected = {k: int(v) for k, v in dict(st.get('rejected', {})).items()}
         seen0, rejected0 = self._given_at_last_diag
