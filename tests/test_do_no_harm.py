@@ -116,6 +116,12 @@ def test_broad_trials_trained_and_no_worse_than_raw(path, tmp_path):
 
 # ---------------------------------------------------------------- never silent
 
+def _level(n):
+    """Identity orientations (sensor frame = ENU): the Earth rate is known where the
+    latitude is set."""
+    return np.tile([0.0, 0.0, 0.0, 1.0], (n, 1))
+
+
 def _never_stationary(rng, n=6000, fs=100.0):
     t = np.arange(n) / fs
     gyro = 1e-4 * rng.standard_normal((n, 3))
@@ -127,7 +133,7 @@ def _never_stationary(rng, n=6000, fs=100.0):
 def test_never_stationary_warns_with_the_figure(rng):
     t, gyro, accel = _never_stationary(rng)
     comp = Compensator(CompensatorConfig(sensor_grade='fog', latitude_deg=45.0))
-    comp.process(t, gyro, accel_mps2=accel)
+    comp.process(t, gyro, accel_mps2=accel, orientation_xyzw=_level(t.size))
     (w,) = comp.warnings()
     assert w.startswith('no training: never stationary')
     assert 'x threshold' in w and 'rad/s' in w
@@ -156,8 +162,10 @@ def test_large_bias_at_rest_gets_the_bound_hint(rng):
     ok.process(t, gyro, accel_mps2=accel)
     assert ok.warnings() == [] and ok.samples_trained > 0
     turning = Compensator(CompensatorConfig(sensor_grade='fog', latitude_deg=45.0))
-    turning.process(*_never_stationary(rng)[:2], accel_mps2=_never_stationary(rng)[2])
-    assert 'only the |mean| bound' not in turning.warnings()[0]  # the noise failed there
+    t2, g2, a2 = _never_stationary(rng)
+    turning.process(t2, g2, accel_mps2=a2, orientation_xyzw=_level(t2.size))
+    (w2,) = turning.warnings()
+    assert w2.startswith('no training') and 'only the |mean| bound' not in w2  # noise failed
 
 
 def test_stale_temperature_is_said(rng, tmp_path, capsys):
@@ -197,13 +205,45 @@ def test_stale_temperature_is_said(rng, tmp_path, capsys):
     assert 'temperature input: NaN' not in err
 
 
+def test_latitude_without_orientation_is_said(rng, tmp_path, capsys):
+    """latitude_deg set, but the Imu carries no orientation (orientation_covariance[0] = -1)
+    and no mounting is given: the Earth rate cannot be removed and is learned as drift;
+    replay says so, and says nothing once the mounting is given."""
+    from fog_drift_compensator.io.types import ImuArrays
+    from fog_drift_compensator.io.writer import McapWriter
+
+    n = 6000
+    st = (10**18 + np.arange(n) * 10_000_000).astype(np.int64)
+    ocov = np.zeros((n, 9))
+    ocov[:, 0] = -1.0
+    imu = ImuArrays(st, np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
+                    5e-5 + 1e-6 * rng.standard_normal((n, 3)),
+                    np.tile([0.0, 0.0, 9.81], (n, 1)) + 1e-3 * rng.standard_normal((n, 3)),
+                    ocov, None, None, 'imu')
+    bag = tmp_path / 'no_orientation.mcap'
+    with McapWriter(bag) as w:
+        w.write_imu('/imu/data_raw', imu)
+    params = tmp_path / 'lat.yaml'
+    params.write_text('fog_drift_compensator:\n  ros__parameters:\n    latitude_deg: 48.0\n')
+    assert main(['replay', str(bag), '-o', str(tmp_path / 'o.mcap'), '--params',
+                 str(params)]) == 0
+    err = capsys.readouterr().err
+    assert ('warning: Earth rate: latitude_deg is set but the orientation is unknown on 6000 '
+            'of 6000 samples') in err, err
+    params.write_text('fog_drift_compensator:\n  ros__parameters:\n    latitude_deg: 48.0\n'
+                      '    mounting: [0.0, 0.0, 0.0, 1.0]\n')
+    assert main(['replay', str(bag), '-o', str(tmp_path / 'o.mcap'), '--params',
+                 str(params)]) == 0
+    assert 'Earth rate:' not in capsys.readouterr().err
+
+
 def test_plausibility_bound_and_reference_stale_warn(rng):
     n = 6000
     t = np.arange(n) / 100.0
     gyro = 5e-3 + 1e-4 * rng.standard_normal((n, 3))  # a 1000 deg/h "drift" at rest
     comp = Compensator(CompensatorConfig(training_mode='always', drift_max_radps=1e-3,
                                          latitude_deg=45.0))
-    comp.process(t, gyro)
+    comp.process(t, gyro, orientation_xyzw=_level(n))
     (w,) = comp.warnings()
     assert w.startswith('no training: gate closed by the plausibility bound')
     assert '>= drift_max_radps 0.001' in w
@@ -222,8 +262,11 @@ def test_fog_without_latitude_warns_and_trained_mems_is_quiet(rng):
     (w,) = comp.warnings()
     assert w.startswith('FOG-grade sensor') and 'latitude_deg' in w and '15 deg/h' in w
     lat = Compensator(CompensatorConfig(latitude_deg=52.0))
-    lat.process(t, gyro)
+    lat.process(t, gyro, orientation_xyzw=_level(n))
     assert lat.warnings() == []
+    blind = Compensator(CompensatorConfig(latitude_deg=52.0))  # no orientation to use it
+    blind.process(t, gyro)
+    assert [w[:11] for w in blind.warnings()] == ['Earth rate:']
 
 
 def test_replay_prints_one_warning_line_with_the_reason(rng, tmp_path, capsys):

@@ -41,20 +41,24 @@ def _diagnostics(ros_env, args, feed):
         rclpy.try_shutdown(context=ctx)
 
 
+#: identity orientations (sensor frame = ENU): the Earth rate is known with the latitude
+_LEVEL = np.tile([0.0, 0.0, 0.0, 1.0], (6000, 1))
+
+
 def _turning(comp, n=6000):
     rng = np.random.default_rng(5)
     t = np.arange(n) / 100.0
     gyro = 1e-4 * rng.standard_normal((n, 3))
     gyro[:, 2] += 0.2 * np.sin(2 * np.pi * 0.3 * t)
     accel = np.tile([0.0, 0.0, 9.81], (n, 1))
-    comp.process(t, gyro, accel_mps2=accel)
+    comp.process(t, gyro, accel_mps2=accel, orientation_xyzw=_LEVEL[:n])
 
 
 def _still(comp, n=6000):
     rng = np.random.default_rng(6)
     t = np.arange(n) / 100.0
     comp.process(t, 1e-5 + 1e-4 * rng.standard_normal((n, 3)),
-                 accel_mps2=np.tile([0.0, 0.0, 9.81], (n, 1)))
+                 accel_mps2=np.tile([0.0, 0.0, 9.81], (n, 1)), orientation_xyzw=_LEVEL[:n])
 
 
 def test_never_stationary_is_warn_with_the_replay_reason(ros_env):
@@ -93,7 +97,7 @@ def _stale_temperature(comp, n=6000):
     t = np.arange(n) / 100.0
     comp.process(t, 1e-5 + 1e-4 * rng.standard_normal((n, 3)),
                  accel_mps2=np.tile([0.0, 0.0, 9.81], (n, 1)),
-                 temperature_degC=np.full(n, np.nan))
+                 temperature_degC=np.full(n, np.nan), orientation_xyzw=_LEVEL[:n])
 
 
 @pytest.mark.parametrize('received', [0, 12])

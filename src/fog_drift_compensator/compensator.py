@@ -943,6 +943,9 @@ _REJECT_WHY = {
 #: Share of the temperature samples given to :meth:`Compensator.process` (the model using
 #: temperature) that must be NaN, missing or stale, for :meth:`Compensator.warnings` to say so.
 TEMPERATURE_MISSING_WARN_FRACTION = 0.5
+#: Share of the samples given with ``latitude_deg`` set that must lack an orientation for
+#: :meth:`Compensator.warnings` to say that the Earth rate is not removed there.
+ORIENTATION_MISSING_WARN_FRACTION = 0.05
 #: Share of the samples given to the compensator that one rejection reason must reach to be
 #: warned about (``Compensator.warnings``; each rejection is also counted in ``stats``).
 REJECTED_WARN_FRACTION = 0.01
@@ -1463,6 +1466,9 @@ class Compensator:
         # temperature given to process() while the model uses it, and how much was NaN
         self._temp_given = 0
         self._temp_missing = 0
+        # samples given with latitude_deg set, and those without an orientation
+        self._q_given = 0
+        self._q_missing = 0
         self._samples_trained = 0
         self.rejected: dict[str, int] = {}
         self._gaps = 0
@@ -1546,6 +1552,8 @@ class Compensator:
         """
         if temperature_degC is not None and self._uses_temperature:
             self._count_temperature(temperature_degC)
+        if math.isfinite(self.config.latitude_deg):
+            self._count_orientation(orientation_xyzw, np.shape(t_s)[0] if np.ndim(t_s) else 1)
         if (reference_radps is None and type(t_s) is np.ndarray and t_s.shape == (1,)
                 and self._one_ok):
             res = self._process_one(t_s, gyro_radps, accel_mps2, temperature_degC,
@@ -1610,6 +1618,16 @@ class Compensator:
         T = np.asarray(temp, dtype=np.float64).reshape(-1)
         self._temp_given += T.size
         self._temp_missing += int(T.size - np.count_nonzero(np.isfinite(T)))
+
+    def _count_orientation(self, q: Any, n: int) -> None:
+        """With ``latitude_deg`` set: count the samples given and those without an
+        orientation (None, or a non-finite row), where the Earth rate cannot be removed."""
+        self._q_given += n
+        if q is None:
+            self._q_missing += n
+            return
+        Q = np.asarray(q, dtype=np.float64).reshape(-1, 4)
+        self._q_missing += int(Q.shape[0] - np.count_nonzero(np.all(np.isfinite(Q), axis=1)))
 
     def _process_one(self, t_s: np.ndarray, gyro: Any, accel: Any, temp: Any,
                      orientation: Any, stationary: Any) -> CompensationResult | None:
@@ -2391,7 +2409,9 @@ class Compensator:
         - input rejected: a rejection reason (``_REJECT``) for at least
           ``REJECTED_WARN_FRACTION`` of the samples given (at least 10), with its count;
         - temperature input NaN (missing or stale) on at least
-          ``TEMPERATURE_MISSING_WARN_FRACTION`` of the temperature samples given.
+          ``TEMPERATURE_MISSING_WARN_FRACTION`` of the temperature samples given;
+        - ``latitude_deg`` set but no orientation on at least
+          ``ORIENTATION_MISSING_WARN_FRACTION`` of the samples: Earth rate not removed there.
         """
         self._one_sync()
         c = self.config
@@ -2407,6 +2427,14 @@ class Compensator:
                        'hold the last value (mid-range before the first); check the '
                        'temperature topic, its stamps against the Imu\'s and '
                        'temperature_timeout_s')
+        qg, qm = self._q_given, self._q_missing
+        if (np.isfinite(c.latitude_deg) and qg >= 10
+                and qm >= ORIENTATION_MISSING_WARN_FRACTION * qg
+                and c.training_mode not in ('never', 'reference')):
+            out.append(f'Earth rate: latitude_deg is set but the orientation is unknown on '
+                       f'{qm} of {qg} samples ({100.0 * qm / qg:.3g} %; no Imu orientation and '
+                       'no mounting): there the Earth rate (up to 15 deg/h) is not removed '
+                       'and is learned as drift')
         th = self.rest_thresholds()
         mode = c.training_mode
         enough = (self.samples_seen >= max(10 * c.stationary_window, 2 * c.window_size))

@@ -297,7 +297,8 @@ def _diagnostics_cdr(stamp_ns: int, comp: Compensator, gate: AxisGate, hardware_
     state = str(st.get('state', 'unknown'))
     warns = comp.warnings()
     training = [w for w in warns if w.startswith(('input rejected', 'no training',
-                                                  'training stopped', 'temperature input'))]
+                                                  'training stopped', 'Earth rate:',
+                                                  'temperature input'))]
     level, message = 0, state.replace('_', ' ')
     if state == 'degraded':
         level, message = 1, state

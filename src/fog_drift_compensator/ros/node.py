@@ -708,6 +708,7 @@ class FogDriftCompensatorNode(Node):
                              if w.startswith(('no training', 'training stopped'))]
         # WARN when temperature arrives but never fits the Imu stamps (another clock); a
         # sensor without a temperature topic is not a fault (the inputs hold mid-range)
+        earth_warnings = [w for w in core_warnings if w.startswith('Earth rate:')]
         temperature_warnings = [w for w in core_warnings if self._temp_received
                                 and w.startswith('temperature input')]
         # rejections over this diagnostics period (the core's lines count since the start)
@@ -747,6 +748,9 @@ class FogDriftCompensatorNode(Node):
         elif training_warnings:  # no training, or it stopped: the reason and its figure
             status.level = DiagnosticStatus.WARN
             status.message = training_warnings[0]
+        elif earth_warnings:  # a latitude without an orientation: Earth rate learned
+            status.level = DiagnosticStatus.WARN
+            status.message = earth_warnings[0]
         elif temperature_warnings:  # the model's temperature inputs are not fed
             status.level = DiagnosticStatus.WARN
             status.message = temperature_warnings[0]
