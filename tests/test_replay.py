@@ -2,6 +2,7 @@
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -533,3 +534,17 @@ def test_cli_stamps_option(tmp_path, rng, capsys):
     err = capsys.readouterr().err
     assert 'warning: input rejected: 1499 of 1500 samples' in err
     assert 'header stamps of' not in err.replace('(header stamps zero', '')
+
+
+def test_paper_settings_degrade_and_say_so(tmp_path, capsys):
+    """config/paper.yaml (eq. 15 at lambda = 0.63) makes the network diverge: the compensator
+    restarts it, never publishes a non-finite value, and replay says why in a warning line
+    (the state alone said 'degraded')."""
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / 'o.mcap'
+    assert main(['replay', str(root / 'bags' / 'sim_static.mcap'), '-o', str(out), '--params',
+                 str(root / 'config' / 'paper.yaml')]) == 0
+    err = capsys.readouterr().err
+    assert 'warning: degraded: the network diverged' in err and 'forgetting_factor 0.63' in err
+    drift = read_bag(out).vector3['/imu/drift'].xyz
+    assert np.all(np.isfinite(drift))

@@ -2410,6 +2410,7 @@ class Compensator:
           ``REJECTED_WARN_FRACTION`` of the samples given (at least 10), with its count;
         - temperature input NaN (missing or stale) on at least
           ``TEMPERATURE_MISSING_WARN_FRACTION`` of the temperature samples given;
+        - degraded: the network diverged and was restarted (sticky);
         - ``latitude_deg`` set but no orientation on at least
           ``ORIENTATION_MISSING_WARN_FRACTION`` of the samples: Earth rate not removed there.
         """
@@ -2427,6 +2428,12 @@ class Compensator:
                        'hold the last value (mid-range before the first); check the '
                        'temperature topic, its stamps against the Imu\'s and '
                        'temperature_timeout_s')
+        if self._stream.degraded:
+            out.append(f'degraded: the network diverged (non-finite weights or output) and '
+                       f'was restarted from its initial state, so the drift estimate started '
+                       f'again from 0 (forgetting_factor {c.forgetting_factor:g}, gain_limit '
+                       f'{c.gain_limit:g}; eq. 15 with a small forgetting factor diverges, '
+                       'docs/paper_repro.md)')
         qg, qm = self._q_given, self._q_missing
         if (np.isfinite(c.latitude_deg) and qg >= 10
                 and qm >= ORIENTATION_MISSING_WARN_FRACTION * qg
