@@ -226,3 +226,40 @@ def test_state_file_in_a_missing_directory_is_said_at_start(ros_env, tmp_path):
     ok, _ = _diagnostics(ros_env, ['-p', f'state_file:={tmp_path / "state.npz"}'],
                          lambda comp: None)
     assert {kv.key: kv.value for kv in ok.values}['state_file_save'] == 'not saved yet'
+
+
+def test_configuration_faults_logged_once(ros_env):
+    """A latitude without orientation (the core's 'Earth rate:' line) goes to the log once,
+    not at every diagnostics period; /diagnostics keeps it in every status."""
+    ctx = Context()
+    rclpy.init(args=['test', '--ros-args', '--params-file', str(YAML), '-p',
+                     'latitude_deg:=45.0'], context=ctx)
+    try:
+        node = FogDriftCompensatorNode(context=ctx)
+        try:
+            rng = np.random.default_rng(9)
+            n = 3000
+            node._comp.process(np.arange(n) / 100.0, 1e-4 * rng.standard_normal((n, 3)),
+                               accel_mps2=np.tile([0.0, 0.0, 9.81], (n, 1)))
+            node._last_input_wall = time.monotonic()
+            logged, sent = [], []
+
+            class _Log:
+                def warning(self, msg):
+                    logged.append(msg)
+
+                def info(self, msg):
+                    pass
+
+            node.get_logger = lambda: _Log()
+            node._diag_pub.publish = sent.append
+            for _ in range(3):
+                node._publish_diagnostics()
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    assert [m[:11] for m in logged] == ['Earth rate:']
+    for arr in sent:
+        values = {kv.key: kv.value for kv in arr.status[0].values}
+        assert 'Earth rate: latitude_deg is set' in values['warnings']

@@ -69,6 +69,11 @@ from fog_drift_compensator.ros import params as P
 NODE_NAME = 'fog_drift_compensator'
 DIAGNOSTICS_PERIOD_S = 1.0
 STALE_AFTER_S = 2.0
+#: Core warnings (``Compensator.warnings``) that name a configuration fault: each kind is
+#: logged once (a FOG without latitude_deg, a latitude without orientation, a diverged
+#: network, temperature that arrives but never fits the Imu stamps); /diagnostics has them
+#: all the time.
+LOGGED_ONCE = ('FOG-grade', 'Earth rate:', 'degraded:', 'temperature input')
 WARN_THROTTLE_S = 5.0
 
 
@@ -154,6 +159,7 @@ class FogDriftCompensatorNode(Node):
         # Side inputs, held per Imu sample by stamp (the core's rule, shared with replay).
         self._held_temp = HeldInput(1, self._temperature_timeout_s, self._jump_threshold_s)
         self._temp_received = 0  # Temperature messages received
+        self._logged_once: set[str] = set()  # kinds of LOGGED_ONCE already logged
         self._held_ref = HeldInput(3, self._reference_timeout_s, self._jump_threshold_s)
         # std_msgs/Bool has no stamp: a flag is stamped with the last Imu stamp at arrival
         self._held_stat = HeldInput(
@@ -720,9 +726,11 @@ class FogDriftCompensatorNode(Node):
             recent, seen - seen0 + sum(recent.values()), self._comp.config,
             f' in the last {period:.1f} s')
         self._given_at_last_diag = (seen, rejected)
-        for w in core_warnings:
-            if w.startswith('FOG-grade') and not getattr(self, '_fog_latitude_warned', False):
-                self._fog_latitude_warned = True
+        for w in core_warnings:  # configuration faults: logged once each, as replay prints
+            kind = next((k for k in LOGGED_ONCE if w.startswith(k)), None)
+            if (kind is not None and kind not in self._logged_once
+                    and (kind != 'temperature input' or self._temp_received)):
+                self._logged_once.add(kind)
                 self.get_logger().warning(w)
         status = DiagnosticStatus()
         status.name = f'{self.get_name()}: drift compensation'
