@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -22,23 +23,31 @@ pytestmark = [
 YAML = Path(__file__).resolve().parents[1] / 'config' / 'fog_drift_compensator.yaml'
 
 
-def _diagnostics(ros_env, args, feed):
+@contextmanager
+def _node(args):
+    """A node on the shipped parameter file plus ``args``, its diagnostics captured in the
+    list ``node.sent`` instead of published."""
     ctx = Context()
     rclpy.init(args=['test', '--ros-args', '--params-file', str(YAML), *args], context=ctx)
     try:
         node = FogDriftCompensatorNode(context=ctx)
         try:
-            feed(node._comp)
-            node._last_input_wall = time.monotonic()  # input is live (not STALE)
-            sent = []
-            node._diag_pub.publish = sent.append
-            node._publish_diagnostics()
-            (status,) = sent[0].status
-            return status, node._comp.warnings()
+            node.sent = []
+            node._diag_pub.publish = node.sent.append
+            yield node
         finally:
             node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+def _diagnostics(ros_env, args, feed):
+    with _node(args) as node:
+        feed(node._comp)
+        node._last_input_wall = time.monotonic()  # input is live (not STALE)
+        node._publish_diagnostics()
+        (status,) = node.sent[0].status
+        return status, node._comp.warnings()
 
 
 #: identity orientations (sensor frame = ENU): the Earth rate is known with the latitude
@@ -107,23 +116,12 @@ def test_stale_temperature_is_warn_only_when_temperature_arrives(ros_env, receiv
     the line is only listed, the status stays OK."""
     from diagnostic_msgs.msg import DiagnosticStatus
 
-    ctx = Context()
-    rclpy.init(args=['test', '--ros-args', '--params-file', str(YAML), '-p',
-                     'latitude_deg:=45.0'], context=ctx)
-    try:
-        node = FogDriftCompensatorNode(context=ctx)
-        try:
-            _stale_temperature(node._comp)
-            node._temp_received = received
-            node._last_input_wall = time.monotonic()
-            sent = []
-            node._diag_pub.publish = sent.append
-            node._publish_diagnostics()
-            (status,) = sent[0].status
-        finally:
-            node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=ctx)
+    with _node(['-p', 'latitude_deg:=45.0']) as node:
+        _stale_temperature(node._comp)
+        node._temp_received = received
+        node._last_input_wall = time.monotonic()
+        node._publish_diagnostics()
+        (status,) = node.sent[0].status
     values = {kv.key: kv.value for kv in status.values}
     assert 'temperature input: NaN (missing or stale) on 6000 of 6000' in values['warnings']
     if received:
@@ -231,34 +229,25 @@ def test_state_file_in_a_missing_directory_is_said_at_start(ros_env, tmp_path):
 def test_configuration_faults_logged_once(ros_env):
     """A latitude without orientation (the core's 'Earth rate:' line) goes to the log once,
     not at every diagnostics period; /diagnostics keeps it in every status."""
-    ctx = Context()
-    rclpy.init(args=['test', '--ros-args', '--params-file', str(YAML), '-p',
-                     'latitude_deg:=45.0'], context=ctx)
-    try:
-        node = FogDriftCompensatorNode(context=ctx)
-        try:
-            rng = np.random.default_rng(9)
-            n = 3000
-            node._comp.process(np.arange(n) / 100.0, 1e-4 * rng.standard_normal((n, 3)),
-                               accel_mps2=np.tile([0.0, 0.0, 9.81], (n, 1)))
-            node._last_input_wall = time.monotonic()
-            logged, sent = [], []
+    logged = []
 
-            class _Log:
-                def warning(self, msg):
-                    logged.append(msg)
+    class _Log:
+        def warning(self, msg):
+            logged.append(msg)
 
-                def info(self, msg):
-                    pass
+        def info(self, msg):
+            pass
 
-            node.get_logger = lambda: _Log()
-            node._diag_pub.publish = sent.append
-            for _ in range(3):
-                node._publish_diagnostics()
-        finally:
-            node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=ctx)
+    with _node(['-p', 'latitude_deg:=45.0']) as node:
+        rng = np.random.default_rng(9)
+        n = 3000
+        node._comp.process(np.arange(n) / 100.0, 1e-4 * rng.standard_normal((n, 3)),
+                           accel_mps2=np.tile([0.0, 0.0, 9.81], (n, 1)))
+        node._last_input_wall = time.monotonic()
+        node.get_logger = lambda: _Log()
+        for _ in range(3):
+            node._publish_diagnostics()
+        sent = node.sent
     assert [m[:11] for m in logged] == ['Earth rate:']
     for arr in sent:
         values = {kv.key: kv.value for kv in arr.status[0].values}
