@@ -377,8 +377,13 @@ def on_out(m):
     time.sleep(delay_s)
 rclpy.init()
 node = rclpy.create_node('slow_subscriber')
-node.create_subscription(Imu, '/imu/data_corrected', on_out, 10)
-print('ready', flush=True)
+sub = node.create_subscription(Imu, '/imu/data_corrected', on_out, 10)
+# 'ready' once the node's publisher is matched (endpoint matching, not only the graph:
+# a subscriber seen in the graph can still be unmatched when a short stream ends)
+deadline = time.monotonic() + 30.0
+while sub.get_publisher_count() < 1 and time.monotonic() < deadline:
+    rclpy.spin_once(node, timeout_sec=0.05)
+print('ready' if sub.get_publisher_count() >= 1 else 'not matched', flush=True)
 try:
     rclpy.spin(node)
 except (KeyboardInterrupt, ExternalShutdownException):
