@@ -186,6 +186,13 @@ fog_drift_compensator:
     # Most queued Imu messages passed to the core in one call when the node fell behind (1 =
     # always one at a time). [integer, read-only]
     max_batch: 64
+    # Stamps of the inputs: header = the messages' header stamps; receive = the times the
+    # middleware received them (the system clock, for every subscribed topic; the outputs then
+    # carry them in their headers); auto = header, unless the header stamps of the first 100 Imu
+    # messages do not increase while their receive times do (a driver that leaves header.stamp at
+    # zero), then receive, said once in the log and in /diagnostics. fogdc replay reads receive
+    # as the bag's log times (--stamps log). [string, read-only]
+    stamp_source: 'auto'
     # Input sensor_msgs/Temperature topic (degC); '' disables the temperature input. [string,
     # read-only]
     temperature_topic: '/imu/temperature'

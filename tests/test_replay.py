@@ -536,6 +536,28 @@ def test_cli_stamps_option(tmp_path, rng, capsys):
     assert 'header stamps of' not in err.replace('(header stamps zero', '')
 
 
+def test_stamps_follow_the_parameter_files_stamp_source(tmp_path, rng, capsys):
+    """Without --stamps, the node's stamp_source of the parameter file decides (its
+    receive times are the bag's log times); --stamps overrides it."""
+    bag = tmp_path / 'zero.mcap'
+    _zero_stamped_bag(bag, rng, n=1500)
+    for source, used, valid in (('header', 'header', 1), ('receive', 'log', 1500),
+                                ('auto', 'log', 1500)):
+        pf = load_params(_params_file(tmp_path, {'stamp_source': source}))
+        res = replay_bag(bag, None, params=pf)
+        assert (res.stamp_source, res.n_valid) == (used, valid), source
+    params = _params_file(tmp_path, {'stamp_source': 'header'})
+    assert main(['replay', str(bag), '-o', str(tmp_path / 'a.mcap'), '--params', str(params),
+                 '--stamps', 'log']) == 0
+    assert 'input rejected' not in capsys.readouterr().err
+    params = _params_file(tmp_path, {'stamp_source': 'arrival'})
+    assert main(['replay', str(bag), '-o', str(tmp_path / 'b.mcap'), '--params',
+                 str(params)]) == 1
+    assert "stamp_source='arrival': must be one of auto, header, receive" in (
+        capsys.readouterr().err)
+    assert not (tmp_path / 'b.mcap').exists()
+
+
 def test_paper_settings_degrade_and_say_so(tmp_path, capsys):
     """config/paper.yaml (eq. 15 at lambda = 0.63) makes the network diverge: the compensator
     restarts it, never publishes a non-finite value, and replay says why in a warning line

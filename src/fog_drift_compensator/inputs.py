@@ -15,6 +15,9 @@ imports rclpy.
   it). Values are grouped by clock epoch (see below).
 - :func:`orientation_ok` / :func:`orientation_rows`: the orientation rule (the message's
   quaternion when it carries one, else the fixed ``mounting``, else NaN).
+- :func:`header_stamps_unusable`: the rule by which both drivers, set to ``auto``, stamp
+  the samples with their arrival times (replay: the bag's log times; the node: the
+  middleware's receive times) instead of header stamps that do not increase.
 
 Clock epochs. A stamp more than ``jump_threshold_s`` before the previous one starts a new
 clock epoch (a bag loop, a clock reset): the Imu stream's epochs are counted by its
@@ -53,6 +56,7 @@ __all__ = [
     'HeldInput',
     'ImuClock',
     'TimeBase',
+    'header_stamps_unusable',
     'hold_last',
     'orientation_ok',
     'orientation_rows',
@@ -76,6 +80,38 @@ EVENTS = (
     EVENT_NON_FINITE_STAMP,
 )
 _NS = 1_000_000_000
+
+#: :func:`header_stamps_unusable`: the header stamps are unusable when at least this share
+#: of them does not increase on the previous one ...
+STAMPS_BAD_FRACTION = 0.5
+#: ... while at least this share of the arrival times does.
+STAMPS_ARRIVAL_FRACTION = 0.99
+
+
+def header_stamps_unusable(stamp_ns, arrival_ns) -> int | None:
+    """How many of these header stamps do not increase, when that makes them unusable.
+
+    ``stamp_ns`` are the header stamps of the first Imu messages of a stream, ``arrival_ns``
+    the times the same messages arrived (a bag's log times, the middleware's receive times),
+    int64 ns. When at least :data:`STAMPS_BAD_FRACTION` of the header stamps do not increase
+    on the previous one while at least :data:`STAMPS_ARRIVAL_FRACTION` of the arrival times
+    do (a driver that leaves ``header.stamp`` at zero, or stamps with a coarse clock: the
+    compensator would refuse nearly every sample as not later than the one before), the
+    number of those stamps; else ``None`` (keep the header stamps). Fewer than three
+    messages: ``None``.
+    """
+    h = np.asarray(stamp_ns, dtype=np.int64)
+    a = np.asarray(arrival_ns, dtype=np.int64)
+    if h.size < 3 or a.size != h.size:
+        return None
+    dh = np.diff(h)
+    da = np.diff(a)
+    bad = int(np.count_nonzero(dh <= 0))
+    if bad < STAMPS_BAD_FRACTION * dh.size:
+        return None
+    if np.count_nonzero(da > 0) < STAMPS_ARRIVAL_FRACTION * da.size:
+        return None
+    return bad
 
 
 def stamp_s(sec: int, nanosec: int) -> float:

@@ -61,6 +61,19 @@ NODE_PARAMETER_SPECS: dict[str, NodeParamSpec] = {
             4096,
         ),
         NodeParamSpec(
+            'stamp_source',
+            'auto',
+            'string',
+            "Stamps of the inputs: header = the messages' header stamps; receive = the "
+            "times the middleware received them (the system clock, for every subscribed "
+            'topic; the outputs then carry them in their headers); auto = header, unless '
+            'the header stamps of the first 100 Imu messages do not increase while their '
+            'receive times do (a driver that leaves header.stamp at zero), then receive, '
+            'said once in the log and in /diagnostics. fogdc replay reads receive as the '
+            "bag's log times (--stamps log).",
+            choices=('auto', 'header', 'receive'),
+        ),
+        NodeParamSpec(
             'temperature_topic',
             '/imu/temperature',
             'string',

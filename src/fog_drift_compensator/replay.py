@@ -69,6 +69,7 @@ from fog_drift_compensator.inputs import (
     HeldInput,
     ImuClock,
     TimeBase,
+    header_stamps_unusable,
     hold_last,
     orientation_rows,
     stamps_s,
@@ -80,7 +81,12 @@ from fog_drift_compensator.io.index import message_count
 from fog_drift_compensator.io.reorder import stamp_ordered
 from fog_drift_compensator.io.reorder import take_imu as _take
 from fog_drift_compensator.io.types import ImuArrays, Vector3Arrays
-from fog_drift_compensator.node_params import NODE_NAME, NODE_PARAMETER_SPECS, node_defaults
+from fog_drift_compensator.node_params import (
+    NODE_NAME,
+    NODE_PARAMETER_SPECS,
+    node_defaults,
+    validate_node_value,
+)
 from fog_drift_compensator.report.progress import Progress
 from fog_drift_compensator.report.replay import (
     TRUTH_DRIFT_TOPIC,
@@ -192,6 +198,10 @@ def load_params(path: str | os.PathLike | None) -> ParamFile:
                           f"with ros__parameters (sections: {', '.join(map(str, data))})")
     node = {k: v for k, v in merged.items() if k in NODE_PARAMETERS}
     algo = {k: v for k, v in merged.items() if k not in NODE_PARAMETERS}
+    for k, v in node.items():  # the node's own checks (choices, gyro_axes, mounting...)
+        reason = validate_node_value(k, v)
+        if reason:
+            raise ConfigError(f'parameter file {str(p)!r}: {reason}')
     try:
         cfg = CompensatorConfig.from_params(algo, ignore_unknown=True)
     except ConfigError as err:
@@ -365,9 +375,6 @@ class ReplayResult:
 #: receive times), or auto: the header stamps unless they do not increase (see
 #: :func:`stamp_source`).
 STAMP_SOURCES = ('auto', 'header', 'log')
-#: auto takes the log times when at least this share of the first Imu messages' header
-#: stamps does not increase on the previous one while the log times do.
-STAMPS_BAD_FRACTION = 0.5
 #: Imu messages the auto rule of :func:`stamp_source` looks at.
 STAMPS_PEEK = 2000
 
@@ -375,11 +382,10 @@ STAMPS_PEEK = 2000
 def stamp_source(in_path, imu_topic: str, stamps: str = 'auto') -> tuple[str, str | None]:
     """``('header' | 'log', note)``: the stamps replay reads every topic with.
 
-    ``'auto'``: the header stamps, unless at least :data:`STAMPS_BAD_FRACTION` of the first
-    :data:`STAMPS_PEEK` Imu messages' header stamps do not increase on the previous one while
-    at least 99 % of their log times do (a driver that leaves ``header.stamp`` at zero or
-    stamps with a coarse clock: the compensator would refuse nearly every sample); the
-    note then says so with the figures.
+    ``'auto'``: the header stamps, unless those of the first :data:`STAMPS_PEEK` Imu
+    messages are unusable against their log times (:func:`inputs.header_stamps_unusable`,
+    the node's rule for ``stamp_source: auto`` too); the note then says so with the
+    figures.
     """
     from fog_drift_compensator.io.reader import iter_imu_chunks
 
@@ -388,16 +394,14 @@ def stamp_source(in_path, imu_topic: str, stamps: str = 'auto') -> tuple[str, st
     if stamps != 'auto':
         return stamps, None
     first = next(iter(iter_imu_chunks(in_path, imu_topic, STAMPS_PEEK)), None)
-    if first is None or len(first) < 3 or first.log_time_ns is None:
+    if first is None or first.log_time_ns is None:
         return 'header', None
-    dh = np.diff(first.stamp_ns)
-    dl = np.diff(first.log_time_ns)
-    bad = int(np.count_nonzero(dh <= 0))
-    if bad < STAMPS_BAD_FRACTION * dh.size or np.count_nonzero(dl > 0) < 0.99 * dl.size:
+    bad = header_stamps_unusable(first.stamp_ns, first.log_time_ns)
+    if bad is None:
         return 'header', None
     zero = ' (all zero)' if not np.any(first.stamp_ns) else ''
     return 'log', (f'header stamps of {imu_topic} do not increase on {bad} of the first '
-                   f'{dh.size + 1} messages{zero}: every topic is read with the bag\'s log times '
+                   f'{len(first)} messages{zero}: every topic is read with the bag\'s log times '
                    '(the recorder\'s receive times) instead, and the outputs carry them in '
                    'their headers (--stamps header keeps the header stamps)')
 
@@ -415,7 +419,7 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                progress: Progress | None = None,
                compensator: Compensator | None = None, gyro_axes: str | None = None,
                copy_inputs: bool = True, compression: str = OUTPUT_COMPRESSION,
-               stamps: str = 'auto') -> ReplayResult:
+               stamps: str | None = None) -> ReplayResult:
     """Run every Imu message of a bag through the Compensator; optionally write the outputs.
 
     Parameters
@@ -433,8 +437,9 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
     gyro_axes : override the file's ``gyro_axes`` (``'auto'``, ``'z'``, ``'[x, y]'``...).
     copy_inputs : also write the input Imu and temperature topics and a ``/diagnostics``
         status per chunk into ``out_path``.
-    stamps : ``'auto'`` (default), ``'header'`` or ``'log'``: the stamps every topic is read
-        with (:func:`stamp_source`).
+    stamps : ``'auto'``, ``'header'`` or ``'log'``: the stamps every topic is read with
+        (:func:`stamp_source`); ``None`` (default): the parameter file's ``stamp_source``
+        (the node's ``receive`` is ``'log'``), else ``'auto'``.
     compression : MCAP chunk compression of ``out_path``: ``'lz4'`` (default), ``'zstd'``
         or ``'none'`` (``benchmarks/write_compression.py``: lz4 writes 3x faster than zstd
         for 1.2x the size; rosbags, the mcap package and Foxglove read all three).
@@ -461,6 +466,9 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
         raise BagReadError(f'{in_path}: no topic {imu_topic!r}; topics: '
                            + ', '.join(f'{t} ({m})' for t, m in sorted(topics.items())))
     notes: list[str] = []
+    if stamps is None:  # the parameter file's stamp_source (the node's receive = log times)
+        stamps = pf.node_value('stamp_source')
+        stamps = 'log' if stamps == 'receive' else stamps
     source, note = stamp_source(in_path, imu_topic, stamps)
     use_log = source == 'log'
     if note:

@@ -68,11 +68,12 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                    help='MCAP chunk compression of OUT.mcap (default lz4: about 3x faster '
                         'to write than zstd for 1.2x the size; all three open in Foxglove '
                         'and rosbags)')
-    p.add_argument('--stamps', choices=('auto', 'header', 'log'), default='auto',
+    p.add_argument('--stamps', choices=('auto', 'header', 'log'), default=None,
                    help="stamps of every topic: the messages' header stamps, the bag's log "
-                        'times (receive times), or auto (default): the header stamps unless '
-                        'most of the first Imu ones do not increase (a driver that leaves '
-                        'them at zero), said in a warning')
+                        'times (receive times), or auto: the header stamps unless most of '
+                        'the first Imu ones do not increase (a driver that leaves them at '
+                        "zero), said in a warning (default: the file's stamp_source, the "
+                        "node's receive read as log, else auto)")
     p.add_argument('--chunk-size', type=int, default=1 << 16,
                    help='Imu messages per compensator call (default 65536)')
     p.add_argument('--progress', choices=('auto', 'always', 'never'), default='auto',
@@ -163,7 +164,7 @@ def _run_one(args: argparse.Namespace) -> int:
                      progress=progress, gyro_axes=args.gyro_axes,
                      copy_inputs=args.copy_inputs,
                      compression=getattr(args, 'compression', 'lz4'),
-                     stamps=getattr(args, 'stamps', 'auto'))
+                     stamps=getattr(args, 'stamps', None))
     for note in res.warnings:
         sys.stderr.write(f'warning: {note}\n')
     if args.report is not None:

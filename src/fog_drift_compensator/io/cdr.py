@@ -38,6 +38,7 @@ __all__ = [
     'imu_cdr_offset',
     'imu_cdr_unpack',
     'imu_cdr_with_rate',
+    'cdr_with_stamp',
     'diagnostic_array_cdr',
     'vector3_stamped_cdr',
 ]
@@ -56,6 +57,7 @@ CDR_LE = b'\x00\x01\x00\x00'
 IMU_DOUBLES = 37
 IMU_Q, IMU_QCOV, IMU_W, IMU_WCOV, IMU_A, IMU_ACOV = 0, 4, 13, 16, 25, 28
 _HEAD = struct.Struct('<iII')
+_STAMP = struct.Struct('<iI')
 _IMU = struct.Struct('<37d')
 _D3 = struct.Struct('<3d')
 _D12 = struct.Struct('<12d')
@@ -89,6 +91,12 @@ def imu_cdr_with_rate(raw: bytes, off: int, rate, cov) -> bytes:
     """Copy of a CDR Imu with angular_velocity and its covariance replaced (no re-encoding)."""
     w = off + 8 * IMU_W
     return raw[:w] + _D12.pack(rate[0], rate[1], rate[2], *cov) + raw[w + 96 :]
+
+
+def cdr_with_stamp(raw: bytes, ns: int) -> bytes:
+    """Copy of a little-endian CDR stamped message (the header first) with header.stamp =
+    ``ns`` (int ns since the epoch of its clock)."""
+    return raw[:4] + _STAMP.pack(ns // 1_000_000_000, ns % 1_000_000_000) + raw[12:]
 
 
 def vector3_stamped_cdr(raw_imu: bytes, off: int, x: float, y: float, z: float) -> bytes:

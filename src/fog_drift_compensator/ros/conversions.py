@@ -39,6 +39,7 @@ from fog_drift_compensator.io.cdr import (  # noqa: F401
     IMU_QCOV,
     IMU_W,
     IMU_WCOV,
+    cdr_with_stamp,
     imu_cdr_frame_id,
     imu_cdr_offset,
     imu_cdr_unpack,

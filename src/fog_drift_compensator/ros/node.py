@@ -62,7 +62,7 @@ from fog_drift_compensator.compensator import (
 from fog_drift_compensator.errors import ConfigError, FogDriftError, StateFileError
 from fog_drift_compensator.frames import AXES
 from fog_drift_compensator.gyro_axes import AxisGate
-from fog_drift_compensator.inputs import EVENTS, HeldInput, TimeBase
+from fog_drift_compensator.inputs import EVENTS, HeldInput, TimeBase, header_stamps_unusable
 from fog_drift_compensator.ros import conversions as conv
 from fog_drift_compensator.ros import params as P
 
@@ -74,6 +74,10 @@ STALE_AFTER_S = 2.0
 #: network, temperature that arrives but never fits the Imu stamps); /diagnostics has them
 #: all the time.
 LOGGED_ONCE = ('FOG-grade', 'Earth rate:', 'degraded:', 'temperature input')
+#: ``stamp_source: auto`` decides on this many Imu messages (``inputs.header_stamps_unusable``,
+#: replay's rule, which looks at the first 2000 of a bag): until then the header stamps.
+STAMPS_PEEK = 100
+_NS = 1_000_000_000
 WARN_THROTTLE_S = 5.0
 
 
@@ -146,6 +150,7 @@ class FogDriftCompensatorNode(Node):
         # Batch buffers (no allocation on the hot path beyond what the core does).
         m = self._max_batch
         self._batch: list = []
+        self._recv: list[int] = []  # the middleware's receive times of the batch, ns
         self._largest_batch = 0
         self._t_raw = np.zeros(m)
         self._t_ns = np.zeros(m, dtype=np.int64)
@@ -172,6 +177,12 @@ class FogDriftCompensatorNode(Node):
         self._cov = [0.0] * 9
         self._var = [0.0, 0.0, 0.0]
         self._frame_id: str | None = None
+        # stamp_source: receive stamps every input with its receive time; auto decides on
+        # the first STAMPS_PEEK Imu messages (header and receive times kept until then)
+        self._use_receive = self._stamp_source == 'receive'
+        self._stamps_peek: tuple[list, list] | None = (
+            ([], []) if self._stamp_source == 'auto' else None)
+        self._stamps_note: str | None = None  # why auto took the receive times
 
         self._load_state()
         self._make_io()
@@ -251,8 +262,10 @@ class FogDriftCompensatorNode(Node):
         self._gyro_axes = v['gyro_axes']
         self._imu_queue_depth = int(v['imu_queue_depth'])
         self._max_batch = int(v['max_batch'])
+        self._stamp_source = v['stamp_source']
         self._apply_runtime_node_params(v)
-        for name in ('reference_type', 'output_reliability', 'mounting', 'gyro_axes'):
+        for name in ('reference_type', 'output_reliability', 'mounting', 'gyro_axes',
+                     'stamp_source'):
             reason = P.validate_node_value(name, v[name])
             if reason:
                 raise ConfigError(f'invalid parameters: {reason}')
@@ -376,23 +389,24 @@ class FogDriftCompensatorNode(Node):
     # ------------------------------------------------------------------ inputs
     # Side inputs are held by header stamp (``inputs.HeldInput``): each Imu sample gets the
     # last value stamped at or before it, within the timeout, from the same clock epoch.
+    # With stamp_source receive (or auto once it took them), by the time of arrival instead
+    # (the system clock at the callback; rclpy's EventsExecutor passes no message info).
+    def _stamp_ns(self, msg) -> int:
+        if self._use_receive:
+            return time.time_ns()
+        return conv.stamp_to_ns(msg.header.stamp)
+
     def _on_temperature(self, msg: Temperature) -> None:
         self._temp_received += 1
-        self._held_temp.add(
-            conv.stamp_to_ns(msg.header.stamp), msg.temperature, self._last_imu_epoch
-        )
+        self._held_temp.add(self._stamp_ns(msg), msg.temperature, self._last_imu_epoch)
 
     def _on_twist(self, msg: TwistStamped) -> None:
         a = msg.twist.angular
-        self._held_ref.add(
-            conv.stamp_to_ns(msg.header.stamp), (a.x, a.y, a.z), self._last_imu_epoch
-        )
+        self._held_ref.add(self._stamp_ns(msg), (a.x, a.y, a.z), self._last_imu_epoch)
 
     def _on_odometry(self, msg: Odometry) -> None:
         a = msg.twist.twist.angular
-        self._held_ref.add(
-            conv.stamp_to_ns(msg.header.stamp), (a.x, a.y, a.z), self._last_imu_epoch
-        )
+        self._held_ref.add(self._stamp_ns(msg), (a.x, a.y, a.z), self._last_imu_epoch)
 
     def _on_stationary(self, msg: Bool) -> None:
         # Bool has no stamp: stamped just after the last Imu sample processed (it serves the
@@ -412,21 +426,57 @@ class FogDriftCompensatorNode(Node):
         up (a slow hop of the core, a scheduling hiccup), up to ``max_batch`` of them are
         taken from the subscription and passed to the core in one ``process`` call, whose
         fixed per-call cost is then shared.
+
+        Arrival times (``stamp_source`` receive, or auto until it decided): the middleware's
+        receive time of each message taken from the queue (rclpy's message info), and the
+        system clock at the callback for the message the callback brings (the executors'
+        callbacks get no message info under ``EventsExecutor``), kept before the next one.
         """
         batch = self._batch
         batch.clear()
         batch.append(raw)
+        recv = self._recv if self._use_receive or self._stamps_peek is not None else None
+        if recv is not None:
+            recv.clear()
+            recv.append(time.time_ns())
         if self._max_batch > 1:
             handle = self._imu_sub.handle
             with handle:
                 while len(batch) < self._max_batch:
-                    info = handle.take_message(Imu, True)
-                    if info is None:
+                    taken = handle.take_message(Imu, True)
+                    if taken is None:
                         break
-                    batch.append(info[0])
-        self._process(batch)
+                    batch.append(taken[0])
+                    if recv is not None:
+                        recv.append(taken[1]['received_timestamp'])
+        if recv is not None and len(recv) > 1 and recv[0] >= recv[1]:
+            recv[0] = recv[1] - 1  # it arrived before the ones queued behind it
+        self._process(batch, recv)
 
-    def _process(self, batch: list) -> None:
+    def _peek_stamps(self, header_ns: int, recv_ns: int) -> None:
+        """``stamp_source: auto``: collect the first :data:`STAMPS_PEEK` Imu messages' header
+        and receive times, then decide by replay's rule (``inputs.header_stamps_unusable``);
+        the receive times from the next sample on when the header stamps do not increase."""
+        heads, recvs = self._stamps_peek
+        heads.append(header_ns)
+        recvs.append(recv_ns)
+        if len(heads) < STAMPS_PEEK:
+            return
+        self._stamps_peek = None
+        bad = header_stamps_unusable(heads, recvs)
+        if bad is None:
+            return
+        self._use_receive = True
+        zero = ' (all zero)' if not any(heads) else ''
+        self._stamps_note = (
+            f'header stamps of {self._imu_topic} do not increase on {bad} of the first '
+            f'{len(heads)} messages{zero}: every input is stamped with its receive time '
+            'instead, and the outputs carry it in their headers (stamp_source: header keeps '
+            'the header stamps; a driver that stamps its samples is better: receive times '
+            'carry the transport delay and its jitter)')
+        self.get_logger().warning(self._stamps_note)
+
+    def _process(self, batch: list, recv: list | None = None) -> None:
         n = len(batch)
         self._received += n
         self._last_input_wall = time.monotonic()
@@ -445,6 +495,7 @@ class FogDriftCompensatorNode(Node):
         any_quat = False
         isfinite = math.isfinite
         orientation_valid = conv.orientation_valid
+        use_receive = self._use_receive and recv is not None
         for k in range(n):
             raw = batch[k]
             off = conv.imu_cdr_offset(raw)
@@ -453,6 +504,13 @@ class FogDriftCompensatorNode(Node):
                 batch[k] = raw
                 off = conv.imu_cdr_offset(raw)
             sec, nsec, d = conv.imu_cdr_unpack(raw, off)
+            if self._stamps_peek is not None and recv is not None:
+                self._peek_stamps(sec * _NS + nsec, recv[k])
+                use_receive = self._use_receive
+            if use_receive:  # the receive time, also in the outputs' headers
+                sec, nsec = divmod(int(recv[k]), _NS)
+                raw = conv.cdr_with_stamp(raw, recv[k])
+                batch[k] = raw
             offs.append(off)
             fields.append(d)
             t_raw[k] = sec + nsec * 1e-9  # inputs.stamp_s
@@ -762,6 +820,9 @@ class FogDriftCompensatorNode(Node):
         elif temperature_warnings:  # the model's temperature inputs are not fed
             status.level = DiagnosticStatus.WARN
             status.message = temperature_warnings[0]
+        elif self._stamps_note:  # auto took the receive times: the driver does not stamp
+            status.level = DiagnosticStatus.WARN
+            status.message = self._stamps_note
         else:
             status.level = DiagnosticStatus.OK
             status.message = state.replace('_', ' ')
@@ -803,7 +864,13 @@ class FogDriftCompensatorNode(Node):
         for a, count in zip(AXES, gate.passed_samples.tolist(), strict=True):
             values.append((f'samples_passed_through_{a}', count))
         values.append(('gyro_axes_notes', ' | '.join(gate.notes[-6:]) or 'none'))
-        values.append(('warnings', ' | '.join(rejection_warns + core_warnings) or 'none'))
+        values.append(('stamp_source', self._stamp_source))
+        values.append(('stamps', 'receive' if self._use_receive else
+                       f'undecided (auto: first {STAMPS_PEEK} Imu messages), header so far'
+                       if self._stamps_peek is not None else 'header'))
+        notes = rejection_warns + core_warnings + ([self._stamps_note] if self._stamps_note
+                                                   else [])
+        values.append(('warnings', ' | '.join(notes) or 'none'))
         values.append(('state_file', self._state_file or 'none'))
         values.append(('state_file_load', self._load_status))
         values.append(('state_file_save', self._save_status))
