@@ -325,6 +325,33 @@ def test_fogdc_simulate_bad_input(tmp_path, capsys):
     assert list(tmp_path.iterdir()) == [cfg]
 
 
+def test_fogdc_simulate_keeps_existing_files(tmp_path, capsys):
+    """An existing output is replaced only with --overwrite, and the output is an .mcap
+    (as ``fogdc convert``): a CSV named by mistake is refused and left as it was."""
+    from fog_drift_compensator.io.reader import read_bag
+
+    cfg = tmp_path / 'small.yaml'
+    cfg.write_text(SMALL)
+    victim = tmp_path / 'data.csv'
+    victim.write_text('t,gx,gy,gz\n0,1,2,3\n')
+    bag = tmp_path / 'old.mcap'
+    bag.write_bytes(b'an earlier recording')
+    for out, match in ((victim, 'the output must end in .mcap'),
+                       (bag, 'exists; pass --overwrite to replace it')):
+        assert _run_cli(['simulate', str(cfg), '-o', str(out), '--quiet']) == 1
+        err = capsys.readouterr().err
+        assert err == f'error: {out}{":" if out == victim else ""} {match}\n', err
+    # a wrong extension is refused with --overwrite too
+    assert _run_cli(['simulate', str(cfg), '-o', str(victim), '--overwrite', '--quiet']) == 1
+    assert '.mcap' in capsys.readouterr().err
+    assert victim.read_text() == 't,gx,gy,gz\n0,1,2,3\n'
+    assert bag.read_bytes() == b'an earlier recording'
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['data.csv', 'old.mcap', 'small.yaml']
+    # --overwrite replaces the bag
+    assert _run_cli(['simulate', str(cfg), '-o', str(bag), '--overwrite', '--quiet']) == 0
+    assert len(read_bag(bag, ['/imu/data_raw']).imu['/imu/data_raw']) == 3000
+
+
 def test_sample_bags_match_their_configs():
     """bags/sim_<scenario>.mcap are the output of `fogdc simulate config/sim/<scenario>.yaml`."""
     from fog_drift_compensator.io.reader import read_bag

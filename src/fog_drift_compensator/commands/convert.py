@@ -53,6 +53,15 @@ The output is written to a temporary name and moved into place only on success.
 """
 
 
+def check_mcap_output(out: Path, overwrite: bool) -> None:
+    """Refuse an output that does not end in ``.mcap``, or that exists without
+    ``--overwrite`` (``convert`` and ``simulate``: one wording for both)."""
+    if out.suffix.lower() != '.mcap':
+        raise ConfigError(f'{out}: the output must end in .mcap')
+    if out.exists() and not overwrite:
+        raise ConfigError(f'{out} exists; pass --overwrite to replace it')
+
+
 def _cols(text: str, n: int, what: str) -> tuple[str, ...]:
     cols = tuple(c.strip() for c in text.split(','))
     if len(cols) != n or not all(cols):
@@ -132,10 +141,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.output)
     if not src.is_file():
         raise ConfigError(f'{src}: no such file')
-    if out.suffix.lower() != '.mcap':
-        raise ConfigError(f'{out}: the output must end in .mcap')
-    if out.exists() and not args.overwrite:
-        raise ConfigError(f'{out} exists; pass --overwrite to replace it')
+    check_mcap_output(out, args.overwrite)
     refuse_overwriting_inputs({'-o/--output': out}, [src])
     fmt = args.format
     if fmt == 'auto':

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fog_drift_compensator.commands.convert import check_mcap_output
 from fog_drift_compensator.errors import ConfigError
 from fog_drift_compensator.fileio import refuse_overwriting_inputs
 from fog_drift_compensator.frames import DPH_PER_RADPS, G0
@@ -31,7 +32,8 @@ Topics (SI units, REP 103):
                            rate (rad/s)
   /truth/drift             geometry_msgs/Vector3Stamped: everything the sensor adds except
                            white noise and quantization (rad/s)
-The output is written to a temporary name and moved into place only on success.
+The output must end in .mcap; an existing one is replaced only with --overwrite. It is
+written to a temporary name and moved into place only on success.
 """
 
 TOPIC_IMU = '/imu/data_raw'
@@ -52,6 +54,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     p.add_argument('config', metavar='CONFIG.yaml', help='simulation config (config/sim/)')
     p.add_argument('-o', '--output', required=True, metavar='OUT.mcap', help='output MCAP file')
+    p.add_argument('--overwrite', action='store_true', help='replace an existing output file')
     p.add_argument('--seed', type=int, default=None,
                    help='random seed (non-negative; default: the config seed)')
     p.add_argument('--compression', choices=('auto', 'zstd', 'lz4', 'none'), default='auto',
@@ -97,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
     if args.seed is not None and args.seed < 0:
         raise ConfigError(f'--seed must be >= 0, got {args.seed}')
     refuse_overwriting_inputs({'-o/--output': args.output}, [args.config])
+    check_mcap_output(Path(args.output), args.overwrite)
     config = load_config(args.config)
     summary = write_simulation(args.output, config, args.seed, args.compression)
     if not args.quiet:
