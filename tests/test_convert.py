@@ -420,6 +420,80 @@ def test_committed_broad_bag_matches_fresh_conversion():
     assert 'CC BY 4.0' in readme and 'Laidig' in readme and COMMITTED.name in readme
 
 
+def write_broad(path, n, rate=286.0, lost=()):
+    """A BROAD-shaped .mat trial of ``n`` samples turning about z at 0.5 rad/s; the
+    optical quaternion NaN at the indices ``lost`` (tracking lost)."""
+    import scipy.io
+
+    rng = np.random.default_rng(3)
+    q = _integrate(np.tile([0.0, 0.0, 0.5], (max(n - 1, 0), 1)), [1, 0, 0, 0], 1 / rate)[:n]
+    q[list(lost)] = np.nan
+    scipy.io.savemat(path, {
+        'imu_gyr': rng.normal(size=(n, 3)), 'imu_acc': rng.normal(size=(n, 3)),
+        'imu_mag': rng.normal(size=(n, 3)) * 40, 'opt_quat': q.reshape(n, 4),
+        'sampling_rate': rate, 'movement': np.zeros(n)})
+    return path
+
+
+def test_broad_tracking_lost_throughout_writes_without_truth(tmp_path):
+    src = write_broad(tmp_path / 'lost.mat', 300, lost=range(300))
+    out = tmp_path / 'lost.mcap'
+    with pytest.warns(UserWarning) as record:
+        counts = convert_broad(src, out)
+    assert len(record) == 1
+    assert str(record[0].message) == (
+        f'{src}: no valid optical samples (opt_quat is NaN throughout: tracking lost); '
+        '/truth/angular_velocity is not written')
+    assert counts == {'/imu/data_raw': 300, '/imu/mag': 300, '/truth/movement (changes)': 1}
+    assert set(list_topics(out)) == {'/imu/data_raw', '/imu/mag', '/truth/movement'}
+    imu = read_bag(out).imu['/imu/data_raw']
+    assert len(imu) == 300 and (imu.orientation_covariance[:, 0] == -1).all()
+    # finite quaternions, but none with a finite partner 2h samples away: also no truth
+    src2 = write_broad(tmp_path / 'sparse.mat', 300, lost=[i for i in range(300) if i % 3])
+    with pytest.warns(UserWarning, match=r'no truth rate: 100 of 300 optical samples valid, '
+                                         r'no two of them 2 x --truth-half-width = 4 samples '
+                                         r'apart; /truth/angular_velocity is not written'):
+        counts = convert_broad(src2, tmp_path / 'sparse.mcap')
+    assert '/truth/angular_velocity' not in counts
+    # some tracking: the truth topic is written, without a warning
+    counts = convert_broad(write_broad(tmp_path / 'gap.mat', 300, lost=range(100, 200)),
+                           tmp_path / 'gap.mcap')
+    assert counts['/truth/angular_velocity'] == 300 - 4 - 104
+    truth = read_bag(tmp_path / 'gap.mcap').vector3['/truth/angular_velocity']
+    assert_allclose(truth.xyz, np.tile([0, 0, 0.5], (len(truth), 1)), atol=1e-9)
+
+
+@pytest.mark.parametrize(('n', 'h'), [(0, 2), (1, 2), (4, 2), (10, 5)])
+def test_broad_too_short_is_an_error(tmp_path, n, h):
+    src = write_broad(tmp_path / 'tiny.mat', n)
+    with pytest.raises(ConfigError, match=rf'{n} samples?, too short: the truth rate needs '
+                                          rf'more than 2 x --truth-half-width = {2 * h}'):
+        convert_broad(src, tmp_path / 'tiny.mcap', half_width=h)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['tiny.mat']
+    convert_broad(write_broad(tmp_path / 'ok.mat', 2 * h + 1), tmp_path / 'ok.mcap', h)
+    assert len(read_bag(tmp_path / 'ok.mcap').vector3['/truth/angular_velocity']) == 1
+
+
+def test_cli_broad_without_truth_one_line(tmp_path):
+    """Through the entry point: one warning line and a bag, or one error line and nothing."""
+    write_broad(tmp_path / 'lost.mat', 300, lost=range(300))
+    write_broad(tmp_path / 'tiny.mat', 4)
+    run = [sys.executable, '-m', 'fog_drift_compensator.cli', 'convert']
+    proc = subprocess.run([*run, 'lost.mat', '-o', 'lost.mcap'], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ('warning: lost.mat: no valid optical samples (opt_quat is NaN '
+                           'throughout: tracking lost); /truth/angular_velocity is not '
+                           'written\n')
+    assert '/truth/angular_velocity' not in proc.stdout and 'wrote lost.mcap' in proc.stdout
+    proc = subprocess.run([*run, 'tiny.mat', '-o', 'tiny.mcap'], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1
+    assert proc.stderr.startswith('error: tiny.mat: 4 samples, too short')
+    assert proc.stderr.count('\n') == 1 and 'Traceback' not in proc.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['lost.mat', 'lost.mcap', 'tiny.mat']
+
+
 def test_metadata_splice_readable_by_mcap_and_rosbags(tmp_path):
     from mcap.reader import make_reader
     from rosbags.highlevel import AnyReader

@@ -46,8 +46,10 @@ warning is printed when the median stamp spacing and a stated rate (--nominal-ra
 BROAD .mat trial (Laidig et al., Data 2021, CC BY 4.0; the attribution is written into the
 MCAP metadata record 'attribution'): /imu/data_raw (Imu, orientation = optical quaternion
 [x,y,z,w]), /imu/mag (MagneticField, T), /truth/angular_velocity (Vector3Stamped, rad/s,
-body-frame rate from the optical quaternions, samples with lost tracking left out) and
-/truth/movement (Vector3Stamped, x = movement flag, one message per change).
+body-frame rate from the optical quaternions, samples with lost tracking left out; not
+written, with a warning, when tracking is lost throughout) and /truth/movement
+(Vector3Stamped, x = movement flag, one message per change). A trial of at most
+2 x --truth-half-width samples is refused.
 
 The output is written to a temporary name and moved into place only on success.
 """

@@ -13,7 +13,9 @@ Output topics (ROS conventions: REP 103 SI units, REP 145 IMU messages):
 ``/truth/angular_velocity`` (BROAD)
     ``geometry_msgs/msg/Vector3Stamped``, body-frame angular rate in rad/s derived from the
     optical quaternions, see :func:`quat_body_rate`. Samples whose optical quaternions are
-    missing (NaN while tracking is lost) are left out, so the topic may have gaps.
+    missing (NaN while tracking is lost) are left out, so the topic may have gaps; without
+    one sample left (tracking lost throughout) the topic is not written and a warning says
+    why. A trial too short for a single truth sample (at most ``2 h`` samples) is refused.
 ``/truth/movement`` (BROAD)
     ``geometry_msgs/msg/Vector3Stamped`` with ``x`` = the dataset's ``movement`` flag (1 during
     the movement phase where errors are scored, 0 otherwise), ``y = z = 0``, written only at
@@ -504,6 +506,8 @@ class BroadTrial:
     truth_rate: Vector3Arrays
     movement: Vector3Arrays
     info: str
+    #: (N,) bool: the optical quaternion of the sample is missing (NaN: tracking lost)
+    lost: np.ndarray
 
 
 def read_broad(path: str | os.PathLike[str], half_width: int = 2) -> BroadTrial:
@@ -529,6 +533,8 @@ def read_broad(path: str | os.PathLike[str], half_width: int = 2) -> BroadTrial:
         if key not in d:
             raise ConfigError(f'{path}: field {key!r} missing; not a BROAD trial')
         a = np.asarray(d[key], dtype=np.float64)
+        if a.size == 0 or a.shape == (width,):  # no sample, one sample: squeezed by loadmat
+            a = a.reshape(-1, width)
         if a.ndim != 2 or a.shape[1] != width:
             raise ConfigError(f'{path}: {key} must be (N, {width}), got {a.shape}')
         arrays[key] = a
@@ -540,6 +546,10 @@ def read_broad(path: str | os.PathLike[str], half_width: int = 2) -> BroadTrial:
     rate = float(d['sampling_rate'])
     if not (rate > 0 and math.isfinite(rate)):
         raise ConfigError(f'{path}: invalid sampling_rate {rate}')
+    if n <= 2 * half_width:  # no window [k - h, k + h] fits: not one truth sample
+        raise ConfigError(f'{path}: {n} sample{"" if n == 1 else "s"}, too short: the truth '
+                          f'rate needs more than 2 x --truth-half-width = {2 * half_width} '
+                          'samples')
     movement = np.asarray(d.get('movement', np.zeros(n)), dtype=np.float64).reshape(-1)
     if movement.shape[0] != n:
         raise ConfigError(f'{path}: movement has {movement.shape[0]} samples, expected {n}')
@@ -570,6 +580,7 @@ def read_broad(path: str | os.PathLike[str], half_width: int = 2) -> BroadTrial:
         truth_rate=Vector3Arrays(stamp[ok], rate_truth[ok], None, frame),
         movement=_changes(stamp, movement, frame),
         info=info,
+        lost=lost,
     )
 
 
@@ -727,11 +738,20 @@ def convert_broad(
 ) -> dict[str, int]:
     """BROAD ``.mat`` trial -> MCAP (topics in the module docstring). Returns counts."""
     trial = read_broad(path, half_width)
+    truth = len(trial.truth_rate) > 0
+    if not truth:
+        valid = int((~trial.lost).sum())
+        why = ('no valid optical samples (opt_quat is NaN throughout: tracking lost)'
+               if valid == 0 else
+               f'no truth rate: {valid} of {len(trial.imu)} optical samples valid, no two of '
+               f'them 2 x --truth-half-width = {2 * half_width} samples apart')
+        warnings.warn(f'{path}: {why}; /truth/angular_velocity is not written', stacklevel=2)
 
     def write(w) -> None:
         w.write_imu('/imu/data_raw', trial.imu)
         w.write_magnetic_field('/imu/mag', trial.mag)
-        w.write_vector3('/truth/angular_velocity', trial.truth_rate)
+        if truth:
+            w.write_vector3('/truth/angular_velocity', trial.truth_rate)
         w.write_vector3('/truth/movement', trial.movement)
 
     attribution = dict(BROAD_ATTRIBUTION)
@@ -740,9 +760,8 @@ def convert_broad(
     attribution['truth_rate_half_width_samples'] = str(int(half_width))
     attribution['movement_topic'] = '/truth/movement: x = flag, one message per change'
     _write(Path(out), write, {'attribution': attribution})
-    return {
-        '/imu/data_raw': len(trial.imu),
-        '/imu/mag': len(trial.mag),
-        '/truth/angular_velocity': len(trial.truth_rate),
-        '/truth/movement (changes)': len(trial.movement),
-    }
+    counts = {'/imu/data_raw': len(trial.imu), '/imu/mag': len(trial.mag)}
+    if truth:
+        counts['/truth/angular_velocity'] = len(trial.truth_rate)
+    counts['/truth/movement (changes)'] = len(trial.movement)
+    return counts
