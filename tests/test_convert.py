@@ -287,6 +287,21 @@ def test_cli_other_bad_inputs(tmp_path, capsys):
     assert not (tmp_path / 'o.mcap').exists()
 
 
+def test_directory_input_is_named_a_directory(tmp_path, capsys):
+    d = tmp_path / 'logs'
+    d.mkdir()
+    (tmp_path / 'trial.mat').mkdir()
+    for src in (d, tmp_path / 'trial.mat'):
+        assert cli_main(['convert', str(src), '-o', str(tmp_path / 'o.mcap')]) == 1
+        assert capsys.readouterr().err == (f'error: {src}: is a directory, not a CSV or .mat '
+                                           'file\n')
+    with pytest.raises(ConfigError, match='is a directory, not a CSV or .mat file'):
+        read_csv(d, CsvMapping())
+    with pytest.raises(ConfigError, match='is a directory, not a CSV or .mat file'):
+        read_broad(tmp_path / 'trial.mat')
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['logs', 'trial.mat']
+
+
 # ------------------------------------------------------------------------------------------
 # Quaternion -> body rate
 # ------------------------------------------------------------------------------------------

@@ -15,6 +15,7 @@ from fog_drift_compensator.io.convert import (
     GYRO_UNITS,
     TIME_UNITS,
     CsvMapping,
+    check_input_file,
     convert_broad,
     convert_csv,
 )
@@ -141,8 +142,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 def run(args: argparse.Namespace) -> int:
     src = Path(args.input)
     out = Path(args.output)
-    if not src.is_file():
-        raise ConfigError(f'{src}: no such file')
+    check_input_file(src)
     check_mcap_output(out, args.overwrite)
     refuse_overwriting_inputs({'-o/--output': out}, [src])
     fmt = args.format

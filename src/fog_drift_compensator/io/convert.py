@@ -88,6 +88,7 @@ __all__ = [
     'NOMINAL_RATE_TOLERANCE',
     'angles_to_rates',
     'add_mcap_metadata',
+    'check_input_file',
     'convert_broad',
     'convert_csv',
     'flag_at',
@@ -125,6 +126,17 @@ BROAD_ATTRIBUTION = {
         '(/truth/angular_velocity), movement flag as /truth/movement x'
     ),
 }
+
+
+def check_input_file(path: str | os.PathLike[str]) -> None:
+    """Raise ConfigError unless ``path`` is a file; a directory is named as one."""
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f'{path}: is a directory, not a CSV or .mat file')
+    if not path.exists():
+        raise ConfigError(f'{path}: no such file')
+    if not path.is_file():
+        raise ConfigError(f'{path}: not a regular file; give a CSV or .mat file')
 
 
 # ------------------------------------------------------------------------------------------
@@ -244,11 +256,12 @@ def read_csv(
     Raises
     ------
     ConfigError
-        Unreadable or empty file, missing columns (the message lists those present), ragged
-        rows, non-numeric or non-finite values (row and column named), times that do not
-        increase.
+        A missing path or a directory, unreadable or empty file, missing columns (the
+        message lists those present), ragged rows, non-numeric or non-finite values (row and
+        column named), times that do not increase.
     """
     path = Path(path)
+    check_input_file(path)
     try:
         text = path.read_text(encoding='utf-8-sig')
     except FileNotFoundError as err:
@@ -516,13 +529,13 @@ def read_broad(path: str | os.PathLike[str], half_width: int = 2) -> BroadTrial:
     Raises
     ------
     ConfigError
-        Not a readable .mat file, or required fields missing or misshapen.
+        A missing path or a directory, not a readable .mat file, required fields missing or
+        misshapen, or at most ``2 * half_width`` samples (not one truth sample).
     """
     import scipy.io
 
     path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f'{path}: no such file')
+    check_input_file(path)
     try:
         d = scipy.io.loadmat(path, squeeze_me=True)
     except Exception as err:  # scipy raises ValueError, TypeError, OSError, ... on bad files
