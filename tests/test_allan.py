@@ -10,8 +10,10 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 from fog_drift_compensator.analysis.allan import (
+    ALPHA_RISE_MIN_POINTS,
     AllanResult,
     allan_deviation,
+    carried_alpha,
     cluster_sizes,
     edf_oadev,
     fit_ieee952,
@@ -89,6 +91,41 @@ def test_stable32_ocxo_fractional_frequency():
     assert_array_equal(res.alpha[ok], table[ok, 3].astype(int))
     assert_allclose(res.ci_low[ok], table[ok, 4], rtol=2e-3)
     assert_allclose(res.ci_high[ok], table[ok, 6], rtol=2e-3)
+
+
+def test_lag1_identification_on_few_points_errs_toward_white_pm():
+    """The figures behind ALPHA_RISE_MIN_POINTS: white FM (the phase a random walk) on 30
+    decimated points is taken for alpha 1 or 2 in about a quarter of draws, on 100 points
+    rarely and never for 2."""
+    rng = np.random.default_rng(0)
+    ids = {n: np.array([noise_id_phase(np.cumsum(rng.standard_normal(n)), 1)
+                        for _ in range(4000)]) for n in (30, ALPHA_RISE_MIN_POINTS)}
+    assert 0.2 < np.mean(ids[30] >= 1) < 0.35 and np.mean(ids[30] == 2) > 0.08
+    assert np.mean(ids[ALPHA_RISE_MIN_POINTS] >= 1) < 0.06
+    assert not np.any(ids[ALPHA_RISE_MIN_POINTS] == 2)
+
+
+def test_alpha_rises_only_on_enough_points():
+    n = [60001, 118, 59, 30, 15]
+    assert carried_alpha([0, 0, 0, 2, None], n).tolist() == [0, 0, 0, 0, 0]
+    assert carried_alpha([0, 1, 2, 2, None], n).tolist() == [0, 1, 1, 1, 1]
+    assert carried_alpha([2, 0, -1, -2, None], n).tolist() == [2, 0, -1, -2, -2]  # falls taken
+    assert carried_alpha([None, 0, 1], [10, 200, 150]).tolist() == [0, 0, 1]
+
+
+def test_white_noise_intervals_do_not_collapse_at_long_tau():
+    """10 min of white rate noise at 100 Hz: the lag-1 rule alone takes the 30 points of
+    m = 2048 (tau 20 s) for white PM on this draw, whose EDF (29 303 there, 13 616 carried
+    to m = 16384) made +-0.4 % intervals and pulled the ARW fit; white FM is carried instead
+    (EDF 41.7 and 3.6)."""
+    y = np.random.default_rng(0).standard_normal(60_000)
+    res = allan_deviation(y, 100.0)
+    k = int(np.flatnonzero(res.m == 2048)[0])
+    assert noise_id_phase(np.concatenate([[0.0], np.cumsum(y)]), 2048) == 2
+    assert np.all(res.alpha == 0)
+    assert res.edf[k] == pytest.approx(edf_oadev(0, 2048, 60_001)) and res.edf[k] < 50
+    assert (res.ci_high[k] - res.ci_low[k]) / res.adev[k] > 0.2
+    assert res.edf[-1] < 5
 
 
 @pytest.mark.parametrize('taus', ['octave', 'decade', 'all'])
@@ -294,7 +331,9 @@ def test_fogdc_allan_outputs(tmp_path, rng, capsys):
     assert set(doc['axes']) == {'x', 'y', 'z'}
     for i, axis in enumerate('xyz'):
         ax = doc['axes'][axis]
-        assert set(ax) == {'tau_s', 'adev_dph', 'ci_low_dph', 'ci_high_dph', 'fit'}
+        assert set(ax) == {'tau_s', 'adev_dph', 'ci_low_dph', 'ci_high_dph', 'fit',
+                           'dropped_samples'}
+        assert ax['dropped_samples'] == 0
         ref = allan_deviation(w[:, i], 100.0)
         assert_allclose(ax['tau_s'], ref.tau_s)
         assert_allclose(ax['adev_dph'], ref.adev, rtol=1e-12)

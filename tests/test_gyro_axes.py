@@ -29,12 +29,13 @@ def _rates(rng, live=('x', 'y', 'z')):
     return w
 
 
-def _bag(path, rates):
+def _bag(path, rates, stamps=None):
     from fog_drift_compensator.io.types import ImuArrays
     from fog_drift_compensator.io.writer import McapWriter
 
     n = rates.shape[0]
-    stamps = 10**18 + np.arange(n, dtype=np.int64) * int(1e9 / RATE_HZ)
+    if stamps is None:
+        stamps = 10**18 + np.arange(n, dtype=np.int64) * int(1e9 / RATE_HZ)
     with McapWriter(path) as writer:
         writer.write_imu('/imu/data_raw', ImuArrays(stamps, np.tile([0, 0, 0, 1.0], (n, 1)),
                                                     rates, np.tile([0, 0, 9.8], (n, 1))))
@@ -145,6 +146,50 @@ def test_fogdc_allan_dead_axis_mid_record(tmp_path, rng, capsys):
     w[N // 2:, 0] = w[N // 2, 0]
     doc, err = _allan(tmp_path, w, capsys, '--gyro-axes', 'x,y,z')
     assert set(doc['axes']) == {'y', 'z'} and 'stuck' in doc['skipped_axes']['x']
+
+
+def test_fogdc_allan_few_dropouts_are_joined_like_gaps(tmp_path, rng, capsys):
+    """A few non-finite samples (driver dropouts, at most 1 %) are dropped and the rest is
+    analysed (ADEV of the finite samples); more, and the axis is left out as before."""
+    w = _rates(rng)
+    w[1000:1010, 0] = np.nan  # 0.033 %
+    w[rng.choice(N, size=2 * N // 100, replace=False), 1] = np.nan  # 2 %
+    doc, err = _allan(tmp_path, w, capsys)
+    assert set(doc['axes']) == {'x', 'z'} and set(doc['skipped_axes']) == {'y'}
+    assert 'warning: axis x: 10 non-finite rate samples (0.033 % of 30000, first at sample ' \
+           '1000 (t = 10 s)): dropped' in err
+    assert 'left out' in doc['skipped_axes']['y']
+    assert doc['axes']['x']['dropped_samples'] == 10 and doc['axes']['z']['dropped_samples'] == 0
+    kept = w[np.isfinite(w[:, 0]), 0]
+    ref = allan_deviation(kept * DPH_PER_RADPS, RATE_HZ)
+    assert_allclose(doc['axes']['x']['adev_dph'], ref.adev, rtol=1e-12)
+    assert_allclose(doc['axes']['x']['fit']['terms']['arw_deg_rt_h']['value'], 0.05, rtol=0.08)
+
+
+def test_fogdc_allan_rate_without_the_gaps(tmp_path, rng, capsys):
+    """A 100 s gap in a 100 Hz record: the rate (and Kalibr's update_rate) is the 100 Hz of
+    the steps without the gap, not the mean over the gap (83 Hz, an ARW sqrt(100/83) high);
+    a 400 Hz driver stamping on a 1 ms clock (steps of 2 and 3 ms) keeps its 400 Hz."""
+    w = _rates(rng)
+    stamps = 10**18 + np.arange(N, dtype=np.int64) * 10_000_000
+    stamps[N // 2:] += 100 * 10**9
+    bag = tmp_path / 'gap.mcap'
+    _bag(bag, w, stamps)
+    out = tmp_path / 'g.json'
+    kal = tmp_path / 'k.yaml'
+    assert main(['allan', str(bag), '--json', str(out), '--kalibr-yaml', str(kal)]) == 0
+    err = capsys.readouterr().err
+    assert 'warning: 1 gap(s) longer than 1.5 sample periods' in err and '(100 Hz)' in err
+    doc = json.loads(out.read_text())
+    assert doc['rate_hz'] == pytest.approx(100.0, rel=1e-12)
+    assert 'update_rate: 100 ' in kal.read_text()
+    _check_axis(doc, w, 'z')
+    ms = np.cumsum(np.where(np.arange(N) % 2 == 0, 2, 3))  # 2, 3, 2, 3 ... ms: 400 Hz
+    bag = tmp_path / 'coarse.mcap'
+    _bag(bag, w, 10**18 + (ms * 1_000_000).astype(np.int64))
+    assert main(['allan', str(bag), '--json', str(out)]) == 0
+    assert json.loads(out.read_text())['rate_hz'] == pytest.approx(400.0, rel=1e-3)
+    assert 'gap' not in capsys.readouterr().err
 
 
 def test_fogdc_allan_no_gyro_axis_is_a_clear_error(tmp_path, capsys):

@@ -87,12 +87,14 @@ def _dead_tail(y: np.ndarray) -> int:
 
 
 def check_axes(rate: np.ndarray, gyro_axes='auto', rate_hz: float | None = None,
-               t_s: np.ndarray | None = None) -> AxisCheck:
+               t_s: np.ndarray | None = None, dropouts: float = 0.0) -> AxisCheck:
     """Decide which columns of ``rate`` (N, 3) carry a gyro.
 
     ``gyro_axes``: ``'auto'`` or a sequence of axis names (see :func:`parse_gyro_axes`).
     ``rate_hz`` sets the first window (:data:`FIRST_WINDOW_S`, at least
     :data:`FIRST_WINDOW_MIN_SAMPLES` samples); ``t_s`` (optional) puts times in the notes.
+    ``dropouts``: an axis whose non-finite samples are at most this share of the record
+    (and not a dead tail) keeps its gyro status, with a note; the caller drops them.
     """
     req = parse_gyro_axes(gyro_axes) if isinstance(gyro_axes, str) else tuple(gyro_axes)
     rate = np.asarray(rate, dtype=np.float64)
@@ -144,7 +146,12 @@ def check_axes(rate: np.ndarray, gyro_axes='auto', rate_hz: float | None = None,
             notes.append(f'axis {axis}: the rate is {how} from {when(k)} to the end '
                          f'({n - k} of {n} samples): the gyro went dead part-way; left out')
             continue
-        if not fin.all():
+        if not fin.all() and np.count_nonzero(~fin) <= dropouts * n:
+            c = int(np.count_nonzero(~fin))
+            notes.append(f'axis {axis}: {c} non-finite rate sample{"s" if c > 1 else ""} '
+                         f'({100.0 * c / n:.2g} % of {n}, first at {when(int(np.argmin(fin)))}'
+                         '): dropped, the samples around them joined as across a gap')
+        elif not fin.all():
             status[axis] = 'non-finite'
             notes.append(f'axis {axis}: {int(np.count_nonzero(~fin))} non-finite rate '
                          f'samples (first at {when(int(np.argmin(fin)))}); left out')

@@ -153,6 +153,35 @@ def noise_id_phase(x: np.ndarray, m: int, dmax: int = 2) -> int | None:
     return int(_noise_id_nb(np.ascontiguousarray(x, dtype=np.float64), int(m), int(dmax)))
 
 
+#: A rise of the identified α with τ (toward white PM: a larger EDF, narrower intervals) is
+#: taken only from this many decimated points; below, the α of the shorter τ is carried.
+#: On 30 points the lag-1 rule takes white FM (α = 0) for α = 1 or 2 in 27 % of draws
+#: (13 % α = 2, whose EDF is thousands where white FM's is a few); on 100 points 3.5 %,
+#: none of them α = 2 (4000 random walks, ``tests/test_allan.py``).
+ALPHA_RISE_MIN_POINTS = 100
+
+
+def carried_alpha(ids, n_points) -> np.ndarray:
+    """α per τ from the identifications ``ids`` (None: not identified) on ``n_points``
+    decimated points each, shortest τ first.
+
+    A missing identification carries the previous α forward (Stable32 would use the B1
+    ratio there, not implemented); so does one that rises above the previous α on fewer
+    than :data:`ALPHA_RISE_MIN_POINTS` points: noise of a longer τ is not whiter than that
+    of a shorter one in a gyro's rate, and the lag-1 rule's misidentifications on few
+    points are toward the whiter types whose EDF is the largest (an interval of ±0.4 % at a
+    τ of a fifth of the record, found on white noise). A fall (redder noise, a smaller EDF,
+    wider intervals) is taken as identified.
+    """
+    alpha = np.empty(len(ids), dtype=np.int64)
+    last = 0
+    for k, a in enumerate(ids):
+        if a is not None and (k == 0 or a <= last or n_points[k] >= ALPHA_RISE_MIN_POINTS):
+            last = a
+        alpha[k] = last
+    return alpha
+
+
 def noise_id_phase_numpy(x: np.ndarray, m: int, dmax: int = 2) -> int | None:
     """Reference implementation of :func:`noise_id_phase` (plain numpy)."""
     z = np.asarray(x[::m], dtype=np.float64)
@@ -423,11 +452,7 @@ def oadev_phase(x, rate_hz: float = 1.0, taus='octave', confidence: float = ONE_
     adev = np.sqrt(sums / (2.0 * (ms * tau0) ** 2 * counts))
     if in_place:  # m = 1 last, on x itself (nothing reads x after this)
         ids.insert(0, int(_noise_id_core(x, 2)))
-    alpha = np.empty(ms.shape[0], dtype=np.int64)
-    last = 0
-    for k, a in enumerate(ids):
-        last = last if a is None else a
-        alpha[k] = last
+    alpha = carried_alpha(ids, (n_phase + ms - 1) // ms)
     edf = np.array([edf_oadev(int(a), int(m), n_phase) for a, m in zip(alpha, ms, strict=True)])
     low, high = chi2_interval(adev, edf, confidence)
     return AllanResult(ms * tau0, adev, low, high, counts.astype(np.int64), ms, edf, alpha,

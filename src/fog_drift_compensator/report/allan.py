@@ -28,6 +28,10 @@ __all__ = ['MOTION_DPH', 'accel_fits', 'analyse', 'plot', 'read_rates', 'write_o
 
 #: 1-s mean rates varying by more than this (deg/h) mean the sensor moved
 MOTION_DPH = 3600.0
+#: An axis with at most this share of non-finite rate samples (driver dropouts) is analysed
+#: without them, the samples around each joined as across a gap (a warning line says how
+#: many); more, and the axis is left out.
+DROPOUT_FRACTION = 0.01
 
 
 def read_rates(path: str, topic: str) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
@@ -69,7 +73,6 @@ def _sampling(stamp_ns: np.ndarray, path: str) -> float:
         raise BagReadError(f'{path}: header stamps are not strictly increasing ({bad} of '
                            f'{dt.shape[0] + 1} messages{"; all zero" if not st.any() else ""}: '
                            'an Allan deviation needs the measurement times)')
-    rate = (st.shape[0] - 1) / ((st[-1] - st[0]) * 1e-9)
     k = dt.shape[0]
     mid = k // 2
     if k % 2:
@@ -78,11 +81,16 @@ def _sampling(stamp_ns: np.ndarray, path: str) -> float:
     else:
         dt.partition([mid - 1, mid])
         med = (float(dt[mid - 1]) + float(dt[mid])) / 2.0
-    gaps = int(np.count_nonzero(dt > 1.5 * med))
-    del dt
+    long = dt > 1.5 * med
+    gaps = int(np.count_nonzero(long))
+    # the mean step without the gaps: a gap does not lower the rate (the median alone
+    # would take 2 ms for a 400 Hz driver stamping on a 1 ms clock, steps of 2 and 3 ms)
+    rate = (k - gaps) / (float(dt[~long].sum()) * 1e-9)
+    del dt, long
     if gaps:
         sys.stderr.write(f'warning: {gaps} gap(s) longer than 1.5 sample periods; the Allan '
-                         'deviation assumes uniform sampling\n')
+                         'deviation assumes uniform sampling: the samples around a gap are '
+                         f'joined, at the rate without the gaps ({rate:.6g} Hz)\n')
     return float(rate)
 
 
@@ -119,7 +127,7 @@ def _prepare(stamp_ns: np.ndarray, rate_radps: np.ndarray, path: str, gyro_axes)
 
     rate_hz = _sampling(np.asarray(stamp_ns), path)
     check = check_axes(np.asarray(rate_radps, dtype=np.float64), gyro_axes, rate_hz,
-                       _StampSeconds(np.asarray(stamp_ns)))
+                       _StampSeconds(np.asarray(stamp_ns)), dropouts=DROPOUT_FRACTION)
     for note in check.notes:
         sys.stderr.write(f'warning: {note}\n')
     if not check.axes:
@@ -137,7 +145,8 @@ def _analyse_axes(rate_radps: np.ndarray, rate_hz: float, check, taus) -> tuple[
 
     rate_radps = np.asarray(rate_radps, dtype=np.float64)
     out: dict = {'rate_hz': rate_hz, 'axes': {}}
-    skipped = {a: n for a in AXES for n in check.notes if n.startswith(f'axis {a}:')}
+    skipped = {a: n for a in AXES if a not in check.axes
+               for n in check.notes if n.startswith(f'axis {a}:')}
     if skipped:
         out['skipped_axes'] = skipped
     results = []
@@ -150,15 +159,22 @@ def _analyse_axes(rate_radps: np.ndarray, rate_hz: float, check, taus) -> tuple[
             continue
         y = buf[1:]
         np.multiply(rate_radps[:, i], DPH_PER_RADPS, out=y)
-        if not np.all(np.isfinite(y)):
-            raise ConfigError('Allan deviation input contains non-finite values')
+        x = buf
+        fin = np.isfinite(y)
+        kept = y.shape[0]
+        if not fin.all():  # a few dropouts (check_axes' note): joined as across a gap
+            kept = int(np.count_nonzero(fin))
+            y[:kept] = y[fin]
+            x = buf[: kept + 1]
+            y = x[1:]
         _warn_motion(y, rate_hz, axis)
-        res = oadev_phase(rate_to_phase_inplace(buf, rate_hz), rate_hz, taus, overwrite_x=True)
+        res = oadev_phase(rate_to_phase_inplace(x, rate_hz), rate_hz, taus, overwrite_x=True)
         fit = fit_ieee952(res)
         results.append((res, fit, axis))
         out['axes'][axis] = {'tau_s': res.tau_s, 'adev_dph': res.adev,
                              'ci_low_dph': res.ci_low, 'ci_high_dph': res.ci_high,
-                             'fit': fit.to_dict()}
+                             'fit': fit.to_dict(),
+                             'dropped_samples': rate_radps.shape[0] - kept}
     del buf
     return to_json_safe(out), results
 
