@@ -137,6 +137,76 @@ def test_csv_semicolon_and_comments(tmp_path):
 
 
 @pytest.mark.parametrize(
+    ('content', 'mapping'),
+    [
+        ('t;gx;gy;gz\n0,0000;1,5;-2,25;3\n0,0100;4;5,125e-3;-0,5\n', {'delimiter': ';'}),
+        ('t;gx;gy;gz\n0,0000;1,5;-2,25;3\n0,0100;4;5,125e-3;-0,5\n', {}),  # sniffed ';'
+        ('t\tgx\tgy\tgz\n0,0000\t1,5\t-2,25\t3\n0,0100\t4\t5,125e-3\t-0,5\n', {}),
+        ('0,0000 1,5 -2,25 3\n0,0100 4 5,125e-3 -0,5\n',  # whitespace, no header row
+         {'time_col': '0', 'gyro_cols': ('1', '2', '3')}),
+    ],
+)
+def test_csv_decimal_comma(tmp_path, content, mapping):
+    src = tmp_path / 'eu.csv'
+    src.write_text(content)
+    imu, _ = read_csv(src, CsvMapping(decimal=',', **mapping))
+    assert_array_equal(imu.angular_velocity, [[1.5, -2.25, 3.0], [4.0, 5.125e-3, -0.5]])
+    assert_array_equal(imu.stamp_ns, [0, 10_000_000])
+
+
+def test_csv_decimal_errors_and_hint(tmp_path):
+    src = tmp_path / 'eu.csv'
+    src.write_text('t;gx;gy;gz\n0,0000;1,5;-2,25;3\n0,0100;4;5,125e-3;-0,5\n')
+    # a decimal comma read with the default '.': the error names --decimal ,
+    with pytest.raises(ConfigError, match=r"non-numeric value '0,0000' in time column 't' at "
+                                          r"line 2 \(a decimal comma\? pass --decimal ,\)$"):
+        read_csv(src, CsvMapping(delimiter=';'))
+    # no hint for what a decimal comma would not make a number either
+    src.write_text('t;gx;gy;gz\n0;1,5,2;0;0\n')
+    with pytest.raises(ConfigError, match=r"non-numeric value '1,5,2' in gyro column 'gx' at "
+                                          r"line 2$"):
+        read_csv(src, CsvMapping())
+    # with --decimal , a '.' is not a decimal point (a thousands separator, or a mix)
+    for line in ('1.234,5', '1.5'):
+        src.write_text(f't;gx;gy;gz\n0;{line};0;0\n')
+        with pytest.raises(ConfigError, match=rf"non-numeric value '{line}' in gyro column "
+                                              r"'gx' at line 2 \(with --decimal , a '\.' is not "
+                                              r"a decimal point\)$"):
+            read_csv(src, CsvMapping(decimal=','))
+    # the decimal separator cannot be the delimiter too
+    for d in (',', '.'):
+        with pytest.raises(ConfigError, match=rf"decimal separator '\{d}' and delimiter '\{d}' "
+                                              r"are the same"):
+            CsvMapping(decimal=d, delimiter=d)
+    with pytest.raises(ConfigError, match="decimal separator ';': use '.' or ','"):
+        CsvMapping(decimal=';')
+
+
+def test_cli_decimal_comma(tmp_path, capsys):
+    src = tmp_path / 'semi_comma.csv'
+    src.write_text('t;gx;gy;gz\n0,0000;1,5;-2,25;3\n0,0100;4;5,125e-3;-0,5\n')
+    out = tmp_path / 'o.mcap'
+    base = ['convert', str(src), '-o', str(out), '--delimiter', ';']
+    assert cli_main(base) == 1
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and err.endswith('(a decimal comma? pass --decimal ,)\n'), err
+    assert cli_main([*base, '--decimal', ',']) == 0
+    imu = read_bag(out).imu['/imu/data_raw']
+    assert_array_equal(imu.angular_velocity, [[1.5, -2.25, 3.0], [4.0, 5.125e-3, -0.5]])
+    # refused when it is the delimiter: one error line, nothing written
+    out.unlink()
+    assert cli_main(['convert', str(src), '-o', str(out), '--delimiter', ',',
+                     '--decimal', ',']) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("error: decimal separator ',' and delimiter ',' are the same")
+    assert err.count('\n') == 1
+    with pytest.raises(SystemExit) as info:
+        cli_main([*base, '--decimal', ';'])
+    assert info.value.code == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['semi_comma.csv']
+
+
+@pytest.mark.parametrize(
     ('content', 'mapping', 'match'),
     [
         ('t,gx,gy\n0,1,2\n', {}, "gyro column 'gz' not found; columns: t, gx, gy "

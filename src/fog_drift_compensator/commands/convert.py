@@ -11,6 +11,7 @@ from fog_drift_compensator.fileio import refuse_overwriting_inputs
 from fog_drift_compensator.io.convert import (
     ACCEL_UNITS,
     ANGLE_UNITS,
+    DECIMALS,
     GYRO_KINDS,
     GYRO_UNITS,
     TIME_UNITS,
@@ -29,7 +30,8 @@ header row). Output: sensor_msgs/Imu on --imu-topic (default /imu/data_raw; angu
 rad/s, acceleration in m/s^2 per REP 103; orientation from --quat-cols, else unknown:
 orientation_covariance[0] = -1 per REP 145) and, with --temp-col, sensor_msgs/Temperature
 (degC) on --temp-topic. Times come from --time-col in --time-unit, or, with --rate-hz and no
---time-col, sample k is at k / rate s.
+--time-col, sample k is at k / rate s. Values with a decimal comma (0,0125; European
+exports): --decimal , (the delimiter is then ';', tab or whitespace, e.g. --delimiter ';').
 
 Angle outputs (--gyro-kind): 'increment' columns hold the angle turned since the previous
 sample, 'angle' columns the integrated angle (a heading; unwrapped, the first sample
@@ -125,6 +127,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     g.add_argument('--frame-id', default='imu_link', help='header frame_id (imu_link)')
     g.add_argument('--delimiter', default=None, help='field separator (default: sniffed)')
+    g.add_argument('--decimal', choices=DECIMALS, default='.', metavar='{.|,}',
+                   help="decimal separator of the values (default '.'; ',' for exports such "
+                        "as 0,0125, with a delimiter other than ',')")
     g.add_argument('--imu-topic', default='/imu/data_raw', help='default /imu/data_raw')
     g.add_argument('--temp-topic', default='/imu/temperature', help='default /imu/temperature')
     b = p.add_argument_group('BROAD')
@@ -178,6 +183,7 @@ def run(args: argparse.Namespace) -> int:
             quat_order=args.quat_order,
             frame_id=args.frame_id,
             delimiter=args.delimiter,
+            decimal=args.decimal,
         )
         counts = convert_csv(src, out, mapping, args.imu_topic, args.temp_topic)
     for topic, n in counts.items():

@@ -80,6 +80,7 @@ from fog_drift_compensator.io.types import ImuArrays, ScalarArrays, Vector3Array
 __all__ = [
     'BROAD_ATTRIBUTION',
     'CsvMapping',
+    'DECIMALS',
     'TIME_UNITS',
     'GYRO_UNITS',
     'ACCEL_UNITS',
@@ -107,6 +108,8 @@ ANGLE_UNITS = {'rad': 1.0, 'deg': math.pi / 180.0}
 GYRO_KINDS = ('rate', 'increment', 'angle')
 #: Stamp spacing and a stated nominal rate may disagree by this fraction before a warning.
 NOMINAL_RATE_TOLERANCE = 0.005
+#: Decimal separators of the values (``CsvMapping.decimal``, ``--decimal``).
+DECIMALS = ('.', ',')
 #: Gyro column names of an axis without a gyro (written as zeros); ``_`` needs no quoting
 #: on a command line (``-,-,1`` must be given as ``--gyro-cols=-,-,1``).
 NO_GYRO_COLS = ('_', '-')
@@ -168,7 +171,10 @@ class CsvMapping:
     temp_col : optional temperature column (degC), written as ``sensor_msgs/Temperature``.
     quat_cols, quat_order : optional orientation quaternion, ``'wxyz'`` or ``'xyzw'``.
     frame_id : header frame id.
-    delimiter : None sniffs ``,``, ``;``, tab or whitespace.
+    delimiter : None sniffs ``,``, ``;``, tab or whitespace (not ``,`` with a decimal comma).
+    decimal : decimal separator of the values, ``'.'`` or ``','`` (European exports,
+        ``0,0125``); it cannot be the delimiter. With ``','`` a value holding a ``'.'`` is
+        not a number (a thousands separator, or point and comma numbers mixed: ambiguous).
     """
 
     gyro_cols: tuple[str, str, str] = ('gx', 'gy', 'gz')
@@ -185,6 +191,7 @@ class CsvMapping:
     frame_id: str = 'imu_link'
     delimiter: str | None = None
     nominal_rate_hz: float | None = None
+    decimal: str = '.'
 
     def __post_init__(self) -> None:
         if self.time_unit not in TIME_UNITS:
@@ -205,6 +212,13 @@ class CsvMapping:
                 math.isfinite(self.nominal_rate_hz) and self.nominal_rate_hz > 0):
             raise ConfigError(f'nominal rate must be a positive number, got '
                               f'{self.nominal_rate_hz}')
+        if self.decimal not in DECIMALS:
+            raise ConfigError(f"decimal separator {self.decimal!r}: use '.' or ','")
+        if self.decimal == self.delimiter:
+            raise ConfigError(
+                f'decimal separator {self.decimal!r} and delimiter {self.delimiter!r} are the '
+                f'same: a value like 0{self.decimal}5 would be split in two; choose another '
+                "--delimiter (e.g. ';' with --decimal ,)")
         if self.accel_unit not in ACCEL_UNITS:
             raise ConfigError(f'accel unit {self.accel_unit!r}: use one of {list(ACCEL_UNITS)}')
         if self.quat_order not in ('wxyz', 'xyzw'):
@@ -227,9 +241,9 @@ class CsvMapping:
             raise ConfigError(f'rate_hz must be a positive number, got {self.rate_hz}')
 
 
-def _sniff_delimiter(first: str) -> str | None:
+def _sniff_delimiter(first: str, decimal: str = '.') -> str | None:
     for d in (',', ';', '\t'):
-        if d in first:
+        if d in first and d != decimal:
             return d
     return None  # whitespace
 
@@ -246,6 +260,24 @@ def _is_number(text: str) -> bool:
     except ValueError:
         return False
     return True
+
+
+def _with_point(cells: list[str], decimal: str) -> list[str]:
+    """``cells`` as ``float`` reads them: with a decimal comma ``'0,5'`` becomes ``'0.5'``
+    and a cell that holds a ``'.'`` becomes ``''`` (not a number, see ``CsvMapping``)."""
+    if decimal == '.':
+        return cells
+    return ['' if '.' in c else c.replace(',', '.') for c in cells]
+
+
+def _decimal_hint(cell: str, decimal: str, delimiter: str | None) -> str:
+    """The note of a non-numeric ``cell`` that the other decimal separator explains."""
+    if decimal == ',' and '.' in cell:
+        return " (with --decimal , a '.' is not a decimal point)"
+    if (decimal == '.' and delimiter != ',' and ',' in cell and '.' not in cell
+            and _is_number(cell.replace(',', '.'))):
+        return ' (a decimal comma? pass --decimal ,)'
+    return ''
 
 
 def read_csv(
@@ -271,12 +303,13 @@ def read_csv(
     lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith('#')]
     if not lines:
         raise ConfigError(f'{path}: empty CSV file')
-    delimiter = mapping.delimiter if mapping.delimiter is not None else _sniff_delimiter(lines[0])
+    delimiter = (mapping.delimiter if mapping.delimiter is not None
+                 else _sniff_delimiter(lines[0], mapping.decimal))
     try:
         rows = _split(lines, delimiter)
     except csv.Error as err:
         raise ConfigError(f'{path}: malformed CSV ({err})') from err
-    has_header = not all(_is_number(c) for c in rows[0])
+    has_header = not all(_is_number(c.replace(mapping.decimal, '.')) for c in rows[0])
     if has_header:
         header, body, first_line = rows[0], rows[1:], 2
     else:
@@ -305,14 +338,16 @@ def read_csv(
     def column(name: str, what: str) -> np.ndarray:
         j = col_index(name, what)
         cells = [row[j] for row in body]
+        numbers = _with_point(cells, mapping.decimal)
         try:
-            values = np.array(cells, dtype=np.float64)
+            values = np.array(numbers, dtype=np.float64)
         except ValueError:
-            for i, c in enumerate(cells):
+            for i, c in enumerate(numbers):
                 if not _is_number(c):
                     raise ConfigError(
-                        f'{path}: non-numeric value {c!r} in {what} column {name!r} at line '
-                        f'{first_line + i}'
+                        f'{path}: non-numeric value {cells[i]!r} in {what} column {name!r} at '
+                        f'line {first_line + i}'
+                        f'{_decimal_hint(cells[i], mapping.decimal, delimiter)}'
                     ) from None
             raise  # pragma: no cover - float() and numpy agree
         bad = ~np.isfinite(values)
