@@ -248,3 +248,58 @@ def test_bag_without_header_stamps_is_refused_with_the_reason(tmp_path, capsys):
     assert cli.main(['allan', str(real), '--json', str(tmp_path / 'a.json')]) == 1
     err = capsys.readouterr().err
     assert 'header stamps are not strictly increasing (2999 of 3000 messages; all zero' in err
+
+
+def _sim_config(path, arw_deg_rt_h, duration_s=1200.0):
+    """A ``fogdc simulate`` config of a static 50 Hz FOG: bias 0.3 deg/h, Earth rate at
+    45 deg, the given ARW (the project simulator: what --sim-config runs)."""
+    import yaml
+
+    path.write_text(yaml.safe_dump({
+        'rate_hz': 50.0, 'duration_s': duration_s, 'scenario': {'type': 'static'},
+        'effects': {'all': {'earth_rate': {'latitude_deg': 45.0},
+                            'constant_bias': {'bias_dph': 0.3},
+                            'angle_random_walk': {'arw_deg_rt_h': arw_deg_rt_h}}}}))
+    return path
+
+
+@pytest.mark.parametrize('real_arw, found', [(0.05, True), (0.01, False)])
+def test_sim_config_against_a_static_bag_without_truth_compares_the_noise(
+        tmp_path, capsys, real_arw, found):
+    """--sim-config on a static recording without a true-rate topic (the independent
+    generator's bag, Imu + Temperature only): simulated on a constant true rate, the noise
+    compared on the measured rates. Before, the real measured rate stood in for the true
+    rate: real minus sim then held the sim's terms only, and a 5x ARW came out
+    'consistent'."""
+    import json
+
+    spec = _spec_of({'type': 'static'})
+    spec['axes']['all']['arw_deg_rt_h'] = real_arw
+    gen.write_bag(tmp_path / 'real.mcap', gen.generate(spec, 101))
+    cfg = _sim_config(tmp_path / 'sim.yaml', 0.01)
+    out = tmp_path / 'd.json'
+    assert cli.main(['diagnose', '--real', str(tmp_path / 'real.mcap'), '--sim-config',
+                     str(cfg), '--json', str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert any('static on every axis' in n for n in res['notes'])
+    arw = {f['axis']: f['parameters']['arw_deg_rt_h'] for f in res['findings']
+           if f['effect'] == 'angle_random_walk'}
+    if found:
+        assert set(arw) == {'x', 'y', 'z'} and res['verdict'] == 'mismatch'
+        for v in arw.values():
+            assert v == pytest.approx(real_arw, rel=0.15)
+    else:
+        noise = {'angle_random_walk', 'rate_random_walk', 'gauss_markov', 'quantization',
+                 'bias_instability'}
+        assert not [f for f in res['findings'] if f['effect'] in noise], res['findings']
+
+
+def test_sim_config_against_a_moving_bag_without_truth_is_refused(tmp_path, capsys):
+    gen.write_bag(tmp_path / 'real.mcap', gen.generate(_spec_of(TABLE, duration_s=600.0), 101))
+    cfg = _sim_config(tmp_path / 'sim.yaml', 0.01, duration_s=600.0)
+    out = tmp_path / 'd.json'
+    assert cli.main(['diagnose', '--real', str(tmp_path / 'real.mcap'), '--sim-config',
+                     str(cfg), '--json', str(out)]) == 1
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith('error: ') and 'moves on axis z' in line and '--sim' in line
+    assert not out.exists()

@@ -190,6 +190,29 @@ def motion_estimate(t: np.ndarray, real_rate: np.ndarray, sim_rate: np.ndarray
     return out, moving, static
 
 
+def moving_axes(t: np.ndarray, rate: np.ndarray) -> dict[str, float]:
+    """The axes on which one measured rate (N, 3) moves, with the standard deviation of
+    its 1 s means (deg/h): the test of :func:`motion_estimate` on a single recording (the
+    variance of the 1 s means above :data:`STATIC_VARIANCE_RATIO` times what the sample
+    noise leaves in them, sigma^2 / w with sigma from the median absolute first difference,
+    which steps of the motion do not move, and their standard deviation above
+    :data:`MIN_MOTION_STD_DPH`)."""
+    from fog_drift_compensator.diagnose.candidates import moving_average
+
+    dt = float(np.median(np.diff(t)))
+    w = max(1, int(round(STATIC_SMOOTH_S / dt)))
+    out = {}
+    for j, axis in enumerate('xyz'):
+        ms = moving_average(rate[:, j], w)[::w]
+        d = np.diff(rate[:, j])
+        sigma = 1.4826 * float(np.median(np.abs(d - np.median(d)))) / np.sqrt(2.0)
+        noise_var = sigma * sigma / w
+        var = float(np.var(ms))
+        if var > STATIC_VARIANCE_RATIO * noise_var and var > MIN_MOTION_STD_DPH ** 2:
+            out[axis] = float(np.sqrt(var))
+    return out
+
+
 def _orientation(imu: ImuArrays, sel: np.ndarray) -> np.ndarray | None:
     """Orientation per kept sample by the node's rule (:func:`inputs.orientation_rows`).
 
@@ -357,6 +380,13 @@ def pair_from_config(real_path, config_path, imu_topic: str | None = None,
     The deterministic residual uses the true rate plus the *deterministic* part of the sim
     model (no noise realisation on the sim side: half the residual noise of a sim bag);
     the ADEV comparison uses a full simulation (deterministic + stochastic) of the model.
+
+    The true rate is the real bag's true-rate topic. Without one, a static record
+    (:func:`moving_axes`: none) is simulated on a constant true rate (0; the Earth rate is
+    the model's, the rest of the constant a bias) and the noise is compared on the measured
+    rates, as for a static sim bag; a record in motion without a true rate cannot be
+    simulated (its measured rate would carry the real errors into the simulation, and real
+    minus sim would show the sim's terms only): ConfigError, naming the moving axes.
     """
     try:
         from fog_drift_compensator import sim as sim_pkg
@@ -370,6 +400,18 @@ def pair_from_config(real_path, config_path, imu_topic: str | None = None,
     ctx, real_rate, truth_name, notes = _context_from_bag(real_path, imu_topic)
     has_truth = truth_name is not None
     notes = [f'real {n}' for n in notes]
+    if not has_truth:
+        moving = moving_axes(ctx.t_s, real_rate)
+        if moving:
+            raise ConfigError(
+                f'{real_path}: the recording moves on axis '
+                + ', '.join(f'{a} (1 s means vary by {v / 3600.0:.3g} deg/s RMS)'
+                            for a, v in moving.items())
+                + ' and has no true-rate topic (/truth/angular_velocity, *ground_truth*, '
+                '*reference*, Twist or Odometry rates): --sim-config cannot simulate its '
+                'motion; record the true rate, or simulate the scenario yourself and pass '
+                'the bag as --sim')
+        ctx.true_rate_dph = np.zeros_like(real_rate)
     lat = next((e['earth_rate']['latitude_deg'] for e in model.values() if 'earth_rate' in e),
                None)
     if has_truth and lat is not None:
@@ -386,15 +428,20 @@ def pair_from_config(real_path, config_path, imu_topic: str | None = None,
     out_full = simulate_model(model, ctx, rng)
     true = np.asarray(out_full.true_dph)
     ref = np.asarray(out_det.measured_dph)
+    full = np.asarray(out_full.measured_dph)
     if has_truth:
         notes.append(f'motion source: true-rate topic {truth_name!r} of the real bag')
+        real_err, sim_err = real_rate - true, full - true
     else:
-        notes.append('motion source: real bag has no true-rate topic: its measured rate '
-                     'stands in for the true rate; noise statistics are not compared')
+        notes.append('motion source: real bag has no true-rate topic and is static on every '
+                     'axis: simulated on a constant true rate; noise statistics (ADEV) '
+                     'compared on the measured rates')
+        real_err = real_rate - real_rate.mean(axis=0)
+        sim_err = full - full.mean(axis=0)
     return DiagnosisPair(
         t_s=ctx.t_s, real_dph=real_rate, ref_dph=ref, true_rate_dph=true,
-        real_error_dph=real_rate - true if has_truth else None,
-        sim_error_dph=(np.asarray(out_full.measured_dph) - true) if has_truth else None,
+        real_error_dph=real_err,
+        sim_error_dph=sim_err,
         orientation_xyzw=ctx.orientation_xyzw, temperature_degC=ctx.temperature_degC,
         accel_g=ctx.accel_g, mag_gauss=ctx.mag_gauss, sim_model=model,
         sim_config=config if isinstance(config, dict) else None, ref_noise_factor=1,
