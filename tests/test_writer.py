@@ -195,6 +195,21 @@ def test_bad_inputs(tmp_path):
         writer.write_vector3('/v', Vector3Arrays(np.arange(3), np.zeros((3, 3))))
 
 
+def test_empty_arrays_write_a_channel_without_messages(tmp_path, rng):
+    """No rows (e.g. a truth topic none of whose samples survived): the channel is
+    declared and holds nothing; the other topics are written as usual (a reshape error
+    before)."""
+    path = tmp_path / 'e.mcap'
+    st = np.arange(5, dtype=np.int64) + 10**18
+    with McapWriter(path) as writer:
+        writer.write_vector3('/truth/angular_velocity',
+                             Vector3Arrays(np.zeros(0, dtype=np.int64), np.zeros((0, 3))))
+        writer.write_vector3('/v', Vector3Arrays(st, rng.standard_normal((5, 3))))
+    with AnyReader([path]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts == {'/truth/angular_velocity': 0, '/v': 5}
+
+
 @pytest.mark.parametrize('compression', ['none', 'lz4', 'zstd'])
 def test_compressions(tmp_path, rng, compression):
     path = tmp_path / f'{compression}.mcap'

@@ -440,7 +440,10 @@ class McapWriter:
             if col.shape[0] != n:
                 raise BagWriteError(f'{topic}: field arrays must have {n} rows like stamp_ns, '
                                     f'got shape {col.shape}')
-            blocks.append(col.reshape(n, -1))
+            # (n, k) per field; no rows: the width from the trailing shape (reshape(0, -1)
+            # cannot infer it)
+            blocks.append(col.reshape(n, -1) if n else
+                          col.reshape(0, int(np.prod(col.shape[1:], dtype=np.int64))))
         cid = self._channel(topic, msgtype)
         if n == 0:
             return
