@@ -67,3 +67,52 @@ def test_existing_file_inside_an_input_directory_is_refused(tmp_path):
     # a new file beside the recording, other outputs and absent options pass
     refuse_overwriting_inputs({'-o': bag_dir / 'new.mcap', '--json': None}, [bag_dir, None])
     refuse_overwriting_inputs({'-o': tmp_path / 'other.mcap'}, [part])
+
+
+# ------------------------------------------------------------------ outputs checked first
+WRITE_CASES = {
+    'allan --plot': (['allan', 'in.mcap', '--json', 'a.json', '--plot', 'ro/a.png'],
+                     "cannot write --plot 'ro/a.png': Permission denied"),
+    'allan --kalibr-yaml': (['allan', 'in.mcap', '--json', 'a.json', '--kalibr-yaml',
+                             'gone/k.yaml'], '--kalibr-yaml directory gone does not exist'),
+    'replay --report': (['replay', 'in.mcap', '-o', 'o.mcap', '--report', 'ro/rep'],
+                        "cannot write --report 'ro/rep': Permission denied"),
+    'replay --report under a file': (['replay', 'in.mcap', '-o', 'o.mcap', '--report',
+                                      'sim.csv/rep'], 'sim.csv is not a directory'),
+    'diagnose --report': (['diagnose', '--real', 'in.mcap', '--sim', 'link.mcap', '--json',
+                           'd.json', '--report', 'ro/rep'],
+                          "cannot write --report 'ro/rep': Permission denied"),
+    'convert': (['convert', 'sim.csv', '-o', 'ro/x.mcap'],
+                "cannot write -o/--output 'ro/x.mcap': Permission denied"),
+}
+
+
+@pytest.mark.parametrize('case', sorted(WRITE_CASES))
+def test_an_output_that_cannot_be_written_fails_before_the_others(case, inputs, monkeypatch,
+                                                                  capsys):
+    """Every output is checked before any work (``fileio.check_writable``): a plot, a
+    Kalibr file or a report that cannot be written used to fail after the JSON was written
+    (allan) or after the whole replay. ``ro/`` refuses new files (mkstemp patched: the
+    suite runs as root, which chmod does not stop)."""
+    import errno
+    import tempfile
+
+    monkeypatch.chdir(inputs)
+    (inputs / 'ro').mkdir()
+    real_mkstemp = tempfile.mkstemp
+
+    def mkstemp(*args, dir=None, **kwargs):
+        if dir is not None and Path(dir).resolve() == (inputs / 'ro').resolve():
+            raise PermissionError(errno.EACCES, 'Permission denied')
+        return real_mkstemp(*args, dir=dir, **kwargs)
+
+    monkeypatch.setattr(tempfile, 'mkstemp', mkstemp)
+    before = sorted(p.relative_to(inputs) for p in inputs.rglob('*'))
+    argv, message = WRITE_CASES[case]
+    rc = cli.main(argv)
+    err = capsys.readouterr().err
+    assert rc == 1, err
+    (line,) = [ln for ln in err.splitlines() if ln.startswith('error: ')]
+    assert message in line, err
+    assert 'Traceback' not in err
+    assert sorted(p.relative_to(inputs) for p in inputs.rglob('*')) == before

@@ -27,6 +27,7 @@ __all__ = [
     'atomic_path',
     'atomic_write_bytes',
     'atomic_write_text',
+    'check_writable',
     'refuse_overwriting_inputs',
     'to_json_safe',
     'to_plain',
@@ -73,6 +74,49 @@ def atomic_path(path: str | os.PathLike[str], what: str = 'output',
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def check_writable(outputs: dict[str, str | os.PathLike[str] | None],
+                   dirs: dict[str, str | os.PathLike[str] | None] | None = None) -> None:
+    """Raise ConfigError when one of the outputs could not be written, before any work.
+
+    ``outputs`` maps an option name (for the message) to a file path, ``dirs`` to an output
+    directory the command creates (``--report DIR``); None: not given. A file must not be a
+    directory, and its directory must exist and take a new file; an output directory must
+    take a new file, or its nearest existing parent must (a temp file is made and removed
+    there). A command with several outputs then fails before it writes the first, not
+    after a long run or with the others left behind.
+    """
+    def probe(option: str, shown: Path, directory: Path) -> None:
+        try:
+            fd, name = tempfile.mkstemp(prefix='.fogdc.', suffix='.tmp', dir=directory)
+        except OSError as err:
+            raise ConfigError(f'cannot write {option} {str(shown)!r}: {err.strerror}') from err
+        os.close(fd)
+        os.unlink(name)
+
+    for option, out in outputs.items():
+        if out is None:
+            continue
+        path = Path(out)
+        if path.is_dir():
+            raise ConfigError(f'{option} {str(path)!r} is a directory, not a file')
+        directory = path.parent if str(path.parent) else Path('.')
+        if not directory.is_dir():
+            raise ConfigError(f'{option} directory {directory} does not exist')
+        probe(option, path, directory)
+    for option, out in (dirs or {}).items():
+        if out is None:
+            continue
+        path = Path(out)
+        if path.exists() and not path.is_dir():
+            raise ConfigError(f'{option} {str(path)!r} exists and is not a directory')
+        existing = path
+        while not existing.exists() and existing != existing.parent:
+            existing = existing.parent
+        if not existing.is_dir():
+            raise ConfigError(f'{option} {str(path)!r}: {existing} is not a directory')
+        probe(option, path, existing)
 
 
 def refuse_overwriting_inputs(outputs: dict[str, str | os.PathLike[str] | None],

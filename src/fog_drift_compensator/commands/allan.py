@@ -119,12 +119,13 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _run_one(args: argparse.Namespace) -> int:
-    from fog_drift_compensator.fileio import refuse_overwriting_inputs
+    from fog_drift_compensator.fileio import check_writable, refuse_overwriting_inputs
     from fog_drift_compensator.report.allan import write_outputs
 
     bags = args.bag if isinstance(args.bag, list) else [args.bag]
-    refuse_overwriting_inputs({'--json': args.json, '--plot': args.plot,
-                               '--kalibr-yaml': args.kalibr_yaml}, bags)
+    outputs = {'--json': args.json, '--plot': args.plot, '--kalibr-yaml': args.kalibr_yaml}
+    refuse_overwriting_inputs(outputs, bags)
+    check_writable(outputs)
     result = write_outputs(args.bag, args.topic, args.taus, json_path=args.json,
                            plot_path=args.plot, kalibr_yaml=args.kalibr_yaml,
                            gyro_axes=getattr(args, 'gyro_axes', 'auto'))

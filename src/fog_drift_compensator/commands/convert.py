@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from fog_drift_compensator.errors import ConfigError
-from fog_drift_compensator.fileio import refuse_overwriting_inputs
+from fog_drift_compensator.fileio import check_writable, refuse_overwriting_inputs
 from fog_drift_compensator.io.convert import (
     ACCEL_UNITS,
     ANGLE_UNITS,
@@ -65,6 +65,7 @@ def check_mcap_output(out: Path, overwrite: bool) -> None:
         raise ConfigError(f'{out}: the output must end in .mcap')
     if out.exists() and not overwrite:
         raise ConfigError(f'{out} exists; pass --overwrite to replace it')
+    check_writable({'-o/--output': out})
 
 
 def _cols(text: str, n: int, what: str) -> tuple[str, ...]:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from fog_drift_compensator.errors import ConfigError
-from fog_drift_compensator.fileio import refuse_overwriting_inputs, write_json
+from fog_drift_compensator.fileio import check_writable, refuse_overwriting_inputs, write_json
 from fog_drift_compensator.frames import AXES
 
 HELP = 'compare a real recording with its simulation and name the missing physics'
@@ -99,8 +99,9 @@ def _run_one(args) -> int:
     for path in [args.real] + ([args.sim] if args.sim else [args.sim_config]):
         if not Path(path).exists():
             raise ConfigError(f'no such file: {path}')
-    refuse_overwriting_inputs({'--json': args.json, '--model-out': args.model_out},
-                              [args.real, args.sim, args.sim_config])
+    outputs = {'--json': args.json, '--model-out': args.model_out}
+    refuse_overwriting_inputs(outputs, [args.real, args.sim, args.sim_config])
+    check_writable(outputs, {'--report': args.report})
     ctx = None
     if args.sim:
         pair = bags.pair_from_bags(args.real, args.sim, imu_topic=args.imu_topic)

@@ -120,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_one(args: argparse.Namespace) -> int:
     from fog_drift_compensator.errors import ConfigError
-    from fog_drift_compensator.fileio import refuse_overwriting_inputs
+    from fog_drift_compensator.fileio import check_writable, refuse_overwriting_inputs
     from fog_drift_compensator.replay import (
         Progress,
         build_report,
@@ -139,6 +139,7 @@ def _run_one(args: argparse.Namespace) -> int:
     if args.output is not None and not args.output.endswith('.mcap'):
         raise ConfigError(f'output must be a .mcap file, got {args.output!r}')
     refuse_overwriting_inputs({'output': args.output}, [args.bag, args.params])
+    check_writable({'output': args.output}, {'--report': args.report})
     if args.gyro_axes is not None:
         from fog_drift_compensator.gyro_axes import parse_gyro_axes
 
