@@ -454,6 +454,35 @@ def test_cli_sim_config_model_out_loadable_and_improves(tmp_path):
     assert z['after'] < 0.5 * z['before']
 
 
+def test_cli_sim_config_resimulation_improves_every_axis_with_earth_rate(tmp_path):
+    """A static recording with Earth rate, a temperature-following bias on every axis in
+    the real one only: the re-simulation of the found model improves every axis (it used
+    the real true-rate topic, Earth rate included, as the context and added the model's
+    Earth rate again: z 13.4 -> 13.3 deg/h while x 14.3 -> 8.6), and the re-simulated
+    noise in the ADEV plot is the noise of the model, beside the real noise."""
+    base = {'earth_rate': {'latitude_deg': 48.1}, 'constant_bias': {'bias_dph': 0.8},
+            'angle_random_walk': {'arw_deg_rt_h': 0.02}}
+    scenario = {'type': 'static', 'yaw_deg': 30.0}
+    temp = {'type': 'sinusoid', 'mean_degC': 30.0, 'amplitude_degC': 8.0, 'period_s': 200.0}
+    real = _cfg(scenario, {**base, 'temperature_bias': {'coef_dph_per_degC': 2.0}}, temp,
+                duration_s=600.0, rate_hz=100.0)
+    sim = _cfg(scenario, base, temp, duration_s=600.0, rate_hz=100.0)
+    _write_bag(tmp_path / 'real.mcap', real, 11)
+    (tmp_path / 'sim.yaml').write_text(yaml.safe_dump(sim))
+    out = tmp_path / 'out.json'
+    rc = fogdc(['diagnose', '--real', str(tmp_path / 'real.mcap'), '--sim-config',
+                str(tmp_path / 'sim.yaml'), '--json', str(out), '--model-out',
+                str(tmp_path / 'model.yaml'), '--report', str(tmp_path / 'rep')])
+    assert rc == 0
+    res = json.loads(out.read_text())
+    assert {(f['axis'], f['effect']) for f in res['findings']} == {
+        (a, 'temperature_bias') for a in 'xyz'}
+    for axis, v in res['resimulation']['axes'].items():
+        assert v['after'] < 0.6 * v['before'], (axis, v)
+        assert v['adev_log_rms_error_after'] < 0.2 < v['adev_log_rms_error_before'], (axis, v)
+    assert (tmp_path / 'rep' / 'psd_z.png').stat().st_size > 1000
+
+
 def test_cli_bad_input_no_output(tmp_path, capsys):
     out = tmp_path / 'out.json'
     rc = fogdc(['diagnose', '--real', str(tmp_path / 'nope.mcap'), '--sim',

@@ -108,7 +108,9 @@ def _run_one(args) -> int:
     else:
         pair = bags.pair_from_config(args.real, args.sim_config, imu_topic=args.imu_topic,
                                      seed=args.seed)
-        ctx, _, _ = bags.context_from_bag(args.real, imu_topic=args.imu_topic)
+        # the re-simulation runs on the context of the simulation (the true rate without
+        # Earth rate: the model adds it; a true rate from the measured one would be wrong)
+        ctx = pair.sim_context
     for name in ('min_relative', 'min_relative_det'):
         v = getattr(args, name)
         if not 0.0 <= v < 1e3:

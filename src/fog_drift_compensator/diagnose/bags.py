@@ -445,7 +445,7 @@ def pair_from_config(real_path, config_path, imu_topic: str | None = None,
         orientation_xyzw=ctx.orientation_xyzw, temperature_degC=ctx.temperature_degC,
         accel_g=ctx.accel_g, mag_gauss=ctx.mag_gauss, sim_model=model,
         sim_config=config if isinstance(config, dict) else None, ref_noise_factor=1,
-        notes=notes)
+        notes=notes, sim_context=ctx)
 
 
 def _config_model(config) -> dict:

@@ -103,7 +103,11 @@ def resimulate(pair: DiagnosisPair, per_axis: dict, ctx, seed: int = 1) -> dict:
                 np.log(ar.adev[:k] / ab.adev[:k]) ** 2)))
             entry['adev_log_rms_error_after'] = float(np.sqrt(np.mean(
                 np.log(ar.adev[:k] / aa.adev[:k]) ** 2)))
-            diag.plots['adev_after'] = aa
+            # the plot's real and sim curves are the noise left by the deterministic fit:
+            # the re-simulated model's noise beside them (its full error, above, holds the
+            # deterministic terms too)
+            diag.plots['adev_after'] = stats.oadev(full_a[:, i] - ref_a[:, i], pair.rate_hz,
+                                                   ms=None)
         diag.plots['resim_fold_b'] = (yb, ya)
         out['axes'][axis] = entry
     return out

@@ -7,6 +7,7 @@ and a sim config, or directly from arrays (tests, the BROAD evaluation).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -35,6 +36,9 @@ class DiagnosisPair:
     sim_model : the simulation's model ``{axis: {effect_id: params}}`` when known (used to
         report corrected totals and to write ``--model-out``), else None.
     sim_config : the full sim config (dict) when known, else None.
+    sim_context : the ``SimContext`` the simulation ran on (``pair_from_config``: the real
+        recording's, its true rate without Earth rate, or constant for a static recording
+        without a true rate), for a re-simulation on the same context; else None.
     ref_noise_factor : 2 when ``ref_dph`` carries its own noise realisation (sim bag), 1
         when it is noise-free (sim config path); informational.
     """
@@ -53,6 +57,7 @@ class DiagnosisPair:
     sim_config: dict | None = None
     ref_noise_factor: int = 2
     notes: list[str] = field(default_factory=list)
+    sim_context: Any = None
 
     def __post_init__(self) -> None:
         self.t_s = np.asarray(self.t_s, dtype=np.float64)

@@ -20,6 +20,24 @@ from fog_drift_compensator.report.plots import pyplot as _plt
 from fog_drift_compensator.report.plots import save_fig
 
 
+def _log_binned(f: np.ndarray, p: np.ndarray, per_decade: int = 20):
+    """A PSD averaged in log-spaced frequency bins (``per_decade`` per decade; the zero
+    frequency left out): the long segments keep the lowest frequencies, the bins average
+    the scatter of the many high ones."""
+    keep = f > 0
+    f, p = f[keep], p[keep]
+    if f.size < 2:
+        return f, p
+    edges = np.logspace(np.log10(f[0]), np.log10(f[-1]) + 1e-9,
+                        max(2, int(np.log10(f[-1] / f[0]) * per_decade) + 2))
+    idx = np.digitize(f, edges)
+    counts = np.bincount(idx)
+    used = np.flatnonzero(counts)
+    fb = np.bincount(idx, weights=f)[used] / counts[used]
+    pb = np.bincount(idx, weights=p)[used] / counts[used]
+    return fb, pb
+
+
 def _adev_plot(ax, a, label, color):
     ax.loglog(a.tau_s, a.adev, color=color, label=label)
     ax.fill_between(a.tau_s, a.ci_low, a.ci_high, color=color, alpha=0.2)
@@ -86,15 +104,15 @@ def write_report(directory, result: dict, per_axis: dict, pair: DiagnosisPair,
             _adev_plot(ax, diag.plots['adev_real'], 'real', 'C0')
             _adev_plot(ax, diag.plots['adev_sim'], 'sim (before)', 'C1')
             if 'adev_after' in diag.plots:
-                _adev_plot(ax, diag.plots['adev_after'], 'sim after (re-simulated)', 'C2')
+                _adev_plot(ax, diag.plots['adev_after'], 'sim after (re-simulated noise)', 'C2')
             elif 'adev_model' in diag.plots:
                 tau, ad = diag.plots['adev_model']
                 ax.loglog(tau, ad, 'C2--', label='sim + fitted terms (model)')
-            ax.set_xlabel('tau_s [s]')
-            ax.set_ylabel('ADEV [deg/h]')
+            ax.set_xlabel('cluster time tau (s)')
+            ax.set_ylabel('Allan deviation (deg/h)')
             ax.grid(True, which='both', alpha=0.3)
             ax.legend(loc='lower left')
-            ax.set_title(f'axis {axis}: Allan deviation of the errors (95 % CI)')
+            ax.set_title(f'axis {axis}: ADEV of the errors less the fitted terms (95 % CI)', fontsize=10)
             name = f'adev_{axis}.png'
             fig.tight_layout()
             save_fig(fig, out / name, dpi=90)
@@ -102,17 +120,20 @@ def write_report(directory, result: dict, per_axis: dict, pair: DiagnosisPair,
         # PSD of the residual before / after
         e = pair.real_dph[:, i] - pair.ref_dph[:, i]
         after = e - diag.plots.get('det_full_dph', 0.0)
-        seg = int(min(e.shape[0], 2 ** int(np.log2(max(16, e.shape[0] // 8)))))
+        # segments of half the record: the lowest frequency shown is 2 / T, so a slow term
+        # found (a temperature of a few minutes' period) is in the plot
+        seg = int(max(16, e.shape[0] // 2))
         psd1 = welch_psd(e, pair.rate_hz, nperseg=seg)
         psd2 = welch_psd(after, pair.rate_hz, nperseg=seg)
-        f1, p1, f2, p2 = psd1.freq_hz, psd1.psd, psd2.freq_hz, psd2.psd
+        f1, p1 = _log_binned(psd1.freq_hz, psd1.psd)
+        f2, p2 = _log_binned(psd2.freq_hz, psd2.psd)
         fig, ax = plt.subplots(figsize=(6, 4))
-        ax.loglog(f1[1:], p1[1:], label='residual real − sim')
-        ax.loglog(f2[1:], p2[1:], label='after the fitted terms', alpha=0.8)
-        ax.set_xlabel('frequency_hz [Hz]')
-        ax.set_ylabel('PSD [(deg/h)^2/Hz]')
+        ax.loglog(f1, p1, label='residual real − sim')
+        ax.loglog(f2, p2, label='after the fitted terms', alpha=0.8)
+        ax.set_xlabel('frequency (Hz)')
+        ax.set_ylabel('PSD ((deg/h)^2/Hz)')
         ax.grid(True, which='both', alpha=0.3)
-        ax.legend(loc='lower left')
+        ax.legend(loc='upper right')
         name = f'psd_{axis}.png'
         fig.tight_layout()
         save_fig(fig, out / name, dpi=90)
@@ -127,16 +148,16 @@ def write_report(directory, result: dict, per_axis: dict, pair: DiagnosisPair,
         axs[0].plot(tb, yb, lw=0.5, label='block residual')
         for eff, _ch, contrib in terms:
             axs[0].plot(tb, contrib, lw=1.2, label=eff)
-        axs[0].set_xlabel('time_s [s]')
-        axs[0].set_ylabel('residual [deg/h]')
+        axs[0].set_xlabel('time (s)')
+        axs[0].set_ylabel('block residual (deg/h)')
         axs[0].legend(fontsize=7, loc='upper right')
         for ax, (eff, ch, contrib) in zip(axs[1:], terms[:2], strict=False):
             others = sum(c for e2, _, c in terms if e2 != eff) if len(terms) > 1 else 0.0
             ax.plot(contrib, yb - others, ',', alpha=0.5)
             lim = [float(np.min(contrib)), float(np.max(contrib))]
             ax.plot(lim, lim, 'k-', lw=1)
-            ax.set_xlabel(f'fitted {eff} [deg/h] (channel {ch})')
-            ax.set_ylabel('residual minus other terms [deg/h]')
+            ax.set_xlabel(f'fitted {eff} (deg/h; channel {ch})')
+            ax.set_ylabel('residual minus other terms (deg/h)')
         name = f'residual_{axis}.png'
         fig.tight_layout()
         save_fig(fig, out / name, dpi=90)
