@@ -112,7 +112,8 @@ def write_report(directory, result: dict, per_axis: dict, pair: DiagnosisPair,
             ax.set_ylabel('Allan deviation (deg/h)')
             ax.grid(True, which='both', alpha=0.3)
             ax.legend(loc='lower left')
-            ax.set_title(f'axis {axis}: ADEV of the errors less the fitted terms (95 % CI)', fontsize=10)
+            ax.set_title(f'axis {axis}: ADEV of the errors less the fitted terms (95 % CI)',
+                         fontsize=10)
             name = f'adev_{axis}.png'
             fig.tight_layout()
             save_fig(fig, out / name, dpi=90)
