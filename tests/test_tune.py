@@ -371,3 +371,39 @@ def test_replay_warnings_of_each_bag_printed_once(tmp_path, bags, capsys):
         lines = [ln for ln in err.splitlines()
                  if ln.startswith(f'warning: {Path(bag).name}: FOG-grade sensor')]
         assert len(lines) == 1, err
+
+
+def _one_error_line(err: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('error: '), err
+    assert 'Traceback' not in err and '[Errno' not in err, err
+    return lines[0]
+
+
+@pytest.mark.parametrize('text, msg', [
+    ('a: [1\n', "invalid YAML at line 2, column 1: expected ',' or ']', but got "
+                "'<stream end>' (while parsing a flow sequence at line 1, column 4)"),
+    ('hidden_neurons: {low: 2, high: 8}\n\tx: 1\n', 'invalid YAML at line 2, column 1: '),
+])
+def test_broken_space_yaml_is_one_error_line(tmp_path, bags, capsys, text, msg):
+    """A YAML fault in SPACE.yaml is one error line with its line and column (was: the
+    parser's eight lines with their caret block)."""
+    sp = tmp_path / 'space.yaml'
+    sp.write_text(text)
+    rc = main(['tune', bags[0], '--space', str(sp), '--out', str(tmp_path / 'b.yaml')])
+    line = _one_error_line(capsys.readouterr().err)
+    assert rc == 1
+    assert line.startswith(f"error: space file '{sp}': {msg}"), line
+
+
+def test_broken_params_yaml_and_binary_space_are_one_error_line(tmp_path, bags, capsys):
+    base = tmp_path / 'base.yaml'
+    base.write_text('fog_drift_compensator:\n  ros__parameters:\n    gap_factor: [6\n')
+    rc = main(['tune', bags[0], '--space', _space(tmp_path), '--out',
+               str(tmp_path / 'b.yaml'), '--params', str(base)])
+    line = _one_error_line(capsys.readouterr().err)
+    assert rc == 1 and line.startswith(f"error: parameter file '{base}': invalid YAML at "
+                                       'line 4, column 1: '), line
+    rc = main(['tune', bags[0], '--space', bags[1], '--out', str(tmp_path / 'b.yaml')])
+    line = _one_error_line(capsys.readouterr().err)
+    assert rc == 1 and line == f"error: space file '{bags[1]}' is not UTF-8 text (byte 0)"

@@ -59,15 +59,14 @@ def base_values(path: str | None) -> dict[str, Any]:
     ``replay.load_params``); ``{}`` without a file."""
     if path is None:
         return {}
-    import yaml
-
     from fog_drift_compensator.node_params import NODE_NAME
     from fog_drift_compensator.replay import load_params
+    from fog_drift_compensator.tune.space import read_yaml
 
+    data = read_yaml(path, 'parameter file')  # a YAML fault in one line, before load_params
     pf = load_params(path)
     if pf.unknown:
         raise ConfigError(f'{path}: unknown parameter(s) {", ".join(pf.unknown)}')
-    data = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
     merged: dict = {}
     for key in ('/**', NODE_NAME, '/' + NODE_NAME):
         merged.update((data.get(key) or {}).get('ros__parameters') or {})
