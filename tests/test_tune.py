@@ -380,6 +380,94 @@ def _one_error_line(err: str) -> str:
     return lines[0]
 
 
+@pytest.mark.parametrize('where', ['tuning', 'holdout', 'imu_topic'])
+def test_a_bad_bag_is_refused_before_any_trial(tmp_path, bags, capsys, where):
+    """A file that is not a bag, in the tuning set or the holdout, or a bag without the Imu
+    topic: one error line before any trial (was: every trial failed with the name doubled,
+    'no trial completed', and the journal left behind for the next run to resume)."""
+    csv = tmp_path / 'white.csv'
+    csv.write_text('t,gx,gy,gz\n0,0,0,0\n')
+    out = tmp_path / 'new' / 'b.yaml'
+    args = ['tune', bags[0], '--space', _space(tmp_path), '--out', str(out), '--trials', '3']
+    if where == 'tuning':
+        args[1] = str(csv)
+    elif where == 'holdout':
+        args += ['--holdout', str(csv)]
+    else:
+        base = tmp_path / 'base.yaml'
+        base.write_text('fog_drift_compensator:\n  ros__parameters:\n    imu_topic: /nope\n')
+        args += ['--params', str(base)]
+    rc = main(args)
+    line = _one_error_line(capsys.readouterr().err)
+    assert rc == 1
+    if where == 'imu_topic':
+        assert f"error: {bags[0]}: no Imu topic '/nope'" in line, line
+    else:
+        assert line.startswith(f"error: {csv}: unrecognised bag format '.csv'"), line
+        assert line.count('white.csv') == 1, line
+    assert not (tmp_path / 'new').exists()  # no journal, no directory
+
+
+def test_a_run_where_no_trial_completes_leaves_nothing(tmp_path, bags, capsys):
+    """Every sampled set refused (window_size below window_lag + window_hop + the filter):
+    'no trial completed', and neither the journal nor the directory it made is left for
+    a later run to resume."""
+    out = tmp_path / 'new' / 'b.yaml'
+    sp = _space(tmp_path, {'window_size': {'choices': [16]}})
+    rc = main(['tune', bags[0], '--space', sp, '--out', str(out), '--trials', '2'])
+    err = capsys.readouterr().err
+    assert rc == 1
+    assert 'trial 2 of 2: pruned: refused' in err
+    assert err.strip().splitlines()[-1].startswith('error: no trial completed'), err
+    assert not (tmp_path / 'new').exists()
+
+
+@pytest.fixture
+def unwritable_dir(tmp_path):
+    """A directory nothing can be created in: chattr +i as root (chmod does not stop root),
+    else mode 0555."""
+    d = tmp_path / 'ro'
+    d.mkdir()
+    if os.geteuid() == 0:
+        r = subprocess.run(['chattr', '+i', str(d)], capture_output=True)
+        if r.returncode != 0:
+            pytest.skip(f'chattr +i not possible here: {r.stderr.decode().strip()}')
+        try:
+            yield d
+        finally:
+            subprocess.run(['chattr', '-i', str(d)], check=True)
+    else:
+        d.chmod(0o555)
+        try:
+            yield d
+        finally:
+            d.chmod(0o755)
+
+
+@pytest.mark.parametrize('which', ['--out', '--report', '--report below', '--storage'])
+def test_unwritable_output_is_refused_before_any_trial(tmp_path, bags, capsys,
+                                                       unwritable_dir, which):
+    """An output that cannot be written fails before any trial with one line naming the
+    option, the path and the reason (was: all trials run, best.yaml written, then
+    'error: [Errno 1] Operation not permitted: ...'); nothing is left behind."""
+    out = tmp_path / 'new' / 'best.yaml'
+    bad = {'--out': unwritable_dir / 'best.yaml', '--report': unwritable_dir / 'rep',
+           '--report below': unwritable_dir / 'a' / 'rep',
+           '--storage': unwritable_dir / 'j.journal'}[which]
+    args = ['tune', bags[0], '--space', _space(tmp_path), '--trials', '1']
+    if which == '--out':
+        args += ['--out', str(bad)]
+    else:
+        args += ['--out', str(out), which.split()[0], str(bad)]
+    rc = main(args)
+    line = _one_error_line(capsys.readouterr().err)
+    assert rc == 1
+    assert which.split()[0] in line and str(unwritable_dir) in line, line
+    assert 'not permitted' in line or 'Permission denied' in line, line
+    assert not (tmp_path / 'new').exists()
+    assert not list(unwritable_dir.iterdir())
+
+
 @pytest.mark.parametrize('text, msg', [
     ('a: [1\n', "invalid YAML at line 2, column 1: expected ',' or ']', but got "
                 "'<stream end>' (while parsing a flow sequence at line 1, column 4)"),

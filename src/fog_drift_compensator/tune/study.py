@@ -14,13 +14,14 @@ from __future__ import annotations
 import math
 import os
 import sys
+import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from fog_drift_compensator.errors import ConfigError, FogDriftError
+from fog_drift_compensator.errors import BagReadError, ConfigError, FogDriftError
 
 DEFAULT_STUDY = 'fogdc-tune'
 #: Age (s) after which the journal's lock file counts as left by a killed process; the
@@ -94,14 +95,25 @@ def _typed(name: str, v: Any) -> Any:
 
 
 def node_yaml(values: dict[str, Any], header: str = '') -> str:
-    """A node parameter file: ``fog_drift_compensator: ros__parameters: {values}``."""
+    """A node parameter file: ``fog_drift_compensator: ros__parameters: {values}``, after
+    ``header`` as comment lines (wrapped at 88 columns)."""
     import yaml
 
     from fog_drift_compensator.node_params import NODE_NAME
 
     body = {NODE_NAME: {'ros__parameters': {k: _typed(k, v) for k, v in values.items()}}}
     text = yaml.safe_dump(body, default_flow_style=False, sort_keys=False)
-    return (''.join(f'# {line}\n' for line in header.splitlines())) + text
+    lines = [w for line in header.splitlines()
+             for w in textwrap.wrap(line, 86, break_long_words=False, break_on_hyphens=False)]
+    return ''.join(f'# {line}\n' for line in lines) + text
+
+
+def journal_path(opts: TuneOptions) -> Path | None:
+    """The study's journal file (``--storage PATH``, default ``OUT.journal``); None with a
+    database URL."""
+    if opts.storage and '://' in opts.storage:
+        return None
+    return Path(opts.storage) if opts.storage else Path(str(opts.out) + '.journal')
 
 
 def open_storage(opts: TuneOptions):
@@ -115,7 +127,8 @@ def open_storage(opts: TuneOptions):
             return optuna.storages.RDBStorage(opts.storage)
         except Exception as err:  # noqa: BLE001 - sqlalchemy / driver errors alike
             raise ConfigError(f'--storage {opts.storage}: {err}') from err
-    path = Path(opts.storage) if opts.storage else Path(str(opts.out) + '.journal')
+    path = journal_path(opts)
+    assert path is not None
     path.parent.mkdir(parents=True, exist_ok=True)
     # a killed writer leaves its lock file: taken over after LOCK_GRACE_S (Optuna: 30 s)
     lock = JournalFileSymlinkLock(str(path), grace_period=LOCK_GRACE_S)
@@ -164,15 +177,132 @@ def choose_best(study, metrics: list[str]):
     return min(study.best_trials, key=lambda t: t.values[0])
 
 
-def run_tune(opts: TuneOptions) -> int:
-    """Run (or resume) the study, write ``opts.out`` (and the report); exit code."""
+def _about(bag: str, err: BaseException) -> str:
+    """The error text naming ``bag`` once (the readers' messages start with the path)."""
+    text = ' '.join(str(err).split()) or type(err).__name__
+    return text if text.startswith(bag) else f'{bag}: {text}'
+
+
+def check_bags(bags: list[str], values: dict[str, Any], dims: list) -> None:
+    """Open every bag and find its Imu topic before any trial; BagReadError otherwise.
+
+    The topic is ``imu_topic`` of ``values`` (the node's default without one), or each of
+    its choices when the space samples it. A file that is not a bag (a CSV, a ``.mat``
+    not converted yet), a corrupt bag or a missing or mistyped topic would fail every
+    trial the same way.
+    """
+    from fog_drift_compensator.io.msgtypes import normalize_msgtype
+    from fog_drift_compensator.io.reader import list_topics
+    from fog_drift_compensator.replay import NODE_DEFAULTS
+
+    topic = values.get('imu_topic', NODE_DEFAULTS['imu_topic'])
+    searched = [d.choices for d in dims if d.name == 'imu_topic' and d.choices]
+    wanted = list(searched[0]) if searched else [topic]
+    for bag in bags:
+        topics = list_topics(bag)  # BagReadError naming the bag and what it is not
+        for t in wanted:
+            if t not in topics:
+                raise BagReadError(f'{bag}: no Imu topic {t!r} (imu_topic); topics: '
+                                   + (', '.join(f'{k} ({m})' for k, m in sorted(topics.items()))
+                                      or 'none'))
+            if normalize_msgtype(topics[t]) != 'sensor_msgs/msg/Imu':
+                raise BagReadError(f'{bag}: imu_topic {t!r} is {topics[t]}, not '
+                                   'sensor_msgs/msg/Imu')
+
+
+def _make_dirs(d: Path, what: str, made: list[Path]) -> None:
+    """Create ``d`` and its missing parents; each directory created is appended to ``made``."""
+    missing = []
+    p = d
+    while not p.exists() and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    if not p.is_dir():
+        raise ConfigError(f'cannot write {what}: {str(p)!r} is not a directory')
+    for m in reversed(missing):
+        try:
+            m.mkdir()
+        except OSError as err:
+            raise ConfigError(f'cannot write {what}: {err.strerror} (creating {str(m)!r})'
+                              ) from err
+        made.append(m)
+
+
+def prepare_outputs(opts: TuneOptions) -> list[Path]:
+    """Create the directories of ``--out`` and of the journal and check that ``--out``, the
+    journal and ``--report`` can be written (``fileio.check_writable``), before any trial;
+    return the directories created.
+
+    An existing ``--out`` or journal must also open for appending (an immutable file
+    would refuse the final rename). ConfigError names the option, the path and the
+    reason; the directories created until then are removed again.
+    """
+    from fog_drift_compensator.fileio import check_writable
+
+    files: dict[str, str | os.PathLike[str] | None] = {'--out': Path(opts.out)}
+    journal = journal_path(opts)
+    if journal is not None:
+        files['--storage' if opts.storage else 'the journal of --out'] = journal
+    made: list[Path] = []
+    try:
+        for option, path in files.items():
+            _make_dirs(Path(path).parent, f'{option} {str(path)!r}', made)
+        check_writable(files, {'--report': opts.report})
+        for option, path in files.items():
+            if os.path.exists(path):
+                try:  # opened, not written
+                    with open(path, 'ab'):
+                        pass
+                except OSError as err:
+                    raise ConfigError(f'cannot write {option} {str(path)!r}: '
+                                      f'{err.strerror}') from err
+    except BaseException:
+        remove_dirs(made)
+        raise
+    return made
+
+
+def remove_dirs(made: list[Path]) -> None:
+    """Remove the directories ``prepare_outputs`` created, deepest first, if still empty."""
+    for d in reversed(made):
+        try:
+            d.rmdir()
+        except OSError:
+            pass  # something was written there: kept
+
+
+def _scores(metrics: list[str], values) -> str:
+    return ', '.join(f'{m} {v:.4g}' for m, v in zip(metrics, values, strict=True))
+
+
+def _discard(study, storage, journal: Path | None, journal_new: bool) -> None:
+    """A study this run created and in which no trial completed: nothing worth resuming, and
+    left behind it would be resumed (or refuse other metrics) next time. The journal file
+    this run created is removed; a study in an existing journal or a database is deleted."""
     import optuna
     from optuna.trial import TrialState
 
+    if any(t.state == TrialState.COMPLETE for t in study.get_trials(deepcopy=False)):
+        return
+    if journal is not None and journal_new:
+        journal.unlink(missing_ok=True)
+        return
+    try:
+        optuna.delete_study(study_name=study.study_name, storage=storage)
+    except Exception:  # noqa: BLE001 - already failing; the first error is the one to say
+        pass
+
+
+def run_tune(opts: TuneOptions) -> int:
+    """Run (or resume) the study, write ``opts.out`` (and the report); exit code.
+
+    Before any trial: the space, the bags (:func:`check_bags`) and the outputs
+    (:func:`prepare_outputs`) are checked. A failed run leaves no output, no journal and
+    no directory of its own behind.
+    """
     from fog_drift_compensator import fleet
-    from fog_drift_compensator.fileio import atomic_write_text
-    from fog_drift_compensator.tune.metrics import check_metrics, evaluate_bag_with_warnings
-    from fog_drift_compensator.tune.space import check_values, load_space, suggest
+    from fog_drift_compensator.tune.metrics import check_metrics
+    from fog_drift_compensator.tune.space import check_values, load_space
 
     metrics = check_metrics(opts.metrics)
     dims = load_space(opts.space)
@@ -187,150 +317,177 @@ def run_tune(opts: TuneOptions) -> int:
         raise ConfigError(f'--out must be a .yaml file, got {opts.out!r}')
     base = base_values(opts.params)
     check_values(base)
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    storage = open_storage(opts)
-    sampler = optuna.samplers.TPESampler(
-        seed=opts.seed, n_startup_trials=min(10, max(2, opts.trials // 3)))
-    directions = ['minimize'] * len(metrics)
+    check_bags(bags + holdout, base, dims)
+    journal = journal_path(opts)
+    journal_new = journal is not None and not journal.exists()
+    made = prepare_outputs(opts)
+    track: dict[str, Any] = {'study': None, 'storage': None, 'done0': 0, 'written': False}
     try:
-        study = optuna.create_study(storage=storage, study_name=opts.study, sampler=sampler,
-                                    directions=directions, load_if_exists=True)
-    except ValueError as err:
-        raise ConfigError(f'study {opts.study!r}: {err}') from err
-    old = study.user_attrs.get('metrics')
-    if old is not None and old != metrics:
-        raise ConfigError(f'study {opts.study!r} was run with --metric {" ".join(old)}; '
-                          'give the same metrics or another --study name')
-    study.set_user_attr('metrics', metrics)
-    study.set_user_attr('space', {d.name: [d.low, d.high, d.log, d.choices] for d in dims})
-    if not opts.storage or '://' not in opts.storage:
-        n = _requeue_stale(study, storage)
-        if n:
-            _log(f'resuming study {opts.study!r}: {n} interrupted trial(s) queued again')
-    done0 = _finished(study)
-    if done0:
-        _log(f'study {opts.study!r}: {done0} trial(s) already done')
+        return _run_study(opts, metrics, dims, bags, holdout, base, track)
+    except BaseException:
+        if track['study'] is not None and track['done0'] == 0 and not track['written']:
+            _discard(track['study'], track['storage'], journal, journal_new)
+        if not track['written']:
+            remove_dirs(made)
+        raise
+
+
+def _run_study(opts: TuneOptions, metrics: list[str], dims: list, bags: list[str],
+               holdout: list[str], base: dict[str, Any], track: dict[str, Any]) -> int:
+    """The body of :func:`run_tune` once its inputs and outputs are checked; ``track``
+    tells the caller what to clean up on a failure (the study, whether ``--out`` was
+    written)."""
+    import optuna
+    from optuna.trial import TrialState
+
+    from fog_drift_compensator import fleet
+    from fog_drift_compensator.fileio import atomic_write_text
+    from fog_drift_compensator.tune.metrics import evaluate_bag_with_warnings
+    from fog_drift_compensator.tune.space import check_values, suggest
+
     ex = fleet.executor(opts.jobs, opts.scheduler)
-    width = max(1, opts.jobs) if not opts.scheduler else max(2, opts.jobs)
-    # trials in flight: enough to keep every worker busy (one more while the last bags of
-    # a trial leave workers idle), few enough that TPE sees most results before sampling
-    per_trial = math.ceil(width / len(bags)) + (1 if width > 1 else 0)
-    running: dict[int, dict] = {}  # trial number -> {trial, values, futures}
-    asked = done0
-    stop = False
-    best_txt = ''
-
-    def finish(rec: dict, state=None, why: str = '') -> None:
-        nonlocal best_txt
-        trial = rec['trial']
-        if state is None:
-            per_bag = rec['per_bag']
-            errs = [r for r in per_bag if 'error' in r]
-            if errs:
-                state, why = TrialState.FAIL, errs[0]['error']
-            else:
-                vals = trial_values(per_bag, metrics)
-                if not all(np.isfinite(vals)):
-                    state, why = TrialState.FAIL, 'a metric is undefined on every bag'
-                else:
-                    trial.set_user_attr('per_bag', {r['bag']: {m: r[m] for m in metrics}
-                                                    for r in per_bag})
-                    study.tell(trial, vals)
-                    rec['values'] = vals
-        if state is not None:
-            if why:
-                trial.set_user_attr('why', why)
-            study.tell(trial, state=state)
-        b = choose_best(study, metrics)
-        if b is not None:
-            best_txt = ', '.join(f'{m} {v:.4g}' for m, v in zip(metrics, b.values, strict=True))
-        k = _finished(study)
-        what = (', '.join(f'{m} {v:.4g}' for m, v in zip(metrics, rec['values'],
-                                                          strict=True))
-                if state is None else f'{state.name.lower()}: {why}')
-        _log(f'trial {k} of {opts.trials}: {what}; best so far: {best_txt or "none"}')
-
-    def submit_trial() -> None:
-        nonlocal asked
-        trial = study.ask()
-        asked += 1
-        values = dict(base)
-        try:
-            values.update(suggest(trial, dims))
-            check_values(values)
-        except ConfigError as err:
-            finish({'trial': trial}, TrialState.PRUNED, f'refused: {err}')
-            return
-        except Exception as err:  # noqa: BLE001 - e.g. a categorical that changed
-            finish({'trial': trial}, TrialState.FAIL, str(err))
-            return
-        rec = {'trial': trial, 'per_bag': [], 'futures': {}}
-        running[trial.number] = rec
-        for bag in bags:
-            rec['futures'][ex.submit(evaluate_bag_with_warnings, bag, values, metrics)] = bag
-        rec['submitted'] = True
-
     warned: set[str] = set()
-
-    def collect(block: bool) -> None:
-        futs = {f: n for n, r in running.items() for f in r['futures']}
-        if not futs:
-            return
-        done = fleet.wait_any(futs) if block else [f for f in futs if f.done()]
-        for f in done:
-            rec = running[futs[f]]
-            bag = rec['futures'].pop(f)
-            try:
-                scores, warns = f.result()
-                rec['per_bag'].append({'bag': bag, **scores})
-                if bag not in warned:  # the first trial's replay warnings, once per bag
-                    warned.add(bag)
-                    for w in warns:
-                        _log(f'warning: {Path(bag).name}: {w}')
-            except ConfigError as err:
-                # the same for every trial (a truth metric on a bag without truth, a bad
-                # topic...): stop now rather than fail every trial
-                for r in running.values():
-                    r['trial'].set_user_attr('why', str(err))
-                    study.tell(r['trial'], state=TrialState.FAIL)
-                running.clear()
-                if done0 == 0 and not any(t.state == TrialState.COMPLETE
-                                          for t in study.get_trials(deepcopy=False)):
-                    # a study this run created and could not run at all: left behind, it
-                    # would refuse the next run with other metrics
-                    optuna.delete_study(study_name=opts.study, storage=storage)
-                raise ConfigError(f'{bag}: {err}') from err
-            except Exception as err:  # noqa: BLE001 - a failed bag fails its trial
-                rec['per_bag'].append({'bag': bag, 'error': f'{bag}: {err}'})
-            if not rec['futures']:
-                del running[rec['trial'].number]
-                finish(rec)
-
+    stop = False
     try:
-        while True:
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        storage = open_storage(opts)
+        track['storage'] = storage
+        sampler = optuna.samplers.TPESampler(
+            seed=opts.seed, n_startup_trials=min(10, max(2, opts.trials // 3)))
+        directions = ['minimize'] * len(metrics)
+        try:
+            study = optuna.create_study(storage=storage, study_name=opts.study,
+                                        sampler=sampler, directions=directions,
+                                        load_if_exists=True)
+        except ValueError as err:
+            raise ConfigError(f'study {opts.study!r}: {err}') from err
+        old = study.user_attrs.get('metrics')
+        if old is not None and old != metrics:
+            raise ConfigError(f'study {opts.study!r} was run with --metric {" ".join(old)}; '
+                              'give the same metrics or another --study name')
+        done0 = _finished(study)
+        track['study'], track['done0'] = study, done0
+        study.set_user_attr('metrics', metrics)
+        study.set_user_attr('space', {d.name: [d.low, d.high, d.log, d.choices] for d in dims})
+        if not opts.storage or '://' not in opts.storage:
+            n = _requeue_stale(study, storage)
+            if n:
+                _log(f'resuming study {opts.study!r}: {n} interrupted trial(s) queued again')
+        if done0:
+            _log(f'study {opts.study!r}: {done0} trial(s) already done')
+        width = max(1, opts.jobs) if not opts.scheduler else max(2, opts.jobs)
+        # trials in flight: enough to keep every worker busy (one more while the last bags
+        # of a trial leave workers idle), few enough that TPE sees most results before
+        # sampling
+        per_trial = math.ceil(width / len(bags)) + (1 if width > 1 else 0)
+        running: dict[int, dict] = {}  # trial number -> {trial, values, futures}
+        asked = done0
+        best_txt = ''
+
+        def finish(rec: dict, state=None, why: str = '') -> None:
+            nonlocal best_txt
+            trial = rec['trial']
+            if state is None:
+                per_bag = rec['per_bag']
+                errs = [r for r in per_bag if 'error' in r]
+                if errs:
+                    state, why = TrialState.FAIL, errs[0]['error']
+                else:
+                    vals = trial_values(per_bag, metrics)
+                    if not all(np.isfinite(vals)):
+                        state, why = TrialState.FAIL, 'a metric is undefined on every bag'
+                    else:
+                        trial.set_user_attr('per_bag', {r['bag']: {m: r[m] for m in metrics}
+                                                        for r in per_bag})
+                        study.tell(trial, vals)
+                        rec['values'] = vals
+            if state is not None:
+                if why:
+                    trial.set_user_attr('why', why)
+                study.tell(trial, state=state)
+            b = choose_best(study, metrics)
+            if b is not None:
+                best_txt = _scores(metrics, b.values)
+            k = _finished(study)
+            what = (_scores(metrics, rec['values']) if state is None
+                    else f'{state.name.lower()}: {why}')
+            _log(f'trial {k} of {opts.trials}: {what}; best so far: {best_txt or "none"}')
+
+        def submit_trial() -> None:
+            nonlocal asked
+            trial = study.ask()
+            asked += 1
+            values = dict(base)
             try:
-                while not stop and asked < opts.trials and len(running) < per_trial:
-                    submit_trial()
-                if not running:
-                    break
-                collect(block=True)
-            except KeyboardInterrupt:
-                if stop or not running:
-                    raise
-                stop = True
-                for n in [n for n, r in running.items() if not r.get('submitted')]:
-                    rec = running.pop(n)  # interrupted while its bags were handed out
-                    rec['trial'].set_user_attr('why', 'interrupted')
-                    study.tell(rec['trial'], state=TrialState.FAIL)
-                _log(f'interrupted: waiting for {len(running)} running trial(s) '
-                     '(Ctrl-C again to abandon them)')
-    except KeyboardInterrupt:
-        _log(f'interrupted: {len(running)} running trial(s) abandoned')
-        for rec in running.values():
-            rec['trial'].set_user_attr('why', 'interrupted')
-            study.tell(rec['trial'], state=TrialState.FAIL)
-        running.clear()
-        stop = True
+                values.update(suggest(trial, dims))
+                check_values(values)
+            except ConfigError as err:
+                finish({'trial': trial}, TrialState.PRUNED, f'refused: {err}')
+                return
+            except Exception as err:  # noqa: BLE001 - e.g. a categorical that changed
+                finish({'trial': trial}, TrialState.FAIL, str(err))
+                return
+            rec = {'trial': trial, 'per_bag': [], 'futures': {}}
+            running[trial.number] = rec
+            for bag in bags:
+                rec['futures'][ex.submit(evaluate_bag_with_warnings, bag, values,
+                                         metrics)] = bag
+            rec['submitted'] = True
+
+        def collect(block: bool) -> None:
+            futs = {f: n for n, r in running.items() for f in r['futures']}
+            if not futs:
+                return
+            done = fleet.wait_any(futs) if block else [f for f in futs if f.done()]
+            for f in done:
+                rec = running[futs[f]]
+                bag = rec['futures'].pop(f)
+                try:
+                    scores, warns = f.result()
+                    rec['per_bag'].append({'bag': bag, **scores})
+                    if bag not in warned:  # the first replay's warnings, once per bag
+                        warned.add(bag)
+                        for w in warns:
+                            _log(f'warning: {Path(bag).name}: {w}')
+                except ConfigError as err:
+                    # the same for every trial (a truth metric on a bag without truth, a
+                    # bad topic...): stop now rather than fail every trial
+                    for r in running.values():
+                        r['trial'].set_user_attr('why', str(err))
+                        study.tell(r['trial'], state=TrialState.FAIL)
+                    running.clear()
+                    raise ConfigError(_about(bag, err)) from err
+                except Exception as err:  # noqa: BLE001 - a failed bag fails its trial
+                    rec['per_bag'].append({'bag': bag, 'error': _about(bag, err)})
+                if not rec['futures']:
+                    del running[rec['trial'].number]
+                    finish(rec)
+
+        try:
+            while True:
+                try:
+                    while not stop and asked < opts.trials and len(running) < per_trial:
+                        submit_trial()
+                    if not running:
+                        break
+                    collect(block=True)
+                except KeyboardInterrupt:
+                    if stop or not running:
+                        raise
+                    stop = True
+                    for n in [n for n, r in running.items() if not r.get('submitted')]:
+                        rec = running.pop(n)  # interrupted while its bags were handed out
+                        rec['trial'].set_user_attr('why', 'interrupted')
+                        study.tell(rec['trial'], state=TrialState.FAIL)
+                    _log(f'interrupted: waiting for {len(running)} running trial(s) '
+                         '(Ctrl-C again to abandon them)')
+        except KeyboardInterrupt:
+            _log(f'interrupted: {len(running)} running trial(s) abandoned')
+            for rec in running.values():
+                rec['trial'].set_user_attr('why', 'interrupted')
+                study.tell(rec['trial'], state=TrialState.FAIL)
+            running.clear()
+            stop = True
     finally:
         ex.close() if not stop else _close_quietly(ex)
     best = choose_best(study, metrics)
@@ -341,8 +498,8 @@ def run_tune(opts: TuneOptions) -> int:
               + ', '.join(f'{m} {v:.6g}' for m, v in zip(metrics, best.values, strict=True))
               + f'\nTuned: {", ".join(tuned)}; base: {opts.params or "defaults"}')
     atomic_write_text(opts.out, node_yaml({**base, **tuned}, header), 'parameter file')
-    best_txt = ', '.join(f'{m} {v:.4g}' for m, v in zip(metrics, best.values, strict=True))
-    _log(f'best: trial {best.number} ({best_txt}) -> {opts.out}')
+    track['written'] = True
+    _log(f'best: trial {best.number} ({_scores(metrics, best.values)}) -> {opts.out}')
     if opts.report or holdout:
         from fog_drift_compensator.tune.report import compare, write_report
 
