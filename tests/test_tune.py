@@ -468,6 +468,114 @@ def test_unwritable_output_is_refused_before_any_trial(tmp_path, bags, capsys,
     assert not list(unwritable_dir.iterdir())
 
 
+def _study(values):
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    st = optuna.create_study(directions=['minimize'] * len(values[0]))
+    dist = {'hidden_neurons': optuna.distributions.IntDistribution(2, 12),
+            'gain_limit': optuna.distributions.FloatDistribution(1.0, 100.0, log=True)}
+    for k, v in enumerate(values):
+        st.add_trial(optuna.trial.create_trial(
+            params={'hidden_neurons': 2 + k, 'gain_limit': 1.0 + 3 * k}, distributions=dist,
+            values=list(v)))
+    return st
+
+
+def test_importance_only_beyond_numerical_noise():
+    """Scores equal to the last bits (hidden_neurons 2 vs 9 on a bag at rest): no
+    importance, the reason instead (was: gain_limit credited with 0.64 from float noise);
+    scores that differ get Optuna's importances."""
+    from fog_drift_compensator.tune.report import importance_or_why
+
+    same = _study([(8.734485198224077,), (8.734485198224075,), (8.734485198224077,),
+                   (8.73448519822408,)])
+    imp, why = importance_or_why(same, ['drift_rms'])
+    assert imp == {}
+    assert 'all 4 completed trials scored drift_rms 8.73449 deg/h' in why
+    assert 'numerical noise' in why
+    imp, why = importance_or_why(_study([(3.0,), (1.0,), (2.0,), (5.0,)]), ['drift_rms'])
+    assert why == '' and set(imp) == {'hidden_neurons', 'gain_limit'}
+
+
+def test_identical_scores_give_no_importance_plot(tmp_path, bags, capsys):
+    """The network's parameters do not change the output on these bags (see the next test):
+    the report has no importance.png (an older one is removed) and says why, stderr warns."""
+    rep = tmp_path / 'rep'
+    rep.mkdir()
+    (rep / 'importance.png').write_bytes(b'of an earlier run')
+    sp = _space(tmp_path, {'hidden_neurons': {'low': 2, 'high': 8},
+                           'forgetting_factor': {'low': 0.999, 'high': 0.99999}})
+    rc = main(['tune', bags[0], '--space', sp, '--out', str(tmp_path / 'b.yaml'),
+               '--trials', '3', '--seed', '1', '--report', str(rep)])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert 'warning: all 3 completed trials scored the same drift_rms' in err
+    assert not (rep / 'importance.png').exists()
+    md = (rep / 'index.md').read_text()
+    assert 'Parameter importance: not computed: all 3 completed trials' in md
+    assert '![importance]' not in md
+
+
+def test_every_sampled_parameter_reaches_the_trial_config(tmp_path, bags, monkeypatch):
+    """Each parameter of config/tune/space.yaml (and a node parameter, a string array)
+    sampled by a trial is the value of the configuration the trial's replay runs with:
+    identical scores come from the bags, not from a parameter left out."""
+    import optuna
+
+    import fog_drift_compensator.replay as replay
+    from fog_drift_compensator.tune.metrics import evaluate_bag_with_warnings
+    from fog_drift_compensator.tune.space import load_space, suggest
+
+    dims = load_space(ROOT / 'config' / 'tune' / 'space.yaml') + parse_space(
+        {'gap_factor': {'low': 2.0, 'high': 8.0},
+         'inputs': {'choices': [['time'], ['time', 'temperature']]}})
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def fake_replay(bag, out, params=None, **kw):
+        seen.append(params)
+        raise Stop
+
+    monkeypatch.setattr(replay, 'replay_bag', fake_replay)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=5))
+    for _ in range(4):
+        values = suggest(study.ask(), dims)
+        with pytest.raises(Stop):
+            evaluate_bag_with_warnings(bags[0], values, ['drift_rms'])
+        pf = seen[-1]
+        for k, v in values.items():
+            got = pf.node_value(k) if k == 'gap_factor' else getattr(pf.config, k)
+            assert (list(got) if isinstance(got, tuple) else got) == v, k
+
+
+def test_history_plot_has_units_and_integer_trial_ticks():
+    """history.png: each metric's unit on its y axis, an x label inside the figure, ticks on
+    whole trial numbers (was: 'drift_rms', the x label cut off, ticks at 0.25, 0.5...)."""
+    from fog_drift_compensator.tune.report import history_fig
+
+    fig = history_fig(_study([(3.0, 1.0), (1.0, 2.0), (2.0, 0.5)]),
+                      ['drift_rms', 'heading_end'])
+    try:
+        top, bottom = fig.axes
+        assert top.get_ylabel() == 'drift_rms (deg/h)'
+        assert bottom.get_ylabel() == 'heading_end (deg)'
+        assert bottom.get_xlabel() == 'trial number'
+        fig.canvas.draw()
+        box = bottom.xaxis.label.get_window_extent()
+        assert box.y0 >= 0 and box.x0 >= 0  # drawn inside the figure
+        lo, hi = bottom.get_xlim()
+        ticks = [t for t in bottom.get_xticks() if lo <= t <= hi]
+        assert ticks and all(float(t).is_integer() for t in ticks), ticks
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+
+
 @pytest.mark.parametrize('text, msg', [
     ('a: [1\n', "invalid YAML at line 2, column 1: expected ',' or ']', but got "
                 "'<stream end>' (while parsing a flow sequence at line 1, column 4)"),

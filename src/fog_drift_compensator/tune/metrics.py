@@ -47,6 +47,9 @@ from fog_drift_compensator.frames import DPH_PER_RADPS, EARTH_RATE_RADPS
 TRUTH_METRICS = ('drift_rms', 'heading_end', 'heading_rms')
 NO_TRUTH_METRICS = ('rest_rate', 'allan_100s')
 METRICS = TRUTH_METRICS + NO_TRUTH_METRICS
+#: Unit of each metric (plot labels, report tables).
+METRIC_UNITS = {'drift_rms': 'deg/h', 'heading_end': 'deg', 'heading_rms': 'deg',
+                'rest_rate': 'deg/h', 'allan_100s': 'deg/h'}
 
 #: Rest detector of ``rest_rate``: block length (s), std factor, |mean| bound (rad/s).
 REST_BLOCK_S = 1.0
@@ -63,6 +66,11 @@ def check_metrics(names: list[str]) -> list[str]:
     if len(set(names)) != len(names):
         raise ConfigError('a metric is given twice')
     return list(names)
+
+
+def metric_label(name: str) -> str:
+    """``'drift_rms (deg/h)'``: a metric's name with its unit."""
+    return f'{name} ({METRIC_UNITS[name]})'
 
 
 def rest_phases(gyro: np.ndarray, rate_hz: float) -> list[tuple[int, int]]:

@@ -35,14 +35,24 @@ def compare(bags: list[str], holdout: list[str], default: dict, tuned: dict,
     return out
 
 
-def _history_png(study, metrics, path) -> None:
+def _completed(study) -> list:
     from optuna.trial import TrialState
 
-    from fog_drift_compensator.report.plots import pyplot, save_fig
+    return [t for t in study.get_trials(deepcopy=False) if t.state == TrialState.COMPLETE]
+
+
+def history_fig(study, metrics: list[str]):
+    """The optimisation history: every completed trial's scores and the best so far per
+    metric, over the trial number (integer ticks)."""
+    from matplotlib.ticker import MaxNLocator
+
+    from fog_drift_compensator.report.plots import pyplot
+    from fog_drift_compensator.tune.metrics import metric_label
 
     plt = pyplot()
-    done = [t for t in study.get_trials(deepcopy=False) if t.state == TrialState.COMPLETE]
-    fig, axs = plt.subplots(len(metrics), 1, figsize=(7, 2.6 * len(metrics)), squeeze=False)
+    done = _completed(study)
+    fig, axs = plt.subplots(len(metrics), 1, figsize=(7, 2.6 * len(metrics) + 0.6),
+                            squeeze=False, sharex=True)
     for i, m in enumerate(metrics):
         ax = axs[i, 0]
         x = [t.number for t in done]
@@ -50,45 +60,72 @@ def _history_png(study, metrics, path) -> None:
         ax.plot(x, y, 'o', ms=3, label='trial')
         if y:
             ax.plot(x, np.minimum.accumulate(y), '-', label='best so far')
-        ax.set_ylabel(m)
+        ax.set_ylabel(metric_label(m))
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    axs[-1, 0].set_xlabel('trial')
+    axs[-1, 0].set_xlabel('trial number')
     fig.suptitle('Optimisation history')
-    save_fig(fig, path)
+    fig.tight_layout()
+    return fig
 
 
-def _importance_png(study, metrics, path) -> dict:
+def _history_png(study, metrics, path) -> None:
+    from fog_drift_compensator.report.plots import save_fig
+
+    save_fig(history_fig(study, metrics), path)
+
+
+def importance_or_why(study, metrics: list[str]) -> tuple[dict, str]:
+    """Optuna's parameter importance of the first metric, or ``({}, why not)``: fewer than
+    two completed trials, or scores that do not differ beyond numerical noise (then any
+    importance is fitted to float rounding and would credit a parameter at random)."""
     import warnings
 
     import optuna
 
-    from fog_drift_compensator.report.plots import pyplot, save_fig
+    from fog_drift_compensator.tune.metrics import METRIC_UNITS
+    from fog_drift_compensator.tune.study import same_score
 
+    done = _completed(study)
+    if len(done) < 2:
+        return {}, f'not computed: {len(done)} completed trial(s), at least 2 are needed'
+    v = [t.values[0] for t in done]
+    if all(same_score(x, v[0]) for x in v):
+        return {}, (f'not computed: all {len(done)} completed trials scored {metrics[0]} '
+                    f'{v[0]:.6g} {METRIC_UNITS[metrics[0]]} (spread {max(v) - min(v):.2g}, '
+                    'numerical noise): the searched parameters do not change the score on '
+                    'these bags, so no parameter is more important than another')
     try:
         with warnings.catch_warnings():
             warnings.simplefilter('ignore')
             imp = optuna.importance.get_param_importances(
                 study, target=(lambda t: t.values[0]) if len(metrics) > 1 else None)
-    except (RuntimeError, ValueError, ImportError, ZeroDivisionError):
-        return {}
+    except (RuntimeError, ValueError, ImportError, ZeroDivisionError) as err:
+        return {}, f'not computed: {" ".join(str(err).split()) or type(err).__name__}'
+    return dict(imp), ''
+
+
+def _importance_png(imp: dict, metrics, path) -> None:
+    from fog_drift_compensator.report.plots import pyplot, save_fig
+
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 0.4 * max(3, len(imp)) + 1))
     names = list(imp)[::-1]
     ax.barh(names, [imp[n] for n in names])
-    ax.set_xlabel(f'importance for {metrics[0]} (optuna.importance, default evaluator)')
+    ax.set_xlabel(f'importance for {metrics[0]} (fraction of 1, optuna.importance, default '
+                  'evaluator)')
+    ax.set_ylabel('parameter')
     fig.tight_layout()
     save_fig(fig, path)
-    return dict(imp)
 
 
 def _pareto_png(study, metrics, path) -> None:
-    from optuna.trial import TrialState
-
     from fog_drift_compensator.report.plots import pyplot, save_fig
+    from fog_drift_compensator.tune.metrics import metric_label
 
     plt = pyplot()
-    done = [t for t in study.get_trials(deepcopy=False) if t.state == TrialState.COMPLETE]
+    done = _completed(study)
     front = {t.number for t in study.best_trials}
     fig, ax = plt.subplots(figsize=(6, 4.5))
     for on, style, lab in ((False, 'o', 'trial'), (True, 's', 'Pareto front')):
@@ -96,10 +133,11 @@ def _pareto_png(study, metrics, path) -> None:
         if pts:
             a = np.array(pts)
             ax.plot(a[:, 0], a[:, 1], style, ms=4 if not on else 6, label=lab)
-    ax.set_xlabel(metrics[0])
-    ax.set_ylabel(metrics[1])
+    ax.set_xlabel(metric_label(metrics[0]))
+    ax.set_ylabel(metric_label(metrics[1]))
     ax.grid(alpha=0.3)
     ax.legend()
+    fig.tight_layout()
     save_fig(fig, path)
 
 
@@ -117,8 +155,13 @@ def trials_csv(study, metrics) -> str:
 
 
 def write_report(out_dir, study, metrics, rows, best, tuned: dict, opts) -> list[Path]:
-    """Write trials.csv, compare.csv, history.png, importance.png (pareto.png) and index.md."""
+    """Write trials.csv, compare.csv, history.png, importance.png (pareto.png) and index.md.
+
+    importance.png only when the trials' scores differ beyond numerical noise (index.md
+    says why not otherwise; an older one is removed).
+    """
     from fog_drift_compensator.fileio import atomic_write_text
+    from fog_drift_compensator.tune.metrics import metric_label
     from fog_drift_compensator.tune.study import _compare_table
 
     d = Path(out_dir)
@@ -132,7 +175,11 @@ def write_report(out_dir, study, metrics, rows, best, tuned: dict, opts) -> list
         w.writerow([r.get(c, '') for c in cols] + [r.get('error') or ''])
     files.append(atomic_write_text(d / 'compare.csv', buf.getvalue(), 'report'))
     _history_png(study, metrics, d / 'history.png')
-    imp = _importance_png(study, metrics, d / 'importance.png')
+    imp, no_imp = importance_or_why(study, metrics)
+    if imp:
+        _importance_png(imp, metrics, d / 'importance.png')
+    else:
+        (d / 'importance.png').unlink(missing_ok=True)  # of an earlier run: not this one's
     if len(metrics) > 1:
         _pareto_png(study, metrics, d / 'pareto.png')
 
@@ -147,21 +194,23 @@ def write_report(out_dir, study, metrics, rows, best, tuned: dict, opts) -> list
         '(lower is better; a trial scores the mean over the tuning bags). Chosen: trial '
         f'{best.number}'
         + (' (Pareto front, lowest first metric)' if len(metrics) > 1 else '') + '.', '',
-        '## Tuned parameters', '', '| parameter | value |', '|---|---|',
-        *(f'| {k} | {v} |' for k, v in tuned.items()), '',
-        '## Defaults vs tuned (median over bags)', '',
-        '| set | metric | default | tuned |', '|---|---|---|---|',
-    ]
+        '## Tuned parameters', '']
+    lines += ['| parameter | value |', '|---|---|',
+              *(f'| {k} | {v} |' for k, v in tuned.items()), '',
+              '## Defaults vs tuned (median over bags)', '',
+              '| set | metric | default | tuned |', '|---|---|---|---|']
     for s in ('tuning', 'holdout'):
         if any(r['set'] == s for r in rows):
             for m in metrics:
-                lines.append(f'| {s} | {m} | {med(s, m, "default"):.4g} | '
+                lines.append(f'| {s} | {metric_label(m)} | {med(s, m, "default"):.4g} | '
                              f'{med(s, m, "tuned"):.4g} |')
     lines += ['', 'The holdout bags were never used to choose the parameters.', '',
               '## Per bag', '', _compare_table(rows, metrics), '',
               '## Plots', '', '![history](history.png)', '']
     if imp:
         lines += ['![importance](importance.png)', '']
+    else:
+        lines += [f'Parameter importance: {no_imp}.', '']
     if len(metrics) > 1:
         lines += ['![pareto](pareto.png)', '']
     lines += ['All trials: [trials.csv](trials.csv); per bag: [compare.csv](compare.csv).', '']

@@ -29,6 +29,9 @@ DEFAULT_STUDY = 'fogdc-tune'
 LOCK_GRACE_S = 5
 #: Note of a trial left RUNNING by a killed run (re-queued; not counted in --trials).
 KILLED = 'run killed; parameters queued again'
+#: Relative difference below which two scores count as the same: a replay whose output a
+#: parameter does not change still differs in the last bits of its mean (~1e-15).
+SAME_RTOL = 1e-9
 
 
 @dataclass
@@ -175,6 +178,11 @@ def choose_best(study, metrics: list[str]):
     if len(metrics) == 1:
         return min(done, key=lambda t: t.values[0])
     return min(study.best_trials, key=lambda t: t.values[0])
+
+
+def same_score(a: float, b: float) -> bool:
+    """True when two scores differ by no more than numerical noise (``SAME_RTOL``)."""
+    return abs(a - b) <= SAME_RTOL * max(abs(a), abs(b))
 
 
 def _about(bag: str, err: BaseException) -> str:
@@ -494,12 +502,17 @@ def _run_study(opts: TuneOptions, metrics: list[str], dims: list, bags: list[str
     if best is None:
         raise FogDriftError('no trial completed: nothing to write (see the trial messages)')
     tuned = {d.name: _param_value(d, best.params[d.name]) for d in dims}
+    done = [t for t in study.get_trials(deepcopy=False) if t.state == TrialState.COMPLETE]
     header = (f'Written by fogdc tune: study {opts.study!r}, trial {best.number}, '
               + ', '.join(f'{m} {v:.6g}' for m, v in zip(metrics, best.values, strict=True))
               + f'\nTuned: {", ".join(tuned)}; base: {opts.params or "defaults"}')
     atomic_write_text(opts.out, node_yaml({**base, **tuned}, header), 'parameter file')
     track['written'] = True
     _log(f'best: trial {best.number} ({_scores(metrics, best.values)}) -> {opts.out}')
+    if len(done) > 1 and all(same_score(t.values[0], done[0].values[0]) for t in done):
+        _log(f'warning: all {len(done)} completed trials scored the same {metrics[0]} '
+             f'({done[0].values[0]:.6g}, within numerical noise): the searched parameters '
+             'do not change it on these bags')
     if opts.report or holdout:
         from fog_drift_compensator.tune.report import compare, write_report
 
@@ -525,7 +538,10 @@ def _param_value(dim, v):
 
 
 def _compare_table(rows: list[dict], metrics: list[str]) -> str:
-    head = ['set', 'bag'] + [f'{m} {w}' for m in metrics for w in ('default', 'tuned')]
+    from fog_drift_compensator.tune.metrics import METRIC_UNITS
+
+    head = ['set', 'bag'] + [f'{m} {w} ({METRIC_UNITS[m]})' for m in metrics
+                             for w in ('default', 'tuned')]
     lines = ['| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
     for r in rows:
         cells = [r['set'], r['bag']]
