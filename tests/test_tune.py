@@ -468,6 +468,56 @@ def test_unwritable_output_is_refused_before_any_trial(tmp_path, bags, capsys,
     assert not list(unwritable_dir.iterdir())
 
 
+def _header(text: str) -> str:
+    """The comment header of a best.yaml as one line."""
+    return ' '.join(ln[2:] for ln in text.splitlines() if ln.startswith('# '))
+
+
+def test_no_trial_beats_the_defaults_keeps_them(tmp_path, bags, capsys):
+    """bias_state off scores worse than the defaults on these bags: best.yaml keeps the
+    defaults and says so in its header, with a warning line and in the report (was: the
+    worse values written as 'Tuned: ...')."""
+    from fog_drift_compensator.replay import load_params
+
+    out = tmp_path / 'best.yaml'
+    sp = _space(tmp_path, {'bias_state': {'choices': ['off']},
+                           'hidden_neurons': {'low': 2, 'high': 8}})
+    rc = main(['tune', bags[0], '--space', sp, '--out', str(out), '--trials', '2',
+               '--seed', '1', '--report', str(tmp_path / 'rep')])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    base = [ln for ln in err.splitlines() if ln.startswith('the defaults on the tuning bags')]
+    assert len(base) == 1, err
+    warn = [ln for ln in err.splitlines() if ln.startswith('warning: no trial beat')]
+    assert warn == [f'warning: no trial beat the defaults on the tuning bags: {out} holds '
+                    'the defaults, not tuned values'], err
+    text = out.read_text()
+    head = _header(text)
+    assert 'so this file holds the defaults, not tuned values' in head, head
+    assert 'Tuned:' not in head
+    body = yaml.safe_load(text)['fog_drift_compensator']['ros__parameters']
+    assert body == {'bias_state': 'level', 'hidden_neurons': 6}
+    assert load_params(out).config.bias_state == 'level'
+    md = (tmp_path / 'rep' / 'index.md').read_text()
+    assert '**No trial beat the defaults**' in md and '(not written)' in md
+
+
+def test_values_that_beat_the_defaults_are_written(tmp_path, bags, capsys):
+    """evidence_shrink false scores better than the defaults on this bag: written as tuned,
+    the defaults' score beside the trial's in the header, no warning."""
+    out = tmp_path / 'best.yaml'
+    sp = _space(tmp_path, {'evidence_shrink': {'choices': [False]}})
+    rc = main(['tune', bags[0], '--space', sp, '--out', str(out), '--trials', '1'])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert 'no trial beat' not in err
+    text = out.read_text()
+    head = _header(text)
+    assert '(the defaults: drift_rms ' in head and 'Tuned: evidence_shrink' in head, head
+    body = yaml.safe_load(text)['fog_drift_compensator']['ros__parameters']
+    assert body == {'evidence_shrink': False}
+
+
 def _study(values):
     import optuna
 
@@ -558,7 +608,7 @@ def test_history_plot_has_units_and_integer_trial_ticks():
     from fog_drift_compensator.tune.report import history_fig
 
     fig = history_fig(_study([(3.0, 1.0), (1.0, 2.0), (2.0, 0.5)]),
-                      ['drift_rms', 'heading_end'])
+                      ['drift_rms', 'heading_end'], [2.5, 1.5])
     try:
         top, bottom = fig.axes
         assert top.get_ylabel() == 'drift_rms (deg/h)'
@@ -570,6 +620,7 @@ def test_history_plot_has_units_and_integer_trial_ticks():
         lo, hi = bottom.get_xlim()
         ticks = [t for t in bottom.get_xticks() if lo <= t <= hi]
         assert ticks and all(float(t).is_integer() for t in ticks), ticks
+        assert any(ln.get_label() == 'base values' for ln in top.get_lines())
     finally:
         import matplotlib.pyplot as plt
 

@@ -41,9 +41,11 @@ def _completed(study) -> list:
     return [t for t in study.get_trials(deepcopy=False) if t.state == TrialState.COMPLETE]
 
 
-def history_fig(study, metrics: list[str]):
-    """The optimisation history: every completed trial's scores and the best so far per
-    metric, over the trial number (integer ticks)."""
+def history_fig(study, metrics: list[str], base_score: list[float] | None = None,
+                base_label: str = 'base values'):
+    """The optimisation history: every completed trial's scores, the best so far and the
+    base values' score (dashed, ``base_label``) per metric, over the trial number (integer
+    ticks)."""
     from matplotlib.ticker import MaxNLocator
 
     from fog_drift_compensator.report.plots import pyplot
@@ -60,6 +62,8 @@ def history_fig(study, metrics: list[str]):
         ax.plot(x, y, 'o', ms=3, label='trial')
         if y:
             ax.plot(x, np.minimum.accumulate(y), '-', label='best so far')
+        if base_score is not None and np.isfinite(base_score[i]):
+            ax.axhline(base_score[i], ls='--', color='0.4', lw=1, label=base_label)
         ax.set_ylabel(metric_label(m))
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.grid(alpha=0.3)
@@ -70,10 +74,10 @@ def history_fig(study, metrics: list[str]):
     return fig
 
 
-def _history_png(study, metrics, path) -> None:
+def _history_png(study, metrics, path, base_score=None, base_label='base values') -> None:
     from fog_drift_compensator.report.plots import save_fig
 
-    save_fig(history_fig(study, metrics), path)
+    save_fig(history_fig(study, metrics, base_score, base_label), path)
 
 
 def importance_or_why(study, metrics: list[str]) -> tuple[dict, str]:
@@ -154,11 +158,16 @@ def trials_csv(study, metrics) -> str:
     return buf.getvalue()
 
 
-def write_report(out_dir, study, metrics, rows, best, tuned: dict, opts) -> list[Path]:
+def write_report(out_dir, study, metrics, rows, best, tuned: dict, opts,
+                 base_score: list[float] | None = None, kept: bool = False,
+                 base_name: str = 'the defaults') -> list[Path]:
     """Write trials.csv, compare.csv, history.png, importance.png (pareto.png) and index.md.
 
-    importance.png only when the trials' scores differ beyond numerical noise (index.md
-    says why not otherwise; an older one is removed).
+    ``best`` is the study's chosen trial and ``tuned`` its values; ``base_score`` is the
+    base values' score on the tuning bags and ``kept`` says that best.yaml holds the base
+    values because no trial beat them (the report's "tuned" columns are then the best
+    trial's, not written). importance.png only when the trials' scores differ beyond
+    numerical noise (index.md says why not otherwise; an older one is removed).
     """
     from fog_drift_compensator.fileio import atomic_write_text
     from fog_drift_compensator.tune.metrics import metric_label
@@ -174,7 +183,7 @@ def write_report(out_dir, study, metrics, rows, best, tuned: dict, opts) -> list
     for r in rows:
         w.writerow([r.get(c, '') for c in cols] + [r.get('error') or ''])
     files.append(atomic_write_text(d / 'compare.csv', buf.getvalue(), 'report'))
-    _history_png(study, metrics, d / 'history.png')
+    _history_png(study, metrics, d / 'history.png', base_score, base_name.removeprefix('the '))
     imp, no_imp = importance_or_why(study, metrics)
     if imp:
         _importance_png(imp, metrics, d / 'importance.png')
@@ -188,13 +197,25 @@ def write_report(out_dir, study, metrics, rows, best, tuned: dict, opts) -> list
         v = [x for x in v if x is not None and np.isfinite(x)]
         return float(np.median(v)) if v else float('nan')
 
+    scores = ', '.join(f'{m} {v:.4g}' for m, v in zip(metrics, best.values, strict=True))
     lines: list[Any] = [
         '# fogdc tune report', '',
         f'Study `{opts.study}`, {len(study.trials)} trials, metric(s): {", ".join(metrics)} '
-        '(lower is better; a trial scores the mean over the tuning bags). Chosen: trial '
-        f'{best.number}'
-        + (' (Pareto front, lowest first metric)' if len(metrics) > 1 else '') + '.', '',
-        '## Tuned parameters', '']
+        '(lower is better; a trial scores the mean over the tuning bags).', '']
+    if base_score is not None:
+        lines += [f'{base_name[0].upper()}{base_name[1:]} on the tuning bags: '
+                  + ', '.join(f'{metric_label(m)} {v:.4g}'
+                              for m, v in zip(metrics, base_score, strict=True)) + '.', '']
+    if kept:
+        lines += [f'**No trial beat {base_name}**: the best trial, {best.number} ({scores}), '
+                  f'scores no better on {metrics[0]}, so best.yaml holds {base_name}, not '
+                  'tuned values. The "tuned" columns below are that best trial\'s values '
+                  '(not written).', '',
+                  '## Best trial\'s parameters (not written)', '']
+    else:
+        lines += [f'Chosen: trial {best.number} ({scores})'
+                  + (' (Pareto front, lowest first metric)' if len(metrics) > 1 else '')
+                  + '.', '', '## Tuned parameters', '']
     lines += ['| parameter | value |', '|---|---|',
               *(f'| {k} | {v} |' for k, v in tuned.items()), '',
               '## Defaults vs tuned (median over bags)', '',

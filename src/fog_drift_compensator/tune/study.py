@@ -279,6 +279,43 @@ def remove_dirs(made: list[Path]) -> None:
             pass  # something was written there: kept
 
 
+def score_base(ex, bags: list[str], values: dict[str, Any], metrics: list[str],
+               warned: set[str]) -> list[float]:
+    """The base values' score on the tuning bags (mean over bags, as a trial's), scored
+    before the study; the replay warnings of each bag are printed here, once.
+
+    A bag that cannot be replayed with them stops the run (FogDriftError naming it): it
+    would fail every trial the same way.
+    """
+    from fog_drift_compensator import fleet
+    from fog_drift_compensator.tune.metrics import evaluate_bag_with_warnings
+
+    futs = {ex.submit(evaluate_bag_with_warnings, bag, values, metrics): bag for bag in bags}
+    per_bag: dict[str, dict[str, float]] = {}
+    while futs:
+        for f in fleet.wait_any(futs):
+            bag = futs.pop(f)
+            try:
+                scores, warns = f.result()
+            except ConfigError as err:
+                raise ConfigError(_about(bag, err)) from err
+            except Exception as err:  # noqa: BLE001 - a replay fault of this bag
+                raise FogDriftError(_about(bag, err)) from err
+            per_bag[bag] = scores
+            warned.add(bag)
+            for w in warns:
+                _log(f'warning: {Path(bag).name}: {w}')
+    return trial_values([per_bag[b] for b in bags], metrics)
+
+
+def defaults_of(dims: list) -> dict[str, Any]:
+    """The parameter table's default of every searched parameter (an unset one left out)."""
+    from fog_drift_compensator.node_params import all_specs
+
+    specs = all_specs()
+    return {d.name: specs[d.name].default for d in dims if specs[d.name].default is not None}
+
+
 def _scores(metrics: list[str], values) -> str:
     return ', '.join(f'{m} {v:.4g}' for m, v in zip(metrics, values, strict=True))
 
@@ -305,8 +342,12 @@ def run_tune(opts: TuneOptions) -> int:
     """Run (or resume) the study, write ``opts.out`` (and the report); exit code.
 
     Before any trial: the space, the bags (:func:`check_bags`) and the outputs
-    (:func:`prepare_outputs`) are checked. A failed run leaves no output, no journal and
-    no directory of its own behind.
+    (:func:`prepare_outputs`) are checked, and the base values (``--params``, else the
+    defaults) are scored on the tuning bags (:func:`score_base`). ``opts.out`` gets the
+    chosen trial's values only if they score better than the base values (beyond
+    ``SAME_RTOL``); otherwise it holds the base values, with a ``warning:`` line and the
+    header comment saying so. A failed run leaves no output, no journal and no directory
+    of its own behind.
     """
     from fog_drift_compensator import fleet
     from fog_drift_compensator.tune.metrics import check_metrics
@@ -353,10 +394,13 @@ def _run_study(opts: TuneOptions, metrics: list[str], dims: list, bags: list[str
     from fog_drift_compensator.tune.metrics import evaluate_bag_with_warnings
     from fog_drift_compensator.tune.space import check_values, suggest
 
+    base_name = f'the base values (--params {opts.params})' if opts.params else 'the defaults'
     ex = fleet.executor(opts.jobs, opts.scheduler)
     warned: set[str] = set()
     stop = False
     try:
+        base_score = score_base(ex, bags, base, metrics, warned)
+        _log(f'{base_name} on the tuning bags: {_scores(metrics, base_score)}')
         optuna.logging.set_verbosity(optuna.logging.WARNING)
         storage = open_storage(opts)
         track['storage'] = storage
@@ -503,12 +547,35 @@ def _run_study(opts: TuneOptions, metrics: list[str], dims: list, bags: list[str
         raise FogDriftError('no trial completed: nothing to write (see the trial messages)')
     tuned = {d.name: _param_value(d, best.params[d.name]) for d in dims}
     done = [t for t in study.get_trials(deepcopy=False) if t.state == TrialState.COMPLETE]
-    header = (f'Written by fogdc tune: study {opts.study!r}, trial {best.number}, '
-              + ', '.join(f'{m} {v:.6g}' for m, v in zip(metrics, best.values, strict=True))
-              + f'\nTuned: {", ".join(tuned)}; base: {opts.params or "defaults"}')
-    atomic_write_text(opts.out, node_yaml({**base, **tuned}, header), 'parameter file')
+    best_txt = _scores(metrics, best.values)
+    # the chosen trial must beat the base values on the first metric (the one that chose it)
+    kept = (bool(np.isfinite(base_score[0])) and
+            (best.values[0] >= base_score[0] or same_score(best.values[0], base_score[0])))
+    if kept:
+        chosen = {**defaults_of(dims), **base}
+        header = (f'Written by fogdc tune: study {opts.study!r}. No trial beat {base_name} on '
+                  f'the tuning bags ({_scores(metrics, base_score)} with {base_name}; best '
+                  f'of {len(done)} trials: trial {best.number}, {best_txt}), so this file '
+                  f'holds {base_name}, not tuned values.\nNot tuned: {", ".join(tuned)} at '
+                  + ('the --params values, else their defaults' if opts.params
+                     else 'their defaults')
+                  + f'; base: {opts.params or "defaults"}')
+    else:
+        chosen = {**base, **tuned}
+        header = (f'Written by fogdc tune: study {opts.study!r}, trial {best.number}, '
+                  + ', '.join(f'{m} {v:.6g}' for m, v in zip(metrics, best.values, strict=True))
+                  + f' ({base_name}: '
+                  + ', '.join(f'{m} {v:.6g}' for m, v in zip(metrics, base_score, strict=True))
+                  + f')\nTuned: {", ".join(tuned)}; base: {opts.params or "defaults"}')
+    atomic_write_text(opts.out, node_yaml(chosen, header), 'parameter file')
     track['written'] = True
-    _log(f'best: trial {best.number} ({_scores(metrics, best.values)}) -> {opts.out}')
+    if kept:
+        _log(f'warning: no trial beat {base_name} on the tuning bags: {opts.out} holds '
+             f'{base_name}, not tuned values')
+        _log(f'best: trial {best.number} ({best_txt}), not better than {base_name} '
+             f'({_scores(metrics, base_score)}): {base_name} -> {opts.out}')
+    else:
+        _log(f'best: trial {best.number} ({best_txt}) -> {opts.out}')
     if len(done) > 1 and all(same_score(t.values[0], done[0].values[0]) for t in done):
         _log(f'warning: all {len(done)} completed trials scored the same {metrics[0]} '
              f'({done[0].values[0]:.6g}, within numerical noise): the searched parameters '
@@ -519,7 +586,8 @@ def _run_study(opts: TuneOptions, metrics: list[str], dims: list, bags: list[str
         rows = compare(bags, holdout, base, {**base, **tuned}, metrics, opts)
         print(_compare_table(rows, metrics))
         if opts.report:
-            write_report(opts.report, study, metrics, rows, best, tuned, opts)
+            write_report(opts.report, study, metrics, rows, best, tuned, opts,
+                         base_score=base_score, kept=kept, base_name=base_name)
             _log(f'report: {opts.report}/index.md')
     return 130 if stop else 0
 
