@@ -9,7 +9,10 @@ Search node parameters (names of the node's parameter table, ranges in SPACE.yam
 config/tune/space.yaml) with Optuna TPE (multi-objective with several --metric: the
 Pareto front is in the report), each trial replaying the tuning bags as `fogdc replay`
 does and scoring the mean over bags. Every sampled set is checked against the table's
-constraints first (a refused set is a pruned trial).
+constraints first (a refused set is a pruned trial). Before the first trial every bag is
+opened (its Imu topic found), the output locations are created and checked writable, and
+the base values (--params, else the defaults) are scored on the tuning bags; OUT gets the
+best trial only if it beats them, else the base values, with a warning.
 
 Metrics (lower is better): with truth topics (/truth/drift, /truth/angular_velocity):
 drift_rms (deg/h), heading_end and heading_rms (deg); without truth: rest_rate (corrected
