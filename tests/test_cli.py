@@ -69,3 +69,25 @@ def test_startup_imports_pause_the_collector_and_leave_it_on(tmp_path):
     assert p.stdout.splitlines()[-1].split() == ['0', 'True', 'True', 'True', 'True']
     assert len(read_bag(out).imu['/imu/data_corrected']) == len(
         read_bag(BAG).imu['/imu/data_raw'])
+
+
+def test_a_broken_yaml_file_is_one_error_line(tmp_path, capsys):
+    """Every command reading YAML says where the file is broken in one line
+    (``fileio.read_yaml``), not with the parser's multi-line caret block."""
+    from fog_drift_compensator.cli import main
+
+    params = tmp_path / 'p.yaml'
+    params.write_text('fog_drift_compensator:\n  ros__parameters:\n    hidden_neurons: [1\n')
+    config = tmp_path / 'c.yaml'
+    config.write_text('rate_hz: 100.0\n\tduration_s: 10\n')
+    cases = [
+        (['replay', str(BAG), '-o', str(tmp_path / 'o.mcap'), '--params', str(params)],
+         f"error: parameter file '{params}': invalid YAML at line 4, column 1: "),
+        (['simulate', str(config), '-o', str(tmp_path / 's.mcap')],
+         f"error: config '{config}': invalid YAML at line 2, column 1: "),
+    ]
+    for argv, start in cases:
+        assert main(argv) == 1
+        err = capsys.readouterr().err
+        assert len(err.splitlines()) == 1 and err.startswith(start), err
+    assert not list(tmp_path.glob('*.mcap'))

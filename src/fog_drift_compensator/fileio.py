@@ -28,11 +28,13 @@ __all__ = [
     'atomic_write_bytes',
     'atomic_write_text',
     'check_writable',
+    'read_yaml',
     'refuse_overwriting_inputs',
     'to_json_safe',
     'to_plain',
     'umask_mode',
     'write_json',
+    'yaml_problem',
 ]
 
 
@@ -197,3 +199,37 @@ def write_json(path: str | os.PathLike[str], obj: Any, indent: int | None = 1,
     """Write ``to_json_safe(obj)`` as strict JSON (plus a final newline) atomically."""
     text = json.dumps(to_json_safe(obj), indent=indent, allow_nan=False) + '\n'
     return atomic_write_text(path, text, what)
+
+
+def yaml_problem(err: Exception) -> str:
+    """One line for a YAML parser error: ``invalid YAML at line L, column C: <problem>``
+    (1-based, the parser's context appended in parentheses), instead of the parser's
+    multi-line text with its caret block."""
+    mark = getattr(err, 'problem_mark', None)
+    problem = getattr(err, 'problem', None) or ' '.join(str(err).split())
+    where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark is not None else ''
+    out = f'invalid YAML{where}: {problem}'
+    context, cmark = getattr(err, 'context', None), getattr(err, 'context_mark', None)
+    if context:
+        at = (f' at line {cmark.line + 1}, column {cmark.column + 1}'
+              if cmark is not None and cmark != mark else '')
+        out += f' ({context}{at})'
+    return out
+
+
+def read_yaml(path: str | os.PathLike[str], what: str) -> Any:
+    """A YAML file loaded with ``yaml.safe_load``; ConfigError naming ``what`` and the path
+    in one line when it cannot be read, is not UTF-8 or is not valid YAML."""
+    import yaml
+
+    p = Path(path)
+    try:
+        text = p.read_text(encoding='utf-8')
+    except OSError as err:
+        raise ConfigError(f'cannot read {what} {str(p)!r}: {err.strerror}') from err
+    except UnicodeDecodeError as err:
+        raise ConfigError(f'{what} {str(p)!r} is not UTF-8 text (byte {err.start})') from err
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise ConfigError(f'{what} {str(p)!r}: {yaml_problem(err)}') from err

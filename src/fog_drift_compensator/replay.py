@@ -61,6 +61,7 @@ from fog_drift_compensator.analysis.allan import allan_deviation_columns as alla
 from fog_drift_compensator.analysis.attitude import heading_error_deg, strapdown
 from fog_drift_compensator.compensator import Compensator, CompensatorConfig
 from fog_drift_compensator.errors import BagReadError, ConfigError
+from fog_drift_compensator.fileio import read_yaml
 from fog_drift_compensator.gyro_axes import AxisGate, parse_gyro_axes
 from fog_drift_compensator.inputs import (
     EVENT_GAP,
@@ -167,17 +168,8 @@ def load_params(path: str | os.PathLike | None) -> ParamFile:
     """
     if path is None:
         return ParamFile(CompensatorConfig())
-    import yaml
-
     p = Path(path)
-    try:
-        text = p.read_text(encoding='utf-8')
-    except OSError as err:
-        raise ConfigError(f'cannot read parameter file {str(p)!r}: {err.strerror}') from err
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ConfigError(f'parameter file {str(p)!r} is not valid YAML: {err}') from err
+    data = read_yaml(p, 'parameter file')
     if not isinstance(data, dict):
         raise ConfigError(f'parameter file {str(p)!r}: expected a mapping '
                           f"'{NODE_NAME}: ros__parameters: ...'")

@@ -18,9 +18,9 @@ import copy
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.fileio import read_yaml
 from fog_drift_compensator.physics.context import AXES, SimContext
 from fog_drift_compensator.sim.model import (
     SimOutput,
@@ -172,14 +172,7 @@ def validate_config(config: dict) -> dict:
 def load_config(path: str | Path) -> dict:
     """Read and validate a YAML simulation config."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise ConfigError(f'cannot read config {str(path)!r}: {err.strerror}') from err
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ConfigError(f'{path}: invalid YAML: {err}') from err
+    data = read_yaml(path, 'config')
     try:
         return validate_config(data)
     except ConfigError as err:

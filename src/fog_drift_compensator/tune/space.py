@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.fileio import read_yaml, yaml_problem  # noqa: F401 - re-exported
 
 __all__ = ['Dim', 'check_values', 'load_space', 'parse_space', 'read_yaml', 'suggest',
            'yaml_problem']
@@ -138,40 +139,6 @@ def parse_space(data: Any, where: str = 'space') -> list[Dim]:
             dims.append(Dim(name, 'double', float(lo), float(hi), log,
                             float(step) if step else None))
     return dims
-
-
-def yaml_problem(err: Exception) -> str:
-    """One line for a YAML parser error: ``invalid YAML at line L, column C: <problem>``
-    (1-based, the parser's context appended in parentheses), instead of the parser's
-    multi-line text with its caret block."""
-    mark = getattr(err, 'problem_mark', None)
-    problem = getattr(err, 'problem', None) or ' '.join(str(err).split())
-    where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark is not None else ''
-    out = f'invalid YAML{where}: {problem}'
-    context, cmark = getattr(err, 'context', None), getattr(err, 'context_mark', None)
-    if context:
-        at = (f' at line {cmark.line + 1}, column {cmark.column + 1}'
-              if cmark is not None and cmark != mark else '')
-        out += f' ({context}{at})'
-    return out
-
-
-def read_yaml(path: str | os.PathLike[str], what: str) -> Any:
-    """A YAML file loaded with ``yaml.safe_load``; ConfigError naming ``what`` and the path
-    in one line when it cannot be read, is not UTF-8 or is not valid YAML."""
-    import yaml
-
-    p = Path(path)
-    try:
-        text = p.read_text(encoding='utf-8')
-    except OSError as err:
-        raise ConfigError(f'cannot read {what} {str(p)!r}: {err.strerror}') from err
-    except UnicodeDecodeError as err:
-        raise ConfigError(f'{what} {str(p)!r} is not UTF-8 text (byte {err.start})') from err
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise ConfigError(f'{what} {str(p)!r}: {yaml_problem(err)}') from err
 
 
 def load_space(path: str | os.PathLike[str]) -> list[Dim]:
