@@ -727,6 +727,25 @@ def test_play_publishes_a_bag_through_the_node_with_its_timing(
         stop_node(proc)
 
 
+@pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
+def test_play_stops_cleanly_on_a_signal(ros_env, sig):
+    """SIGTERM (timeout, systemd, docker stop) and a SIGINT sent to a background player:
+    'stopped after N messages', exit 0, no traceback (rclpy's handler shuts the context
+    down, and a publish in flight used to raise 'publisher's context is invalid')."""
+    bag = Path(__file__).resolve().parents[1] / 'bags' / 'sim_static.mcap'
+    player = subprocess.Popen([str(Path(sys.executable).with_name('fogdc')), 'play', str(bag), '--delay', '0.2'], env=ros_env,
+                              stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        time.sleep(3.0)
+        player.send_signal(sig)
+        _, err = player.communicate(timeout=20)
+    finally:
+        if player.poll() is None:
+            player.kill()
+    assert player.returncode == 0, err
+    assert 'Traceback' not in err and 'stopped after' in err, err
+
+
 def test_play_refuses_bad_input(tmp_path):
     fogdc = Path(sys.executable).with_name('fogdc')
     for args in (['play', str(tmp_path / 'missing.mcap')], ['play', str(tmp_path), '--rate', '0']):

@@ -8,6 +8,7 @@ import time
 from collections.abc import Iterable
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -74,11 +75,14 @@ def play(
             if not loop or not rclpy.ok():
                 break
         total = sum(counts.values())
-        sys.stderr.write(
-            f'played {total} messages ({passes} pass(es)): '
-            + ', '.join(f'{t} {n}' for t, n in counts.items())
-            + '\n'
-        )
+        if not rclpy.ok():  # SIGINT / SIGTERM: rclpy's handler shut the context down
+            sys.stderr.write(f'stopped after {total} messages\n')
+        else:
+            sys.stderr.write(
+                f'played {total} messages ({passes} pass(es)): '
+                + ', '.join(f'{t} {n}' for t, n in counts.items())
+                + '\n'
+            )
     except (KeyboardInterrupt, ExternalShutdownException):
         sys.stderr.write(f'stopped after {sum(counts.values())} messages\n')
     finally:
@@ -119,11 +123,18 @@ def _play_once(
         delay = wall0 + (log_ns - t0_ns) * inv_rate - monotonic()
         if delay > 0.0:
             sleep(delay)
-        if clock_pub is not None and (next_clock_ns is None or log_ns >= next_clock_ns):
-            clock_msg.clock.sec, clock_msg.clock.nanosec = divmod(log_ns, 1_000_000_000)
-            clock_pub.publish(clock_msg)
-            next_clock_ns = log_ns + clock_step_ns
-        pub.publish(data)
+        try:
+            if clock_pub is not None and (next_clock_ns is None or log_ns >= next_clock_ns):
+                clock_msg.clock.sec, clock_msg.clock.nanosec = divmod(log_ns, 1_000_000_000)
+                clock_pub.publish(clock_msg)
+                next_clock_ns = log_ns + clock_step_ns
+            pub.publish(data)
+        except RCLError:
+            # a signal (SIGINT, SIGTERM: rclpy's handlers) shut the context down between
+            # the check below and this publish: stopped, not an error
+            if rclpy.ok():
+                raise
+            return
         counts[topic] += 1
         if not rclpy.ok():
             return
