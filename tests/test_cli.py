@@ -91,3 +91,34 @@ def test_a_broken_yaml_file_is_one_error_line(tmp_path, capsys):
         err = capsys.readouterr().err
         assert len(err.splitlines()) == 1 and err.startswith(start), err
     assert not list(tmp_path.glob('*.mcap'))
+
+
+def test_sigterm_stops_a_command_and_leaves_no_file(tmp_path):
+    """SIGTERM (``timeout``, systemd, a batch scheduler) is handled like Ctrl-C: one
+    ``error:`` line, exit 143, and the temp file of the output removed (a 176 MB
+    ``.o.mcap.*.tmp`` was left behind)."""
+    import signal
+
+    import yaml
+
+    cfg = yaml.safe_load((BAG.parents[1] / 'config' / 'sim' / 'static.yaml').read_text())
+    cfg['duration_s'] = 10_000.0  # 10^6 samples: the replay runs for seconds
+    (tmp_path / 'long.yaml').write_text(yaml.safe_dump(cfg))
+    bag = tmp_path / 'long.mcap'
+    subprocess.run([FOGDC, 'simulate', str(tmp_path / 'long.yaml'), '-o', str(bag)],
+                   check=True, capture_output=True, timeout=300)
+    out_dir = tmp_path / 'out'
+    out_dir.mkdir()
+    p = subprocess.Popen([FOGDC, 'replay', str(bag), '-o', str(out_dir / 'o.mcap'),
+                          '--progress', 'always'], stderr=subprocess.PIPE, text=True)
+    try:
+        line = p.stderr.readline()  # the first progress line: replay is writing
+        assert line.startswith('replay:'), line
+        p.send_signal(signal.SIGTERM)
+        err = p.communicate(timeout=60)[1]
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 128 + signal.SIGTERM, err
+    assert 'error: terminated (SIGTERM)' in err and 'Traceback' not in err
+    assert list(out_dir.iterdir()) == []

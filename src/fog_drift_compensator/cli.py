@@ -13,7 +13,9 @@ from __future__ import annotations
 import argparse
 import gc
 import importlib
+import signal
 import sys
+import threading
 import warnings
 
 from fog_drift_compensator import __version__
@@ -98,6 +100,16 @@ def _startup_imports(func) -> None:
             gc.enable()
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (``timeout``, systemd, ``docker stop``, batch schedulers), raised in the main
+    thread like Ctrl-C's KeyboardInterrupt, so that every temp file of an atomic output is
+    removed on the way out as it is for Ctrl-C."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise Terminated()
+
+
 def main(argv: list[str] | None = None) -> int:
     warnings.showwarning = _show_warning
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -106,18 +118,26 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, 'func', None):
         parser.print_help(sys.stderr)
         return EXIT_USAGE
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
     try:
         _startup_imports(args.func)
         return int(args.func(args) or 0)
     except FogDriftError as err:
         sys.stderr.write(f'error: {err}\n')
         return EXIT_ERROR
+    except Terminated:
+        sys.stderr.write('error: terminated (SIGTERM)\n')
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:
         sys.stderr.write('error: interrupted\n')
         return 130
     except (OSError, MemoryError) as err:
         sys.stderr.write(f'error: {err}\n')
         return EXIT_ERROR
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def run() -> None:
