@@ -733,7 +733,8 @@ def test_play_stops_cleanly_on_a_signal(ros_env, sig):
     'stopped after N messages', exit 0, no traceback (rclpy's handler shuts the context
     down, and a publish in flight used to raise 'publisher's context is invalid')."""
     bag = Path(__file__).resolve().parents[1] / 'bags' / 'sim_static.mcap'
-    player = subprocess.Popen([str(Path(sys.executable).with_name('fogdc')), 'play', str(bag), '--delay', '0.2'], env=ros_env,
+    fogdc = Path(sys.executable).with_name('fogdc')
+    player = subprocess.Popen([str(fogdc), 'play', str(bag), '--delay', '0.2'], env=ros_env,
                               stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         time.sleep(3.0)
