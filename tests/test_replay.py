@@ -558,6 +558,31 @@ def test_stamps_follow_the_parameter_files_stamp_source(tmp_path, rng, capsys):
     assert not (tmp_path / 'b.mcap').exists()
 
 
+@pytest.mark.parametrize('line, reason', [
+    ('latitude_deg: 48', "latitude_deg: 48 is of type integer, the node declares double: it "
+                         'refuses the file (write 48.0)'),
+    ('latitude_deg: "48.1"', "latitude_deg: '48.1' is of type string, the node declares "
+                             'double'),
+    ('hidden_neurons: 6.0', 'hidden_neurons: 6.0 is of type double, the node declares integer'),
+    ('mounting: [0, 0, 0, 1]', 'mounting: [0, 0, 0, 1] is of type integer_array, the node '
+                               'declares double_array: it refuses the file (write [0.0, 0.0, '
+                               '0.0, 1.0])'),
+    ('temperature_timeout_s: 5', 'temperature_timeout_s: 5 is of type integer'),
+])
+def test_params_the_node_refuses_are_refused(tmp_path, capsys, line, reason):
+    """A value of another ROS type than the node declares (rclpy: "Trying to set parameter
+    'latitude_deg' to '48' of type 'INTEGER', expecting type 'DOUBLE'") is refused by
+    replay too: a file replay accepted used to stop the node at deployment."""
+    params = tmp_path / 'p.yaml'
+    params.write_text(f'fog_drift_compensator:\n  ros__parameters:\n    {line}\n')
+    out = tmp_path / 'o.mcap'
+    bag = Path(__file__).resolve().parents[1] / 'bags' / 'sim_static.mcap'
+    assert main(['replay', str(bag), '-o', str(out), '--params', str(params)]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: parameter file '{params}': {reason}"), err
+    assert not out.exists()
+
+
 def test_paper_settings_degrade_and_say_so(tmp_path, capsys):
     """config/paper.yaml (eq. 15 at lambda = 0.63) makes the network diverge: the compensator
     restarts it, never publishes a non-finite value, and replay says why in a warning line

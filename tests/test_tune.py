@@ -88,7 +88,7 @@ def test_tiny_study_end_to_end(tmp_path, bags, capsys):
     from fog_drift_compensator.replay import load_params
 
     base = tmp_path / 'base.yaml'
-    base.write_text('fog_drift_compensator:\n  ros__parameters:\n    gap_factor: 6\n'
+    base.write_text('fog_drift_compensator:\n  ros__parameters:\n    gap_factor: 6.0\n'
                     '    sensor_grade: auto\n')
     out = tmp_path / 'best.yaml'
     rc = main(['tune', bags[0], bags[1], '--holdout', bags[2], '--space', _space(tmp_path),

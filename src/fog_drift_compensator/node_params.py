@@ -21,6 +21,7 @@ __all__ = [
     'all_specs',
     'node_defaults',
     'split',
+    'ros_type_problem',
     'validate_node_value',
 ]
 
@@ -255,3 +256,44 @@ def validate_node_value(name: str, value: Any) -> str | None:
     if name.endswith('_topic') and value and any(c.isspace() for c in value):
         return f'{name}={value!r}: a topic name cannot contain white space'
     return None
+
+
+#: The ROS type a YAML value of a parameter file takes in rclpy (``rcl_yaml_param_parser``):
+#: an integer literal is INTEGER, a float literal DOUBLE, quotes a STRING, a list takes its
+#: elements' type. A declared parameter refuses a value of another type.
+def _yaml_kind(value: Any) -> str:
+    if isinstance(value, bool):
+        return 'bool'
+    if isinstance(value, int):
+        return 'integer'
+    if isinstance(value, float):
+        return 'double'
+    if isinstance(value, str):
+        return 'string'
+    if isinstance(value, (list, tuple)):
+        kinds = {_yaml_kind(v) for v in value}
+        return f'{kinds.pop()}_array' if len(kinds) == 1 else 'mixed list'
+    return type(value).__name__
+
+
+def ros_type_problem(name: str, value: Any) -> str | None:
+    """Why the node would refuse ``value`` for parameter ``name`` from a parameter file
+    (rclpy: "Trying to set parameter ... of type 'INTEGER', expecting type 'DOUBLE'"), or
+    None: a typed parameter takes only a value of its own ROS type (``latitude_deg: 48``
+    is an integer, ``48.0`` a double). ``fogdc replay --params`` checks what the node would
+    refuse, so that a file checked by a replay also starts the node. Unknown names, null
+    and empty lists (whose type YAML does not say) are not checked here.
+    """
+    spec = all_specs().get(name)
+    if spec is None or value is None or (isinstance(value, (list, tuple)) and not value):
+        return None
+    kind = _yaml_kind(value)
+    if kind == spec.type:
+        return None
+    hint = ''
+    if spec.type == 'double' and kind == 'integer':
+        hint = f' (write {float(value)!r})'
+    elif spec.type == 'double_array' and kind in ('integer_array', 'mixed list'):
+        hint = f' (write {[float(v) for v in value]!r})'
+    return (f'{name}: {value!r} is of type {kind}, the node declares {spec.type}: '
+            f'it refuses the file{hint}')

@@ -86,6 +86,7 @@ from fog_drift_compensator.node_params import (
     NODE_NAME,
     NODE_PARAMETER_SPECS,
     node_defaults,
+    ros_type_problem,
     validate_node_value,
 )
 from fog_drift_compensator.report.progress import Progress
@@ -188,6 +189,10 @@ def load_params(path: str | os.PathLike | None) -> ParamFile:
     if not found:
         raise ConfigError(f"parameter file {str(p)!r} has no '{NODE_NAME}:' or '/**:' section "
                           f"with ros__parameters (sections: {', '.join(map(str, data))})")
+    for k, v in merged.items():  # what the node refuses from this file, replay does too
+        reason = ros_type_problem(k, v)
+        if reason:
+            raise ConfigError(f'parameter file {str(p)!r}: {reason}')
     node = {k: v for k, v in merged.items() if k in NODE_PARAMETERS}
     algo = {k: v for k, v in merged.items() if k not in NODE_PARAMETERS}
     for k, v in node.items():  # the node's own checks (choices, gyro_axes, mounting...)
