@@ -135,6 +135,15 @@ def test_copy_refused_where_it_would_carry_too_much(tmp_path, rng):
     raw = tmp_path / 'raw.mcap'
     _foreign_bag(raw, rng, with_other=False, compression=CompressionType.NONE)
     assert chunk_copy_plan(raw, ['/imu/data_raw', '/imu/temperature'], 'none') is not None
+    # uncompressed chunks are not copied into a compressed output: re-encoded, compressed
+    for compression in ('lz4', 'zstd'):
+        assert chunk_copy_plan(raw, ['/imu/data_raw', '/imu/temperature'], compression) is None
+        out = tmp_path / f'raw_{compression}.mcap'
+        replay_bag(raw, out, chunk_size=700, compression=compression)
+        with open(out, 'rb') as f:
+            kinds = {ci.compression for ci in make_reader(f).get_summary().chunk_indexes}
+        assert kinds == {compression}
+        assert len(read_bag(out).imu['/imu/data_raw']) == 3000
 
 
 def test_copy_after_own_channels_refused_on_an_id_clash(tmp_path, rng):
@@ -206,10 +215,23 @@ def test_rosbag2_directory_of_one_mcap_is_copied(tmp_path, rng):
             if k % 20 == 0:
                 w.write(ct, ns + 1, ts.serialize_cdr(T[TEMP](head, 25.0, 0.0), TEMP))
     (mcap_file,) = bag.glob('*.mcap')
-    assert chunk_copy_plan(bag, ['/imu/data_raw', '/imu/temperature'], 'lz4') is not None
+    # rosbags writes uncompressed chunks: copied into an uncompressed output, re-encoded
+    # (lz4-compressed, the same payloads) into the default one
+    assert chunk_copy_plan(bag, ['/imu/data_raw', '/imu/temperature'], 'none') is not None
+    assert chunk_copy_plan(bag, ['/imu/data_raw', '/imu/temperature'], 'lz4') is None
+    src = _payloads(mcap_file)
     out = tmp_path / 'out.mcap'
-    replay_bag(bag, out, chunk_size=500)
-    src, got = _payloads(mcap_file), _payloads(out)
+    replay_bag(bag, out, chunk_size=500, compression='none')
+    got = _payloads(out)
     assert got['/imu/data_raw'] == src['/imu/data_raw']
     assert got['/imu/temperature'] == src['/imu/temperature']
     assert len(got['/imu/data_corrected']) == 2000
+    lz4 = tmp_path / 'out_lz4.mcap'
+    replay_bag(bag, lz4, chunk_size=500)
+    a, b = read_bag(bag), read_bag(lz4)
+    for field in ('stamp_ns', 'log_time_ns', 'angular_velocity', 'linear_acceleration'):
+        assert_array_equal(getattr(b.imu['/imu/data_raw'], field),
+                           getattr(a.imu['/imu/data_raw'], field))
+    assert_array_equal(b.temperature['/imu/temperature'].log_time_ns,
+                       a.temperature['/imu/temperature'].log_time_ns)
+    assert_array_equal(b.imu['/imu/data_corrected'].stamp_ns, a.imu['/imu/data_raw'].stamp_ns)

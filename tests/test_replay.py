@@ -583,6 +583,38 @@ def test_params_the_node_refuses_are_refused(tmp_path, capsys, line, reason):
     assert not out.exists()
 
 
+def test_clock_reset_outputs_keep_the_input_record_times(tmp_path, rng, capsys):
+    """Header stamps that jump back 100 s half-way (a clock reset; the recorder's log times
+    run on): the outputs are recorded at the input's log times (they took the header stamp,
+    so a viewer or a second replay ordering by log time interleaved the two halves), and
+    the report's time runs on across the jump (duration 100 s for 200 s of data before)."""
+    n, fs = 20_000, 100.0
+    log = (1_700_000_000 * 10**9 + np.arange(n) * int(1e9 / fs)).astype(np.int64)
+    stamp = log.copy()
+    stamp[n // 2:] -= 100 * 10**9 + (n // 2) * int(1e9 / fs)  # back to 100 s before the start
+    imu = ImuArrays(stamp, np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
+                    1e-5 + 1e-4 * rng.standard_normal((n, 3)), np.tile([0.0, 0.0, 9.81], (n, 1)),
+                    frame_id='imu')
+    bag = tmp_path / 'reset.mcap'
+    with McapWriter(bag) as w:
+        w.write_imu('/imu/data_raw', imu, log_time_ns=log)
+    out = tmp_path / 'o.mcap'
+    assert main(['replay', str(bag), '-o', str(out), '--report', str(tmp_path / 'rep')]) == 0
+    capsys.readouterr()
+    o = read_bag(out)
+    corrected = o.imu['/imu/data_corrected']
+    assert_array_equal(corrected.log_time_ns, log)
+    assert_array_equal(corrected.stamp_ns, stamp)
+    assert_array_equal(o.vector3['/imu/drift'].log_time_ns, log)
+    rep = json.loads((tmp_path / 'rep' / 'report.json').read_text())
+    assert rep['duration_s'] == pytest.approx((n - 1) / fs)
+    assert any('jump back 1 time(s)' in note for note in rep['notes'])
+    # the output replays whole: one new clock epoch, nothing refused
+    again = replay_bag(out, None, imu_topic='/imu/data_corrected')
+    assert again.n_valid == n
+    assert any(w.startswith('1 clock jump(s) back') for w in again.warnings), again.warnings
+
+
 def test_paper_settings_degrade_and_say_so(tmp_path, capsys):
     """config/paper.yaml (eq. 15 at lambda = 0.63) makes the network diverge: the compensator
     restarts it, never publishes a non-finite value, and replay says why in a warning line

@@ -534,7 +534,8 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
         if plan is not None and writer is not None:
             writer.submit([(writer.writer.copy_chunks, (plan,))])
     if copy_temp and plan is None and writer is not None:
-        writer.submit([(writer.writer.write_temperature, (temperature_topic, temp_msgs))])
+        writer.submit([(writer.writer.write_temperature, (temperature_topic, temp_msgs,
+                                                          temp_msgs.log_time_ns))])
     encode_imu = copy_imu and plan is None
     keep: dict[str, list] = {k: [] for k in ('stamp_ns', 'gyro_radps', 'drift_radps',
                                              'corrected_radps', 'temperature_degC',
@@ -574,8 +575,8 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
             n_valid += len(sub)
             if writer is not None:
                 w = writer.writer
-                if encode_imu:
-                    writer.submit([(w.write_imu, (imu_topic, ch))])
+                if encode_imu:  # the input's record times kept (the header stamps if none)
+                    writer.submit([(w.write_imu, (imu_topic, ch, ch.log_time_ns))])
                 if len(sub):
                     cov = sub.angular_velocity_covariance
                     if cov is not None:
@@ -594,16 +595,20 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                             cov[has, 0] += var[0]
                             cov[has, 4] += var[1]
                             cov[has, 8] += var[2]
+                    # recorded at the input's record times: beside the input in a viewer's
+                    # timeline, also across a clock reset of the header stamps
                     writer.submit([
                         (w.write_imu, (out_topic, ImuArrays(
                             sub.stamp_ns, sub.orientation, corr, sub.linear_acceleration,
                             sub.orientation_covariance, cov,
-                            sub.linear_acceleration_covariance, sub.frame_id))),
+                            sub.linear_acceleration_covariance, sub.frame_id),
+                            sub.log_time_ns)),
                         (w.write_vector3, (drift_topic, Vector3Arrays(
-                            sub.stamp_ns, drift, frame_id=sub.frame_id)))])
+                            sub.stamp_ns, drift, frame_id=sub.frame_id), sub.log_time_ns))])
                 if copy_imu and DIAGNOSTICS_TOPIC not in topics_out:
                     last_ns = int(st[-1])
-                    writer.submit([(w.write_raw, (DIAGNOSTICS_TOPIC, _DIAG_TYPE, [last_ns], [
+                    log_ns = last_ns if ch.log_time_ns is None else int(ch.log_time_ns[-1])
+                    writer.submit([(w.write_raw, (DIAGNOSTICS_TOPIC, _DIAG_TYPE, [log_ns], [
                         _diagnostics_cdr(last_ns, comp, gate, ch.frame_id or imu_topic, n_in,
                                          n_valid)]))])
             if collect:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 #: Heavy modules ``run`` imports (``cli`` imports them first with the collector paused).
 STARTUP_IMPORTS = ('fog_drift_compensator.replay',)
@@ -175,7 +176,7 @@ def _run_one(args: argparse.Namespace) -> int:
         rep['output_bag'] = args.output
         write_report(rep, args.report)
         print(summary_table(rep))
-        print(f'report: {args.report}/report.json')
+        print(f'report: {Path(args.report) / "report.json"}')
     else:
         print(f'{res.n_valid} of {res.n_input} messages written to {args.output} '
               f'({res.n_input / max(res.elapsed_s, 1e-9) / 1e3:.0f} k msg/s)')

@@ -83,7 +83,9 @@ def chunk_copy_plan(path, topics, compression: str) -> ChunkCopyPlan | None:
     records) and every chunk that holds a message of a channel of ``topics`` holds messages
     of those channels only, is followed by its MessageIndex records, and uses a compression
     the output may carry (``compression`` is the output's: ``'none'`` accepts only
-    uncompressed chunks). Topics absent from the bag are ignored.
+    uncompressed chunks, ``'lz4'`` and ``'zstd'`` only compressed ones, of either kind:
+    uncompressed input chunks are re-encoded with the output's compression). Topics absent
+    from the bag are ignored.
     """
     from fog_drift_compensator.io.bagkind import _classify
     from fog_drift_compensator.io.index import _open_mcap_index, _Unsupported
@@ -113,8 +115,8 @@ def chunk_copy_plan(path, topics, compression: str) -> ChunkCopyPlan | None:
             continue
         if not held <= wanted:
             return None  # shared with a topic that is not copied
-        if ch.compression not in _SPEC_COMPRESSIONS or (plain_only and ch.compression):
-            return None
+        if ch.compression not in _SPEC_COMPRESSIONS or plain_only == bool(ch.compression):
+            return None  # compressed for 'none', or plain when a compression was asked for
         lo, hi = ch.offset + ch.length, ch.offset + ch.length + ch.mi_length
         if any(not lo <= off < hi for off in ch.mi_offsets.values()):
             return None  # message indexes elsewhere: not one contiguous copy

@@ -509,10 +509,12 @@ class McapWriter:
         self._write_fixed(topic, TEMPERATURE, arrays.stamp_ns, arrays.frame_id,
                           [arrays.value, var], log_time_ns)
 
-    def write_vector3(self, topic: str, arrays: Vector3Arrays) -> None:
-        """Append ``geometry_msgs/msg/Vector3Stamped`` messages."""
+    def write_vector3(self, topic: str, arrays: Vector3Arrays,
+                      log_time_ns: np.ndarray | None = None) -> None:
+        """Append ``geometry_msgs/msg/Vector3Stamped`` messages; record times as
+        :meth:`write_imu`."""
         self._write_fixed(topic, VECTOR3_STAMPED, arrays.stamp_ns, arrays.frame_id,
-                          [arrays.xyz])
+                          [arrays.xyz], log_time_ns=log_time_ns)
 
     def write_magnetic_field(self, topic: str, arrays: Vector3Arrays) -> None:
         """Append ``sensor_msgs/msg/MagneticField`` messages (tesla)."""

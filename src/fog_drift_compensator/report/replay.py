@@ -56,10 +56,16 @@ def build_report(result: ReplayResult, in_path: str | os.PathLike[str],
 
     cfg = result.config
     st = s['stamp_ns']
-    t = (st - st[0]) * 1e-9 if st.size else st * 1e-9
     n = st.shape[0]
-    dt = np.diff(t)
-    rate_hz = float(1.0 / np.median(dt)) if n > 1 else float('nan')
+    # the record's time: the stamps' steps, a backward one (a clock reset, a bag loop: a
+    # new clock epoch for the compensator) counted as one nominal step, so that the time
+    # runs on across it (duration, plots, the strapdown) instead of starting again
+    dt = np.diff(st) * 1e-9
+    back = np.flatnonzero(dt <= 0)
+    rate_hz = float(1.0 / np.median(dt[dt > 0])) if np.any(dt > 0) else float('nan')
+    if back.size:
+        dt[back] = 1.0 / rate_hz if np.isfinite(rate_hz) else 0.0
+    t = np.concatenate([[0.0], np.cumsum(dt)]) if n else np.zeros(0)
     gyro, drift, corr = s['gyro_radps'], s['drift_radps'], s['corrected_radps']
     truth = truth or {}
     truth_rate = truth.get('rate')
@@ -86,6 +92,12 @@ def build_report(result: ReplayResult, in_path: str | os.PathLike[str],
         'config': cfg.to_params(),
         'notes': list(result.warnings),
     }
+    if back.size:
+        rep['notes'].append(
+            f'report: the header stamps jump back {back.size} time(s) (a clock reset or a bag '
+            'loop): the report\'s time runs on across each jump (at '
+            + ', '.join(f'{t[i + 1]:.1f}' for i in back[:5]) + (' ...' if back.size > 5 else '')
+            + ' s, marked in the plots)')
     analysed = tuple(getattr(result, 'report_axes', AXES))
     out_cols = [j for j, a in enumerate(AXES) if a not in analysed]
     status = dict(getattr(result, 'axis_status', {}) or {})
@@ -195,7 +207,8 @@ def build_report(result: ReplayResult, in_path: str | os.PathLike[str],
             'raw_deg': h_raw[::k].tolist(),
             'corrected_deg': h_cor[::k].tolist(),
         }
-    rep['_plot'] = {'t_s': t, 'gyro': gyro, 'target': target, 'drift': drift,
+    rep['_plot'] = {'t_s': t, 'jumps_s': t[back + 1], 'gyro': gyro, 'target': target,
+                    'drift': drift,
                     'truth_drift': truth_drift, 'training': s['training'],
                     'source': src, 'source_is_drift': truth_rate is not None,
                     'analysed': analysed}
@@ -249,7 +262,7 @@ def write_report(rep: dict, out_dir: str | os.PathLike[str]) -> list[Path]:
     body = {k: v for k, v in rep.items() if not k.startswith('_')}
     files = [write_json(out_dir / 'report.json', body, indent=2, what='report')]
     plot = rep.get('_plot', {})
-    if plot and len(plot['t_s']):
+    if plot:
         files.append(save_fig(identification_figure(plot), out_dir / 'identification.png', DPI))
     if 'allan' in rep:
         files.append(save_fig(allan_figure(rep['allan']), out_dir / 'allan.png', DPI))
@@ -269,6 +282,13 @@ def identification_figure(plot: dict):
     """
     plt = pyplot()
     t = plot['t_s']
+    if t.shape[0] < 2:  # nothing (or one sample) accepted: say so instead of empty axes
+        fig, ax = plt.subplots(figsize=(9, 3))
+        ax.text(0.5, 0.5, f'{t.shape[0]} sample(s) accepted by the compensator: nothing to '
+                'show (see the warnings of the replay)', transform=ax.transAxes,
+                ha='center', va='center', color='0.3')
+        ax.set_axis_off()
+        return fig
     k = max(1, t.shape[0] // 20000)
     train = np.asarray(plot.get('training', np.ones(t.shape[0], dtype=bool)), dtype=bool)
     src = plot.get('source', plot['gyro'])
@@ -295,6 +315,9 @@ def identification_figure(plot: dict):
                     ls='--', label='true drift')
         ax.set_ylabel(f'{AXES[ax_i]} (deg/h)')
         ax.grid(alpha=0.3)
+        for j, tj in enumerate(plot.get('jumps_s', ())):  # clock resets: new epochs
+            ax.axvline(tj, color='tab:red', lw=0.8, ls=':',
+                       label='stamps jump back (new clock epoch)' if j == 0 else None)
     shown = [ax for i, ax in enumerate(axs) if AXES[i] in analysed]
     if shown:
         shown[0].legend(loc='upper right', fontsize=7)
