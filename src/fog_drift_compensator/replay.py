@@ -533,7 +533,7 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                                                       else []), compression)
         if plan is not None and writer is not None:
             writer.submit([(writer.writer.copy_chunks, (plan,))])
-    if copy_temp and plan is None and writer is not None:
+    if copy_temp and plan is None and writer is not None and temp_msgs is not None:
         writer.submit([(writer.writer.write_temperature, (temperature_topic, temp_msgs,
                                                           temp_msgs.log_time_ns))])
     encode_imu = copy_imu and plan is None
