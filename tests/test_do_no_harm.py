@@ -203,6 +203,16 @@ def test_stale_temperature_is_said(rng, tmp_path, capsys):
     err = capsys.readouterr().err
     assert "no temperature topic '/imu/temperature'" in err
     assert 'temperature input: NaN' not in err
+    assert '--temperature-topic' not in err
+    other = tmp_path / 'other_temp.mcap'  # the driver's temperature under another name
+    with McapWriter(other) as w:
+        w.write_imu('/imu/data_raw', imu)
+        w.write_temperature('/vn100/temp', fresh)
+    assert main(['replay', str(other), '-o', str(tmp_path / 'o3.mcap')]) == 0
+    err = capsys.readouterr().err
+    assert ("no temperature topic '/imu/temperature' in the bag: the temperature inputs see "
+            'NaN (held at mid-range); the bag has /vn100/temp: pass it as '
+            '--temperature-topic') in err, err
 
 
 def test_latitude_without_orientation_is_said(rng, tmp_path, capsys):

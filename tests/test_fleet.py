@@ -131,3 +131,28 @@ def test_replay_fleet_through_a_dask_local_cluster(fleet_dir, tmp_path):
     assert rows['broken.mcap']['status'].startswith('error:')
     assert rows['sim1.mcap']['status'] == rows['sim2.mcap']['status'] == 'ok'
     assert (out / 'sim2.mcap').stat().st_size > 0
+
+
+def test_summary_columns_keep_their_order_whichever_bag_comes_first():
+    """The warnings column is the last one also when the first bag has no truth columns
+    (it came before the drift columns then)."""
+    from fog_drift_compensator.fleet import FleetRow, summary_text
+
+    bare = FleetRow('a.mcap', values={'messages_in': 10, 'warnings': 'w1'})
+    truth = FleetRow('b.mcap', values={'messages_in': 20, 'drift_rms_raw_dph': 1.5,
+                                       'warnings': ''})
+    for rows in ([bare, truth], [truth, bare]):
+        head = summary_text(rows)[0].splitlines()[0].split(',')
+        assert head == ['bag', 'status', 'messages_in', 'drift_rms_raw_dph', 'warnings']
+
+
+def test_replay_fleet_checks_the_parameter_file_before_any_bag(fleet_dir, tmp_path, capsys):
+    """A missing or broken --params is one error before any bag (it was one error row per
+    bag, with the out-dir and summaries written)."""
+    out = tmp_path / 'out'
+    rc = main(['replay', str(fleet_dir / 'bags' / 'sim1.mcap'), str(fleet_dir / 'other.mcap'),
+               '--out-dir', str(out), '--params', str(tmp_path / 'missing.yaml')])
+    err = capsys.readouterr().err
+    assert rc == 1 and err.startswith('error: cannot read parameter file'), err
+    assert len(err.splitlines()) == 1
+    assert not out.exists()

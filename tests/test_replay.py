@@ -271,6 +271,14 @@ def test_params_unknown_warned(small_bag, tmp_path, capsys):
     err = capsys.readouterr().err
     assert 'warning' in err and 'foo_bar' in err
     assert 'state_file' not in err and 'imu_topic' not in err
+    # a typo gets the nearest name, and the note reaches the report too
+    p = _params_file(tmp_path, {'hiden_neurons': 6})
+    assert main(['replay', str(path), '--report', str(tmp_path / 'rep'), '--params',
+                 str(p)]) == 0
+    line = (f'{p}: unknown parameter(s) ignored: hiden_neurons (did you mean '
+            'hidden_neurons?)')
+    assert f'warning: {line}' in capsys.readouterr().err
+    assert line in json.loads((tmp_path / 'rep' / 'report.json').read_text())['notes']
 
 
 def test_repo_config_loads():

@@ -2489,7 +2489,9 @@ class Compensator:
         if (th['grade'] == 'fog' and not np.isfinite(c.latitude_deg)
                 and mode not in ('never', 'reference')):
             out.append(f'FOG-grade sensor (ARW {th["arw_deg_rt_h"]:.3g} deg/sqrt(h)) without '
-                       'latitude_deg: Earth rate (up to 15 deg/h) will be learned as drift')
+                       'latitude_deg: Earth rate (up to 15 deg/h) will be learned as drift '
+                       '(set the parameter latitude_deg, degrees north, and give an '
+                       'orientation: the Imu one or mounting)')
         return out
 
     # ------------------------------------------------------------------ persistence

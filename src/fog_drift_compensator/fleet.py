@@ -184,10 +184,12 @@ def _fmt(v: Any) -> str:
 
 
 def summary_text(rows: list[FleetRow]) -> tuple[str, str]:
-    """(CSV, Markdown) of the rows: bag, status, then every value column."""
+    """(CSV, Markdown) of the rows: bag, status, every value column, the warnings last
+    (whichever bag comes first: a bag without truth has fewer columns)."""
     cols: list[str] = []
     for r in rows:
         cols.extend(c for c in r.values if c not in cols)
+    cols = [c for c in cols if c != 'warnings'] + (['warnings'] if 'warnings' in cols else [])
     head = ['bag', 'status', *cols]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator='\n')

@@ -22,6 +22,7 @@ __all__ = [
     'node_defaults',
     'split',
     'ros_type_problem',
+    'unknown_names_text',
     'validate_node_value',
 ]
 
@@ -297,3 +298,17 @@ def ros_type_problem(name: str, value: Any) -> str | None:
         hint = f' (write {[float(v) for v in value]!r})'
     return (f'{name}: {value!r} is of type {kind}, the node declares {spec.type}: '
             f'it refuses the file{hint}')
+
+
+def unknown_names_text(names) -> str:
+    """``names`` (not parameters of the node) for a warning, each with the nearest
+    parameter name when one is close (a typo): ``hiden_neurons (did you mean
+    hidden_neurons?)``."""
+    import difflib
+
+    specs = all_specs()
+    out = []
+    for name in names:
+        near = difflib.get_close_matches(str(name), specs, 1)
+        out.append(f'{name} (did you mean {near[0]}?)' if near else str(name))
+    return ', '.join(out)

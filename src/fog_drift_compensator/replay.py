@@ -485,8 +485,11 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
             held_temp.extend(tb.stamp_ns, tb.value)
             temp_msgs = tb
         elif uses_temp:
+            others = sorted(t for t, m in topics.items() if m.endswith('Temperature'))
+            hint = (f'; the bag has {", ".join(others)}: pass it as --temperature-topic (or '
+                    'temperature_topic in the parameter file)' if others else '')
             notes.append(f'no temperature topic {temperature_topic!r} in the bag: the '
-                         'temperature inputs see NaN (held at mid-range)')
+                         f'temperature inputs see NaN (held at mid-range){hint}')
     ref_topic = pf.node_value('reference_topic') or ''
     held_ref = None
     if ref_topic:

@@ -100,7 +100,7 @@ def simulate_recording(scenario: str = 'thermal_ramp', duration_s: float = 1800.
         'truth_drift_radps': out.drift_dph / DPH_PER_RADPS,
         'accel_mps2': ctx.accel_g * G0, 'temperature_degC': ctx.temperature_degC,
         'orientation_xyzw': ctx.orientation_xyzw, 'stationary': still,
-        'rate_hz': float(rate_hz), 'source': 'sim.config.simulate_config',
+        'rate_hz': float(rate_hz), 'source': 'the simulator of fogdc simulate',
     }
 
 

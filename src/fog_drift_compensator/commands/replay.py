@@ -114,7 +114,10 @@ def _fleet_summary(out_dir, name: str) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     from fog_drift_compensator import fleet
+    from fog_drift_compensator.replay import load_params
 
+    if getattr(args, 'params', None):
+        load_params(args.params)  # a bad file: one error before any bag (fleet: not per bag)
     return fleet.dispatch(args, 'replay', 'bag', _fleet_outputs, _fleet_summary,
                           refuse=('output', 'report'), run_one=_run_one)
 
@@ -122,6 +125,7 @@ def run(args: argparse.Namespace) -> int:
 def _run_one(args: argparse.Namespace) -> int:
     from fog_drift_compensator.errors import ConfigError
     from fog_drift_compensator.fileio import check_writable, refuse_overwriting_inputs
+    from fog_drift_compensator.node_params import unknown_names_text
     from fog_drift_compensator.replay import (
         Progress,
         build_report,
@@ -149,9 +153,10 @@ def _run_one(args: argparse.Namespace) -> int:
         except ConfigError as err:
             raise ConfigError(f'--gyro-axes: {err}') from err
     pf = load_params(args.params)
-    if pf.unknown:
-        sys.stderr.write(f'warning: {args.params}: unknown parameter(s) ignored: '
-                         f'{", ".join(pf.unknown)}\n')
+    unknown = (f'{args.params}: unknown parameter(s) ignored: '
+               f'{unknown_names_text(pf.unknown)}' if pf.unknown else None)
+    if unknown:
+        sys.stderr.write(f'warning: {unknown}\n')
     imu_topic = args.imu_topic if args.imu_topic is not None else pf.node_value('imu_topic')
     progress = None
     if args.progress != 'never':
@@ -170,10 +175,14 @@ def _run_one(args: argparse.Namespace) -> int:
     for note in res.warnings:
         sys.stderr.write(f'warning: {note}\n')
     if args.report is not None:
+        if progress is not None:  # the analysis of a long bag takes seconds too
+            sys.stderr.write('replay: building the report (ADEV, heading, plots) ...\n')
         truth = read_truth(args.bag, res.series['stamp_ns'], res.topics,
                            log=res.stamp_source == 'log')
         rep = build_report(res, args.bag, truth)
         rep['output_bag'] = args.output
+        if unknown:
+            rep['notes'].insert(0, unknown)
         write_report(rep, args.report)
         print(summary_table(rep))
         print(f'report: {Path(args.report) / "report.json"}')

@@ -63,6 +63,7 @@ from fog_drift_compensator.errors import ConfigError, FogDriftError, StateFileEr
 from fog_drift_compensator.frames import AXES
 from fog_drift_compensator.gyro_axes import AxisGate
 from fog_drift_compensator.inputs import EVENTS, HeldInput, TimeBase, header_stamps_unusable
+from fog_drift_compensator.node_params import unknown_names_text
 from fog_drift_compensator.ros import conversions as conv
 from fog_drift_compensator.ros import params as P
 
@@ -235,7 +236,7 @@ class FogDriftCompensatorNode(Node):
         if unknown:
             self.get_logger().warning(
                 f'ignoring unknown parameter(s) (not declared by {NODE_NAME}): '
-                + ', '.join(unknown))
+                + unknown_names_text(unknown))
 
     def _values(self) -> dict:
         out = {}
