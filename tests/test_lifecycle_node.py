@@ -43,11 +43,12 @@ def _state(driver) -> str:
                        timeout_s=90.0).current_state.label
 
 
-def _change(driver, transition_id) -> bool:
+def _change(driver, transition_id, label='') -> bool:
     from lifecycle_msgs.srv import ChangeState
 
     req = ChangeState.Request()
     req.transition.id = transition_id
+    req.transition.label = label
     return driver.call(ChangeState, f'{NODE}/change_state', req, timeout_s=60.0).success
 
 
@@ -120,6 +121,53 @@ def test_lifecycle_bad_parameter_fails_configure(ros_env, driver, tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+@pytest.mark.ros
+@SRE
+def test_lifecycle_transition_not_available_is_refused_and_the_node_lives_on(
+        ros_env, driver, tmp_path, rng):
+    from lifecycle_msgs.msg import Transition
+
+    path = tmp_path / 'node.log'
+    log = open(path, 'w')  # noqa: SIM115 - closed in finally
+    proc = _start(ros_env, log=log)
+    try:
+        assert _state(driver) == 'unconfigured'
+        # activate before configure (as after a failed configure): refused, not fatal
+        assert not _change(driver, Transition.TRANSITION_ACTIVATE)
+        assert _state(driver) == 'unconfigured'
+        assert _change(driver, Transition.TRANSITION_CONFIGURE)
+        assert _change(driver, Transition.TRANSITION_ACTIVATE)
+        # cleanup and configure are no transitions of the active state, by id or by label
+        assert not _change(driver, Transition.TRANSITION_CLEANUP)
+        assert not _change(driver, Transition.TRANSITION_CONFIGURE)
+        assert not _change(driver, 0, label='cleanup')
+        assert _state(driver) == 'active'
+        assert proc.poll() is None
+        driver.wait_connected()
+        sim = simulate_fog(rng, duration_s=0.5)
+        driver.stream(sim)
+        assert len(driver.out) == len(sim.t)  # still compensating
+        assert _change(driver, Transition.TRANSITION_ACTIVE_SHUTDOWN)
+        assert not _change(driver, Transition.TRANSITION_CONFIGURE)  # finalized: none left
+        assert _state(driver) == 'finalized'
+        assert stop_node(proc) == 0
+        text = path.read_text()
+        assert ('change_state refused: transition 3 (activate) is not available in state '
+                'unconfigured (available: configure (1), shutdown (5))') in text
+        assert ('change_state refused: transition 2 (cleanup) is not available in state '
+                'active (available: deactivate (4), shutdown (7))') in text
+        assert ("change_state refused: transition 'cleanup' is not available in state "
+                'active') in text
+        assert "transition 1 (configure) is not available in state finalized" in text
+        assert 'Traceback' not in text
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        log.close()
+        sys.stderr.write(path.read_text()[-3000:])
 
 
 @pytest.mark.ros

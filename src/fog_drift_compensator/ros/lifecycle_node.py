@@ -15,6 +15,10 @@ the *unconfigured* state, so that an INS bring-up sequence can order it through 
   current parameter values);
 - *shutdown* (from any state): the state is saved when the node was configured.
 
+A transition the current state does not have (cleanup while active, activate while
+unconfigured) is refused with ``success: false`` and one warning naming the available
+ones; the node stays in its state.
+
 The algorithm and every message are the plain node's (``ros/node.py``, the default entry
 point ``fog-drift-node``): this class only orders its construction.
 """
@@ -54,6 +58,33 @@ class FogDriftCompensatorLifecycleNode(FogDriftCompensatorNode, _Managed):
         self._lc_io: list = []
         self._ready = False
         _Managed.__init__(self, NODE_NAME, **kwargs)
+        service = getattr(self, '_service_change_state', None)  # the communication interface
+        if service is not None:
+            self._lc_change_state = service.callback
+            service.callback = self._on_change_state
+
+    def _on_change_state(self, request, response):
+        """``~/change_state``: a transition the current state does not have is refused here.
+        rclpy's own callback (Jazzy wheel, ros2/rclpy#1209) raises RCLError on it, out of
+        the executor, which stops the node."""
+        machine = self._state_machine
+        available = [(t[0], t[1]) for t in machine.available_transitions]
+        label = request.transition.label
+        if label:
+            known = any(name == label for _, name in available)
+            what = repr(label)
+        else:
+            known = any(tid == request.transition.id for tid, _ in available)
+            names = {t[0]: t[1] for t in machine.transition_graph}
+            what = f'{request.transition.id} ({names.get(request.transition.id, "unknown")})'
+        if not known:
+            self.get_logger().warning(
+                f'change_state refused: transition {what} is not available in state '
+                f'{machine.current_state[1]} (available: '
+                + (', '.join(f'{name} ({tid})' for tid, name in available) or 'none') + ')')
+            response.success = False
+            return response
+        return self._lc_change_state(request, response)
 
     # the plain constructor calls these; on configure they must not open topics
     def _make_io(self) -> None:
