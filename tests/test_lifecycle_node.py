@@ -172,6 +172,90 @@ def test_lifecycle_transition_not_available_is_refused_and_the_node_lives_on(
 
 @pytest.mark.ros
 @SRE
+def test_lifecycle_invalid_topic_name_fails_configure_with_the_reason(ros_env, driver, tmp_path):
+    from lifecycle_msgs.msg import Transition
+
+    path = tmp_path / 'node.log'
+    log = open(path, 'w')  # noqa: SIM115 - closed in finally
+    proc = _start(ros_env, "imu_topic:='bad topic'", log=log)
+    try:
+        assert _state(driver) == 'unconfigured'
+        # refused at configure, as the plain node refuses it at start (not at activate)
+        assert not _change(driver, Transition.TRANSITION_CONFIGURE)
+        assert _state(driver) == 'unconfigured'
+        assert not _change(driver, Transition.TRANSITION_CONFIGURE)  # again, with its reason
+        assert _change(driver, Transition.TRANSITION_UNCONFIGURED_SHUTDOWN)
+        assert stop_node(proc) == 0
+        # the reason the plain node gives at start, logged as an error on one line
+        plain = subprocess.run(
+            [str(Path(sys.executable).with_name('fog-drift-node')), '--ros-args', '-p',
+             "imu_topic:='bad topic'"], env=ros_env, capture_output=True, text=True,
+            timeout=120)
+        assert plain.returncode == 1
+        reason = plain.stderr.strip().splitlines()[-1].removeprefix('error: ')
+        assert "'bad topic'" in reason
+        lines = [line for line in path.read_text().splitlines() if 'configure failed' in line]
+        assert len(lines) == 2
+        for line in lines:
+            assert line.startswith('[ERROR]')
+            assert line.endswith(f'configure failed: {reason}')
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        log.close()
+        sys.stderr.write(path.read_text()[-3000:])
+
+
+@pytest.mark.ros
+@SRE
+def test_lifecycle_failed_activate_says_why_and_rolls_back(ros_env, capfd):
+    """In-process node; the creation of its first service fails (after its publishers and
+    subscriptions): activate fails back to inactive with nothing left, then succeeds."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.lifecycle import TransitionCallbackReturn
+
+    from fog_drift_compensator.ros.lifecycle_node import FogDriftCompensatorLifecycleNode
+
+    ctx = Context()
+    rclpy.init(args=['test'], context=ctx)
+    node = FogDriftCompensatorLifecycleNode(context=ctx)
+    try:
+        assert node.trigger_configure() == TransitionCallbackReturn.SUCCESS
+
+        def graph():
+            return (sorted(p.topic_name for p in node.publishers),
+                    sorted(s.topic_name for s in node.subscriptions),
+                    sorted(s.srv_name for s in node.services))
+
+        inactive = graph()
+
+        def failing(*args, **kwargs):
+            raise RuntimeError('no service for you')
+
+        node.create_service = failing  # type: ignore[method-assign]
+        assert node.trigger_activate() == TransitionCallbackReturn.FAILURE
+        assert node._state_machine.current_state[1] == 'inactive'
+        assert graph() == inactive  # the publishers and subscriptions made are gone
+        assert not node._lc_active
+        err = capfd.readouterr().err
+        assert 'activate failed: no service for you' in err
+        del node.create_service
+        assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
+        assert node._state_machine.current_state[1] == 'active'
+        pubs, subs, srvs = graph()
+        assert subs.count('/imu/data_raw') == 1 and pubs.count('/imu/data_corrected') == 1
+        assert srvs.count('~/reset') == 1 and srvs.count('~/save_state') == 1
+        assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+        assert graph() == inactive
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+@pytest.mark.ros
+@SRE
 def test_lifecycle_cleanup_and_configure_again(ros_env, driver, rng):
     from lifecycle_msgs.msg import Transition
 

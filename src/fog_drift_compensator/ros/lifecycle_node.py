@@ -17,7 +17,9 @@ the *unconfigured* state, so that an INS bring-up sequence can order it through 
 
 A transition the current state does not have (cleanup while active, activate while
 unconfigured) is refused with ``success: false`` and one warning naming the available
-ones; the node stays in its state.
+ones; the node stays in its state. A failing *configure* or *activate* logs why and leaves
+the node in the state it came from (configure refuses an invalid topic name, as the plain
+node refuses it at start).
 
 The algorithm and every message are the plain node's (``ros/node.py``, the default entry
 point ``fog-drift-node``): this class only orders its construction.
@@ -28,14 +30,30 @@ from __future__ import annotations
 import sys
 
 import rclpy
-import rclpy.exceptions
 from rclpy.executors import ExternalShutdownException
+from rclpy.expand_topic_name import expand_topic_name
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.validate_full_topic_name import validate_full_topic_name
+from rclpy.validate_topic_name import validate_topic_name
 
 from fog_drift_compensator.errors import ConfigError
-from fog_drift_compensator.ros.node import NODE_NAME, FogDriftCompensatorNode, ros_args_error
+from fog_drift_compensator.ros.node import (
+    NODE_NAME,
+    USER_ERRORS,
+    FogDriftCompensatorNode,
+    ros_args_error,
+)
 
 __all__ = ['FogDriftCompensatorLifecycleNode', 'main']
+
+#: the topic parameters, in the order the plain node's ``_make_io`` creates their topics
+_IO_TOPICS = ('output_topic', 'drift_topic', 'imu_topic', 'temperature_topic',
+              'reference_topic', 'stationary_topic')
+
+
+def _one_line(err: BaseException) -> str:
+    """An exception's text on one line, as the plain node's ``main`` writes it."""
+    return ' '.join(str(err).split())
 
 
 class _Managed(LifecycleNode):
@@ -89,10 +107,28 @@ class FogDriftCompensatorLifecycleNode(FogDriftCompensatorNode, _Managed):
     # the plain constructor calls these; on configure they must not open topics
     def _make_io(self) -> None:
         if not self._lc_active:
+            self._check_topic_names()  # configure refuses what activate could not create
             return
         before = {id(e) for e in self._entities()}
-        FogDriftCompensatorNode._make_io(self)
-        self._lc_io = [e for e in self._entities() if id(e) not in before]
+        try:
+            FogDriftCompensatorNode._make_io(self)
+        finally:  # also what was made before a failure, for _drop_io
+            self._lc_io = [e for e in self._entities() if id(e) not in before]
+
+    def _check_topic_names(self) -> None:
+        """The topic names as ``create_publisher`` / ``create_subscription`` check them:
+        their InvalidTopicNameException, the plain node's error at start."""
+        for name in _IO_TOPICS:
+            topic = getattr(self, f'_{name}')
+            if not topic:
+                continue
+            validate_topic_name(topic)
+            try:
+                expanded = expand_topic_name(topic, self.get_name(), self.get_namespace())
+            except ValueError as err:  # an unknown substitution: '{foo}'
+                raise ConfigError(f'invalid parameters: {name}={topic!r}: {_one_line(err)}'
+                                  ) from err
+            validate_full_topic_name(expanded)
 
     def _entities(self) -> list:
         return [*self.publishers, *self.subscriptions, *self.services]
@@ -115,9 +151,8 @@ class FogDriftCompensatorLifecycleNode(FogDriftCompensatorNode, _Managed):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         try:
             FogDriftCompensatorNode.__init__(self)
-        except (ConfigError, rclpy.exceptions.InvalidParameterTypeException,
-                rclpy.exceptions.InvalidParameterValueException) as err:
-            self.get_logger().error(f'configure failed: {err}')
+        except USER_ERRORS as err:
+            self.get_logger().error(f'configure failed: {_one_line(err)}')
             self._undeclare()
             return TransitionCallbackReturn.FAILURE
         self._lc_configured = True
@@ -125,7 +160,13 @@ class FogDriftCompensatorLifecycleNode(FogDriftCompensatorNode, _Managed):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self._lc_active = True
-        self._make_io()
+        try:
+            self._make_io()
+        except Exception as err:  # rclpy would swallow it without a word
+            self.get_logger().error(f'activate failed: {_one_line(err)}')
+            self._lc_active = False
+            self._drop_io()
+            return TransitionCallbackReturn.FAILURE
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
