@@ -172,13 +172,13 @@ fog_drift_compensator:
     # Largest plausible drift, rad/s: a denoised training target (gyro - known rate) beyond it is
     # never trained on, in every training mode. [double, runtime]
     drift_max_radps: 0.01
-    # Latitude for Earth-rate removal from the training target, deg (NaN = unset). [double,
-    # runtime]
+    # Latitude for Earth-rate removal from the training target, deg; unset by default (leave it
+    # out: the node refuses NaN, its range being -90 to 90). [double, runtime]
     # latitude_deg: 45.0  # unset by default
     # --- node: topics, inputs, persistence ---
     # Input sensor_msgs/Imu topic (best effort, volatile, keep last imu_queue_depth). [string,
     # read-only]
-    imu_topic: '/imu/data_raw'
+    imu_topic: 'imu/data_raw'
     # Depth of the imu_topic subscription queue (best effort, volatile: sensor-data QoS with a
     # deeper queue; 1000 = 0.5 s at 2 kHz of slack for a stalled node: a lost IMU sample is a
     # lost angle increment). [integer, read-only]
@@ -195,7 +195,7 @@ fog_drift_compensator:
     stamp_source: 'auto'
     # Input sensor_msgs/Temperature topic (degC); '' disables the temperature input. [string,
     # read-only]
-    temperature_topic: '/imu/temperature'
+    temperature_topic: 'imu/temperature'
     # Angular-rate reference from the INS stack (rad/s, in the IMU frame), used as the training
     # truth while fresh; '' disables. Type chosen by reference_type. [string, read-only]
     reference_topic: ''
@@ -207,10 +207,10 @@ fog_drift_compensator:
     stationary_topic: ''
     # Output sensor_msgs/Imu: input header, corrected angular_velocity,
     # angular_velocity_covariance = input covariance + drift variance. [string, read-only]
-    output_topic: '/imu/data_corrected'
+    output_topic: 'imu/data_corrected'
     # Output geometry_msgs/Vector3Stamped: drift estimate (rad/s), input header. [string, read-
     # only]
-    drift_topic: '/imu/drift'
+    drift_topic: 'imu/drift'
     # QoS reliability of the outputs (keep last 10). reliable reaches every subscriber;
     # best_effort only best-effort ones. [string, read-only]
     output_reliability: 'reliable'

@@ -116,15 +116,17 @@ def test_auto_takes_the_receive_times_of_a_driver_that_does_not_stamp(ros_env):
     raws, recv = _messages(900, stamped=False)
     with _node() as node:
         _feed(node, raws[:600], recv[:600])
-        status, _ = _status(node)  # the period of the refused samples says so first
-        assert status.message.startswith('input rejected: 98 of 600 samples')
+        status, values = _status(node)
+        # the zero stamps before the decision are held back (no output stamped 1970), and
+        # every sample from the deciding one (the STAMPS_PEEK-th) on is published
+        assert int(values['events_zero_stamp']) == STAMPS_PEEK - 1
+        assert len(node.out) == 600 - (STAMPS_PEEK - 1)
         _feed(node, raws[600:], recv[600:])
-        status, values = _status(node)  # then why the receive times are used
-        # the first sample and every sample from the deciding one (the STAMPS_PEEK-th) on
-        assert len(node.out) == 1 + len(raws) - (STAMPS_PEEK - 1)
-        stamps = [_stamp_ns(c) for c in node.out[1:]]
+        status, values = _status(node)
+        assert len(node.out) == len(raws) - (STAMPS_PEEK - 1)
+        stamps = [_stamp_ns(c) for c in node.out]
         assert stamps == recv[STAMPS_PEEK - 1 :]  # the outputs carry the receive times
-        assert [_stamp_ns(c, node_module.Vector3Stamped) for c in node.drift[1:]] == stamps
+        assert [_stamp_ns(c, node_module.Vector3Stamped) for c in node.drift] == stamps
         assert values['stamps'] == 'receive'
         assert values['stamp_source'] == 'auto'
         assert status.level == DiagnosticStatus.WARN
@@ -224,7 +226,7 @@ end = time.monotonic() + 10
 while len(out) < 301 and time.monotonic() < end:
     rclpy.spin_once(node, timeout_sec=0.05)
 stamps = [o.header.stamp.sec + o.header.stamp.nanosec * 1e-9 for o in out]
-print(len(out), min(stamps[1:], default=0), max(stamps, default=0), time.time(), flush=True)
+print(len(out), min(stamps, default=0), max(stamps, default=0), time.time(), flush=True)
 node.destroy_node()
 rclpy.try_shutdown()
 '''
@@ -245,8 +247,8 @@ def test_live_zero_stamp_driver_is_compensated_on_receive_times(ros_env, tmp_pat
                               capture_output=True, timeout=120)
         assert done.returncode == 0, done.stderr
         n, first, last, now = (float(v) for v in done.stdout.split())
-        # the first sample and those from the STAMPS_PEEK-th on, 301 of 400 (a best-effort
-        # stream may lose a few on a loaded machine); with the header stamps: 1
+        # those from the STAMPS_PEEK-th on, 301 of 400 (a best-effort stream may lose a few
+        # on a loaded machine); with the header stamps: 1
         assert n >= 250
         assert 0 < now - first < 120 and 0 <= now - last < 120  # stamped by the system clock
         assert stop_node(proc) == 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -186,6 +187,11 @@ for i in range(3 * node._cfg.window_size):  # one per call, past several hop end
 for size in (2, 5, node._max_batch):
     for with_quat in (False, True):
         feed([raw(with_quat) for _ in range(size)])
+# a gyro-only driver: acceleration marked absent (REP 145), NaN there
+m.linear_acceleration_covariance[0] = -1.0
+m.linear_acceleration.x = m.linear_acceleration.y = m.linear_acceleration.z = float('nan')
+for size in (1, 1, 1, 5, node._max_batch):
+    feed([raw(False) for _ in range(size)])
 after = signatures()
 new = {name: sorted(s - before.get(name, set())) for name, s in after.items()
        if s - before.get(name, set())}
@@ -252,3 +258,55 @@ def test_configuration_faults_logged_once(ros_env):
     for arr in sent:
         values = {kv.key: kv.value for kv in arr.status[0].values}
         assert 'Earth rate: latitude_deg is set' in values['warnings']
+
+
+def test_a_state_file_that_cannot_be_loaded_is_kept_aside(ros_env, tmp_path):
+    """A state file of another model structure (or corrupt) is ignored at start and moved to
+    ``<file>.rejected`` by the first save, not overwritten: the trained model it holds was
+    lost at the shutdown save before."""
+    from fog_drift_compensator.compensator import Compensator, CompensatorConfig
+    from fog_drift_compensator.ros.node import REJECTED_SUFFIX
+
+    path = tmp_path / 'state.npz'
+    Compensator(CompensatorConfig(hidden_neurons=4)).save_state(path)
+    original = path.read_bytes()
+    with _node(['-p', f'state_file:={path}']) as node:  # the shipped file: 6 wavelons
+        assert node._load_status.startswith('ignored:')
+        assert path.read_bytes() == original  # untouched until a save
+        ok, message = node.save_state()
+        assert ok, message
+    kept = tmp_path / ('state.npz' + REJECTED_SUFFIX)
+    assert kept.read_bytes() == original
+    assert path.exists() and path.read_bytes() != original
+    fresh = Compensator(CompensatorConfig())  # the new file is the node's own structure
+    fresh.load_state(path)
+
+
+def test_gyro_only_driver_acceleration_marked_absent_is_compensated(ros_env, rng):
+    """A gyro-only FOG driver marks the acceleration absent (REP 145:
+    linear_acceleration_covariance[0] = -1) and leaves NaN there: every sample is
+    published, with a finite rate (all were refused as non-finite before)."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import Imu
+
+    m = Imu()
+    m.header.frame_id = 'fog'
+    m.orientation_covariance[0] = -1.0
+    m.linear_acceleration_covariance[0] = -1.0
+    m.linear_acceleration.x = m.linear_acceleration.y = m.linear_acceleration.z = math.nan
+    raws = []
+    for k in range(3000):
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(10**18 + k * 10**7, 10**9)
+        m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z = (
+            float(v) for v in 1e-6 + 1e-6 * rng.standard_normal(3))
+        raws.append(serialize_message(m))
+    with _node([]) as node:
+        out = []
+        node._pub.publish = out.append
+        for i in range(0, len(raws), 10):
+            node._process(raws[i:i + 10])
+        assert len(out) == len(raws)
+        assert node._comp.stats['rejected'].get('non_finite', 0) == 0
+        rates = np.array([[o.angular_velocity.x, o.angular_velocity.y, o.angular_velocity.z]
+                          for o in (deserialize_message(c, Imu) for c in out)])
+        assert np.all(np.isfinite(rates))

@@ -623,6 +623,47 @@ def test_clock_reset_outputs_keep_the_input_record_times(tmp_path, rng, capsys):
     assert any(w.startswith('1 clock jump(s) back') for w in again.warnings), again.warnings
 
 
+def test_nan_input_covariance_is_written_unknown_not_nan(tmp_path, rng):
+    """An input angular_velocity_covariance of NaN (a driver's) is written as unknown
+    (UNKNOWN_VARIANCE on the diagonal plus the drift variance, 0 off it), the node's rule:
+    no output is non-finite."""
+    n = 3000
+    st = (10**18 + np.arange(n) * 10_000_000).astype(np.int64)
+    cov = np.full((n, 9), np.nan)
+    imu = ImuArrays(st, np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
+                    1e-5 + 1e-4 * rng.standard_normal((n, 3)), np.tile([0.0, 0.0, 9.81], (n, 1)),
+                    None, cov, None, 'imu')
+    bag = tmp_path / 'nan_cov.mcap'
+    with McapWriter(bag) as w:
+        w.write_imu('/imu/data_raw', imu)
+    out = tmp_path / 'o.mcap'
+    replay_bag(bag, out)
+    c = read_bag(out).imu['/imu/data_corrected'].angular_velocity_covariance
+    assert np.all(np.isfinite(c))
+    assert np.all(c[:, [1, 2, 3, 5, 6, 7]] == 0.0) and np.all(c[:, [0, 4, 8]] >= 1e6)
+
+
+def test_acceleration_marked_absent_is_no_input(tmp_path, rng):
+    """A gyro-only driver (linear_acceleration_covariance[0] = -1, NaN acceleration): every
+    sample written, the same drift as the gyro replayed without an acceleration (the
+    node's rule, inputs.accel_rows); all were refused as non-finite before."""
+    n = 3000
+    st = (10**18 + np.arange(n) * 10_000_000).astype(np.int64)
+    gyro = 1e-5 + 1e-4 * rng.standard_normal((n, 3))
+    acov = np.zeros((n, 9))
+    acov[:, 0] = -1.0
+    imu = ImuArrays(st, np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)), gyro, np.full((n, 3), np.nan),
+                    None, None, acov, 'fog')
+    bag = tmp_path / 'gyro_only.mcap'
+    with McapWriter(bag) as w:
+        w.write_imu('/imu/data_raw', imu)
+    res = replay_bag(bag, None, collect=True)
+    assert res.n_valid == n
+    comp = Compensator(CompensatorConfig())
+    ref = comp.process(stamps_s(st), gyro, accel_mps2=None)
+    assert_array_equal(res.series['drift_radps'], ref.drift_radps)
+
+
 def test_paper_settings_degrade_and_say_so(tmp_path, capsys):
     """config/paper.yaml (eq. 15 at lambda = 0.63) makes the network diverge: the compensator
     restarts it, never publishes a non-finite value, and replay says why in a warning line

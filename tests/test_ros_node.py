@@ -113,6 +113,11 @@ def test_orientation_and_covariance_rules():
     no_rate = [-1.0] + [0.0] * 8
     conv.add_drift_variance(no_rate, var)
     assert no_rate == [-1.0] + [0.0] * 8
+    # a driver's NaN covariance: unknown on the diagonal, 0 off it, never non-finite
+    nan_cov = [math.nan] * 9
+    conv.add_drift_variance(nan_cov, var)
+    assert_allclose(np.reshape(nan_cov, (3, 3)),
+                    np.diag([1e6 + 1e-8, 1e6 + 4e-8, 2e6]))
 
 
 # ---------------------------------------------------------------- simulated recording
@@ -527,7 +532,10 @@ def test_parameters_services_and_corrupt_state(ros_env, driver, node_log, tmp_pa
         res = driver.trigger('save_state')
         assert res.success, res.message
         assert state.stat().st_size > 0 and state.read_bytes()[:8] != b'not a co'
-        assert not [p for p in tmp_path.iterdir() if p.name not in ('state.bin', 'node.log')]
+        # the corrupt file is kept beside, not overwritten; no temp file is left
+        assert (tmp_path / 'state.bin.rejected').read_bytes() == b'not a compensator state\x00\xff'
+        assert not [p for p in tmp_path.iterdir()
+                    if p.name not in ('state.bin', 'state.bin.rejected', 'node.log')]
 
         res = driver.trigger('reset')
         assert res.success
@@ -725,6 +733,64 @@ def test_play_publishes_a_bag_through_the_node_with_its_timing(
         assert np.all(np.isfinite(_outputs(driver)))
     finally:
         stop_node(proc)
+
+
+STREAM_1KHZ = r'''
+import sys, time
+import rclpy
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import Imu
+rclpy.init()
+node = rclpy.create_node('stream_1khz')
+pub = node.create_publisher(Imu, '/imu/data_raw', qos_profile_sensor_data)
+deadline = time.monotonic() + 60
+while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+    time.sleep(0.05)
+print('streaming', flush=True)
+m = Imu()
+m.header.frame_id = 'imu'
+m.linear_acceleration.z = 9.81
+t0 = time.time_ns()
+end = time.monotonic() + float(sys.argv[1])
+k = 0
+while time.monotonic() < end:
+    ns = t0 + k * 1_000_000
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(ns, 1_000_000_000)
+    m.angular_velocity.z = 1e-6 * (k % 7)
+    pub.publish(m)
+    k += 1
+    time.sleep(max(0.0, (t0 + k * 1_000_000 - time.time_ns()) * 1e-9))
+node.destroy_node()
+rclpy.try_shutdown()
+'''
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_node_stops_cleanly_on_a_signal_while_data_flows(ros_env, tmp_path, sig):
+    """Ctrl-C or SIGTERM while a 1 kHz stream is published: exit 0, no traceback, no FATAL
+    line, the state saved and no rosout error after it (a publish in flight raised
+    'publisher's context is invalid' in most such stops, and the final save's log line
+    went to a rosout that no longer was)."""
+    log_path = tmp_path / 'node.log'
+    state = tmp_path / 'state.npz'
+    with open(log_path, 'w') as log:
+        proc = start_node(ros_env, f'state_file:={state}', log=log)
+        stream = subprocess.Popen([sys.executable, '-c', STREAM_1KHZ, '20'], env=ros_env,
+                                  stdout=subprocess.PIPE, text=True, start_new_session=True)
+        try:
+            assert stream.stdout.readline().strip() == 'streaming'
+            time.sleep(3.0)
+            rc = stop_node(proc, sig)
+        finally:
+            stream.kill()
+            stream.communicate()
+            if proc.poll() is None:
+                proc.kill()
+    text = log_path.read_text()
+    assert rc == 0, text
+    assert 'Traceback' not in text and 'FATAL' not in text, text
+    assert 'rosout' not in text, text
+    assert f'state saved to {state}' in text and state.exists()
 
 
 @pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])

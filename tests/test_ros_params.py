@@ -159,3 +159,35 @@ def test_parameter_table_lists_every_parameter():
     if docs.exists():
         for name in P.all_specs():
             assert f'`{name}`' in docs.read_text(), f'{name} missing from README.md'
+
+
+@pytest.mark.parametrize('args, names', [
+    (['-p', 'drift_topic:=/imu/data_corrected'], ('output_topic', 'drift_topic')),
+    (['-p', 'output_topic:=/imu/data_raw'], ('imu_topic', 'output_topic')),
+    (['-p', 'drift_topic:=imu/temperature'], ('temperature_topic', 'drift_topic')),
+    (['-r', '/imu/data_corrected:=/imu/data_raw'], ('imu_topic', 'output_topic')),
+])
+def test_topics_that_resolve_to_one_are_refused(ros_env, tmp_path, args, names):
+    """Two topic parameters resolving to one topic (after namespace and remaps) are one
+    error line at start: an output on the input fed the node its own output (8 kHz of it
+    from 100 Hz in), a drift topic on the output was a traceback from rcl."""
+    proc = subprocess.run([str(NODE_EXE), '--ros-args', *args], env=ros_env,
+                          capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert proc.returncode == 1, proc.stderr
+    (line,) = [ln for ln in proc.stderr.splitlines() if ln.startswith('error:')]
+    assert f'{names[0]} and {names[1]} both resolve to' in line, line
+    assert 'Traceback' not in proc.stderr
+
+
+def test_topics_follow_the_node_namespace(ros_env):
+    """The topic parameters are relative names: in a namespace (two FOGs side by side) the
+    node's topics are that namespace's; the log names them as resolved."""
+    node, ctx = _make_node(ros_env, ['-r', '__ns:=/left', '-r', '/left/imu/data_raw:=/fog/imu'])
+    try:
+        assert node._imu_sub.topic_name == '/fog/imu'
+        assert node._pub.topic_name == '/left/imu/data_corrected'
+        assert node._drift_pub.topic_name == '/left/imu/drift'
+        assert node._resolved['temperature_topic'] == '/left/imu/temperature'
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)

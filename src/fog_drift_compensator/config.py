@@ -229,7 +229,8 @@ PARAMETER_SPECS: dict[str, ParamSpec] = {p.name: p for p in (
        'Largest plausible drift, rad/s: a denoised training target (gyro - known rate) '
        'beyond it is never trained on, in every training mode.', 1e-9, 10.0, runtime=True),
     _S('latitude_deg', float('nan'), 'double',
-       'Latitude for Earth-rate removal from the training target, deg (NaN = unset).',
+       'Latitude for Earth-rate removal from the training target, deg; unset by default '
+       '(leave it out: the node refuses NaN, its range being -90 to 90).',
        -90.0, 90.0, runtime=True),
 )}
 RUNTIME_PARAMETERS = frozenset(n for n, p in PARAMETER_SPECS.items() if p.runtime)

@@ -15,6 +15,7 @@ imports rclpy.
   it). Values are grouped by clock epoch (see below).
 - :func:`orientation_ok` / :func:`orientation_rows`: the orientation rule (the message's
   quaternion when it carries one, else the fixed ``mounting``, else NaN).
+- :func:`accel_rows`: the acceleration input, None when the messages mark it absent.
 - :func:`header_stamps_unusable`: the rule by which both drivers, set to ``auto``, stamp
   the samples with their arrival times (replay: the bag's log times; the node: the
   middleware's receive times) instead of header stamps that do not increase.
@@ -56,6 +57,7 @@ __all__ = [
     'HeldInput',
     'ImuClock',
     'TimeBase',
+    'accel_rows',
     'header_stamps_unusable',
     'hold_last',
     'orientation_ok',
@@ -590,3 +592,16 @@ def orientation_rows(q_xyzw, cov0=None, mounting: Sequence[float] | None = None
     else:
         fill = np.asarray(mounting, dtype=np.float64).reshape(4)
     return np.where(has[:, None], q, fill[None, :])
+
+
+def accel_rows(accel, cov0=None):
+    """The acceleration rows for :meth:`Compensator.process`, or None when every message
+    marks its acceleration absent (``linear_acceleration_covariance[0] == -1``, REP 145: a
+    gyro-only driver, whose NaN or zeros there are no specific force and would be refused
+    or taken for free fall). ``cov0``: that first covariance entry per message, or None
+    (unknown: the rows as they are). The node applies the rule per batch in its message
+    loop.
+    """
+    if cov0 is not None and len(cov0) and bool(np.all(np.asarray(cov0) == -1.0)):
+        return None
+    return accel

@@ -19,6 +19,7 @@ __all__ = [
     'NODE_PARAMETER_SPECS',
     'NodeParamSpec',
     'all_specs',
+    'bag_topic',
     'node_defaults',
     'split',
     'ros_type_problem',
@@ -39,7 +40,7 @@ NODE_PARAMETER_SPECS: dict[str, NodeParamSpec] = {
     for s in (
         NodeParamSpec(
             'imu_topic',
-            '/imu/data_raw',
+            'imu/data_raw',
             'string',
             'Input sensor_msgs/Imu topic (best effort, volatile, keep last imu_queue_depth).',
         ),
@@ -77,7 +78,7 @@ NODE_PARAMETER_SPECS: dict[str, NodeParamSpec] = {
         ),
         NodeParamSpec(
             'temperature_topic',
-            '/imu/temperature',
+            'imu/temperature',
             'string',
             "Input sensor_msgs/Temperature topic (degC); '' disables the temperature input.",
         ),
@@ -104,14 +105,14 @@ NODE_PARAMETER_SPECS: dict[str, NodeParamSpec] = {
         ),
         NodeParamSpec(
             'output_topic',
-            '/imu/data_corrected',
+            'imu/data_corrected',
             'string',
             'Output sensor_msgs/Imu: input header, corrected angular_velocity, '
             'angular_velocity_covariance = input covariance + drift variance.',
         ),
         NodeParamSpec(
             'drift_topic',
-            '/imu/drift',
+            'imu/drift',
             'string',
             'Output geometry_msgs/Vector3Stamped: drift estimate (rad/s), input header.',
         ),
@@ -312,3 +313,12 @@ def unknown_names_text(names) -> str:
         near = difflib.get_close_matches(str(name), specs, 1)
         out.append(f'{name} (did you mean {near[0]}?)' if near else str(name))
     return ', '.join(out)
+
+
+def bag_topic(name: str | None) -> str | None:
+    """A topic parameter as a recording names it: relative names (the defaults,
+    ``imu/data_raw``, which the node resolves in its namespace) get the root namespace,
+    ``/imu/data_raw``, as a bag recorded without a namespace holds them."""
+    if not name or name.startswith('/'):
+        return name
+    return '/' + name.lstrip('~/')

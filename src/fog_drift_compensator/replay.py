@@ -70,6 +70,7 @@ from fog_drift_compensator.inputs import (
     HeldInput,
     ImuClock,
     TimeBase,
+    accel_rows,
     header_stamps_unusable,
     hold_last,
     orientation_rows,
@@ -85,6 +86,7 @@ from fog_drift_compensator.io.types import ImuArrays, Vector3Arrays
 from fog_drift_compensator.node_params import (
     NODE_NAME,
     NODE_PARAMETER_SPECS,
+    bag_topic,
     node_defaults,
     ros_type_problem,
     validate_node_value,
@@ -150,8 +152,10 @@ class ParamFile:
     path: str | None = None
 
     def node_value(self, name: str):
-        """A node parameter from the file, else the node's default."""
-        return self.node.get(name, NODE_DEFAULTS.get(name))
+        """A node parameter from the file, else the node's default; a topic as a bag
+        names it (``node_params.bag_topic``: ``imu/data_raw`` is ``/imu/data_raw``)."""
+        value = self.node.get(name, NODE_DEFAULTS.get(name))
+        return bag_topic(value) if name.endswith('_topic') else value
 
 
 def load_params(path: str | os.PathLike | None) -> ParamFile:
@@ -566,7 +570,9 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
             ref = None if held_ref is None else held_ref.lookup(st, epochs)
             stat = None if held_stat is None else held_stat.lookup(st, epochs)[:, 0] == 1.0
             step = gate.step(t_s, ch.angular_velocity)  # gyro_axes: the node's rule
-            res = comp.process(t_s, step.core_gyro, accel_mps2=ch.linear_acceleration,
+            acov = ch.linear_acceleration_covariance
+            accel = accel_rows(ch.linear_acceleration, None if acov is None else acov[:, 0])
+            res = comp.process(t_s, step.core_gyro, accel_mps2=accel,
                                temperature_degC=temp, orientation_xyzw=quat,
                                reference_radps=ref, stationary=stat)
             gate.apply(step, ch.angular_velocity, res.corrected_radps, res.drift_radps)
@@ -588,6 +594,11 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                                        UNKNOWN_VARIANCE)  # as the node
                         cov = cov.copy()
                         has = cov[:, 0] != -1.0
+                        bad = ~np.isfinite(cov) & has[:, None]
+                        if bad.any():  # a driver's NaN: unknown, as the node publishes it
+                            cov[bad] = 0.0
+                            cov[:, [0, 4, 8]] = np.where(bad[:, [0, 4, 8]], UNKNOWN_VARIANCE,
+                                                         cov[:, [0, 4, 8]])
                         if step.any_through:  # a passed-through axis: its rate is not known
                             th = step.through if allv else step.through[v]
                             var = np.where(th, UNKNOWN_VARIANCE, var)[has]

@@ -84,10 +84,16 @@ def add_drift_variance(cov: list, var: list) -> None:
     The corrected rate is gyro - drift with an estimation error independent of the sensor
     noise, so the variances add. ``cov[0] == -1`` ("no angular velocity", sensor_msgs/Imu)
     is left unchanged. An all-zero input ("covariance unknown") then holds only the drift
-    variance: that part at least is known.
+    variance: that part at least is known. A non-finite entry of the input (a driver's NaN)
+    becomes ``UNKNOWN_VARIANCE`` on the diagonal and 0 off it, as replay does: no output
+    is non-finite.
     """
     if cov[0] == -1.0:
         return
+    if not math.isfinite(sum(cov)):  # a NaN or inf from the driver: not published as such
+        for i in range(9):
+            if not math.isfinite(cov[i]):
+                cov[i] = UNKNOWN_VARIANCE if i in (0, 4, 8) else 0.0
     cov[0] += var[0]
     cov[4] += var[1]
     cov[8] += var[2]

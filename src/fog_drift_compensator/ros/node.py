@@ -27,16 +27,19 @@ import argparse
 import gc
 import math
 import os
+import struct
 import sys
 import time
 
 import numpy as np
 import rclpy
 import rclpy.exceptions
+import rclpy.logging
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -75,10 +78,17 @@ STALE_AFTER_S = 2.0
 #: network, temperature that arrives but never fits the Imu stamps); /diagnostics has them
 #: all the time.
 LOGGED_ONCE = ('FOG-grade', 'Earth rate:', 'degraded:', 'temperature input')
+#: The node's topic parameters: each must name its own topic.
+TOPIC_PARAMETERS = ('imu_topic', 'temperature_topic', 'reference_topic', 'stationary_topic',
+                    'output_topic', 'drift_topic')
+#: A state file that could not be loaded is moved to this name (its path + suffix) when
+#: the node first saves its own state, instead of being overwritten.
+REJECTED_SUFFIX = '.rejected'
 #: ``stamp_source: auto`` decides on this many Imu messages (``inputs.header_stamps_unusable``,
 #: replay's rule, which looks at the first 2000 of a bag): until then the header stamps.
 STAMPS_PEEK = 100
 _NS = 1_000_000_000
+_STAMP = struct.Struct('<iI')  # header.stamp of a little-endian CDR message
 WARN_THROTTLE_S = 5.0
 
 
@@ -136,7 +146,8 @@ class FogDriftCompensatorNode(Node):
         self._gate = AxisGate(self._gyro_axes)  # gyro_axes: the rule replay applies too
         self._unknown_var = [0.0, 0.0, 0.0]
         self._events = dict.fromkeys(EVENTS, 0)
-        self._events.update(non_finite_output=0, state_file_errors=0, core_errors=0)
+        self._events.update(non_finite_output=0, state_file_errors=0, core_errors=0,
+                            zero_stamp=0)
         self._core_errors_at_last_diag = 0
         self._given_at_last_diag = (0, {})  # (samples seen, rejected per reason) then
         self._published = 0
@@ -146,6 +157,7 @@ class FogDriftCompensatorNode(Node):
         self._last_input_wall: float | None = None
         self._load_status = 'disabled'
         self._save_status = 'disabled' if not self._state_file else 'not saved yet'
+        self._keep_aside: str | None = None  # a state file that could not be loaded
         self._last_save_wall: float | None = None
 
         # Batch buffers (no allocation on the hot path beyond what the core does).
@@ -195,7 +207,7 @@ class FogDriftCompensatorNode(Node):
         self._arm_save_timer()
         self._ready = True
         self.get_logger().info(
-            f'compensating {self._imu_topic} -> {self._output_topic} '
+            f'compensating {self._resolved["imu_topic"]} -> {self._resolved["output_topic"]} '
             f'(training_mode={alg.get("training_mode", "?")}, gyro_axes={self._gyro_axes}, '
             f'state_file={self._state_file or "none"})'
         )
@@ -272,6 +284,25 @@ class FogDriftCompensatorNode(Node):
                 raise ConfigError(f'invalid parameters: {reason}')
         if not self._imu_topic or not self._output_topic:
             raise ConfigError('invalid parameters: imu_topic and output_topic must be set')
+        # each topic its own, as resolved (namespace, remaps): no output onto an input
+        self._resolved: dict[str, str] = {}
+        seen: dict[str, str] = {}
+        for name in TOPIC_PARAMETERS:
+            if not v[name]:
+                continue
+            try:
+                key = self.resolve_topic_name(v[name])
+            except RCLError as err:
+                raise ConfigError(f'invalid parameters: {name}={v[name]!r}: '
+                                  f'{" ".join(str(err).split())}') from err
+            if key in seen:
+                raise ConfigError(
+                    f'invalid parameters: {seen[key]} and {name} both resolve to {key} '
+                    f'({v[seen[key]]!r}, {v[name]!r}, after namespace and remaps): each topic '
+                    'of the node must be its own (an output on an input topic feeds the node '
+                    'its own output)')
+            seen[key] = name
+            self._resolved[name] = key
 
     def _apply_runtime_node_params(self, v: dict) -> None:
         if 'save_period_s' in v:
@@ -345,6 +376,13 @@ class FogDriftCompensatorNode(Node):
 
     # ------------------------------------------------------------------ graph wiring
     def _make_io(self) -> None:
+        try:
+            self._create_io()
+        except RCLError as err:  # e.g. a topic of another node's type under that name
+            raise ConfigError(f'cannot create the topics: {" ".join(str(err).split())}'
+                              ) from err
+
+    def _create_io(self) -> None:
         rel = (
             ReliabilityPolicy.RELIABLE
             if self._output_reliability == 'reliable'
@@ -454,6 +492,30 @@ class FogDriftCompensatorNode(Node):
             recv[0] = recv[1] - 1  # it arrived before the ones queued behind it
         self._process(batch, recv)
 
+    def _peek_batch(self, batch: list, recv: list) -> None:
+        """``stamp_source: auto`` before its decision: each message's header and receive
+        time to :meth:`_peek_stamps`; a header stamp of zero (unset: no time) is held back
+        (counted, not published) while the header stamps are still in use, so that no
+        output goes out stamped 1970 before the receive times take over."""
+        keep = 0
+        for k in range(len(batch)):
+            raw = batch[k]
+            if raw[:4] == conv.CDR_LE and len(raw) >= 12:
+                sec, nsec = _STAMP.unpack_from(raw, 4)
+            else:  # another encoding: the header stamps are read as the loop reads them
+                m = deserialize_message(raw, Imu)
+                sec, nsec = m.header.stamp.sec, m.header.stamp.nanosec
+            if self._stamps_peek is not None:
+                self._peek_stamps(sec * _NS + nsec, recv[k])
+            if sec == 0 and nsec == 0 and not self._use_receive:
+                self._events['zero_stamp'] += 1
+                continue
+            batch[keep] = raw
+            recv[keep] = recv[k]
+            keep += 1
+        del batch[keep:]
+        del recv[keep:]
+
     def _peek_stamps(self, header_ns: int, recv_ns: int) -> None:
         """``stamp_source: auto``: collect the first :data:`STAMPS_PEEK` Imu messages' header
         and receive times, then decide by replay's rule (``inputs.header_stamps_unusable``);
@@ -470,17 +532,21 @@ class FogDriftCompensatorNode(Node):
         self._use_receive = True
         zero = ' (all zero)' if not any(heads) else ''
         self._stamps_note = (
-            f'header stamps of {self._imu_topic} do not increase on {bad} of the first '
-            f'{len(heads)} messages{zero}: every input is stamped with its receive time '
+            f'header stamps of {self._resolved["imu_topic"]} do not increase on {bad} of the '
+            f'first {len(heads)} messages{zero}: every input is stamped with its receive time '
             'instead, and the outputs carry it in their headers (stamp_source: header keeps '
             'the header stamps; a driver that stamps its samples is better: receive times '
             'carry the transport delay and its jitter)')
         self.get_logger().warning(self._stamps_note)
 
     def _process(self, batch: list, recv: list | None = None) -> None:
-        n = len(batch)
-        self._received += n
+        self._received += len(batch)
         self._last_input_wall = time.monotonic()
+        if self._stamps_peek is not None and recv is not None:
+            self._peek_batch(batch, recv)
+        n = len(batch)
+        if n == 0:
+            return
         if n > self._largest_batch:
             self._largest_batch = n
         t_raw, t_ns = self._t_raw, self._t_ns
@@ -494,6 +560,7 @@ class FogDriftCompensatorNode(Node):
         offs.clear()
         fields.clear()
         any_quat = False
+        accel_marked_absent = 0  # REP-145: linear_acceleration_covariance[0] == -1
         isfinite = math.isfinite
         orientation_valid = conv.orientation_valid
         use_receive = self._use_receive and recv is not None
@@ -505,9 +572,6 @@ class FogDriftCompensatorNode(Node):
                 batch[k] = raw
                 off = conv.imu_cdr_offset(raw)
             sec, nsec, d = conv.imu_cdr_unpack(raw, off)
-            if self._stamps_peek is not None and recv is not None:
-                self._peek_stamps(sec * _NS + nsec, recv[k])
-                use_receive = self._use_receive
             if use_receive:  # the receive time, also in the outputs' headers
                 sec, nsec = divmod(int(recv[k]), _NS)
                 raw = conv.cdr_with_stamp(raw, recv[k])
@@ -522,6 +586,8 @@ class FogDriftCompensatorNode(Node):
             a[k, 0] = d[25]
             a[k, 1] = d[26]
             a[k, 2] = d[27]
+            if d[28] == -1.0:
+                accel_marked_absent += 1
             if orientation_valid(d):
                 q[k, 0] = d[0]
                 q[k, 1] = d[1]
@@ -563,7 +629,9 @@ class FogDriftCompensatorNode(Node):
             res = self._comp.process(
                 t,
                 gate.core_gyro,
-                accel_mps2=a[:n],
+                # a gyro-only driver marks the acceleration absent: no acceleration input
+                # (its NaN or zeros are no specific force): inputs.accel_rows, replay's rule
+                accel_mps2=None if accel_marked_absent == n else a[:n],
                 temperature_degC=None if temp is None else temp[:n],
                 orientation_xyzw=q[:n] if any_quat else None,
                 reference_radps=None if ref is None else ref[:n],
@@ -595,45 +663,51 @@ class FogDriftCompensatorNode(Node):
         add_variance = conv.add_drift_variance
         publish = self._pub.publish
         drift_pub = self._drift_pub
-        for k in range(n):
-            if not valid[k]:
-                if self._throttled('rejected'):
-                    self._warn(
-                        'rejected',
-                        f'input rejected by the compensator (stamp '
-                        f'{t[k]:.9f} s); see /diagnostics',
-                    )
-                continue
-            c = corrected[k]
-            dr = drift[k]
-            cx, cy, cz = float(c[0]), float(c[1]), float(c[2])
-            dx, dy, dz = float(dr[0]), float(dr[1]), float(dr[2])
-            if not (isfinite(cx + cy + cz) and isfinite(dx + dy + dz)):
-                self._events['non_finite_output'] += 1
-                if self._throttled('non_finite_output'):
-                    self._warn(
-                        'non_finite_output',
-                        'compensator returned a non-finite rate: sample not published',
-                        error=True,
-                    )
-                continue
-            d = fields[k]
-            cov[:] = d[conv.IMU_WCOV : conv.IMU_WCOV + 9]
-            if through is not None and through[k].any():
-                # a passed-through axis: its rate is not known (REP-145's -1 is taken by
-                # covariance[0] for "no angular velocity at all"), see docs/ros.md
-                th = through[k]
-                for j in range(3):
-                    var_th[j] = conv.UNKNOWN_VARIANCE if th[j] else var[j]
-                add_variance(cov, var_th)
-            else:
-                add_variance(cov, var)
-            raw = batch[k]
-            off = offs[k]
-            publish(conv.imu_cdr_with_rate(raw, off, (cx, cy, cz), cov))
-            if drift_pub is not None:
-                drift_pub.publish(conv.vector3_stamped_cdr(raw, off, dx, dy, dz))
-            self._published += 1
+        try:
+            for k in range(n):
+                if not valid[k]:
+                    if self._throttled('rejected'):
+                        self._warn(
+                            'rejected',
+                            f'input rejected by the compensator (stamp '
+                            f'{t[k]:.9f} s); see /diagnostics',
+                        )
+                    continue
+                c = corrected[k]
+                dr = drift[k]
+                cx, cy, cz = float(c[0]), float(c[1]), float(c[2])
+                dx, dy, dz = float(dr[0]), float(dr[1]), float(dr[2])
+                if not (isfinite(cx + cy + cz) and isfinite(dx + dy + dz)):
+                    self._events['non_finite_output'] += 1
+                    if self._throttled('non_finite_output'):
+                        self._warn(
+                            'non_finite_output',
+                            'compensator returned a non-finite rate: sample not published',
+                            error=True,
+                        )
+                    continue
+                d = fields[k]
+                cov[:] = d[conv.IMU_WCOV : conv.IMU_WCOV + 9]
+                if through is not None and through[k].any():
+                    # a passed-through axis: its rate is not known (REP-145's -1 is taken by
+                    # covariance[0] for "no angular velocity at all"), see docs/ros.md
+                    th = through[k]
+                    for j in range(3):
+                        var_th[j] = conv.UNKNOWN_VARIANCE if th[j] else var[j]
+                    add_variance(cov, var_th)
+                else:
+                    add_variance(cov, var)
+                raw = batch[k]
+                off = offs[k]
+                publish(conv.imu_cdr_with_rate(raw, off, (cx, cy, cz), cov))
+                if drift_pub is not None:
+                    drift_pub.publish(conv.vector3_stamped_cdr(raw, off, dx, dy, dz))
+                self._published += 1
+        except RCLError:
+            # a signal (SIGINT, SIGTERM: rclpy's handlers) shut the context down while this
+            # batch was published: the node is stopping, not failing
+            if self.context.ok():
+                raise
 
     def _log_gate(self, gate) -> None:
         """The gyro-axes decisions: the auto choice (info), an axis left out or back (warning,
@@ -707,6 +781,15 @@ class FogDriftCompensatorNode(Node):
         """Save the model to ``state_file`` (atomic in the core); (ok, message)."""
         if not self._state_file:
             return False, 'state_file is not set'
+        if self._keep_aside == self._state_file and os.path.isfile(self._state_file):
+            # the file that could not be loaded (another model structure, corrupt) holds a
+            # model the user may want: kept beside, never replaced by this node's
+            try:
+                os.replace(self._state_file, self._state_file + REJECTED_SUFFIX)
+            except OSError as err:
+                self._save_status = f'save refused: cannot move the unloaded file aside: {err}'
+                return False, self._save_status
+            self._keep_aside = None
         try:
             self._comp.save_state(self._state_file)
         except (FogDriftError, OSError) as err:
@@ -738,7 +821,10 @@ class FogDriftCompensatorNode(Node):
         except (StateFileError, OSError, ValueError) as err:
             self._events['state_file_errors'] += 1
             self._load_status = f'ignored: {err}'
-            self.get_logger().error(f'state file {path} ignored: {err}')
+            self._keep_aside = path  # moved aside, not overwritten, by the first save
+            self.get_logger().error(
+                f'state file {path} ignored: {err}; it is kept as {path}{REJECTED_SUFFIX} '
+                'when the new state is first saved')
             return
         self._load_status = 'loaded'
         self.get_logger().info(f'state loaded from {path}')
@@ -752,12 +838,22 @@ class FogDriftCompensatorNode(Node):
                 self._save_period_s, self.save_state, clock=self._steady
             )
 
-    def close(self) -> None:
-        """Final save at shutdown (the state is the one of the last processed sample)."""
-        if self._state_file:
-            ok, message = self.save_state()
-            if ok:
-                self.get_logger().info(message)
+    def close(self) -> str | None:
+        """Final save at shutdown (the state is the one of the last processed sample).
+
+        Returns the message to log when the context is already shut down (a signal:
+        rosout can no longer take it, and rcl would print an error for it), for the caller
+        to log once the node is destroyed; else logs it and returns None.
+        """
+        if not self._state_file:
+            return None
+        ok, message = self.save_state()
+        if not ok:
+            return None
+        if self.context.ok():
+            self.get_logger().info(message)
+            return None
+        return message
 
     # ------------------------------------------------------------------ diagnostics
     def _publish_diagnostics(self) -> None:
@@ -793,7 +889,7 @@ class FogDriftCompensatorNode(Node):
                 self.get_logger().warning(w)
         status = DiagnosticStatus()
         status.name = f'{self.get_name()}: drift compensation'
-        status.hardware_id = self._frame_id or self._imu_topic
+        status.hardware_id = self._frame_id or self._resolved["imu_topic"]
         stale = self._last_input_wall is None or now - self._last_input_wall > STALE_AFTER_S
         core_errors = self._events['core_errors']
         if core_errors > self._core_errors_at_last_diag:
@@ -801,7 +897,7 @@ class FogDriftCompensatorNode(Node):
             status.message = 'compensator failing: samples not published'
         elif stale:
             status.level = DiagnosticStatus.STALE
-            status.message = f'no input on {self._imu_topic}'
+            status.message = f'no input on {self._resolved["imu_topic"]}'
         elif state == 'degraded' or self._events['non_finite_output']:
             status.level = DiagnosticStatus.WARN
             status.message = state
@@ -882,7 +978,11 @@ class FogDriftCompensatorNode(Node):
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [status]
-        self._diag_pub.publish(arr)
+        try:
+            self._diag_pub.publish(arr)
+        except RCLError:
+            if self.context.ok():
+                raise
 
 
 def _num(x) -> str:
@@ -1012,11 +1112,19 @@ def main(args: list[str] | None = None) -> int:
     except USER_ERRORS as err:
         sys.stderr.write(f'error: {" ".join(str(err).split())}\n')
         rc = 1
+    except RCLError:
+        if rclpy.ok():
+            raise
+        # a signal shut the context down during the start-up (a publisher made on a
+        # context that no longer is): stopping, not failing
     finally:
+        pending = None
         if node is not None:
-            node.close()
+            pending = node.close()
             node.destroy_node()
         rclpy.try_shutdown()
+        if pending:
+            rclpy.logging.get_logger(NODE_NAME).info(pending)
     return rc
 
 

@@ -201,11 +201,12 @@ def check_bags(bags: list[str], values: dict[str, Any], dims: list) -> None:
     """
     from fog_drift_compensator.io.msgtypes import normalize_msgtype
     from fog_drift_compensator.io.reader import list_topics
+    from fog_drift_compensator.node_params import bag_topic
     from fog_drift_compensator.replay import NODE_DEFAULTS
 
-    topic = values.get('imu_topic', NODE_DEFAULTS['imu_topic'])
+    topic = bag_topic(values.get('imu_topic', NODE_DEFAULTS['imu_topic']))
     searched = [d.choices for d in dims if d.name == 'imu_topic' and d.choices]
-    wanted = list(searched[0]) if searched else [topic]
+    wanted = [bag_topic(t) for t in searched[0]] if searched else [topic]
     for bag in bags:
         topics = list_topics(bag)  # BagReadError naming the bag and what it is not
         for t in wanted:
