@@ -30,6 +30,8 @@ from __future__ import annotations
 import sys
 
 import rclpy
+import rclpy.logging
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.expand_topic_name import expand_topic_name
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
@@ -224,12 +226,19 @@ def main(args: list[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RCLError:
+        if rclpy.ok():
+            raise
+        # a signal shut the context down while the node was built or published: stopping
     finally:
+        pending = None
         if node is not None:
             if node._lc_configured:
-                node.close()
+                pending = node.close()  # its message, when rosout is already gone
             node.destroy_node()
         rclpy.try_shutdown()
+        if pending:
+            rclpy.logging.get_logger(NODE_NAME).info(pending)
     return 0
 
 
