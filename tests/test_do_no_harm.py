@@ -215,6 +215,33 @@ def test_stale_temperature_is_said(rng, tmp_path, capsys):
             '--temperature-topic') in err, err
 
 
+def test_temperature_in_kelvin_is_said(rng, tmp_path, capsys):
+    """A temperature topic in Kelvin (about 300): no gyro runs at 300 degC, and replay says
+    so with a value (sensor_msgs/Temperature is degC); degC values give no such line."""
+    from fog_drift_compensator.io.types import ImuArrays, ScalarArrays
+    from fog_drift_compensator.io.writer import McapWriter
+
+    n = 6000
+    st = (10**18 + np.arange(n) * 10_000_000).astype(np.int64)
+    imu = ImuArrays(st, np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
+                    1e-6 + 1e-6 * rng.standard_normal((n, 3)),
+                    np.tile([0.0, 0.0, 9.81], (n, 1)) + 1e-3 * rng.standard_normal((n, 3)))
+    k = np.arange(0, n, 100)
+    for values, said in ((np.linspace(293.15, 303.15, k.size), True),
+                         (np.linspace(20.0, 30.0, k.size), False)):
+        bag = tmp_path / 'temp.mcap'
+        with McapWriter(bag) as w:
+            w.write_imu('/imu/data_raw', imu)
+            w.write_temperature('/imu/temperature', ScalarArrays(st[k], values))
+        assert main(['replay', str(bag), '-o', str(tmp_path / 'o.mcap')]) == 0
+        err = capsys.readouterr().err
+        line = [ln for ln in err.splitlines() if 'outside -80 to 150 degC' in ln]
+        assert bool(line) == said, err
+        if said:
+            assert line[0].startswith('warning: temperature input: 6000 of 6000 samples')
+            assert 'Kelvin or Fahrenheit?' in line[0]
+
+
 def test_latitude_without_orientation_is_said(rng, tmp_path, capsys):
     """latitude_deg set, but the Imu carries no orientation (orientation_covariance[0] = -1)
     and no mounting is given: the Earth rate cannot be removed and is learned as drift;

@@ -943,6 +943,9 @@ _REJECT_WHY = {
 #: Share of the temperature samples given to :meth:`Compensator.process` (the model using
 #: temperature) that must be NaN, missing or stale, for :meth:`Compensator.warnings` to say so.
 TEMPERATURE_MISSING_WARN_FRACTION = 0.5
+#: Temperatures outside this range, degC, are no gyro's (operating ranges reach about -55 to
+#: +125 degC): at least REJECTED_WARN_FRACTION of them is said (Kelvin or Fahrenheit?).
+TEMPERATURE_PLAUSIBLE_DEGC = (-80.0, 150.0)
 #: Share of the samples given with ``latitude_deg`` set that must lack an orientation for
 #: :meth:`Compensator.warnings` to say that the Earth rate is not removed there.
 ORIENTATION_MISSING_WARN_FRACTION = 0.05
@@ -1466,6 +1469,8 @@ class Compensator:
         # temperature given to process() while the model uses it, and how much was NaN
         self._temp_given = 0
         self._temp_missing = 0
+        self._temp_outside = 0  # outside TEMPERATURE_PLAUSIBLE_DEGC
+        self._temp_example = math.nan  # the last such value
         # samples given with latitude_deg set, and those without an orientation
         self._q_given = 0
         self._q_missing = 0
@@ -1610,14 +1615,24 @@ class Compensator:
     def _count_temperature(self, temp: Any) -> None:
         """Count the temperature samples given and those NaN (missing or stale), for the
         warning of :meth:`warnings`."""
+        lo, hi = TEMPERATURE_PLAUSIBLE_DEGC
         if type(temp) is np.ndarray and temp.shape == (1,):
             self._temp_given += 1
-            if not math.isfinite(temp[0]):
+            v = temp[0]
+            if not math.isfinite(v):
                 self._temp_missing += 1
+            elif not lo <= v <= hi:
+                self._temp_outside += 1
+                self._temp_example = float(v)
             return
         T = np.asarray(temp, dtype=np.float64).reshape(-1)
         self._temp_given += T.size
-        self._temp_missing += int(T.size - np.count_nonzero(np.isfinite(T)))
+        fin = np.isfinite(T)
+        self._temp_missing += int(T.size - np.count_nonzero(fin))
+        out = fin & ((T < lo) | (T > hi))
+        if out.any():
+            self._temp_outside += int(np.count_nonzero(out))
+            self._temp_example = float(T[out][-1])
 
     def _count_orientation(self, q: Any, n: int) -> None:
         """With ``latitude_deg`` set: count the samples given and those without an
@@ -2409,7 +2424,8 @@ class Compensator:
         - input rejected: a rejection reason (``_REJECT``) for at least
           ``REJECTED_WARN_FRACTION`` of the samples given (at least 10), with its count;
         - temperature input NaN (missing or stale) on at least
-          ``TEMPERATURE_MISSING_WARN_FRACTION`` of the temperature samples given;
+          ``TEMPERATURE_MISSING_WARN_FRACTION`` of the temperature samples given, or outside
+          ``TEMPERATURE_PLAUSIBLE_DEGC`` on at least ``REJECTED_WARN_FRACTION`` of them;
         - degraded: the network diverged and was restarted (sticky);
         - ``latitude_deg`` set but no orientation on at least
           ``ORIENTATION_MISSING_WARN_FRACTION`` of the samples: Earth rate not removed there.
@@ -2428,6 +2444,12 @@ class Compensator:
                        'hold the last value (mid-range before the first); check the '
                        'temperature topic, its stamps against the Imu\'s and '
                        'temperature_timeout_s')
+        outside = self._temp_outside
+        if given >= 10 and outside >= 10 and outside >= REJECTED_WARN_FRACTION * given:
+            lo, hi = TEMPERATURE_PLAUSIBLE_DEGC
+            out.append(f'temperature input: {outside} of {given} samples outside {lo:g} to '
+                       f'{hi:g} degC (e.g. {self._temp_example:.6g}): no gyro runs there; '
+                       'sensor_msgs/Temperature is in degC (Kelvin or Fahrenheit?)')
         if self._stream.degraded:
             out.append(f'degraded: the network diverged (non-finite weights or output) and '
                        f'was restarted from its initial state, so the drift estimate started '
