@@ -168,19 +168,25 @@ def test_large_bias_at_rest_gets_the_bound_hint(rng):
     assert w2.startswith('no training') and 'only the |mean| bound' not in w2  # noise failed
 
 
+def _still_fog(rng, n=6000):
+    """(stamps, ImuArrays) of a FOG at rest for ``n`` samples at 100 Hz."""
+    from fog_drift_compensator.io.types import ImuArrays
+
+    st = (10**18 + np.arange(n) * 10_000_000).astype(np.int64)
+    return st, ImuArrays(st, np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
+                         1e-6 + 1e-6 * rng.standard_normal((n, 3)),
+                         np.tile([0.0, 0.0, 9.81], (n, 1)) + 1e-3 * rng.standard_normal((n, 3)))
+
+
 def test_stale_temperature_is_said(rng, tmp_path, capsys):
     """A temperature topic stamped on another clock (an hour after the Imu): every sample
     sees it stale, and the temperature inputs are fed nothing; replay says so (a bag with
     no temperature topic at all gets its one note instead)."""
-    from fog_drift_compensator.io.types import ImuArrays, ScalarArrays
+    from fog_drift_compensator.io.types import ScalarArrays
     from fog_drift_compensator.io.writer import McapWriter
 
-    n = 6000
-    st = (10**18 + np.arange(n) * 10_000_000).astype(np.int64)
-    imu = ImuArrays(st, np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
-                    1e-6 + 1e-6 * rng.standard_normal((n, 3)),
-                    np.tile([0.0, 0.0, 9.81], (n, 1)) + 1e-3 * rng.standard_normal((n, 3)))
-    k = np.arange(0, n, 100)
+    st, imu = _still_fog(rng)
+    k = np.arange(0, st.size, 100)
     temp = ScalarArrays(st[k] + 3600 * 10**9, np.linspace(20.0, 30.0, k.size))
     bag = tmp_path / 'stale_temp.mcap'
     with McapWriter(bag) as w:
@@ -218,15 +224,11 @@ def test_stale_temperature_is_said(rng, tmp_path, capsys):
 def test_temperature_in_kelvin_is_said(rng, tmp_path, capsys):
     """A temperature topic in Kelvin (about 300): no gyro runs at 300 degC, and replay says
     so with a value (sensor_msgs/Temperature is degC); degC values give no such line."""
-    from fog_drift_compensator.io.types import ImuArrays, ScalarArrays
+    from fog_drift_compensator.io.types import ScalarArrays
     from fog_drift_compensator.io.writer import McapWriter
 
-    n = 6000
-    st = (10**18 + np.arange(n) * 10_000_000).astype(np.int64)
-    imu = ImuArrays(st, np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
-                    1e-6 + 1e-6 * rng.standard_normal((n, 3)),
-                    np.tile([0.0, 0.0, 9.81], (n, 1)) + 1e-3 * rng.standard_normal((n, 3)))
-    k = np.arange(0, n, 100)
+    st, imu = _still_fog(rng)
+    k = np.arange(0, st.size, 100)
     for values, said in ((np.linspace(293.15, 303.15, k.size), True),
                          (np.linspace(20.0, 30.0, k.size), False)):
         bag = tmp_path / 'temp.mcap'

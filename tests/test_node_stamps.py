@@ -13,50 +13,27 @@ from __future__ import annotations
 import subprocess
 import sys
 import time
-from contextlib import contextmanager
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 rclpy = pytest.importorskip('rclpy')
 
-from rclpy.context import Context  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 from sensor_msgs.msg import Imu, Temperature  # noqa: E402
 
 from fog_drift_compensator.inputs import header_stamps_unusable  # noqa: E402
 from fog_drift_compensator.ros import node as node_module  # noqa: E402
-from fog_drift_compensator.ros.node import STAMPS_PEEK, FogDriftCompensatorNode  # noqa: E402
+from fog_drift_compensator.ros.node import STAMPS_PEEK  # noqa: E402
+from test_node_warnings import _node  # noqa: E402 - the node with its outputs captured
 
 pytestmark = [
     pytest.mark.ros,
     pytest.mark.filterwarnings('ignore:module .sre_(parse|constants). is deprecated'),
 ]
 
-YAML = Path(__file__).resolve().parents[1] / 'config' / 'fog_drift_compensator.yaml'
 NS = 1_000_000_000
 T0_NS = 1_800_000_000 * NS  # receive times: the system clock of a day in 2027
-
-
-@contextmanager
-def _node(args=()):
-    """A node on the shipped parameter file plus ``args``; outputs and diagnostics are
-    captured in ``node.out``, ``node.drift`` and ``node.sent`` instead of published."""
-    ctx = Context()
-    rclpy.init(args=['test', '--ros-args', '--params-file', str(YAML), *args], context=ctx)
-    try:
-        node = FogDriftCompensatorNode(context=ctx)
-        try:
-            node.out, node.drift, node.sent = [], [], []
-            node._pub.publish = node.out.append
-            node._drift_pub.publish = node.drift.append
-            node._diag_pub.publish = node.sent.append
-            yield node
-        finally:
-            node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=ctx)
 
 
 def _messages(n, stamped, rate_hz=100.0, seed=0):

@@ -25,16 +25,19 @@ YAML = Path(__file__).resolve().parents[1] / 'config' / 'fog_drift_compensator.y
 
 
 @contextmanager
-def _node(args):
-    """A node on the shipped parameter file plus ``args``, its diagnostics captured in the
-    list ``node.sent`` instead of published."""
+def _node(args=()):
+    """A node on the shipped parameter file plus ``args``; its diagnostics, outputs and
+    drift captured in the lists ``node.sent``, ``node.out`` and ``node.drift`` instead of
+    published."""
     ctx = Context()
     rclpy.init(args=['test', '--ros-args', '--params-file', str(YAML), *args], context=ctx)
     try:
         node = FogDriftCompensatorNode(context=ctx)
         try:
-            node.sent = []
+            node.sent, node.out, node.drift = [], [], []
             node._diag_pub.publish = node.sent.append
+            node._pub.publish = node.out.append
+            node._drift_pub.publish = node.drift.append
             yield node
         finally:
             node.destroy_node()
