@@ -166,6 +166,12 @@ def test_large_bias_at_rest_gets_the_bound_hint(rng):
     turning.process(t2, g2, accel_mps2=a2, orientation_xyzw=_level(t2.size))
     (w2,) = turning.warnings()
     assert w2.startswith('no training') and 'only the |mean| bound' not in w2  # noise failed
+    assert 'REP 103' not in w  # a bias of 3 deg/s is a consumer gyro's
+    # the same gyro logged in deg/s and read as rad/s: 57 times too large, the units said
+    degs = Compensator(CompensatorConfig())
+    degs.process(t, np.rad2deg(gyro), accel_mps2=accel)
+    (w3,) = degs.warnings()
+    assert 'check that the rates are in rad/s (REP 103), not deg/s' in w3, w3
 
 
 def _still_fog(rng, n=6000):

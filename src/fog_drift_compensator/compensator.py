@@ -954,6 +954,12 @@ ORIENTATION_MISSING_WARN_FRACTION = 0.05
 REJECTED_WARN_FRACTION = 0.01
 
 
+#: A gyro |mean| above this (rad/s; 5.7 deg/s, beyond a consumer MEMS gyro's 1-5 deg/s
+#: bias) while the accelerometer is at rest gets the units hint (:func:`_units_hint`):
+#: rates in deg/s read as rad/s are 57 times too large.
+UNITS_HINT_BIAS_RADPS = 0.1
+
+
 def _bias_bound_hint(th: dict, c: CompensatorConfig) -> str:
     """The "never stationary" warning's hint when only the |mean| bound failed at the
     window closest to rest (its noise and the accelerometer passed): a sensor at rest whose
@@ -966,6 +972,19 @@ def _bias_bound_hint(th: dict, c: CompensatorConfig) -> str:
     return (f'; only the |mean| bound failed there: if the sensor was at rest, its bias '
             f'(about {bias:.3g} rad/s) exceeds it, and stationary_gyro_max_radps and '
             f'drift_max_radps ({c.drift_max_radps:.3g}) must be set above it')
+
+
+def _units_hint(th: dict) -> str:
+    """The "never stationary" warning's hint when the accelerometer was at rest at the
+    window closest to rest but the gyro's |mean| there is beyond any gyro's bias
+    (:data:`UNITS_HINT_BIAS_RADPS`): rates in deg/s read as rad/s."""
+    mean, acc = float(th['closest_mean_ratio']), float(th['closest_accel_ratio'])
+    bias = mean * float(th['gyro_max_threshold_radps'])
+    if not (acc < 1.0 and np.isfinite(bias) and bias > UNITS_HINT_BIAS_RADPS):
+        return ''
+    return (f'; the accelerometer was at rest there and the gyro read {bias:.3g} rad/s '
+            f'({math.degrees(bias):.3g} deg/s), beyond even a consumer MEMS gyro\'s bias: '
+            'check that the rates are in rad/s (REP 103), not deg/s')
 
 
 def rejection_warnings(rejected: dict, given: int, config: CompensatorConfig,
@@ -2488,7 +2507,7 @@ class Compensator:
                     f'{th["closest_mean_ratio"]:.3g} x {th["gyro_max_threshold_radps"]:.3g} '
                     f'rad/s, accel std {th["closest_accel_ratio"]:.3g} x '
                     f'{th["accel_std_threshold_mps2"]:.3g} m/s^2' + ref_note
-                    + _bias_bound_hint(th, c))
+                    + _bias_bound_hint(th, c) + _units_hint(th))
             elif ev.targets_gated == 0:
                 need = 2 * self.erosion + 1
                 out.append(f'no training: rests too short, longest {ev.gate_run_max} samples '
