@@ -79,7 +79,12 @@ def test_launch_file_is_minimal_and_names_the_installed_executable():
     funcs = [n.name for n in tree.body if isinstance(n, ast.FunctionDef)]
     assert funcs == ['generate_launch_description']
     assert "'params_file'" in text and f"executable='{EXE}'" in text
-    assert f"'{EXE} = fog_drift_compensator.ros.node:main'" in (SRC / 'setup.py').read_text()
+    # the colcon executable runs the entry point of fog-drift-node (pyproject.toml)
+    import tomllib
+
+    root = Path(__file__).resolve().parents[1]
+    entry = tomllib.loads((root / 'pyproject.toml').read_text())['project']['scripts']
+    assert f"'{EXE} = {entry['fog-drift-node']}'" in (SRC / 'setup.py').read_text()
 
 
 def test_colcon_build_installs_package_files(install):

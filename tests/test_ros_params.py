@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import math
 import re
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -191,3 +193,18 @@ def test_topics_follow_the_node_namespace(ros_env):
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_a_stop_during_the_start_up_is_quiet(ros_env, tmp_path, sig):
+    """Ctrl-C or SIGTERM while the node is still importing and building (rclpy, numba,
+    the kernels' warm-up): no traceback (an import traceback, or 'rcl node's context is
+    invalid' from a publisher made after rclpy's handler ran)."""
+    for delay_s in (0.2, 0.6, 1.2):
+        proc = subprocess.Popen([str(NODE_EXE), '--ros-args'], env=ros_env, cwd=tmp_path,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        time.sleep(delay_s)
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=60)
+        assert 'Traceback' not in err and 'Traceback' not in out, (delay_s, err)
+        assert proc.returncode in (0, 128 + sig), (delay_s, proc.returncode, err)

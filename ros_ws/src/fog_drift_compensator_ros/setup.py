@@ -31,7 +31,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            'fog_drift_compensator_node = fog_drift_compensator.ros.node:main',
+            'fog_drift_compensator_node = fog_drift_compensator.ros.entry:node_main',
         ],
     },
 )
