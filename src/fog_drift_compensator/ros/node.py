@@ -1110,8 +1110,11 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except USER_ERRORS as err:
-        sys.stderr.write(f'error: {" ".join(str(err).split())}\n')
-        rc = 1
+        if rclpy.ok():
+            sys.stderr.write(f'error: {" ".join(str(err).split())}\n')
+            rc = 1
+        # else a signal shut the context down during the start-up and the error is what
+        # rcl answered on the dead context: stopping, not failing
     except RCLError:
         if rclpy.ok():
             raise
