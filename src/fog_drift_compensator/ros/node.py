@@ -586,7 +586,7 @@ class FogDriftCompensatorNode(Node):
             a[k, 0] = d[25]
             a[k, 1] = d[26]
             a[k, 2] = d[27]
-            if d[28] == -1.0:
+            if d[conv.IMU_ACOV] == -1.0:
                 accel_marked_absent += 1
             if orientation_valid(d):
                 q[k, 0] = d[0]
