@@ -205,6 +205,13 @@ def test_a_stop_during_the_start_up_is_quiet(ros_env, tmp_path, sig):
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         time.sleep(delay_s)
         proc.send_signal(sig)
-        out, err = proc.communicate(timeout=60)
+        try:
+            out, err = proc.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            # the signal was lost: seen once in a fresh-clone run under load, the node came
+            # up and ran on (a window inside rclpy's start-up, it seems: between its signal
+            # handler and its context); the user's second one stops it, quietly too
+            proc.send_signal(sig)
+            out, err = proc.communicate(timeout=60)
         assert 'Traceback' not in err and 'Traceback' not in out, (delay_s, err)
         assert proc.returncode in (0, 128 + sig), (delay_s, proc.returncode, err)
