@@ -203,15 +203,20 @@ def test_a_stop_during_the_start_up_is_quiet(ros_env, tmp_path, sig):
     for delay_s in (0.2, 0.6, 1.2):
         proc = subprocess.Popen([str(NODE_EXE), '--ros-args'], env=ros_env, cwd=tmp_path,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        time.sleep(delay_s)
-        proc.send_signal(sig)
         try:
-            out, err = proc.communicate(timeout=20)
-        except subprocess.TimeoutExpired:
-            # the signal was lost: seen once in a fresh-clone run under load, the node came
-            # up and ran on (a window inside rclpy's start-up, it seems: between its signal
-            # handler and its context); the user's second one stops it, quietly too
+            time.sleep(delay_s)
             proc.send_signal(sig)
-            out, err = proc.communicate(timeout=60)
+            try:
+                out, err = proc.communicate(timeout=20)
+            except subprocess.TimeoutExpired:
+                # the signal was lost: seen once in a fresh-clone run under load, the node
+                # came up and ran on (a window inside rclpy's start-up, it seems: between its
+                # signal handler and its context); the user's second one stops it, quietly
+                proc.send_signal(sig)
+                out, err = proc.communicate(timeout=60)
+        finally:
+            if proc.poll() is None:  # never left running into a later test's domain
+                proc.kill()
+                proc.communicate()
         assert 'Traceback' not in err and 'Traceback' not in out, (delay_s, err)
         assert proc.returncode in (0, 128 + sig), (delay_s, proc.returncode, err)
