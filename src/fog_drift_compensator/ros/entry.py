@@ -17,20 +17,27 @@ class _Stopped(BaseException):
     """SIGTERM during the imports."""
 
 
-def _on_sigterm(signum, frame) -> None:
-    raise _Stopped()
+_stopped: list[int] = []  # the signal that stopped the imports
+
+
+def _on_signal(signum, frame) -> None:
+    _stopped.append(signum)
+    raise KeyboardInterrupt() if signum == signal.SIGINT else _Stopped()
 
 
 def _guarded(load) -> int:
-    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         main = load()
-    except KeyboardInterrupt:
-        return 128 + signal.SIGINT
-    except _Stopped:
-        return 128 + signal.SIGTERM
+    except BaseException:
+        # a library's import may turn the exception raised in it into its own (rclpy's
+        # loader reports an import failure): what stopped it is the signal
+        if _stopped:
+            return 128 + _stopped[0]
+        raise
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for s, handler in previous.items():
+            signal.signal(s, handler)
     return int(main() or 0)
 
 
