@@ -11,6 +11,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -123,6 +124,21 @@ def test_lifecycle_bad_parameter_fails_configure(ros_env, driver, tmp_path):
             proc.wait()
 
 
+@contextmanager
+def _logged_node(env, path, *params):
+    """The managed node with ``params``, its output in the file ``path``; killed if it is
+    still running at the end, its log's tail shown on stderr."""
+    with open(path, 'w') as log:
+        proc = _start(env, *params, log=log)
+        try:
+            yield proc
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    sys.stderr.write(path.read_text()[-3000:])
+
+
 @pytest.mark.ros
 @SRE
 def test_lifecycle_transition_not_available_is_refused_and_the_node_lives_on(
@@ -130,9 +146,7 @@ def test_lifecycle_transition_not_available_is_refused_and_the_node_lives_on(
     from lifecycle_msgs.msg import Transition
 
     path = tmp_path / 'node.log'
-    log = open(path, 'w')  # noqa: SIM115 - closed in finally
-    proc = _start(ros_env, log=log)
-    try:
+    with _logged_node(ros_env, path) as proc:
         assert _state(driver) == 'unconfigured'
         # activate before configure (as after a failed configure): refused, not fatal
         assert not _change(driver, Transition.TRANSITION_ACTIVATE)
@@ -162,12 +176,6 @@ def test_lifecycle_transition_not_available_is_refused_and_the_node_lives_on(
                 'active') in text
         assert "transition 1 (configure) is not available in state finalized" in text
         assert 'Traceback' not in text
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        log.close()
-        sys.stderr.write(path.read_text()[-3000:])
 
 
 @pytest.mark.ros
@@ -176,9 +184,7 @@ def test_lifecycle_invalid_topic_name_fails_configure_with_the_reason(ros_env, d
     from lifecycle_msgs.msg import Transition
 
     path = tmp_path / 'node.log'
-    log = open(path, 'w')  # noqa: SIM115 - closed in finally
-    proc = _start(ros_env, "imu_topic:='bad topic'", log=log)
-    try:
+    with _logged_node(ros_env, path, "imu_topic:='bad topic'") as proc:
         assert _state(driver) == 'unconfigured'
         # refused at configure, as the plain node refuses it at start (not at activate)
         assert not _change(driver, Transition.TRANSITION_CONFIGURE)
@@ -199,12 +205,6 @@ def test_lifecycle_invalid_topic_name_fails_configure_with_the_reason(ros_env, d
         for line in lines:
             assert line.startswith('[ERROR]')
             assert line.endswith(f'configure failed: {reason}')
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        log.close()
-        sys.stderr.write(path.read_text()[-3000:])
 
 
 @pytest.mark.ros
