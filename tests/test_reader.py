@@ -775,3 +775,63 @@ def test_play_command_and_ros_player_do_not_import_each_other():
     assert 'fog_drift_compensator.commands.play' not in _module_imports(root / 'ros/player.py')
     assert not any(m.startswith('fog_drift_compensator.commands')
                    for m in _module_imports(root / 'io/rawbag.py'))
+
+
+# ------------------------------------------------------------------------------------------
+# Constant covariances held as one broadcast row
+# ------------------------------------------------------------------------------------------
+
+
+def test_constant_rows_bitwise():
+    from fog_drift_compensator.io.types import concat_rows, constant_rows, take_rows
+
+    row = np.array([1e-4, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 1e-4])
+    a = np.tile(row, (50, 1))
+    c = constant_rows(a)
+    assert c.strides[0] == 0 and not c.flags.writeable
+    assert_array_equal(c, a)
+    assert not np.shares_memory(c, a)  # the broadcast does not keep the decoded array alive
+    b = a.copy()
+    b[7, 1] = -0.0  # equal as floats, not as bytes: written as it came
+    assert constant_rows(b) is b
+    nan = np.full((5, 9), np.nan)
+    assert constant_rows(nan).strides[0] == 0  # the same bits: one row
+    # concatenation keeps one row only when every piece is that row
+    assert concat_rows([c, c[:1], c[:3]]).strides[0] == 0
+    assert concat_rows([c, c[:1], c[:3]]).shape == (54, 9)
+    other = constant_rows(np.tile(2 * row, (4, 1)))
+    mixed = concat_rows([c, other])
+    assert mixed.strides[0] != 0
+    assert_array_equal(mixed, np.concatenate([a, np.tile(2 * row, (4, 1))]))
+    assert_array_equal(concat_rows([c, b]), np.concatenate([a, b]))
+    # rows taken by mask, index array or slice stay one row
+    mask = np.arange(50) % 3 == 0
+    for sel in (mask, np.array([4, 2, 2, 9]), slice(3, 20)):
+        t = take_rows(c, sel)
+        assert t.strides[0] == 0
+        assert_array_equal(t, a[sel])
+    assert_array_equal(take_rows(b, mask), b[mask])
+
+
+@pytest.mark.parametrize('fmt', ['mcap', 'sqlite3'])
+def test_constant_covariances_streamed_as_one_row(tmp_path, rng, fmt):
+    """A driver's constant covariance matrices are read as one broadcast row (a third of
+    the memory of a decoded Imu message), the values those written; a matrix that changes
+    in one message is read as it is, in every piece and in the whole read."""
+    data = make_data(rng, n=1200)
+    for key in ('ocov', 'gcov', 'acov'):
+        data[key] = np.tile(data[key][0], (1200, 1))
+    data['gcov'][700, 4] = 2.0  # one message differs: that chunk is read row by row
+    bag = write_bag(tmp_path / 'bag', fmt, data, chunk_size=4096)
+    full = read_bag(bag, ['/imu/data']).imu['/imu/data']
+    assert full.orientation_covariance.strides[0] == 0
+    assert full.angular_velocity_covariance.strides[0] != 0
+    check_contents(read_bag(bag), data)
+    pieces = list(iter_imu_chunks(bag, '/imu/data', chunk_size=300))
+    for name, key in (('orientation_covariance', 'ocov'),
+                      ('angular_velocity_covariance', 'gcov'),
+                      ('linear_acceleration_covariance', 'acov')):
+        assert_array_equal(np.concatenate([getattr(p, name) for p in pieces]), data[key])
+    if fmt == 'mcap':  # decoded per chunk: the pieces away from the changed message are rows
+        assert sum(p.linear_acceleration_covariance.strides[0] == 0 for p in pieces) == 4
+        assert pieces[0].angular_velocity_covariance.strides[0] == 0

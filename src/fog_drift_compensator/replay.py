@@ -592,7 +592,11 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                         std = res.drift_std_radps
                         var = np.where(np.isfinite(std), std * std,
                                        UNKNOWN_VARIANCE)  # as the node
-                        cov = cov.copy()
+                        rows = len(cov)
+                        const = (rows > 1 and cov.strides[0] == 0
+                                 and not step.any_through)
+                        # a constant input covariance (io.types.constant_rows) stays one row
+                        cov = np.array(cov[:1] if const else cov)
                         has = cov[:, 0] != -1.0
                         bad = ~np.isfinite(cov) & has[:, None]
                         if bad.any():  # a driver's NaN: unknown, as the node publishes it
@@ -609,6 +613,8 @@ def replay_bag(in_path, out_path=None, *, params: ParamFile | None = None,
                             cov[has, 0] += var[0]
                             cov[has, 4] += var[1]
                             cov[has, 8] += var[2]
+                        if const:
+                            cov = np.broadcast_to(cov, (rows, 9))
                     # recorded at the input's record times: beside the input in a viewer's
                     # timeline, also across a clock reset of the header stamps
                     writer.submit([

@@ -15,7 +15,14 @@ import numpy as np
 
 from fog_drift_compensator.io.cdr import _stamp_of
 from fog_drift_compensator.io.msgtypes import _F8_COUNTS, _GETTERS
-from fog_drift_compensator.io.types import ImuArrays, ScalarArrays, Vector3Arrays
+from fog_drift_compensator.io.types import (
+    ImuArrays,
+    ScalarArrays,
+    Vector3Arrays,
+    concat_rows,
+    constant_rows,
+    take_rows,
+)
 
 
 @dataclass
@@ -45,7 +52,7 @@ class _Part:
             stamp_ns=np.concatenate([p.stamp_ns for p in parts]),
             log_time_ns=np.concatenate([p.log_time_ns for p in parts]),
             seq=np.concatenate([p.seq for p in parts]),
-            values={k: np.concatenate([p.values[k] for p in parts]) for k in parts[0].values},
+            values={k: concat_rows([p.values[k] for p in parts]) for k in parts[0].values},
             frame_id=first.frame_id,
         )
 
@@ -66,9 +73,17 @@ class _Part:
             self.stamp_ns[order],
             lt[order],
             sq[order],
-            {k: v[order] for k, v in self.values.items()},
+            {k: take_rows(v, order) for k, v in self.values.items()},
             frame_id,
         )
+
+    def detached(self) -> _Part:
+        """A copy that does not keep the arrays it was sliced from alive (a short rest
+        carried to the next piece would hold the whole piece it came from)."""
+        def own(a: np.ndarray) -> np.ndarray:
+            return a if a.base is None or (a.ndim == 2 and a.strides[0] == 0) else a.copy()
+        return _Part(self.n, own(self.stamp_ns), own(self.log_time_ns), own(self.seq),
+                     {k: own(v) for k, v in self.values.items()}, self.frame_id)
 
     def take(self, sel: np.ndarray | slice) -> _Part:
         stamp = self.stamp_ns[sel]
@@ -77,7 +92,7 @@ class _Part:
             stamp,
             self.log_time_ns[sel],
             self.seq[sel],
-            {k: v[sel] for k, v in self.values.items()},
+            {k: take_rows(v, sel) for k, v in self.values.items()},
             self.frame_id,
         )
 
@@ -138,7 +153,9 @@ class _Acc:
             self.stamp[:n],
             self.log[:n],
             self.seq[:n],
-            {k: v[:n] for k, v in self.values.items()},
+            # a covariance the driver holds constant as one broadcast row (io.types)
+            {k: constant_rows(v[:n]) if k.endswith('_covariance') else v[:n]
+             for k, v in self.values.items()},
             self.frame_id,
         )
 
@@ -169,9 +186,10 @@ def _assemble(key: str, part: _Part) -> ImuArrays | ScalarArrays | Vector3Arrays
             orientation=v['orientation'],
             angular_velocity=v['angular_velocity'],
             linear_acceleration=v['linear_acceleration'],
-            orientation_covariance=v['orientation_covariance'],
-            angular_velocity_covariance=v['angular_velocity_covariance'],
-            linear_acceleration_covariance=v['linear_acceleration_covariance'],
+            # constant matrices as one broadcast row, from every source (io.types)
+            orientation_covariance=constant_rows(v['orientation_covariance']),
+            angular_velocity_covariance=constant_rows(v['angular_velocity_covariance']),
+            linear_acceleration_covariance=constant_rows(v['linear_acceleration_covariance']),
             frame_id=part.frame_id,
             log_time_ns=part.log_time_ns,
         )

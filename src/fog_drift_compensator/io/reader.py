@@ -320,7 +320,7 @@ def iter_imu_chunks(
                 merged = _Part.concat(out, 'imu')
                 k = min(chunk_size, merged.n)
                 piece = merged.take(slice(0, k))
-                rest = merged.take(slice(k, None))
+                rest = merged.take(slice(k, None)).detached()
                 out, out_n = ([rest] if rest.n else []), rest.n
                 piece.frame_id = frame_id or ''
                 yield _assemble('imu', piece)  # type: ignore[misc]

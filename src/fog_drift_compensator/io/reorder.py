@@ -10,7 +10,7 @@ from collections.abc import Iterable, Iterator
 
 import numpy as np
 
-from fog_drift_compensator.io.types import ImuArrays
+from fog_drift_compensator.io.types import ImuArrays, concat_rows, take_rows
 
 __all__ = ['concat_imu', 'stamp_ordered', 'take_imu']
 
@@ -18,12 +18,26 @@ __all__ = ['concat_imu', 'stamp_ordered', 'take_imu']
 def take_imu(chunk: ImuArrays, sel: np.ndarray | slice) -> ImuArrays:
     """Rows ``sel`` (index array, mask or slice) of every array of ``chunk``."""
     def t(a):
-        return None if a is None else a[sel]
+        return None if a is None else take_rows(a, sel)
     return ImuArrays(chunk.stamp_ns[sel], chunk.orientation[sel], chunk.angular_velocity[sel],
                      chunk.linear_acceleration[sel], t(chunk.orientation_covariance),
                      t(chunk.angular_velocity_covariance),
                      t(chunk.linear_acceleration_covariance), chunk.frame_id,
                      t(chunk.log_time_ns))
+
+
+def _detached(chunk: ImuArrays) -> ImuArrays:
+    """Copies of the arrays of a slice of a larger chunk (broadcast rows kept as they are),
+    so that the messages held back do not keep the whole chunk alive."""
+    def own(a):
+        if a is None or a.base is None or (a.ndim == 2 and a.strides[0] == 0):
+            return a
+        return a.copy()
+    return ImuArrays(own(chunk.stamp_ns), own(chunk.orientation), own(chunk.angular_velocity),
+                     own(chunk.linear_acceleration), own(chunk.orientation_covariance),
+                     own(chunk.angular_velocity_covariance),
+                     own(chunk.linear_acceleration_covariance), chunk.frame_id,
+                     own(chunk.log_time_ns))
 
 
 def concat_imu(parts: list[ImuArrays]) -> ImuArrays:
@@ -35,7 +49,7 @@ def concat_imu(parts: list[ImuArrays]) -> ImuArrays:
         vals = [getattr(p, name) for p in parts]
         if any(v is None for v in vals):
             return None
-        return np.concatenate(vals)
+        return concat_rows(vals)
     return ImuArrays(c('stamp_ns'), c('orientation'), c('angular_velocity'),
                      c('linear_acceleration'), c('orientation_covariance'),
                      c('angular_velocity_covariance'), c('linear_acceleration_covariance'),
@@ -72,7 +86,7 @@ def stamp_ordered(chunks: Iterable[ImuArrays], reorder_window: int = 4096,
         cut = max(0, n - reorder_window)
         if cut:
             yield take_imu(cur, slice(0, cut))
-        held = take_imu(cur, slice(cut, n))
+        held = _detached(take_imu(cur, slice(cut, n)))
     rest = ([held] if held is not None else []) + pending
     if rest:
         cur = concat_imu(rest)
