@@ -115,6 +115,12 @@ def test_tiny_study_end_to_end(tmp_path, bags, capsys):
         assert (rep / f).stat().st_size > 0, f
     md = (rep / 'index.md').read_text()
     assert 'holdout' in md and 'never used to choose' in md
+    # the CSV columns carry their units, as the JSON keys do
+    trials_head = (rep / 'trials.csv').read_text().splitlines()[0].split(',')
+    assert trials_head[:4] == ['trial', 'state', 'drift_rms_dph', 'heading_end_deg']
+    compare_head = (rep / 'compare.csv').read_text().splitlines()[0].split(',')
+    assert compare_head == ['set', 'bag', 'drift_rms_dph_default', 'drift_rms_dph_tuned',
+                            'heading_end_deg_default', 'heading_end_deg_tuned', 'error']
     # same study again: nothing left to do, same best
     rc = main(['tune', bags[0], bags[1], '--space', _space(tmp_path), '--out', str(out),
                '--trials', '4', '--metric', 'drift_rms', '--metric', 'heading_end',

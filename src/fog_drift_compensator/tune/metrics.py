@@ -73,6 +73,15 @@ def metric_label(name: str) -> str:
     return f'{name} ({METRIC_UNITS[name]})'
 
 
+#: Unit suffixes of the CSV columns (``metric_column``), as in the JSON keys.
+_UNIT_SUFFIX = {'deg/h': 'dph', 'deg': 'deg'}
+
+
+def metric_column(name: str) -> str:
+    """``'drift_rms_dph'``: a metric's CSV column name with its unit, as the JSON keys."""
+    return f'{name}_{_UNIT_SUFFIX[METRIC_UNITS[name]]}'
+
+
 def rest_phases(gyro: np.ndarray, rate_hz: float) -> list[tuple[int, int]]:
     """(start, stop) sample indices of rest phases (see ``rest_rate``)."""
     m = max(2, int(round(REST_BLOCK_S * rate_hz)))

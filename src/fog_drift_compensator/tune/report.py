@@ -150,7 +150,9 @@ def trials_csv(study, metrics) -> str:
     w = csv.writer(buf, lineterminator='\n')
     trials = study.get_trials(deepcopy=False)
     names = sorted({k for t in trials for k in t.params})
-    w.writerow(['trial', 'state', *metrics, *names, 'note'])
+    from fog_drift_compensator.tune.metrics import metric_column
+
+    w.writerow(['trial', 'state', *(metric_column(m) for m in metrics), *names, 'note'])
     for t in trials:
         vals = list(t.values) if t.values else [''] * len(metrics)
         w.writerow([t.number, t.state.name, *vals, *(t.params.get(n, '') for n in names),
@@ -170,7 +172,7 @@ def write_report(out_dir, study, metrics, rows, best, tuned: dict, opts,
     numerical noise (index.md says why not otherwise; an older one is removed).
     """
     from fog_drift_compensator.fileio import atomic_write_text
-    from fog_drift_compensator.tune.metrics import metric_label
+    from fog_drift_compensator.tune.metrics import metric_column, metric_label
     from fog_drift_compensator.tune.study import _compare_table
 
     d = Path(out_dir)
@@ -179,7 +181,8 @@ def write_report(out_dir, study, metrics, rows, best, tuned: dict, opts,
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator='\n')
     cols = ['set', 'bag'] + [f'{m}_{k}' for m in metrics for k in ('default', 'tuned')]
-    w.writerow(cols + ['error'])
+    w.writerow(['set', 'bag'] + [f'{metric_column(m)}_{k}' for m in metrics
+                                 for k in ('default', 'tuned')] + ['error'])
     for r in rows:
         w.writerow([r.get(c, '') for c in cols] + [r.get('error') or ''])
     files.append(atomic_write_text(d / 'compare.csv', buf.getvalue(), 'report'))
