@@ -612,3 +612,32 @@ def test_state_file_with_the_bias_state_before_the_selection_loads(rng, tmp_path
     np.savez(bad, **arrays)
     with pytest.raises(StateFileError, match='invalid bias state'):
         Compensator(cfg).load_state(bad)
+
+
+def test_a_diverging_network_is_bounded_and_fed_any_way_alike():
+    """config/paper.yaml (eq. 15 exactly, lambda = 0.63) diverges on a thermal ramp. The
+    output was finite there but reached 1e299 rad/s when the samples came in chunks (only
+    non-finite values counted as divergence, and only at a chunk's end). Now a drift beyond
+    DIVERGED_FACTOR x drift_max_radps restarts the axis at that sample: the output stays
+    within the bound, and is the same fed in one call, in chunks or one sample per call."""
+    from pathlib import Path
+
+    from fog_drift_compensator.commands.demo import simulate_recording
+    from fog_drift_compensator.compensator import DIVERGED_FACTOR
+    from fog_drift_compensator.replay import load_params
+
+    cfg = load_params(Path(__file__).resolve().parents[1] / 'config' / 'paper.yaml').config
+    r = simulate_recording('thermal_ramp', 40.0, 100.0, 0)
+    t, g, a, T = r['t_s'], r['gyro_radps'], r['accel_mps2'], r['temperature_degC']
+    n = len(t)
+    runs = {}
+    for step in (n, 333, 64, 1):
+        c = Compensator(cfg)
+        out = [c.process(t[i:i + step], g[i:i + step], accel_mps2=a[i:i + step],
+                         temperature_degC=T[i:i + step]) for i in range(0, n, step)]
+        runs[step] = np.concatenate([o.drift_radps for o in out])
+        assert c.state == 'degraded'
+        assert any(w.startswith('degraded: the network diverged') for w in c.warnings())
+    for step, drift in runs.items():
+        assert np.all(np.abs(drift) <= DIVERGED_FACTOR * cfg.drift_max_radps), step
+        assert_array_equal(drift, runs[n])

@@ -1,5 +1,6 @@
 """MCAP writer: CDR bytes identical to rosbags, readable by rosbags and by the mcap reader."""
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -193,6 +194,28 @@ def test_bad_inputs(tmp_path):
             writer.write_vector3('/v', Vector3Arrays(np.array([-1]), np.zeros((1, 3))))
     with pytest.raises(BagWriteError):
         writer.write_vector3('/v', Vector3Arrays(np.arange(3), np.zeros((3, 3))))
+
+
+def test_every_field_width_checked(tmp_path, rng):
+    """A field of the wrong width is refused by name: before, an (N, 3) orientation beside
+    an (N, 4) acceleration (the same total width) wrote a bag whose fields were shifted, and
+    an (N,) gyro or an (N, 3) covariance a bag that could not be read back."""
+    good = _imu(rng, 5)
+    n = len(good)
+    bad = {
+        'orientation': dict(orientation=np.zeros((n, 3)), linear_acceleration=np.zeros((n, 4))),
+        'angular_velocity': dict(angular_velocity=np.zeros(n)),
+        'angular_velocity_covariance': dict(angular_velocity_covariance=np.zeros((n, 3))),
+        'linear_acceleration': dict(linear_acceleration=np.zeros((3, n)).T[:, :2]),
+    }
+    path = tmp_path / 'x.mcap'
+    for name, change in bad.items():
+        with pytest.raises(BagWriteError, match=f'{name} must have shape'), \
+                McapWriter(path) as writer:
+            writer.write_imu('/imu', replace(good, **change))
+        assert not path.exists()
+    with McapWriter(path) as writer, pytest.raises(BagWriteError, match='vector must have'):
+        writer.write_vector3('/v', Vector3Arrays(np.arange(3), np.zeros((3, 1))))
 
 
 def test_empty_arrays_write_a_channel_without_messages(tmp_path, rng):

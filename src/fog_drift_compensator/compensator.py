@@ -516,6 +516,12 @@ def _support_kernel(X, gate, lo, hi, clamp, Xc, changed):
 #: made on the project simulator's records alone, leaned toward the walk on the larger
 #: warm-up of the independent generator (docs/heading_budget.md).
 RATE_PRIOR_NATS = 0.0
+#: A drift estimate beyond this many times ``drift_max_radps`` (the plausibility bound of
+#: the training targets), or a non-finite one, is a diverged network (eq. 15 with a small
+#: forgetting factor, ``config/paper.yaml``: outputs of 1e299 rad/s, finite): the sample
+#: gets 0 and the axis restarts from its initial state (``Compensator._train_predict``, the
+#: one-sample path alike).
+DIVERGED_FACTOR = 10.0
 #: Columns of the bias state per axis (``Compensator._bias_kf``): b, P00, t_last, r, P01,
 #: P11 (the bias-rate model), acc_prev (the network output at the previous sample), b_w,
 #: P_w (the random walk alone), llr (the rate model's forgotten log-likelihood ratio).
@@ -1249,7 +1255,7 @@ def _one_back(has_targets, vals, g, drift, corrected, valid, training, std, fs, 
             sc2[Hh + 1:Hh + 2], e_buf[:mu], ci[_K_ANCHOR] != 0, cf[_C_TAU_SEL])
         pred = sc2[Hh + 1]
         trained = int(n_err[ax] - before)
-        ok = np.isfinite(pred)
+        ok = abs(pred) <= DIVERGED_FACTOR * dmax  # False for NaN: DIVERGED_FACTOR
         for i in range(w.shape[1]):
             if not np.isfinite(w[ax, i]):
                 ok = False
@@ -1573,6 +1579,11 @@ class Compensator:
         One sample given as float64 arrays (``t_s`` (1,), ``gyro_radps`` (1, 3), ...), as
         the node passes it, takes the one-sample path (:meth:`_process_one`): the same
         arithmetic in two compiled kernels, bit-identical to the array path.
+
+        Raises ValueError, naming the argument, for an input of another shape (a
+        transposed (3, N) array, another length than ``t_s``, a 2-D ``t_s``): nothing is
+        reshaped into the wrong order. One sample may also be given as (3,) / (4,) / a
+        scalar.
         """
         if temperature_degC is not None and self._uses_temperature:
             self._count_temperature(temperature_degC)
@@ -1683,8 +1694,10 @@ class Compensator:
                                            and stationary.dtype is _BOOL
                                            and stationary.shape == (1,)):
             return None
-        if orientation is not None and math.isfinite(self.config.latitude_deg):
-            return None
+        if orientation is not None and (math.isfinite(self.config.latitude_deg)
+                                        or type(orientation) is not np.ndarray
+                                        or orientation.shape != (1, 4)):
+            return None  # (the array path refuses a wrong shape, unused or not)
         if not self._one_live:
             self._one_pull()
         f = self._one
@@ -1902,16 +1915,34 @@ class Compensator:
                    reference_radps: ArrayLike | None, stationary: ArrayLike | None
                    ) -> _Inputs:
         t = np.atleast_1d(np.asarray(t_s, dtype=np.float64))
+        if t.ndim != 1:
+            raise ValueError(f't_s must be (N,) stamps in seconds, got shape {t.shape}')
         n = t.shape[0]
 
-        def rows(a: ArrayLike | None, shape: tuple[int, ...], dtype: type = float
+        def rows(name: str, a: ArrayLike | None, k: int, dtype: type = float
                  ) -> np.ndarray | None:
-            return None if a is None else np.asarray(a, dtype).reshape(shape)
+            # (N, k) or (N,) for k = 0; one sample also as (k,) or a scalar. Nothing is
+            # reshaped that has another layout: a transposed (k, N) array or one of the
+            # wrong length is refused, not read in the wrong order.
+            if a is None:
+                return None
+            arr = np.asarray(a, dtype)
+            want = (n, k) if k else (n,)
+            if arr.shape == want:
+                return arr
+            if n == 1 and arr.shape == ((k,) if k else ()):
+                return arr.reshape(want)
+            form = f'(N, {k})' if k else '(N,)'
+            raise ValueError(f'{name} must be {form} with N = {n} (the length of t_s), got '
+                             f'shape {arr.shape}')
 
-        gyro = np.asarray(gyro_radps, dtype=np.float64).reshape(n, 3)
-        return _Inputs(t, gyro, rows(accel_mps2, (n, 3)), rows(temperature_degC, (n,)),
-                       rows(orientation_xyzw, (n, 4)), rows(reference_radps, (n, 3)),
-                       rows(stationary, (n,), bool))
+        gyro = rows('gyro_radps', gyro_radps, 3)
+        assert gyro is not None
+        return _Inputs(t, gyro, rows('accel_mps2', accel_mps2, 3),
+                       rows('temperature_degC', temperature_degC, 0),
+                       rows('orientation_xyzw', orientation_xyzw, 4),
+                       rows('reference_radps', reference_radps, 3),
+                       rows('stationary', stationary, 0, bool))
 
     def _validate(self, x: _Inputs) -> np.ndarray:
         """Valid samples: finite, in range, not frozen (the ``frozen_samples``-th bit-identical
@@ -2233,35 +2264,57 @@ class Compensator:
             if big.any():
                 ev.implausible_max_radps = max(ev.implausible_max_radps,
                                                float(np.max(np.abs(ax_d[big]))))
+        bound = DIVERGED_FACTOR * c.drift_max_radps
+        gate_c, t_c, noise_c = tg.gate_all[tg.n_hist:], tcat[tg.n_hist:], ncat[tg.n_hist:]
         for ax in self.axis_idx:
             r = ax if self._per_axis_features else 0
-            rows, d_upd, at = tg.rows, tg.d[:, ax], tg.at
+            rows_a, d_a, at_a = tg.rows, tg.d[:, ax], tg.at
             use = usable[:, ax]
             if not use.all():
-                rows, d_upd, at = rows[use], d_upd[use], at[use]
+                rows_a, d_a, at_a = rows_a[use], d_a[use], at_a[use]
             before = self.drls.n_errors[ax]
-            sse0 = float(self.drls.sse[ax])
-            if c.bias_state != 'off':
-                pred = self._bias_state(Hcat[r], rows, d_upd, at, Hp[r], ax, source[:, ax],
-                                        tg.gate_all[tg.n_hist:], tcat[tg.n_hist:],
-                                        ncat[tg.n_hist:])
-            else:
-                pred, e = self.drls.update_predict(Hcat[r], d_upd, at, Hp[r], output=ax,
-                                                   rows=rows)
-                if c.evidence_shrink:
-                    pred = self._shrink(pred, e, at, sse0, float(before))
+            pred = np.zeros(n)
+            i0 = 0  # the samples from i0 on run with the state as it is
+            while i0 < n:
+                rows, d_upd, at = rows_a, d_a, at_a
+                if i0:  # the targets due from sample i0 on, at counted from there
+                    keep = at_a >= i0
+                    rows, d_upd, at = rows_a[keep], d_a[keep], at_a[keep] - i0
+                sse0, n0 = float(self.drls.sse[ax]), float(self.drls.n_errors[ax])
+                if c.bias_state != 'off':
+                    seg, e = self._bias_state(Hcat[r], rows, d_upd, at, Hp[r][i0:], ax,
+                                              source[i0:, ax], gate_c[i0:], t_c[i0:],
+                                              noise_c[i0:])
+                else:
+                    seg, e = self.drls.update_predict(Hcat[r], d_upd, at, Hp[r][i0:],
+                                                      output=ax, rows=rows)
+                    if c.evidence_shrink:
+                        seg = self._shrink(seg, e, at, sse0, n0)
+                bad = ~(np.abs(seg) <= bound)  # non-finite, or beyond any plausible drift
+                if not bad.any():
+                    pred[i0:] = seg
+                    if not np.all(np.isfinite(self.drls.w[ax])):
+                        self._restart_axis(ax)  # cannot happen with a finite output
+                    break
+                # diverged at sample i0 + k: 0 there, every state restarted, and the rest of
+                # the chunk run again from the next sample on the targets due after it, with
+                # the error sums as they were at that sample: as when the samples come one
+                # per call (the same result however a stream is fed)
+                k = int(np.argmax(bad))
+                pred[i0:i0 + k] = seg[:k]
+                ek = e[:int(np.searchsorted(at, k, side='right'))]
+                ek = ek[np.isfinite(ek)]
+                self._restart_axis(ax)
+                # summed in the kernels' order: sse0 + e_0^2 + e_1^2 + ... left to right
+                self.drls.sse[ax] = np.cumsum(np.concatenate(([sse0], ek * ek)))[-1]
+                self.drls.n_errors[ax] = n0 + ek.size
+                i0 += k + 1
             trained = int(self.drls.n_errors[ax] - before)
-            if not (np.all(np.isfinite(self.drls.w[ax])) and np.all(np.isfinite(pred))):
-                # cannot happen with finite inputs and bounded gains; never emit NaN
-                self._stream.degraded = True
-                self.drls.restart(output=ax)
-                self._bias_kf[ax] = self._bias_kf0()
-                pred = np.zeros(n)
             drift[:, ax] = pred
             if ax == first:
                 self._samples_trained += trained
                 if trained:  # last hop end of this chunk at which a gated target was used
-                    self._stream.last_train_index = int(g0 + at[-1])
+                    self._stream.last_train_index = int(g0 + at_a[-1])
         return drift
 
     def _aid(self, v: _Inputs, drift: np.ndarray, gate: np.ndarray, source: np.ndarray,
@@ -2306,10 +2359,11 @@ class Compensator:
 
     def _bias_state(self, H_src: np.ndarray, rows: np.ndarray, d_upd: np.ndarray,
                     at: np.ndarray, H_pred: np.ndarray, ax: int, src: np.ndarray,
-                    gate: np.ndarray, t: np.ndarray, noise: np.ndarray) -> np.ndarray:
+                    gate: np.ndarray, t: np.ndarray, noise: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
         """Network plus random-walk bias state of axis ``ax`` (:func:`_bias_state_kernel`)
         over the chunk: training source ``src`` (n,), raw gate (n,), stamps (n,), measured
-        noise (n, 4); (n,) rad/s."""
+        noise (n, 4); (n,) rad/s and the (M,) a-priori errors of the targets."""
         c = self.config
         d = self.drls
         lam = c.forgetting_factor
@@ -2327,7 +2381,14 @@ class Compensator:
             n_cap, kappa, c.bias_state == 'level', c.bias_state_tau_s,
             c.bias_state_rate_tau_s, c.drift_max_radps,
             self._bias_kf[ax], y, e, bool(c.bias_state_anchor), c.bias_state_rate_select_s)
-        return y
+        return y, e
+
+    def _restart_axis(self, ax: int) -> None:
+        """Axis ``ax`` diverged: its weights, gains and bias state back to their initial
+        values (the error sums kept), and the compensator marked degraded."""
+        self._stream.degraded = True
+        self.drls.restart(output=ax)
+        self._bias_kf[ax] = self._bias_kf0()
 
     def _shrink(self, pred: np.ndarray, e: np.ndarray, at: np.ndarray, sse0: float,
                 n0: float) -> np.ndarray:
@@ -2470,7 +2531,8 @@ class Compensator:
                        f'{hi:g} degC (e.g. {self._temp_example:.6g}): no gyro runs there; '
                        'sensor_msgs/Temperature is in degC (Kelvin or Fahrenheit?)')
         if self._stream.degraded:
-            out.append(f'degraded: the network diverged (non-finite weights or output) and '
+            out.append(f'degraded: the network diverged (non-finite weights, or an output '
+                       f'beyond {DIVERGED_FACTOR:g} x drift_max_radps) and '
                        f'was restarted from its initial state, so the drift estimate started '
                        f'again from 0 (forgetting_factor {c.forgetting_factor:g}, gain_limit '
                        f'{c.gain_limit:g}; eq. 15 with a small forgetting factor diverges, '

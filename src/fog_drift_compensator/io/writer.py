@@ -419,10 +419,14 @@ class McapWriter:
             room = per_chunk
 
     def _write_fixed(self, topic: str, msgtype: str, stamp_ns: np.ndarray, frame_id: str,
-                     columns: list, log_time_ns: np.ndarray | None = None) -> None:
+                     columns: list, log_time_ns: np.ndarray | None = None,
+                     fields: list[tuple[str, int]] | None = None) -> None:
         """``columns``: float64 field blocks in message order; an int k is k zero fields
-        (left to the zero template, no copy). The records' log and publish times are
-        ``log_time_ns`` when given, else the header stamps."""
+        (left to the zero template, no copy). ``fields``: (name, width) of every column:
+        an array must be (N, width), or (N,) for width 1 (a transposed or wrongly sized
+        field would shift the others or leave a record that cannot be read back). The
+        records' log and publish times are ``log_time_ns`` when given, else the header
+        stamps."""
         self._check_open()
         stamp_ns = np.asarray(stamp_ns, dtype=np.int64).reshape(-1)
         n = stamp_ns.shape[0]
@@ -437,7 +441,13 @@ class McapWriter:
                 blocks.append(col)
                 continue
             col = np.asarray(col, dtype=np.float64)
-            if col.shape[0] != n:
+            if fields is not None:
+                name, width = fields[len(blocks)]
+                if not (col.shape == (n, width) or (width == 1 and col.shape == (n,))):
+                    want = f'({n},)' if width == 1 else f'({n}, {width})'
+                    raise BagWriteError(f'{topic}: {name} must have shape {want} (one row '
+                                        f'per stamp), got {col.shape}')
+            if col.ndim == 0 or col.shape[0] != n:
                 raise BagWriteError(f'{topic}: field arrays must have {n} rows like stamp_ns, '
                                     f'got shape {col.shape}')
             # (n, k) per field; no rows: the width from the trailing shape (reshape(0, -1)
@@ -499,7 +509,10 @@ class McapWriter:
             arrays.linear_acceleration,
             z9 if arrays.linear_acceleration_covariance is None
             else arrays.linear_acceleration_covariance,
-        ], log_time_ns)
+        ], log_time_ns, fields=[('orientation', 4), ('orientation_covariance', 9),
+                                ('angular_velocity', 3), ('angular_velocity_covariance', 9),
+                                ('linear_acceleration', 3),
+                                ('linear_acceleration_covariance', 9)])
 
     def write_temperature(self, topic: str, arrays: ScalarArrays,
                           log_time_ns: np.ndarray | None = None) -> None:
@@ -507,20 +520,22 @@ class McapWriter:
         times as :meth:`write_imu`."""
         var = 1 if arrays.variance is None else arrays.variance
         self._write_fixed(topic, TEMPERATURE, arrays.stamp_ns, arrays.frame_id,
-                          [arrays.value, var], log_time_ns)
+                          [arrays.value, var], log_time_ns,
+                          fields=[('value', 1), ('variance', 1)])
 
     def write_vector3(self, topic: str, arrays: Vector3Arrays,
                       log_time_ns: np.ndarray | None = None) -> None:
         """Append ``geometry_msgs/msg/Vector3Stamped`` messages; record times as
         :meth:`write_imu`."""
         self._write_fixed(topic, VECTOR3_STAMPED, arrays.stamp_ns, arrays.frame_id,
-                          [arrays.xyz], log_time_ns=log_time_ns)
+                          [arrays.xyz], log_time_ns=log_time_ns, fields=[('vector', 3)])
 
     def write_magnetic_field(self, topic: str, arrays: Vector3Arrays) -> None:
         """Append ``sensor_msgs/msg/MagneticField`` messages (tesla)."""
         cov = 9 if arrays.covariance is None else arrays.covariance
         self._write_fixed(topic, MAGNETIC_FIELD, arrays.stamp_ns, arrays.frame_id,
-                          [arrays.xyz, cov])
+                          [arrays.xyz, cov], fields=[('magnetic_field', 3),
+                                                     ('magnetic_field_covariance', 9)])
 
     def write_raw(self, topic: str, msgtype: str, stamp_ns, payloads: list[bytes]) -> None:
         """Append already CDR-serialised messages of any Jazzy type (one record each)."""
