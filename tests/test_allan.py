@@ -185,6 +185,24 @@ def test_tau_selection():
         allan_deviation([1.0, np.nan, 2.0, 3.0], 1.0)
 
 
+def test_one_series_only_and_checked_arguments(rng):
+    """An (N, 3) array was flattened into one series (the three axes interleaved, 3N
+    samples); a confidence of 95 (a percent) or an infinite rate gave NaN silently."""
+    from fog_drift_compensator.analysis.allan import StreamingAllan
+
+    y = rng.standard_normal((1000, 3))
+    with pytest.raises(ConfigError, match='allan_deviation_columns'):
+        allan_deviation(y, 10.0)
+    with pytest.raises(ConfigError, match='allan_deviation_columns'):
+        StreamingAllan(10.0, 100).update(y)
+    col = allan_deviation(y[:, :1], 10.0)  # a column is one series
+    assert_array_equal(col.adev, allan_deviation(y[:, 0], 10.0).adev)
+    with pytest.raises(ConfigError, match='fraction'):
+        allan_deviation(y[:, 0], 10.0, confidence=95)
+    with pytest.raises(ConfigError, match='finite'):
+        allan_deviation(y[:, 0], np.inf)
+
+
 def test_slopes_white_and_random_walk(rng):
     w = rng.standard_normal(2 ** 16)
     res = allan_deviation(w, 1.0)

@@ -641,3 +641,40 @@ def test_a_diverging_network_is_bounded_and_fed_any_way_alike():
     for step, drift in runs.items():
         assert np.all(np.abs(drift) <= DIVERGED_FACTOR * cfg.drift_max_radps), step
         assert_array_equal(drift, runs[n])
+
+
+def test_stamps_not_in_seconds_are_warned():
+    """Stamps in ms or ns given as t_s (100 Hz read as 0.1 Hz or 1e-7 Hz) gave no warning
+    and a drift error 10-20x larger; now warnings() names the interval."""
+    rng = np.random.default_rng(5)
+    n = 3000
+    g = 1e-5 + 1e-6 * rng.standard_normal((n, 3))
+    for scale, warned in ((1.0, False), (1e3, True), (1e9, True)):
+        c = Compensator()
+        c.process(np.arange(n) * 0.01 * scale, g)
+        lines = [w for w in c.warnings() if w.startswith('sample interval')]
+        assert bool(lines) == warned, (scale, c.warnings())
+        if warned:
+            assert f'{0.01 * scale:.6g} s' in lines[0]
+
+
+def test_a_long_call_runs_in_pieces_with_the_same_result(monkeypatch):
+    """A call longer than MAX_CALL_SAMPLES runs in pieces of that many (3.6 M samples in
+    one call took 2 GB): bit for bit the result of one call and of the pieces fed by hand."""
+    import fog_drift_compensator.compensator as comp_mod
+
+    rng = np.random.default_rng(8)
+    n = 2500
+    t = np.arange(n) / FS
+    g = 1e-5 + 1e-5 * rng.standard_normal((n, 3))
+    a = np.array([0.0, 0.0, 9.81]) + 1e-3 * rng.standard_normal((n, 3))
+    T = 20.0 + 0.001 * np.arange(n)
+    whole = Compensator(CompensatorConfig(inputs=('temperature',))).process(
+        t, g, accel_mps2=a, temperature_degC=T)
+    monkeypatch.setattr(comp_mod, 'MAX_CALL_SAMPLES', 1000)
+    pieces = Compensator(CompensatorConfig(inputs=('temperature',))).process(
+        t, g, accel_mps2=a, temperature_degC=T)
+    for name in ('drift_radps', 'corrected_radps', 'valid', 'training', 'drift_std_radps'):
+        assert_array_equal(getattr(pieces, name), getattr(whole, name), err_msg=name)
+    with pytest.raises(ValueError, match='gyro_radps must be'):  # checked whole
+        Compensator().process(t, g.T.copy())

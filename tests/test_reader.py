@@ -826,6 +826,12 @@ def test_constant_covariances_streamed_as_one_row(tmp_path, rng, fmt):
     full = read_bag(bag, ['/imu/data']).imu['/imu/data']
     assert full.orientation_covariance.strides[0] == 0
     assert full.angular_velocity_covariance.strides[0] != 0
+    # read-only alike, constant or not (a write fails the same way on every bag)
+    for cov in (full.orientation_covariance, full.angular_velocity_covariance):
+        assert not cov.flags.writeable
+        with pytest.raises(ValueError, match='read-only'):
+            cov[0, 0] = 1.0
+    assert np.array(full.angular_velocity_covariance).flags.writeable
     check_contents(read_bag(bag), data)
     pieces = list(iter_imu_chunks(bag, '/imu/data', chunk_size=300))
     for name, key in (('orientation_covariance', 'ocov'),

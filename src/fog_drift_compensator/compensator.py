@@ -516,6 +516,13 @@ def _support_kernel(X, gate, lo, hi, clamp, Xc, changed):
 #: made on the project simulator's records alone, leaned toward the walk on the larger
 #: warm-up of the independent generator (docs/heading_budget.md).
 RATE_PRIOR_NATS = 0.0
+#: Samples of one :meth:`Compensator.process` call computed at once; a longer call is run
+#: in pieces of this many (the same result, bounded memory).
+MAX_CALL_SAMPLES = 1 << 17
+#: Largest sample interval, s, taken for a gyro's (below 0.5 Hz): above it the stamps are
+#: most likely not seconds (milliseconds or nanoseconds given as ``t_s``), and
+#: :meth:`Compensator.warnings` says so.
+MAX_PLAUSIBLE_INTERVAL_S = 2.0
 #: A drift estimate beyond this many times ``drift_max_radps`` (the plausibility bound of
 #: the training targets), or a non-finite one, is a diverged network (eq. 15 with a small
 #: forgetting factor, ``config/paper.yaml``: outputs of 1e299 rad/s, finite): the sample
@@ -1585,6 +1592,9 @@ class Compensator:
         reshaped into the wrong order. One sample may also be given as (3,) / (4,) / a
         scalar.
         """
+        if np.ndim(t_s) == 1 and np.shape(t_s)[0] > MAX_CALL_SAMPLES:
+            return self._process_long(t_s, gyro_radps, accel_mps2, temperature_degC,
+                                      orientation_xyzw, reference_radps, stationary)
         if temperature_degC is not None and self._uses_temperature:
             self._count_temperature(temperature_degC)
         if math.isfinite(self.config.latitude_deg):
@@ -1673,6 +1683,32 @@ class Compensator:
             return
         Q = np.asarray(q, dtype=np.float64).reshape(-1, 4)
         self._q_missing += int(Q.shape[0] - np.count_nonzero(np.all(np.isfinite(Q), axis=1)))
+
+    def _process_long(self, t_s: ArrayLike, gyro_radps: ArrayLike,
+                      accel_mps2: ArrayLike | None, temperature_degC: ArrayLike | None,
+                      orientation_xyzw: ArrayLike | None, reference_radps: ArrayLike | None,
+                      stationary: ArrayLike | None) -> CompensationResult:
+        """:meth:`process` of more than ``MAX_CALL_SAMPLES`` samples, in pieces of that
+        many: the same result as one call (a stream gives the same result however it is
+        cut into calls, a tested property), with the memory of one piece (the intermediate
+        arrays of one call are about 500 B per sample: 2 GB for 3.6 M samples in one)."""
+        x = self._as_inputs(t_s, gyro_radps, accel_mps2, temperature_degC, orientation_xyzw,
+                            reference_radps, stationary)  # checked whole, then cut
+        m = MAX_CALL_SAMPLES
+        parts = []
+        for i in range(0, x.n, m):
+            def cut(a: np.ndarray | None, i: int = i) -> np.ndarray | None:
+                return None if a is None else a[i:i + m]
+            parts.append(self.process(x.t[i:i + m], x.gyro[i:i + m], accel_mps2=cut(x.accel),
+                                      temperature_degC=cut(x.temperature),
+                                      orientation_xyzw=cut(x.orientation),
+                                      reference_radps=cut(x.reference),
+                                      stationary=cut(x.stationary)))
+        return CompensationResult(np.concatenate([p.drift_radps for p in parts]),
+                                  np.concatenate([p.corrected_radps for p in parts]),
+                                  np.concatenate([p.valid for p in parts]),
+                                  np.concatenate([p.training for p in parts]),
+                                  parts[-1].drift_std_radps)
 
     def _process_one(self, t_s: np.ndarray, gyro: Any, accel: Any, temp: Any,
                      orientation: Any, stationary: Any) -> CompensationResult | None:
@@ -2508,12 +2544,18 @@ class Compensator:
           ``TEMPERATURE_PLAUSIBLE_DEGC`` on at least ``REJECTED_WARN_FRACTION`` of them;
         - degraded: the network diverged and was restarted (sticky);
         - ``latitude_deg`` set but no orientation on at least
-          ``ORIENTATION_MISSING_WARN_FRACTION`` of the samples: Earth rate not removed there.
+          ``ORIENTATION_MISSING_WARN_FRACTION`` of the samples: Earth rate not removed there;
+        - a sample interval above ``MAX_PLAUSIBLE_INTERVAL_S`` (stamps not in seconds).
         """
         self._one_sync()
         c = self.config
         ev = self._evidence
         out: list[str] = []
+        dt = self._stream.dt_ema_s
+        if self._samples_seen >= 10 and np.isfinite(dt) and dt > MAX_PLAUSIBLE_INTERVAL_S:
+            out.append(f'sample interval {dt:.6g} s ({1.0 / dt:.3g} Hz): t_s is in seconds '
+                       '(stamps in ms, us or ns by mistake?); the rates, the rest test and '
+                       'the grade detection assume seconds')
         rejected = dict(self.rejected)
         out.extend(rejection_warnings(rejected, self._samples_seen + sum(rejected.values()),
                                       c))

@@ -425,8 +425,7 @@ def oadev_phase(x, rate_hz: float = 1.0, taus='octave', confidence: float = ONE_
     x = np.asarray(x, dtype=np.float64).reshape(-1)
     if not np.all(np.isfinite(x)):
         raise ConfigError('Allan deviation input contains non-finite values')
-    if not rate_hz > 0:
-        raise ConfigError(f'rate_hz must be > 0, got {rate_hz}')
+    _check_rate_and_confidence(rate_hz, confidence)
     tau0 = 1.0 / float(rate_hz)
     n_phase = x.shape[0]
     ms = cluster_sizes(n_phase, taus)
@@ -459,6 +458,24 @@ def oadev_phase(x, rate_hz: float = 1.0, taus='octave', confidence: float = ONE_
                        float(rate_hz), n_phase - 1, confidence)
 
 
+def _check_rate_and_confidence(rate_hz: float, confidence: float) -> None:
+    if not (np.isfinite(rate_hz) and rate_hz > 0):
+        raise ConfigError(f'rate_hz must be finite and > 0, got {rate_hz}')
+    if not 0.0 < confidence < 1.0:
+        raise ConfigError(f'confidence must be a fraction in (0, 1), e.g. 0.95, got '
+                          f'{confidence}')
+
+
+def _one_series(rate) -> np.ndarray:
+    """``rate`` as (N,): a column or a row is one series; (N, k) with k > 1 is refused (it
+    would interleave the axes: :func:`allan_deviation_columns` takes it)."""
+    y = np.asarray(rate, dtype=np.float64)
+    if sum(d > 1 for d in y.shape) > 1:
+        raise ConfigError(f'the Allan deviation of one series needs rate (N,), got shape '
+                          f'{y.shape} (allan_deviation_columns takes (N, k), one per column)')
+    return y.reshape(-1)
+
+
 def allan_deviation(rate, rate_hz: float, taus='octave', confidence: float = ONE_SIGMA
                     ) -> AllanResult:
     """Overlapping Allan deviation of rate samples (e.g. gyro rate in deg/h).
@@ -480,7 +497,8 @@ def allan_deviation(rate, rate_hz: float, taus='octave', confidence: float = ONE
     ADEV but keeps the cumulative sum precise over 10⁷ samples); each τ is one vectorised
     second difference of x, O(N) (IEEE Std 952-1997 Annex C, eq. C.5).
     """
-    y = np.asarray(rate, dtype=np.float64).reshape(-1)
+    y = _one_series(rate)
+    _check_rate_and_confidence(rate_hz, confidence)
     if y.shape[0] < 3:
         raise ConfigError(f'Allan deviation needs at least 3 samples, got {y.shape[0]}')
     if not np.all(np.isfinite(y)):
@@ -577,7 +595,7 @@ class StreamingAllan:
 
     def update(self, rate) -> None:
         """Append rate samples (same units as the batch input)."""
-        y = np.asarray(rate, dtype=np.float64).reshape(-1)
+        y = _one_series(rate)
         if y.size == 0:
             return
         if not np.all(np.isfinite(y)):

@@ -178,18 +178,30 @@ def _part_from_msgs(key: str, msgs: list[Any], log_times: list[int], seq0: int) 
     )
 
 
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a`` (a broadcast row is one already): the covariances read from
+    a bag behave alike whether a driver held them constant or not (ImuArrays)."""
+    if a.flags.writeable:
+        a = a.view()
+        a.flags.writeable = False
+    return a
+
+
 def _assemble(key: str, part: _Part) -> ImuArrays | ScalarArrays | Vector3Arrays:
     v = part.values
     if key == 'imu':
+        cov = {k: _read_only(constant_rows(v[k])) for k in (
+            'orientation_covariance', 'angular_velocity_covariance',
+            'linear_acceleration_covariance')}
         return ImuArrays(
             stamp_ns=part.stamp_ns,
             orientation=v['orientation'],
             angular_velocity=v['angular_velocity'],
             linear_acceleration=v['linear_acceleration'],
-            # constant matrices as one broadcast row, from every source (io.types)
-            orientation_covariance=constant_rows(v['orientation_covariance']),
-            angular_velocity_covariance=constant_rows(v['angular_velocity_covariance']),
-            linear_acceleration_covariance=constant_rows(v['linear_acceleration_covariance']),
+            # read-only; constant matrices as one broadcast row, from every source (io.types)
+            orientation_covariance=cov['orientation_covariance'],
+            angular_velocity_covariance=cov['angular_velocity_covariance'],
+            linear_acceleration_covariance=cov['linear_acceleration_covariance'],
             frame_id=part.frame_id,
             log_time_ns=part.log_time_ns,
         )

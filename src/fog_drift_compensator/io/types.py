@@ -75,7 +75,10 @@ class ImuArrays:
     angular_velocity : (N, 3) float64, rad/s.
     linear_acceleration : (N, 3) float64, m/s^2.
     orientation_covariance, angular_velocity_covariance, linear_acceleration_covariance :
-        (N, 9) float64, row-major as in the message.
+        (N, 9) float64, row-major as in the message. Read from a bag (``io.reader``) they
+        are read-only: a matrix the driver holds constant (most drivers) as one broadcast
+        row (:func:`constant_rows`, strides (0, 8): a third of the memory of a decoded
+        message), a varying one as decoded. ``np.array(cov)`` gives a writable copy.
     frame_id : header frame id (the first message's when it varies).
     log_time_ns : (N,) int64 or None, bag record time.
     """
