@@ -660,3 +660,29 @@ def test_broken_params_yaml_and_binary_space_are_one_error_line(tmp_path, bags, 
     rc = main(['tune', bags[0], '--space', bags[1], '--out', str(tmp_path / 'b.yaml')])
     line = _one_error_line(capsys.readouterr().err)
     assert rc == 1 and line == f"error: space file '{bags[1]}' is not UTF-8 text (byte 0)"
+
+
+@pytest.mark.ros
+@pytest.mark.filterwarnings('ignore:module .sre_(parse|constants). is deprecated')
+def test_best_yaml_strings_quoted_for_rcl(tmp_path, ros_env):
+    """tune's parameter file quotes every string: rcl reads a bare y (or n, on, off) as a
+    bool, and the node refused a file with axes [y] ("Sequence should be of same type")."""
+    rclpy = pytest.importorskip('rclpy')
+    from rclpy.context import Context
+
+    from fog_drift_compensator.ros.node import FogDriftCompensatorNode
+    from fog_drift_compensator.tune.study import node_yaml
+
+    out = tmp_path / 'best.yaml'
+    out.write_text(node_yaml({'axes': ['y'], 'training_mode': 'auto'}, 'test'))
+    assert "- 'y'" in out.read_text()
+    ctx = Context()
+    rclpy.init(args=['test', '--ros-args', '--params-file', str(out)], context=ctx)
+    try:
+        node = FogDriftCompensatorNode(context=ctx)
+        try:
+            assert node.get_parameter('axes').value == ['y']
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)

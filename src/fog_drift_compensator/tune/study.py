@@ -104,8 +104,27 @@ def node_yaml(values: dict[str, Any], header: str = '') -> str:
 
     from fog_drift_compensator.node_params import NODE_NAME
 
-    body = {NODE_NAME: {'ros__parameters': {k: _typed(k, v) for k, v in values.items()}}}
-    text = yaml.safe_dump(body, default_flow_style=False, sort_keys=False)
+    class Quoted(str):
+        pass
+
+    class Dumper(yaml.SafeDumper):
+        pass
+
+    # every string value quoted: rcl's parser reads a bare y, n, on or off as a bool (an
+    # axes list [y] was refused by the node: "Sequence should be of same type")
+    Dumper.add_representer(Quoted, lambda d, v: d.represent_scalar(
+        'tag:yaml.org,2002:str', v, style="'"))
+
+    def quoted(v: Any) -> Any:
+        if isinstance(v, str):
+            return Quoted(v)
+        if isinstance(v, (list, tuple)):
+            return [quoted(x) for x in v]
+        return v
+
+    body = {NODE_NAME: {'ros__parameters': {k: quoted(_typed(k, v))
+                                            for k, v in values.items()}}}
+    text = yaml.dump(body, Dumper=Dumper, default_flow_style=False, sort_keys=False)
     lines = [w for line in header.splitlines()
              for w in textwrap.wrap(line, 86, break_long_words=False, break_on_hyphens=False)]
     return ''.join(f'# {line}\n' for line in lines) + text
