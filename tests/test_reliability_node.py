@@ -192,6 +192,57 @@ def test_params_file_with_unknown_keys_is_warned(ros_env, driver, node_log, tmp_
     assert any('windw_size' in ln and 'not_a_parameter' in ln for ln in warn), log[-2000:]
 
 
+def test_params_file_keyed_for_another_node_name_is_warned(ros_env, node_log, tmp_path):
+    """The shipped file is keyed `fog_drift_compensator:` (the node at the root): in a
+    namespace rcl applies none of it, and the node said nothing (docs/ros.md runs two
+    FOGs in /left and /right). Now the node warns at start with the key to use."""
+    import time
+
+    params = tmp_path / 'params.yaml'
+    params.write_text('fog_drift_compensator:\n  ros__parameters:\n'
+                      '    forgetting_factor: 0.9999\n    training_mode: never\n')
+    proc = subprocess.Popen(
+        [str(NODE_EXE), '--ros-args', '--params-file', str(params), '-r', '__ns:=/left',
+         '-p', 'save_period_s:=0.0'],
+        env=ros_env, stdout=node_log, stderr=subprocess.STDOUT, start_new_session=True,
+    )
+    log_path = tmp_path / 'node.log'
+    try:
+        deadline = time.monotonic() + 90.0
+        while time.monotonic() < deadline and 'is not this node' not in log_path.read_text():
+            assert proc.poll() is None, log_path.read_text()[-2000:]
+            time.sleep(0.2)
+        assert stop_node(proc) == 0
+    finally:
+        _kill(proc)
+    node_log.flush()
+    warn = [ln for ln in log_path.read_text().splitlines() if 'is not this node' in ln]
+    assert len(warn) == 1, log_path.read_text()[-2000:]
+    assert "'fog_drift_compensator'" in warn[0] and '/left/fog_drift_compensator' in warn[0]
+    assert '2 value(s) are not applied' in warn[0]
+
+
+def test_unmatched_params_sections_follow_rcls_keys(tmp_path):
+    from fog_drift_compensator.node_params import unmatched_params_sections
+
+    def check(text, fqn):
+        f = tmp_path / 'p.yaml'
+        f.write_text(text)
+        return unmatched_params_sections(['n', '--ros-args', '--params-file', str(f)], fqn)
+
+    body = '  ros__parameters:\n    forgetting_factor: 0.9999\n'
+    assert check('fog_drift_compensator:\n' + body, '/fog_drift_compensator') == []
+    assert len(check('fog_drift_compensator:\n' + body, '/left/fog_drift_compensator')) == 1
+    assert check('/**:\n' + body, '/left/fog_drift_compensator') == []
+    assert check('/left/fog_drift_compensator:\n' + body, '/left/fog_drift_compensator') == []
+    # a file for both sides in two namespaces: the other side's section is not a mistake
+    both = '/left/fog_drift_compensator:\n' + body + '/right/fog_drift_compensator:\n' + body
+    assert check(both, '/left/fog_drift_compensator') == []
+    # a renamed node (-r __node:=fog2) is told too
+    assert len(check('fog_drift_compensator:\n' + body, '/fog2')) == 1
+    assert check('other_node:\n' + body, '/left/fog_drift_compensator') == []
+
+
 def _state_files(tmp_path):
     from fog_drift_compensator.compensator import Compensator
     from fog_drift_compensator.config import CompensatorConfig

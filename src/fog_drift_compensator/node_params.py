@@ -322,3 +322,61 @@ def bag_topic(name: str | None) -> str | None:
     if not name or name.startswith('/'):
         return name
     return '/' + name.lstrip('~/')
+
+
+def params_files(argv: list[str]) -> list[str]:
+    """The ``--params-file`` paths of the ``--ros-args`` parts of a command line."""
+    out: list[str] = []
+    in_ros = False
+    it = iter(argv)
+    for a in it:
+        if a == '--ros-args':
+            in_ros = True
+        elif a == '--':
+            in_ros = False
+        elif in_ros and a == '--params-file':
+            path = next(it, None)
+            if path is not None:
+                out.append(path)
+    return out
+
+
+def _section_matches(key: str, fqn: str) -> bool:
+    """rcl's rule for a parameter file's node key: the fully qualified name, a relative one
+    from the root, or a pattern with ``*`` (one name) and ``**`` (any names)."""
+    import re
+
+    key = key if key.startswith('/') else '/' + key
+    pat = re.escape(key).replace(r'/\*\*/', '(/.*)?/').replace(r'\*\*', '.*')
+    pat = pat.replace(r'\*', '[^/]*')
+    return re.fullmatch(pat, fqn) is not None
+
+
+def unmatched_params_sections(argv: list[str], fqn: str) -> list[str]:
+    """Warnings for parameter files none of whose sections applies to the node ``fqn``
+    (e.g. ``/left/fog_drift_compensator``) while one is keyed for a node of its name: rcl
+    applies a section only to the node its key names, so the file written for the node at
+    the root (``fog_drift_compensator:``, as the shipped one and ``--print-yaml``) is
+    ignored without a word in a namespace or under a remapped name."""
+    from fog_drift_compensator.fileio import read_yaml
+
+    base = fqn.rsplit('/', 1)[-1]
+    out = []
+    for path in params_files(argv):
+        try:
+            doc = read_yaml(path, 'parameter file')
+        except Exception:  # noqa: BLE001 - rcl reports a file it cannot read itself
+            continue
+        if not isinstance(doc, dict):
+            continue
+        keys = [k for k, v in doc.items()
+                if isinstance(k, str) and isinstance(v, dict) and 'ros__parameters' in v]
+        if not keys or any(_section_matches(k, fqn) for k in keys):
+            continue
+        mine = [k for k in keys if k.rsplit('/', 1)[-1] in (base, NODE_NAME)]
+        for k in mine:
+            n = len(doc[k]['ros__parameters'] or {})
+            out.append(f'parameter file {path}: section {k!r} is not this node ({fqn}): '
+                       f'its {n} value(s) are not applied (key it {fqn!r} or \'/**\' to '
+                       'apply it to this node)')
+    return out

@@ -39,6 +39,7 @@ from rclpy.validate_full_topic_name import validate_full_topic_name
 from rclpy.validate_topic_name import validate_topic_name
 
 from fog_drift_compensator.errors import ConfigError
+from fog_drift_compensator.node_params import unmatched_params_sections
 from fog_drift_compensator.ros.node import (
     NODE_NAME,
     USER_ERRORS,
@@ -223,6 +224,8 @@ def main(args: list[str] | None = None) -> int:
     node = None
     try:
         node = FogDriftCompensatorLifecycleNode()
+        for line in unmatched_params_sections(argv, node.get_fully_qualified_name()):
+            node.get_logger().warning(line)
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

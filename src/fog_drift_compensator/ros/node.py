@@ -66,7 +66,7 @@ from fog_drift_compensator.errors import ConfigError, FogDriftError, StateFileEr
 from fog_drift_compensator.frames import AXES
 from fog_drift_compensator.gyro_axes import AxisGate
 from fog_drift_compensator.inputs import EVENTS, HeldInput, TimeBase, header_stamps_unusable
-from fog_drift_compensator.node_params import unknown_names_text
+from fog_drift_compensator.node_params import unknown_names_text, unmatched_params_sections
 from fog_drift_compensator.ros import conversions as conv
 from fog_drift_compensator.ros import params as P
 
@@ -1102,6 +1102,8 @@ def main(args: list[str] | None = None) -> int:
     rc = 0
     try:
         node = FogDriftCompensatorNode()
+        for line in unmatched_params_sections(argv, node.get_fully_qualified_name()):
+            node.get_logger().warning(line)
         # Start-up objects (modules, compiled kernels) need no more garbage collection:
         # keeping them out of the collector's scans shortens the pauses on the hot path.
         gc.collect()
