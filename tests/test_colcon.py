@@ -27,6 +27,9 @@ def install(tmp_path_factory):
     if not COLCON.exists() and shutil.which('colcon') is None:
         pytest.skip('colcon is not installed (pip install colcon-common-extensions)')
     base = tmp_path_factory.mktemp('colcon')
+    # a copy of the workspace alone, as an integrator puts the package into a workspace of
+    # their own (a symlink into the repository's config/ broke that build)
+    shutil.copytree(ROOT / 'ros_ws' / 'src', base / 'ws' / 'src', symlinks=True)
     colcon = str(COLCON if COLCON.exists() else shutil.which('colcon'))
     proc = subprocess.run(
         [
@@ -35,7 +38,7 @@ def install(tmp_path_factory):
             str(base / 'log'),
             'build',
             '--base-paths',
-            str(ROOT / 'ros_ws'),
+            str(base / 'ws'),
             '--build-base',
             str(base / 'build'),
             '--install-base',
@@ -87,6 +90,14 @@ def test_launch_file_is_minimal_and_names_the_installed_executable():
     assert f"'{EXE} = {entry['fog-drift-node']}'" in (SRC / 'setup.py').read_text()
 
 
+def test_packaged_config_is_the_shipped_one():
+    """The package carries its own copy of config/fog_drift_compensator.yaml (a file, not a
+    link, so the package builds outside this repository); the two must not drift apart."""
+    packaged = SRC / 'config' / 'fog_drift_compensator.yaml'
+    assert not packaged.is_symlink()
+    assert packaged.read_bytes() == (ROOT / 'config' / 'fog_drift_compensator.yaml').read_bytes()
+
+
 def test_colcon_build_installs_package_files(install):
     share = install / PKG / 'share' / PKG
     assert (install / PKG / 'share' / 'ament_index' / 'resource_index' / 'packages' / PKG).exists()
@@ -96,6 +107,7 @@ def test_colcon_build_installs_package_files(install):
     shipped = ROOT / 'config' / 'fog_drift_compensator.yaml'
     assert installed_cfg.read_text() == shipped.read_text()
     assert (install / PKG / 'lib' / PKG / EXE).exists()
+    assert (install / PKG / 'lib' / PKG / 'fog_drift_compensator_lifecycle_node').exists()
 
 
 def test_installed_entry_point_runs(install, ros_env, tmp_path):

@@ -3,7 +3,8 @@
 The node's code is ``fog_drift_compensator.ros.node`` in the project's Python package (install
 it into the interpreter that runs colcon: ``pip install -e '.[ros]'`` at the repository root);
 this package adds the ROS-side wiring so that ``ros2 run fog_drift_compensator_ros
-fog_drift_compensator_node`` and ``ros2 launch fog_drift_compensator_ros
+fog_drift_compensator_node`` (``fog_drift_compensator_lifecycle_node``: the managed node)
+and ``ros2 launch fog_drift_compensator_ros
 fog_drift_compensator.launch.py`` work.
 """
 
@@ -32,6 +33,8 @@ setup(
     entry_points={
         'console_scripts': [
             'fog_drift_compensator_node = fog_drift_compensator.ros.entry:node_main',
+            'fog_drift_compensator_lifecycle_node = '
+            'fog_drift_compensator.ros.entry:lifecycle_main',
         ],
     },
 )
