@@ -179,3 +179,29 @@ def test_held_input_silent_across_a_reset_serves_the_new_epoch():
     assert np.isnan(out[0]) and out[1] == 2.0
     h.prune(12 * S + S // 2, 1)
     assert h.lookup([12 * S + S // 2], 1)[0, 0] == 2.0
+
+
+def test_arrival_times_as_stamps_strictly_increase():
+    """Receive times used as stamps: the callback's message timed after those queued
+    behind it, or a burst within the float resolution of a stamp in seconds, were refused
+    as duplicate or earlier stamps (11 of 7 500 samples lost at 400 Hz); now each is moved
+    just after the one before, and the compensator sees every stamp later. A clock set
+    back by more than the tolerance is left to the time base."""
+    from fog_drift_compensator.inputs import (
+        ARRIVAL_MIN_STEP_NS,
+        ARRIVAL_REORDER_TOLERANCE_NS,
+        increasing_arrivals,
+        stamps_s,
+    )
+
+    t0 = 1_766_000_000 * 10**9
+    recv = [t0, t0 + 2_500_000, t0 + 2_500_100, t0 + 2_400_000, t0 + 5_000_000]
+    last = increasing_arrivals(recv, -1)
+    assert recv[:2] == [t0, t0 + 2_500_000]
+    assert recv[2] == recv[1] + ARRIVAL_MIN_STEP_NS and recv[3] == recv[2] + ARRIVAL_MIN_STEP_NS
+    assert recv[4] == t0 + 5_000_000 and last == recv[4]
+    assert np.all(np.diff(stamps_s(np.array(recv))) > 0)  # later also as float seconds
+    nxt = [last - 1_000_000]  # the next batch's callback message, timed before the last
+    assert increasing_arrivals(nxt, last) == last + ARRIVAL_MIN_STEP_NS
+    back = [last - 2 * ARRIVAL_REORDER_TOLERANCE_NS]  # the clock set back: left as it is
+    assert increasing_arrivals(back, last) == last - 2 * ARRIVAL_REORDER_TOLERANCE_NS

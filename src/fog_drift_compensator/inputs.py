@@ -59,6 +59,7 @@ __all__ = [
     'TimeBase',
     'accel_rows',
     'header_stamps_unusable',
+    'increasing_arrivals',
     'hold_last',
     'orientation_ok',
     'orientation_rows',
@@ -114,6 +115,35 @@ def header_stamps_unusable(stamp_ns, arrival_ns) -> int | None:
     if np.count_nonzero(da > 0) < STAMPS_ARRIVAL_FRACTION * da.size:
         return None
     return bad
+
+
+#: :func:`increasing_arrivals`: an arrival time this little (ns) behind the previous one is
+#: the batching's, not a clock step ...
+ARRIVAL_REORDER_TOLERANCE_NS = 50_000_000
+#: ... and is moved to this long (ns) after it: more than the float64 resolution of a stamp
+#: in seconds since 1970 (2.4e-7 s), so the compensator sees it later.
+ARRIVAL_MIN_STEP_NS = 1_000
+
+
+def increasing_arrivals(arrival_ns: list[int], last_ns: int) -> int:
+    """Arrival times used as stamps (``stamp_source`` receive), made strictly increasing in
+    place: one that is not at least :data:`ARRIVAL_MIN_STEP_NS` after the one before, by
+    less than :data:`ARRIVAL_REORDER_TOLERANCE_NS`, is set to that. Such an order comes from
+    how they are read, not from the sensor: the message a callback brings is timed at the
+    callback, later than those taken from the queue behind it and after its own arrival, and
+    messages taken in one burst arrive within the float resolution of a stamp; each was
+    refused as a duplicate or earlier stamp (a lost angle increment). A larger step back
+    (the system clock set back) is left as it is, for the time base. ``last_ns``: the
+    previous batch's last arrival time (-1 at the start); returns this batch's."""
+    last = int(last_ns)
+    for k, r in enumerate(arrival_ns):
+        r = int(r)
+        if last >= 0 and r < last + ARRIVAL_MIN_STEP_NS and last - r < \
+                ARRIVAL_REORDER_TOLERANCE_NS:
+            r = last + ARRIVAL_MIN_STEP_NS
+        arrival_ns[k] = r
+        last = r
+    return last
 
 
 def stamp_s(sec: int, nanosec: int) -> float:

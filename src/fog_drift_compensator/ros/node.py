@@ -65,7 +65,13 @@ from fog_drift_compensator.compensator import (
 from fog_drift_compensator.errors import ConfigError, FogDriftError, StateFileError
 from fog_drift_compensator.frames import AXES
 from fog_drift_compensator.gyro_axes import AxisGate
-from fog_drift_compensator.inputs import EVENTS, HeldInput, TimeBase, header_stamps_unusable
+from fog_drift_compensator.inputs import (
+    EVENTS,
+    HeldInput,
+    TimeBase,
+    header_stamps_unusable,
+    increasing_arrivals,
+)
 from fog_drift_compensator.node_params import unknown_names_text, unmatched_params_sections
 from fog_drift_compensator.ros import conversions as conv
 from fog_drift_compensator.ros import params as P
@@ -164,6 +170,7 @@ class FogDriftCompensatorNode(Node):
         m = self._max_batch
         self._batch: list = []
         self._recv: list[int] = []  # the middleware's receive times of the batch, ns
+        self._recv_last = -1  # the last one used as a stamp (inputs.increasing_arrivals)
         self._largest_batch = 0
         self._t_raw = np.zeros(m)
         self._t_ns = np.zeros(m, dtype=np.int64)
@@ -564,6 +571,8 @@ class FogDriftCompensatorNode(Node):
         isfinite = math.isfinite
         orientation_valid = conv.orientation_valid
         use_receive = self._use_receive and recv is not None
+        if use_receive:  # as stamps: strictly increasing (inputs.increasing_arrivals)
+            self._recv_last = increasing_arrivals(recv, self._recv_last)
         for k in range(n):
             raw = batch[k]
             off = conv.imu_cdr_offset(raw)
