@@ -678,3 +678,26 @@ def test_a_long_call_runs_in_pieces_with_the_same_result(monkeypatch):
         assert_array_equal(getattr(pieces, name), getattr(whole, name), err_msg=name)
     with pytest.raises(ValueError, match='gyro_radps must be'):  # checked whole
         Compensator().process(t, g.T.copy())
+
+
+def test_an_axis_passed_through_may_carry_no_gyro():
+    """axes: [z] with NaN on x and y (a one-axis FOG): every sample was refused as
+    non-finite, z included. The passed-through axes now go in as 0, as the node's gyro_axes
+    gate passes them: the same drift as with zeros there, fed whole or one sample a call."""
+    rng = np.random.default_rng(11)
+    n = 3000
+    t = np.arange(n) / FS
+    g = np.zeros((n, 3))
+    g[:, 2] = 3e-5 + 1e-6 * rng.standard_normal(n)
+    nan = g.copy()
+    nan[:, :2] = np.nan
+    cfg = CompensatorConfig(axes=('z',))
+    ref = Compensator(cfg).process(t, g)
+    got = Compensator(cfg).process(t, nan)
+    assert got.valid.all()
+    assert_array_equal(got.drift_radps, ref.drift_radps)
+    assert_array_equal(got.corrected_radps, ref.corrected_radps)  # x, y: NaN as 0
+    one = Compensator(cfg)
+    drift = np.concatenate([one.process(t[k:k + 1], nan[k:k + 1]).drift_radps
+                            for k in range(n)])
+    assert_array_equal(drift, ref.drift_radps)

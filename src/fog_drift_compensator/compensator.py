@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -1423,6 +1423,9 @@ class Compensator:
                                           c.wavelet, c.decomposition_level, c.threshold_mode)
         self.erosion = support_radius(c.wavelet, c.decomposition_level)
         self.axis_idx = np.array([_AXIS_INDEX[a] for a in c.axes], dtype=np.int64)
+        # the axes passed through (not in ``axes``): a non-finite value there goes in as 0
+        self._through_idx = np.array([j for j in range(3) if j not in self.axis_idx],
+                                     dtype=np.int64)
         self._per_axis_features = 'rate' in c.inputs
         self.drls = DRLS(self.net.n_units, lam=c.forgetting_factor,
                          initial_gain=c.initial_gain, gain_limit=c.gain_limit,
@@ -1608,6 +1611,15 @@ class Compensator:
         self._leave_one()
         x = self._as_inputs(t_s, gyro_radps, accel_mps2, temperature_degC, orientation_xyzw,
                             reference_radps, stationary)
+        th = self._through_idx
+        if th.size and not np.all(np.isfinite(x.gyro[:, th])):
+            # an axis passed through may carry no gyro (NaN): it goes in as 0, as the node's
+            # gyro_axes gate passes it, so it neither refuses the sample nor reaches the
+            # rest test; its corrected rate is then 0 (NaN as 0)
+            g = x.gyro.copy()
+            sub = g[:, th]
+            g[:, th] = np.where(np.isfinite(sub), sub, 0.0)
+            x = replace(x, gyro=g)
         valid = self._validate(x)  # 1. validate
         sel = np.flatnonzero(valid)
         drift = np.empty((x.n, 3))
@@ -1720,6 +1732,8 @@ class Compensator:
         if not (type(gyro) is np.ndarray and gyro.dtype is f64 and gyro.shape == (1, 3)
                 and t_s.dtype is f64):
             return None
+        if self._through_idx.size and not np.all(np.isfinite(gyro[0, self._through_idx])):
+            return None  # a passed-through axis without a gyro: the array path's rule
         if accel is not None and not (type(accel) is np.ndarray and accel.dtype is f64
                                       and accel.shape == (1, 3)):
             return None
