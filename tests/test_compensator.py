@@ -306,10 +306,20 @@ def test_stats_report_state_machine(rng):
     (dict(window_lag=5), 'window_lag'),
     (dict(temperature_min_degC=50.0, temperature_max_degC=40.0), 'temperature_max_degC'),
     (dict(initial_gain=100.0, gain_limit=10.0), 'initial_gain'),
+    (dict(forgetting_factor=True), 'forgetting_factor must be a number'),  # was 1.0
+    (dict(inputs=5), 'inputs must be a list'),  # was a TypeError
 ])
 def test_bad_configuration_names_the_parameter(kwargs, match):
     with pytest.raises(ConfigError, match=match):
         CompensatorConfig(**kwargs)
+
+
+def test_set_runtime_tells_unknown_from_structural():
+    c = Compensator()
+    with pytest.raises(ConfigError, match='unknown compensator parameter.*foo'):
+        c.set_runtime(foo=1)
+    with pytest.raises(ConfigError, match='not runtime-tunable.*window_size'):
+        c.set_runtime(window_size=128)
 
 
 def test_from_params_roundtrip_and_unknown_keys():

@@ -1562,6 +1562,9 @@ class Compensator:
 
     def set_runtime(self, **changes: object) -> None:
         """Change runtime-tunable parameters; they apply from the next sample."""
+        unknown = [k for k in changes if k not in PARAMETER_SPECS]
+        if unknown:
+            raise ConfigError(f'unknown compensator parameter(s): {", ".join(sorted(unknown))}')
         bad = [k for k in changes if k not in RUNTIME_PARAMETERS]
         if bad:
             raise ConfigError(f'not runtime-tunable (structural): {", ".join(sorted(bad))}; '

@@ -296,11 +296,16 @@ class CompensatorConfig:
     unknown: tuple = field(default=(), compare=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, 'inputs', _tuple(self.inputs))
-        object.__setattr__(self, 'axes', _tuple(self.axes))
+        for name in ('inputs', 'axes'):
+            val = getattr(self, name)
+            if not isinstance(val, (str, list, tuple, np.ndarray)):
+                raise ConfigError(f'{name} must be a list of strings, got {val!r}')
+            object.__setattr__(self, name, _tuple(val))
         for name, spec in PARAMETER_SPECS.items():
             val = getattr(self, name)
             if spec.type == 'double':
+                if isinstance(val, (bool, np.bool_)):  # True is not 1.0 here
+                    raise ConfigError(f'{name} must be a number, got {val!r}')
                 try:
                     val = float(val)
                 except (TypeError, ValueError) as err:
