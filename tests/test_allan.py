@@ -201,6 +201,15 @@ def test_one_series_only_and_checked_arguments(rng):
         allan_deviation(y[:, 0], 10.0, confidence=95)
     with pytest.raises(ConfigError, match='finite'):
         allan_deviation(y[:, 0], np.inf)
+    # taus: 10 is a count, 10.0 was taken for one cluster size; fractions were truncated;
+    # sizes all beyond the record gave an empty result
+    with pytest.raises(ConfigError, match='count of log-spaced'):
+        cluster_sizes(1001, 10.0)
+    with pytest.raises(ConfigError, match='whole numbers'):
+        cluster_sizes(1001, [1.5, 3])
+    with pytest.raises(ConfigError, match='above 500'):
+        cluster_sizes(1001, [600, 900])
+    assert_array_equal(cluster_sizes(1001, [4, 2.0, 800]), [2, 4])
 
 
 def test_slopes_white_and_random_walk(rng):

@@ -109,9 +109,21 @@ def cluster_sizes(n_phase: int, taus='octave') -> np.ndarray:
             raise ConfigError(f'tau count must be >= 1, got {taus}')
         m = np.unique(np.round(np.logspace(0, math.log10(m_max), int(taus))).astype(np.int64))
     else:
-        m = np.asarray(taus, dtype=np.int64).reshape(-1)
+        if np.ndim(taus) == 0:  # a float is not a count: say which was meant
+            raise ConfigError(f'taus {taus!r}: give a count of log-spaced taus as an int, or '
+                              'cluster sizes as a sequence of ints')
+        raw = np.asarray(taus, dtype=np.float64).reshape(-1)
+        if raw.size == 0:  # none asked for (a caller's filter left none): none computed
+            return np.zeros(0, dtype=np.int64)
+        if not np.all(np.isfinite(raw)) or np.any(raw != np.round(raw)):
+            raise ConfigError(f'cluster sizes must be whole numbers of samples, got '
+                              f'{raw.tolist()[:8]}')
+        m = raw.astype(np.int64)
         if np.any(m < 1):
             raise ConfigError('cluster sizes must be >= 1')
+        if not np.any(m <= m_max):
+            raise ConfigError(f'every cluster size is above {m_max}, the largest with a '
+                              f'second difference on {n_phase - 1} samples')
     m = np.unique(np.asarray(m, dtype=np.int64))
     return m[m <= m_max]
 
