@@ -314,3 +314,23 @@ def test_fog_drift_node_lifecycle_flag_starts_the_managed_node(ros_env, driver, 
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_lifecycle_entry_point_takes_the_nodes_options(ros_env):
+    """fog-drift-lifecycle-node --help started a node (its options were not parsed); it now
+    takes the plain node's --help, --list-parameters and --print-yaml, and refuses the
+    events executor, which a stop of the managed node was measured to interrupt with a FATAL
+    log line, instead of ignoring --executor."""
+    exe = Path(sys.executable).with_name('fog-drift-lifecycle-node')
+    out = subprocess.run([str(exe), '--help'], env=ros_env, capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 0 and out.stdout.startswith('usage: fog-drift-lifecycle-node')
+    out = subprocess.run([str(exe), '--list-parameters'], env=ros_env, capture_output=True,
+                         text=True, timeout=60)
+    from fog_drift_compensator.ros.params import parameter_table_markdown
+
+    assert out.returncode == 0 and out.stdout == parameter_table_markdown()
+    out = subprocess.run([str(exe), '--executor', 'events'], env=ros_env,
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and out.stderr.startswith('error: the lifecycle node runs')
+    assert 'Traceback' not in out.stderr

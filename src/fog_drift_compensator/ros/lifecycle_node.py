@@ -35,15 +35,19 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.expand_topic_name import expand_topic_name
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.utilities import remove_ros_args
 from rclpy.validate_full_topic_name import validate_full_topic_name
 from rclpy.validate_topic_name import validate_topic_name
 
 from fog_drift_compensator.errors import ConfigError
 from fog_drift_compensator.node_params import unmatched_params_sections
+from fog_drift_compensator.ros import params as P
 from fog_drift_compensator.ros.node import (
     NODE_NAME,
     USER_ERRORS,
     FogDriftCompensatorNode,
+    _parse_cli,
+    _spin,
     ros_args_error,
 )
 
@@ -220,13 +224,28 @@ def main(args: list[str] | None = None) -> int:
     if bad:
         sys.stderr.write(f'error: {bad}\n')
         return 2
+    # the plain node's options (--help, --list-parameters, --print-yaml, --executor)
+    cli = _parse_cli(remove_ros_args(argv)[1:], prog='fog-drift-lifecycle-node',
+                     default_executor='single')
+    if cli.executor != 'single':
+        # measured: a stop under EventsExecutor interrupts the managed node's callback
+        # with a FATAL log line; the plain node is the one measured under both
+        sys.stderr.write('error: the lifecycle node runs under the single-threaded executor '
+                         '(--executor single)\n')
+        return 2
+    if cli.list_parameters:
+        sys.stdout.write(P.parameter_table_markdown())
+        return 0
+    if cli.print_yaml:
+        sys.stdout.write(P.parameters_yaml(NODE_NAME))
+        return 0
     rclpy.init(args=argv)
     node = None
     try:
         node = FogDriftCompensatorLifecycleNode()
         for line in unmatched_params_sections(argv, node.get_fully_qualified_name()):
             node.get_logger().warning(line)
-        rclpy.spin(node)
+        _spin(node, cli.executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RCLError:

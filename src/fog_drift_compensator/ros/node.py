@@ -1001,9 +1001,13 @@ def _num(x) -> str:
         return str(x)
 
 
-def _parse_cli(argv: list[str]) -> argparse.Namespace:
+def _parse_cli(argv: list[str], prog: str = 'fog-drift-node',
+               default_executor: str | None = None) -> argparse.Namespace:
+    """The node's own options (``--help``, ``--list-parameters``, ``--print-yaml``,
+    ``--lifecycle``, ``--executor``); ``prog`` and the executor's default are the lifecycle
+    entry point's when it parses them."""
     parser = argparse.ArgumentParser(
-        prog='fog-drift-node',
+        prog=prog,
         description=(
             'ROS 2 node fog_drift_compensator: online FOG drift compensation. ROS arguments '
             'go after --ros-args, e.g. fog-drift-node --ros-args --params-file '
@@ -1030,7 +1034,7 @@ def _parse_cli(argv: list[str]) -> argparse.Namespace:
     parser.add_argument(
         '--executor',
         choices=EXECUTORS,
-        default=DEFAULT_EXECUTOR,
+        default=default_executor or DEFAULT_EXECUTOR,
         help='rclpy executor: events (rclpy.experimental.EventsExecutor, the default: the '
         'lower p99 latency and about half the CPU in benchmarks/node_latency.py) or single '
         '(SingleThreadedExecutor, rclpy.spin); see docs/ros.md',
