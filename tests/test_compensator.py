@@ -314,6 +314,17 @@ def test_bad_configuration_names_the_parameter(kwargs, match):
         CompensatorConfig(**kwargs)
 
 
+def test_configs_with_latitude_unset_compare_equal():
+    """latitude_deg unset is NaN: configs built with another NaN object compared unequal
+    (a YAML round trip, replace(latitude_deg=nan))."""
+    import yaml
+
+    c = CompensatorConfig()
+    assert c == CompensatorConfig(latitude_deg=float('nan')) == c.replace(latitude_deg=np.nan)
+    assert CompensatorConfig.from_params(yaml.safe_load(yaml.safe_dump(c.to_params()))) == c
+    assert c != CompensatorConfig(latitude_deg=45.0)
+
+
 def test_set_runtime_tells_unknown_from_structural():
     c = Compensator()
     with pytest.raises(ConfigError, match='unknown compensator parameter.*foo'):

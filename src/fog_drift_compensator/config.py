@@ -9,6 +9,7 @@ read-only; changing them means building a new Compensator).
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -310,10 +311,13 @@ class CompensatorConfig:
                     val = float(val)
                 except (TypeError, ValueError) as err:
                     raise ConfigError(f'{name} must be a number, got {val!r}') from err
-                if not (np.isnan(val) and name == 'latitude_deg'):
-                    if not np.isfinite(val) or val < spec.min or val > spec.max:
-                        raise ConfigError(
-                            f'{name} must be in [{spec.min}, {spec.max}], got {val!r}')
+                if np.isnan(val) and name == 'latitude_deg':
+                    # unset: one NaN object, so that configs compare equal (NaN != NaN, but
+                    # the dataclass' tuple comparison takes the same object as equal)
+                    val = math.nan
+                elif not np.isfinite(val) or val < spec.min or val > spec.max:
+                    raise ConfigError(
+                        f'{name} must be in [{spec.min}, {spec.max}], got {val!r}')
             elif spec.type == 'integer':
                 if isinstance(val, bool) or not isinstance(val, (int, np.integer)):
                     if isinstance(val, float) and val.is_integer():
