@@ -722,3 +722,19 @@ def test_an_axis_passed_through_may_carry_no_gyro():
     drift = np.concatenate([one.process(t[k:k + 1], nan[k:k + 1]).drift_radps
                             for k in range(n)])
     assert_array_equal(drift, ref.drift_radps)
+
+
+def test_ridge_layout_fed_one_sample_a_call_is_bit_identical():
+    """layout: ridge computed its wavelons with a BLAS product, whose rounding depends on the
+    number of rows: one sample per call differed from one array call by up to 3e-20 on
+    3 737 of 4 000 rows. The compiled row-by-row sum gives one result however fed."""
+    from fog_drift_compensator.commands.demo import simulate_recording
+
+    r = simulate_recording('thermal_ramp', 40.0, 100.0, 0)
+    t, g, a, T = r['t_s'], r['gyro_radps'], r['accel_mps2'], r['temperature_degC']
+    cfg = CompensatorConfig(layout='ridge')
+    whole = Compensator(cfg).process(t, g, accel_mps2=a, temperature_degC=T)
+    c = Compensator(cfg)
+    one = [c.process(t[k:k + 1], g[k:k + 1], accel_mps2=a[k:k + 1],
+                     temperature_degC=T[k:k + 1]) for k in range(len(t))]
+    assert_array_equal(np.concatenate([o.drift_radps for o in one]), whole.drift_radps)

@@ -60,6 +60,29 @@ def _hidden_additive(x, owner, gain, bias, mexican, bias_unit):
     return h
 
 
+@njit(cache=True, nogil=True)
+def _hidden_ridge(x, scale, offset, a, b, mexican, bias_unit):
+    """Compiled eq. (5) for the ridge layout: t_l = sum_j a_lj (scale_j x_j + offset_j) - b_l,
+    summed left to right in every row, so that a row's h does not depend on how many rows
+    come with it (a BLAS product does: one sample per call and one array call differed by
+    1e-20)."""
+    n = x.shape[0]
+    L, m = a.shape
+    h = np.empty((n, L + (1 if bias_unit else 0)))
+    for k in range(n):
+        for l_ in range(L):
+            t = 0.0
+            for j in range(m):
+                t += (x[k, j] * scale[j] + offset[j]) * a[l_, j]
+            t -= b[l_]
+            t2 = t * t
+            e = np.exp(-0.5 * t2)
+            h[k, l_] = (1.0 - t2) * e if mexican else e
+        if bias_unit:
+            h[k, L] = 1.0
+    return h
+
+
 def _halton(n_points: int, dim: int) -> np.ndarray:
     primes = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37][:dim]
     out = np.empty((n_points, dim))
@@ -162,17 +185,15 @@ class WaveletNetwork:
 
     def hidden_output(self, x: ArrayLike) -> np.ndarray:
         """h(k) of eq. (5) for inputs x (N, n) -> (N, n_units)."""
+        x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1, self.n_inputs)
+        mexican = self.activation == 'mexican_hat'
         if self._owner is not None:
-            x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1, self.n_inputs)
             # sum_j a_lj x_j(k) - b_l with one non-zero a_lj, then psi or phi (compiled)
-            return _hidden_additive(x, self._owner, self._gain, self._bias,
-                                    self.activation == 'mexican_hat', self.bias_unit)
-        else:
-            t = self.normalise(x) @ self.a.T - self.b  # sum_j a_lj x_j(k) - b_l
-        h = mexican_hat(t) if self.activation == 'mexican_hat' else gaussian(t)
-        if self.bias_unit:
-            h = np.concatenate([h, np.ones((h.shape[0], 1))], axis=1)
-        return h
+            return _hidden_additive(x, self._owner, self._gain, self._bias, mexican,
+                                    self.bias_unit)
+        # sum_j a_lj x_j(k) - b_l over the normalised inputs, then psi or phi (compiled)
+        return _hidden_ridge(x, self._scale, self._offset, np.ascontiguousarray(self.a),
+                             np.ascontiguousarray(self.b), mexican, self.bias_unit)
 
     def predict(self, x: ArrayLike, w: ArrayLike) -> np.ndarray:
         """Network output y(k) = sum_l w_l h_l(k), eq. (4) without e."""
