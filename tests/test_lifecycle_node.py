@@ -259,8 +259,14 @@ def test_lifecycle_failed_activate_says_why_and_rolls_back(ros_env, capfd):
 def test_lifecycle_cleanup_and_configure_again(ros_env, driver, rng):
     from lifecycle_msgs.msg import Transition
 
-    proc = _start(ros_env, 'training_mode:=always')
+    proc = _start(ros_env, 'training_mode:=stationary')
     try:
+        # declared before the first configure: read and set there, checked (they did not
+        # exist until configure)
+        assert _state(driver) == 'unconfigured'
+        assert driver.get_params('training_mode') == ['stationary']
+        assert driver.set_params(training_mode='always')[0].successful
+        assert not driver.set_params(training_mode='bogus')[0].successful
         assert _change(driver, Transition.TRANSITION_CONFIGURE)
         assert _change(driver, Transition.TRANSITION_CLEANUP)
         assert _state(driver) == 'unconfigured'
@@ -268,6 +274,10 @@ def test_lifecycle_cleanup_and_configure_again(ros_env, driver, rng):
         assert driver.get_params('training_mode') == ['always']
         ok = driver.set_params(training_mode='never')
         assert ok[0].successful, ok[0].reason
+        # unconfigured, a value the configure would fail on is refused now (was accepted)
+        bad = driver.set_params(training_mode='bogus')
+        assert not bad[0].successful and 'training_mode' in bad[0].reason
+        assert driver.get_params('training_mode') == ['never']
         assert _change(driver, Transition.TRANSITION_CONFIGURE)
         assert _change(driver, Transition.TRANSITION_ACTIVATE)
         driver.wait_connected()

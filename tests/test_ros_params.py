@@ -220,3 +220,31 @@ def test_a_stop_during_the_start_up_is_quiet(ros_env, tmp_path, sig):
                 proc.communicate()
         assert 'Traceback' not in err and 'Traceback' not in out, (delay_s, err)
         assert proc.returncode in (0, 128 + sig), (delay_s, proc.returncode, err)
+
+
+def test_a_stop_inside_a_callback_from_c_still_stops(capfd, monkeypatch):
+    """A signal that lands while numba's compiler calls back into Python (a ctypes
+    callback, as it does while the kernels load at start-up) raised the guard's stop inside
+    that callback, where it cannot propagate: Python printed "Exception ignored ...
+    Traceback" and the node started anyway (the lost start-up signal; 1 run in 10 of
+    test_a_stop_during_the_start_up_is_quiet). Now the recorded signal stops it, quietly."""
+    import ctypes
+    import os
+
+    from fog_drift_compensator.ros import entry
+
+    monkeypatch.setattr(entry, '_stopped', [])
+    monkeypatch.setattr('sys.unraisablehook', sys.unraisablehook)
+    started = []
+
+    def load():
+        @ctypes.CFUNCTYPE(None)
+        def from_c():
+            os.kill(os.getpid(), signal.SIGTERM)  # handled here, inside the callback
+        from_c()
+        return lambda: started.append(True) or 0
+
+    assert entry._guarded(load) == 128 + signal.SIGTERM
+    assert started == []
+    err = capfd.readouterr().err
+    assert 'Traceback' not in err and 'Exception ignored' not in err, err

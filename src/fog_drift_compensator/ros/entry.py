@@ -25,7 +25,18 @@ def _on_signal(signum, frame) -> None:
     raise KeyboardInterrupt() if signum == signal.SIGINT else _Stopped()
 
 
+def _quiet_unraisable(unraisable) -> None:
+    """A stop raised inside a callback from C (numba's compiler calls back into Python
+    through ctypes while the kernels load) cannot propagate: Python prints it as "Exception
+    ignored ... Traceback" and goes on. Such a stop is a signal's, handled as one (recorded
+    here, or by rclpy's handler once it is up): not printed."""
+    if isinstance(unraisable.exc_value, (KeyboardInterrupt, _Stopped)):
+        return
+    sys.__unraisablehook__(unraisable)
+
+
 def _guarded(load) -> int:
+    sys.unraisablehook = _quiet_unraisable
     previous = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         main = load()
@@ -38,6 +49,8 @@ def _guarded(load) -> int:
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+    if _stopped:  # raised where it could not propagate (a callback from C): a stop still
+        return 128 + _stopped[0]
     return int(main() or 0)
 
 

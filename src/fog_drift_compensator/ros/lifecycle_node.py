@@ -31,22 +31,26 @@ import sys
 
 import rclpy
 import rclpy.logging
+from rcl_interfaces.msg import SetParametersResult
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.expand_topic_name import expand_topic_name
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.parameter import Parameter
 from rclpy.utilities import remove_ros_args
 from rclpy.validate_full_topic_name import validate_full_topic_name
 from rclpy.validate_topic_name import validate_topic_name
 
+from fog_drift_compensator.config import CompensatorConfig
 from fog_drift_compensator.errors import ConfigError
-from fog_drift_compensator.node_params import unmatched_params_sections
+from fog_drift_compensator.node_params import split, unmatched_params_sections
 from fog_drift_compensator.ros import params as P
 from fog_drift_compensator.ros.node import (
     NODE_NAME,
     USER_ERRORS,
     FogDriftCompensatorNode,
     _parse_cli,
+    _plain,
     _spin,
     ros_args_error,
 )
@@ -83,6 +87,10 @@ class FogDriftCompensatorLifecycleNode(FogDriftCompensatorNode, _Managed):
         self._lc_io: list = []
         self._ready = False
         _Managed.__init__(self, NODE_NAME, **kwargs)
+        # declared now, so that they can be read and set before the first configure (as
+        # `ros2 param set` does in a bring-up sequence), checked as when configured
+        self._declare_parameters(skip_refused=True)
+        self.add_on_set_parameters_callback(self._on_set_unconfigured)
         service = getattr(self, '_service_change_state', None)  # the communication interface
         if service is not None:
             self._lc_change_state = service.callback
@@ -156,11 +164,16 @@ class FogDriftCompensatorLifecycleNode(FogDriftCompensatorNode, _Managed):
 
     # ------------------------------------------------------------------ transitions
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        try:  # the configured node's own checks take over
+            self.remove_on_set_parameters_callback(self._on_set_unconfigured)
+        except ValueError:
+            pass
         try:
             FogDriftCompensatorNode.__init__(self)
         except USER_ERRORS as err:
             self.get_logger().error(f'configure failed: {_one_line(err)}')
             self._undeclare()
+            self.add_on_set_parameters_callback(self._on_set_unconfigured)
             return TransitionCallbackReturn.FAILURE
         self._lc_configured = True
         return TransitionCallbackReturn.SUCCESS
@@ -191,7 +204,30 @@ class FogDriftCompensatorLifecycleNode(FogDriftCompensatorNode, _Managed):
         self._undeclare()
         self._lc_configured = False
         self._ready = False
+        # unconfigured: a value set now is still checked, so that the next configure does
+        # not fail on it (training_mode='bogus' was accepted and failed the configure)
+        self.add_on_set_parameters_callback(self._on_set_unconfigured)
         return TransitionCallbackReturn.SUCCESS
+
+    def _on_set_unconfigured(self, parameters: list[Parameter]) -> SetParametersResult:
+        """The checks of the configured node's callback (each node value, the algorithm
+        parameters as a whole ``CompensatorConfig``) while no compensator exists: refused
+        values leave every value as it was. Structural (read-only) parameters stay as
+        declared at the first configure: rclpy keeps a read-only parameter read-only."""
+        changes = {p.name: (None if p.type_ == Parameter.Type.NOT_SET else _plain(p.value))
+                   for p in parameters}
+        for name, value in changes.items():
+            reason = P.validate_node_value(name, value)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+        alg, _ = split(changes)
+        if alg:
+            current, _ = split(self._values())
+            try:
+                CompensatorConfig.from_params({**current, **alg})
+            except ConfigError as err:
+                return SetParametersResult(successful=False, reason=str(err))
+        return SetParametersResult(successful=True)
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         if self._lc_active:

@@ -234,17 +234,28 @@ class FogDriftCompensatorNode(Node):
 
     # ------------------------------------------------------------------ parameters
     def _declare_all(self) -> None:
+        self._declare_parameters()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+    def _declare_parameters(self, skip_refused: bool = False) -> None:
+        """Every parameter of the table, with its descriptor and default (the values of a
+        parameter file or ``-p`` override them). ``skip_refused``: an override rclpy refuses
+        (out of range, wrong type) leaves that parameter undeclared instead of raising (the
+        managed node then fails its configure on it, with the reason)."""
         for name, spec in P.all_specs().items():
             d = P.descriptor(spec)
             value = P.default_value(spec)
             kind = P.ros_type(spec)
-            if value is None or (isinstance(value, list) and not value):
-                # Unset, or an empty list (rclpy would infer BYTE_ARRAY from []): declare
-                # statically typed without a value; _values() maps it back.
-                self.declare_parameter(name, Parameter.Type(kind), d)
-            else:
-                self.declare_parameter(name, value, d)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+            try:
+                if value is None or (isinstance(value, list) and not value):
+                    # Unset, or an empty list (rclpy would infer BYTE_ARRAY from []):
+                    # declare statically typed without a value; _values() maps it back.
+                    self.declare_parameter(name, Parameter.Type(kind), d)
+                else:
+                    self.declare_parameter(name, value, d)
+            except USER_ERRORS:
+                if not skip_refused:
+                    raise
 
     def _warn_unknown_overrides(self) -> None:
         """rclpy silently drops overrides (params file, -p) of undeclared names: a typo in a
