@@ -1979,7 +1979,7 @@ class Compensator:
             # wrong length is refused, not read in the wrong order.
             if a is None:
                 return None
-            arr = np.asarray(a, dtype)
+            arr: np.ndarray = np.asarray(a, dtype)
             want = (n, k) if k else (n,)
             if arr.shape == want:
                 return arr

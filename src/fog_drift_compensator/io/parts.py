@@ -190,7 +190,7 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 def _assemble(key: str, part: _Part) -> ImuArrays | ScalarArrays | Vector3Arrays:
     v = part.values
     if key == 'imu':
-        cov = {k: _read_only(constant_rows(v[k])) for k in (
+        covs = {k: _read_only(constant_rows(v[k])) for k in (
             'orientation_covariance', 'angular_velocity_covariance',
             'linear_acceleration_covariance')}
         return ImuArrays(
@@ -199,9 +199,9 @@ def _assemble(key: str, part: _Part) -> ImuArrays | ScalarArrays | Vector3Arrays
             angular_velocity=v['angular_velocity'],
             linear_acceleration=v['linear_acceleration'],
             # read-only; constant matrices as one broadcast row, from every source (io.types)
-            orientation_covariance=cov['orientation_covariance'],
-            angular_velocity_covariance=cov['angular_velocity_covariance'],
-            linear_acceleration_covariance=cov['linear_acceleration_covariance'],
+            orientation_covariance=covs['orientation_covariance'],
+            angular_velocity_covariance=covs['angular_velocity_covariance'],
+            linear_acceleration_covariance=covs['linear_acceleration_covariance'],
             frame_id=part.frame_id,
             log_time_ns=part.log_time_ns,
         )

@@ -442,10 +442,10 @@ class McapWriter:
                 continue
             col = np.asarray(col, dtype=np.float64)
             if fields is not None:
-                name, width = fields[len(blocks)]
+                field, width = fields[len(blocks)]
                 if not (col.shape == (n, width) or (width == 1 and col.shape == (n,))):
                     want = f'({n},)' if width == 1 else f'({n}, {width})'
-                    raise BagWriteError(f'{topic}: {name} must have shape {want} (one row '
+                    raise BagWriteError(f'{topic}: {field} must have shape {want} (one row '
                                         f'per stamp), got {col.shape}')
             if col.ndim == 0 or col.shape[0] != n:
                 raise BagWriteError(f'{topic}: field arrays must have {n} rows like stamp_ns, '
