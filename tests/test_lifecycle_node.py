@@ -344,3 +344,24 @@ def test_lifecycle_entry_point_takes_the_nodes_options(ros_env):
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and out.stderr.startswith('error: the lifecycle node runs')
     assert 'Traceback' not in out.stderr
+
+
+@pytest.mark.ros
+@SRE
+def test_lifecycle_stopped_while_active_saves_without_a_rosout_error(ros_env, driver,
+                                                                      tmp_path):
+    """Ctrl-C on the active managed node: the state is saved and said once, and rcl no
+    longer prints "Failed to publish log message to rosout" for that line (it was logged
+    under the node's name after the context was gone)."""
+    from lifecycle_msgs.msg import Transition
+
+    state = tmp_path / 'state.npz'
+    path = tmp_path / 'node.log'
+    with _logged_node(ros_env, path, f'state_file:={state}', 'save_period_s:=0.0') as proc:
+        assert _state(driver) == 'unconfigured'
+        assert _change(driver, Transition.TRANSITION_CONFIGURE)
+        assert _change(driver, Transition.TRANSITION_ACTIVATE)
+        assert stop_node(proc) == 0
+    text = path.read_text()
+    assert f'state saved to {state}' in text and state.exists()
+    assert 'Failed to publish log message to rosout' not in text, text[-2000:]

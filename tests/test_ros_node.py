@@ -793,6 +793,30 @@ def test_node_stops_cleanly_on_a_signal_while_data_flows(ros_env, tmp_path, sig)
     assert f'state saved to {state}' in text and state.exists()
 
 
+def test_a_final_save_that_fails_is_said_once_without_a_rosout_error(ros_env, tmp_path):
+    """state_file in a directory that does not exist, then Ctrl-C: the failed final save is
+    logged once as an error, after the context is gone, without rcl's "Failed to publish
+    log message to rosout" (it was logged under the node's name inside the save)."""
+    log_path = tmp_path / 'node.log'
+    state = tmp_path / 'missing' / 'state.npz'
+    with open(log_path, 'w') as log:
+        proc = start_node(ros_env, f'state_file:={state}', 'save_period_s:=0.0', log=log)
+        try:
+            deadline = time.monotonic() + 60.0
+            while 'compensating' not in log_path.read_text():
+                assert proc.poll() is None and time.monotonic() < deadline
+                time.sleep(0.1)
+            rc = stop_node(proc)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    text = log_path.read_text()
+    assert rc == 0, text
+    lines = [ln for ln in text.splitlines() if 'cannot save state to' in ln]
+    assert len(lines) == 1 and lines[0].startswith('[ERROR]'), text
+    assert 'rosout' not in text and 'Traceback' not in text, text
+
+
 @pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])
 def test_play_stops_cleanly_on_a_signal(ros_env, sig):
     """SIGTERM (timeout, systemd, docker stop) and a SIGINT sent to a background player:

@@ -52,6 +52,7 @@ from fog_drift_compensator.ros.node import (
     _parse_cli,
     _plain,
     _spin,
+    log_after_shutdown,
     ros_args_error,
 )
 
@@ -296,7 +297,7 @@ def main(args: list[str] | None = None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
         if pending:
-            rclpy.logging.get_logger(NODE_NAME).info(pending)
+            log_after_shutdown(*pending)
     return 0
 
 

@@ -797,8 +797,9 @@ class FogDriftCompensatorNode(Node):
         response.message = message
         return response
 
-    def save_state(self) -> tuple[bool, str]:
-        """Save the model to ``state_file`` (atomic in the core); (ok, message)."""
+    def save_state(self, log_failure: bool = True) -> tuple[bool, str]:
+        """Save the model to ``state_file`` (atomic in the core); (ok, message). A failure
+        is logged (throttled) unless ``log_failure`` is False (the caller says it)."""
         if not self._state_file:
             return False, 'state_file is not set'
         if self._keep_aside == self._state_file and os.path.isfile(self._state_file):
@@ -815,9 +816,9 @@ class FogDriftCompensatorNode(Node):
         except (FogDriftError, OSError) as err:
             self._events['state_file_errors'] += 1
             self._save_status = f'save failed: {err}'
-            if self._throttled('save'):
+            if log_failure and self._throttled('save'):
                 self._warn('save', f'cannot save state to {self._state_file}: {err}', error=True)
-            return False, str(err)
+            return False, f'cannot save state to {self._state_file}: {err}'
         self._last_save_wall = time.monotonic()
         self._save_status = 'saved'
         return True, f'state saved to {self._state_file}'
@@ -858,22 +859,23 @@ class FogDriftCompensatorNode(Node):
                 self._save_period_s, self.save_state, clock=self._steady
             )
 
-    def close(self) -> str | None:
+    def close(self) -> tuple[str, bool] | None:
         """Final save at shutdown (the state is the one of the last processed sample).
 
-        Returns the message to log when the context is already shut down (a signal:
+        Returns (message, failed) to log when the context is already shut down (a signal:
         rosout can no longer take it, and rcl would print an error for it), for the caller
-        to log once the node is destroyed; else logs it and returns None.
+        to log once the node is destroyed (:func:`log_after_shutdown`); else logs it and
+        returns None.
         """
         if not self._state_file:
             return None
-        ok, message = self.save_state()
-        if not ok:
+        live = self.context.ok()
+        ok, message = self.save_state(log_failure=live)
+        if live:
+            if ok:
+                self.get_logger().info(message)
             return None
-        if self.context.ok():
-            self.get_logger().info(message)
-            return None
-        return message
+        return message, not ok
 
     # ------------------------------------------------------------------ diagnostics
     def _publish_diagnostics(self) -> None:
@@ -1153,8 +1155,17 @@ def main(args: list[str] | None = None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
         if pending:
-            rclpy.logging.get_logger(NODE_NAME).info(pending)
+            log_after_shutdown(*pending)
     return rc
+
+
+def log_after_shutdown(message: str, failed: bool = False) -> None:
+    """``message`` on the console after the context is gone, through a logger without a
+    rosout publisher: under the node's own name rcl still tried rosout (the managed node's,
+    and the plain node's for a failed save) and printed "Failed to publish log message to
+    rosout: publisher's context is invalid"."""
+    logger = rclpy.logging.get_logger(f'{NODE_NAME}_exit')
+    (logger.error if failed else logger.info)(message)
 
 
 if __name__ == '__main__':
