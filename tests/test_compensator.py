@@ -647,21 +647,25 @@ def test_a_diverging_network_is_bounded_and_fed_any_way_alike():
     from fog_drift_compensator.compensator import DIVERGED_FACTOR
     from fog_drift_compensator.replay import load_params
 
-    cfg = load_params(Path(__file__).resolve().parents[1] / 'config' / 'paper.yaml').config
+    paper = load_params(Path(__file__).resolve().parents[1] / 'config' / 'paper.yaml').config
     r = simulate_recording('thermal_ramp', 40.0, 100.0, 0)
-    t, g, a, T = r['t_s'], r['gyro_radps'], r['accel_mps2'], r['temperature_degC']
-    n = len(t)
-    runs = {}
-    for step in (n, 333, 64, 1):
-        c = Compensator(cfg)
-        out = [c.process(t[i:i + step], g[i:i + step], accel_mps2=a[i:i + step],
-                         temperature_degC=T[i:i + step]) for i in range(0, n, step)]
-        runs[step] = np.concatenate([o.drift_radps for o in out])
-        assert c.state == 'degraded'
-        assert any(w.startswith('degraded: the network diverged') for w in c.warnings())
-    for step, drift in runs.items():
-        assert np.all(np.abs(drift) <= DIVERGED_FACTOR * cfg.drift_max_radps), step
-        assert_array_equal(drift, runs[n])
+    # the paper's hop, and a hop of 1 (a target due at every sample, also right after a
+    # divergence)
+    for cfg, n in ((paper, 4000), (paper.replace(window_hop=1), 1500)):
+        t, g, a, T = (r['t_s'][:n], r['gyro_radps'][:n], r['accel_mps2'][:n],
+                      r['temperature_degC'][:n])
+        runs = {}
+        for step in (n, 333, 64, 1):
+            c = Compensator(cfg)
+            out = [c.process(t[i:i + step], g[i:i + step], accel_mps2=a[i:i + step],
+                             temperature_degC=T[i:i + step]) for i in range(0, n, step)]
+            runs[step] = (np.concatenate([o.drift_radps for o in out]), c.drls.sse.copy())
+            assert c.state == 'degraded'
+            assert any(w.startswith('degraded: the network diverged') for w in c.warnings())
+        for step, (drift, sse) in runs.items():
+            assert np.all(np.abs(drift) <= DIVERGED_FACTOR * cfg.drift_max_radps), step
+            assert_array_equal(drift, runs[n][0])
+            assert_array_equal(sse, runs[n][1])
 
 
 def test_stamps_not_in_seconds_are_warned():

@@ -2330,7 +2330,7 @@ class Compensator:
             i0 = 0  # the samples from i0 on run with the state as it is
             while i0 < n:
                 rows, d_upd, at = rows_a, d_a, at_a
-                if i0:  # the targets due from sample i0 on, at counted from there
+                if i0:  # after a restart at i0 - 1: the targets due from sample i0 on
                     keep = at_a >= i0
                     rows, d_upd, at = rows_a[keep], d_a[keep], at_a[keep] - i0
                 sse0, n0 = float(self.drls.sse[ax]), float(self.drls.n_errors[ax])
@@ -2350,9 +2350,10 @@ class Compensator:
                         self._restart_axis(ax)  # cannot happen with a finite output
                     break
                 # diverged at sample i0 + k: 0 there, every state restarted, and the rest of
-                # the chunk run again from the next sample on the targets due after it, with
+                # the chunk run again from the next sample on the targets due from it on, with
                 # the error sums as they were at that sample: as when the samples come one
-                # per call (the same result however a stream is fed)
+                # per call (the same result however a stream is fed; checked with a hop of 1,
+                # a target due at every sample)
                 k = int(np.argmax(bad))
                 pred[i0:i0 + k] = seg[:k]
                 ek = e[:int(np.searchsorted(at, k, side='right'))]
