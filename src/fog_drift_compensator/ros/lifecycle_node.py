@@ -51,6 +51,7 @@ from fog_drift_compensator.ros.node import (
     FogDriftCompensatorNode,
     _parse_cli,
     _plain,
+    _printed,
     _spin,
     log_after_shutdown,
     ros_args_error,
@@ -270,11 +271,7 @@ def main(args: list[str] | None = None) -> int:
         sys.stderr.write('error: the lifecycle node runs under the single-threaded executor '
                          '(--executor single)\n')
         return 2
-    if cli.list_parameters:
-        sys.stdout.write(P.parameter_table_markdown())
-        return 0
-    if cli.print_yaml:
-        sys.stdout.write(P.parameters_yaml(NODE_NAME))
+    if _printed(cli):
         return 0
     rclpy.init(args=argv)
     node = None

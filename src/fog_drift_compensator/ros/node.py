@@ -1082,6 +1082,18 @@ def _spin(node: Node, kind: str) -> None:
         executor.shutdown()
 
 
+def _printed(cli: argparse.Namespace) -> bool:
+    """``--list-parameters`` / ``--print-yaml``: the table or the parameter file on stdout,
+    and True (the entry point then exits 0 without starting ROS)."""
+    if cli.list_parameters:
+        sys.stdout.write(P.parameter_table_markdown())
+        return True
+    if cli.print_yaml:
+        sys.stdout.write(P.parameters_yaml(NODE_NAME))
+        return True
+    return False
+
+
 def ros_args_error(argv: list[str]) -> str | None:
     """The ``error: ...`` text for ``--ros-args`` that rcl cannot parse (a malformed
     ``-p name:=value``, an unknown flag), else None: the node exits with it instead of a
@@ -1113,11 +1125,7 @@ def main(args: list[str] | None = None) -> int:
         sys.stderr.write(f'error: {bad}\n')
         return 2
     cli = _parse_cli(remove_ros_args(argv)[1:])
-    if cli.list_parameters:
-        sys.stdout.write(P.parameter_table_markdown())
-        return 0
-    if cli.print_yaml:
-        sys.stdout.write(P.parameters_yaml(NODE_NAME))
+    if _printed(cli):
         return 0
     if cli.lifecycle:
         from fog_drift_compensator.ros.lifecycle_node import main as lifecycle_main
