@@ -58,7 +58,7 @@ from fog_drift_compensator.fileio import atomic_path
 from fog_drift_compensator.frames import DPH_PER_RADPS, G0, earth_rate_sensor
 from fog_drift_compensator.jit import njit
 from fog_drift_compensator.wnn.drls import DRLS, _drls_gain_step
-from fog_drift_compensator.wnn.network import WaveletNetwork
+from fog_drift_compensator.wnn.network import WaveletNetwork, _wavelon
 
 __all__ = [
     'PARAMETER_SPECS',
@@ -893,10 +893,7 @@ def _hidden_row(x, owner, gain, bias, mexican, bias_unit, h):
     of :func:`~fog_drift_compensator.wnn.network._hidden_additive`, without its array."""
     L = owner.shape[0]
     for m in range(L):
-        t = x[owner[m]] * gain[m] + bias[m]
-        t2 = t * t
-        e = np.exp(-0.5 * t2)
-        h[m] = (1.0 - t2) * e if mexican else e
+        h[m] = _wavelon(x[owner[m]] * gain[m] + bias[m], mexican)
     if bias_unit:
         h[L] = 1.0
 

@@ -43,6 +43,16 @@ def gaussian(t: np.ndarray) -> np.ndarray:
     return np.exp(-0.5 * t * t)
 
 
+@njit(cache=True, inline='always')
+def _wavelon(t, mexican):
+    """One wavelon's output for its argument t (eq. 5): psi(t) = (1 - t^2) exp(-t^2 / 2)
+    (mexican hat) or phi(t) = exp(-t^2 / 2); the compiled layouts and the one-sample path
+    share it, so they compute it alike."""
+    t2 = t * t
+    e = np.exp(-0.5 * t2)
+    return (1.0 - t2) * e if mexican else e
+
+
 @njit(cache=True, nogil=True)
 def _hidden_additive(x, owner, gain, bias, mexican, bias_unit):
     """Compiled eq. (5) for the additive layout: t_l = gain_l x_owner(l) + bias_l."""
@@ -51,10 +61,7 @@ def _hidden_additive(x, owner, gain, bias, mexican, bias_unit):
     h = np.empty((n, L + (1 if bias_unit else 0)))
     for k in range(n):
         for m in range(L):
-            t = x[k, owner[m]] * gain[m] + bias[m]
-            t2 = t * t
-            e = np.exp(-0.5 * t2)
-            h[k, m] = (1.0 - t2) * e if mexican else e
+            h[k, m] = _wavelon(x[k, owner[m]] * gain[m] + bias[m], mexican)
         if bias_unit:
             h[k, L] = 1.0
     return h
@@ -74,10 +81,7 @@ def _hidden_ridge(x, scale, offset, a, b, mexican, bias_unit):
             t = 0.0
             for j in range(m):
                 t += (x[k, j] * scale[j] + offset[j]) * a[l_, j]
-            t -= b[l_]
-            t2 = t * t
-            e = np.exp(-0.5 * t2)
-            h[k, l_] = (1.0 - t2) * e if mexican else e
+            h[k, l_] = _wavelon(t - b[l_], mexican)
         if bias_unit:
             h[k, L] = 1.0
     return h
